@@ -1,0 +1,275 @@
+//! Stage 2a of the light baker: face-cluster hierarchies.
+//!
+//! Groups the triangles of a mesh into a binary hierarchy of nearly planar,
+//! compact, connected clusters by greedy dual-edge collapse (Willmott's face
+//! clustering, as used by face cluster radiosity). The radiosity solver
+//! links to clusters instead of triangles, so its cost barely depends on
+//! how finely the model is tessellated.
+//!
+//! The crate works on plain slices and knows nothing about file formats,
+//! scenes or the solver.
+//!
+//! Main types:
+//! - [`FaceClusters`]: every hierarchy built from one triangle set: its
+//!   internal [`Node`]s, the depth-first face order, and one [`Surface`] per
+//!   connected single-material component.
+//! - [`NodeRef`]: a child or root, either an input face or a cluster node.
+//! - [`Obb`]: each cluster's oriented bounding box.
+//! - [`ClusterParams`]: the weights of the collapse cost.
+//!
+//! ```
+//! use facecluster::{ClusterParams, FaceClusters};
+//! use glam::Vec3;
+//! // A unit square made of two triangles, and a separate triangle.
+//! let positions = [
+//!     Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0),
+//!     Vec3::new(1.0, 1.0, 0.0), Vec3::new(0.0, 1.0, 0.0),
+//!     Vec3::new(5.0, 0.0, 0.0), Vec3::new(6.0, 0.0, 0.0), Vec3::new(5.0, 1.0, 0.0),
+//! ];
+//! let triangles = [[0, 1, 2], [0, 2, 3], [4, 5, 6]];
+//! let fc = FaceClusters::build(&positions, &triangles, None, &ClusterParams::default()).unwrap();
+//! assert_eq!(fc.surfaces.len(), 2);
+//! assert_eq!(fc.nodes.len(), 1); // the square's two faces merged once
+//! fc.assert_well_formed(&positions, &triangles, None);
+//! ```
+#![deny(missing_docs)]
+
+mod build;
+mod heap;
+mod obb;
+mod quadric;
+mod validate;
+
+use std::ops::Range;
+
+use glam::{DMat3, Vec3};
+
+pub use heap::IndexedHeap;
+pub use obb::{convex_hull, min_area_rect_direction, Obb};
+pub use quadric::{smallest_eigenvalue, symmetric_eigen, Quadric};
+
+/// Weights of the collapse cost
+/// `E = E_fit + orientation · (A − |S|) + compactness · p² / (4π)`
+/// (see `docs/facecluster.md`).
+///
+/// | field | default | effect |
+/// |---|---|---|
+/// | `compactness` (k) | 0.1 | larger: rounder clusters and a more balanced tree, at some loss of planarity |
+/// | `orientation` | 1.0 | larger: clusters whose normals cancel (folds, creases) merge later |
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClusterParams {
+    /// k: weight of the compactness term.
+    pub compactness: f64,
+    /// Weight of the orientation term.
+    pub orientation: f64,
+}
+
+impl Default for ClusterParams {
+    fn default() -> Self {
+        Self {
+            compactness: 0.1,
+            orientation: 1.0,
+        }
+    }
+}
+
+/// Why a hierarchy could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ClusterError {
+    /// A position is NaN or infinite. Clean the mesh first.
+    #[error("vertex {vertex} has a non-finite position")]
+    NonFinitePosition {
+        /// The vertex.
+        vertex: usize,
+    },
+    /// A triangle names a vertex that does not exist.
+    #[error("triangle {triangle} uses vertex {index}, but there are {vertex_count} vertices")]
+    IndexOutOfRange {
+        /// The triangle.
+        triangle: usize,
+        /// The bad index.
+        index: u32,
+        /// Number of positions given.
+        vertex_count: usize,
+    },
+    /// The material slice must have one entry per triangle.
+    #[error("{materials} material ids for {triangles} triangles")]
+    MaterialCountMismatch {
+        /// Length of the material slice.
+        materials: usize,
+        /// Number of triangles.
+        triangles: usize,
+    },
+    /// Weights must be finite and non-negative.
+    #[error("cluster parameters must be finite and non-negative")]
+    InvalidParams,
+}
+
+/// A child or root: an input face (triangle index) or an internal node
+/// (index into [`FaceClusters::nodes`]). Leaves are not stored as nodes,
+/// which halves the hierarchy's memory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum NodeRef {
+    /// An input triangle.
+    Face(u32),
+    /// An internal cluster.
+    Cluster(u32),
+}
+
+/// An internal cluster of the hierarchy.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Node {
+    /// The two clusters merged to form this one.
+    pub children: [NodeRef; 2],
+    /// This cluster's faces: `face_order[faces]`. Children's ranges are
+    /// adjacent and cover it.
+    pub faces: Range<u32>,
+    /// Oriented bounding box of all its faces, object space.
+    pub obb: Obb,
+    /// S: the sum of area-weighted face normals. `|S| ≤ area`, with equality
+    /// for a flat, consistently oriented cluster.
+    pub sum_normal: Vec3,
+    /// Total face area.
+    pub area: f32,
+    /// Area-weighted mean squared distance of the faces to their best-fit plane.
+    pub fit_error: f32,
+}
+
+/// One connected, single-material component with its single-rooted hierarchy.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Surface {
+    /// The hierarchy's root (a face when the component is one triangle).
+    pub root: NodeRef,
+    /// The material id shared by all its faces (0 without materials).
+    pub material: u32,
+    /// Its faces: `face_order[faces]`.
+    pub faces: Range<u32>,
+    /// Total area.
+    pub area: f32,
+    /// Sum of area-weighted normals.
+    pub sum_normal: Vec3,
+}
+
+/// All face-cluster hierarchies of one triangle set.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FaceClusters {
+    /// Internal nodes; children precede parents.
+    pub nodes: Vec<Node>,
+    /// Face indices in depth-first order, so every node's faces are one run.
+    pub face_order: Vec<u32>,
+    /// Inverse of `face_order`: where each face sits in it.
+    pub face_position: Vec<u32>,
+    /// One per connected single-material component, ordered by smallest face.
+    pub surfaces: Vec<Surface>,
+}
+
+impl FaceClusters {
+    /// Builds the hierarchies.
+    ///
+    /// - `positions`: vertex positions; vertices at bit-identical positions
+    ///   are treated as one for connectivity (meshes split at UV or normal
+    ///   seams stay connected).
+    /// - `triangles`: vertex indices.
+    /// - `materials`: optional material id per triangle; faces of different
+    ///   materials never share a cluster.
+    ///
+    /// Runs in O(n log n) for bounded vertex valence; components are built
+    /// in parallel and the result does not depend on the thread count.
+    pub fn build(
+        positions: &[Vec3],
+        triangles: &[[u32; 3]],
+        materials: Option<&[u32]>,
+        params: &ClusterParams,
+    ) -> Result<Self, ClusterError> {
+        build::build(positions, triangles, materials, params)
+    }
+
+    /// The faces under `r`.
+    pub fn faces(&self, r: NodeRef) -> &[u32] {
+        match r {
+            NodeRef::Face(f) => {
+                let p = self.face_position[f as usize] as usize;
+                &self.face_order[p..p + 1]
+            }
+            NodeRef::Cluster(i) => {
+                let range = &self.nodes[i as usize].faces;
+                &self.face_order[range.start as usize..range.end as usize]
+            }
+        }
+    }
+
+    /// The children of `r` (none for a face).
+    pub fn children(&self, r: NodeRef) -> Option<[NodeRef; 2]> {
+        match r {
+            NodeRef::Face(_) => None,
+            NodeRef::Cluster(i) => Some(self.nodes[i as usize].children),
+        }
+    }
+
+    /// Oriented box of `r`. Faces get a tight box in their own plane.
+    pub fn obb(&self, r: NodeRef, positions: &[Vec3], triangles: &[[u32; 3]]) -> Obb {
+        match r {
+            NodeRef::Cluster(i) => self.nodes[i as usize].obb,
+            NodeRef::Face(f) => {
+                let [a, b, c] = triangles[f as usize].map(|v| positions[v as usize].as_dvec3());
+                let e = [(b - a), (c - b), (a - c)];
+                let longest = e
+                    .iter()
+                    .copied()
+                    .max_by(|x, y| x.length_squared().total_cmp(&y.length_squared()))
+                    .unwrap_or(glam::DVec3::X);
+                let n = e[0].cross(-e[2]).normalize_or(longest.any_orthonormal_vector());
+                let u = (longest - n * n.dot(longest)).normalize_or(n.any_orthonormal_vector());
+                let v = n.cross(u);
+                Obb::fit(DMat3::from_cols(u, v, n), glam::DVec3::ZERO, [a, b, c].into_iter())
+            }
+        }
+    }
+
+    /// Depth of the deepest leaf below any surface root (a lone face is 0).
+    pub fn max_depth(&self) -> usize {
+        let mut depth = vec![0usize; self.nodes.len()];
+        let mut best = 0;
+        for i in 0..self.nodes.len() {
+            let d = self.nodes[i]
+                .children
+                .iter()
+                .map(|c| match c {
+                    NodeRef::Face(_) => 1,
+                    NodeRef::Cluster(j) => depth[*j as usize] + 1,
+                })
+                .max()
+                .unwrap_or(1);
+            depth[i] = d;
+            best = best.max(d);
+        }
+        best
+    }
+
+    /// The clusters at `level` below each surface root (or the leaves above
+    /// it), in depth-first order: a cut through all hierarchies.
+    pub fn cut_at_level(&self, level: usize) -> Vec<NodeRef> {
+        let mut out = Vec::new();
+        for s in &self.surfaces {
+            let mut stack = vec![(s.root, 0usize)];
+            while let Some((r, d)) = stack.pop() {
+                match self.children(r) {
+                    Some([a, b]) if d < level => {
+                        stack.push((b, d + 1));
+                        stack.push((a, d + 1));
+                    }
+                    _ => out.push(r),
+                }
+            }
+        }
+        out
+    }
+
+    /// Approximate heap bytes held.
+    pub fn memory_bytes(&self) -> usize {
+        self.nodes.capacity() * std::mem::size_of::<Node>()
+            + (self.face_order.capacity() + self.face_position.capacity()) * 4
+            + self.surfaces.capacity() * std::mem::size_of::<Surface>()
+    }
+}

@@ -1,0 +1,330 @@
+//! The scene model every loader produces: meshes in object space, instances
+//! that place them in the world, materials, lights, sky and cameras.
+//!
+//! Units follow `docs/units.md`: emission is radiance, radiosity is
+//! exitance (π × radiance), point and spot intensities are radiant intensity
+//! per RGB channel and directional intensity is irradiance.
+
+use glam::{Mat4, Vec2, Vec3, Vec4};
+use serde::{Deserialize, Serialize};
+
+use crate::settings::BakeSettings;
+use crate::warning::Warning;
+
+/// Triangle geometry in its own object space.
+#[derive(Clone, Debug, Default)]
+pub struct Mesh {
+    /// Name from the source file (glTF mesh name, OBJ object or group name).
+    pub name: String,
+    /// Vertex positions, object space.
+    pub positions: Vec<Vec3>,
+    /// Optional per-vertex normals, same length as `positions`.
+    pub normals: Option<Vec<Vec3>>,
+    /// Optional `TEXCOORD_0`, same length as `positions`.
+    pub uvs: Option<Vec<Vec2>>,
+    /// Optional linear `COLOR_0`, same length as `positions`.
+    pub colors: Option<Vec<Vec4>>,
+    /// Triangles as vertex indices, counter-clockwise front faces.
+    pub triangles: Vec<[u32; 3]>,
+    /// Material index into [`Scene::materials`] for each triangle.
+    pub material_ids: Vec<u32>,
+}
+
+impl Mesh {
+    /// Number of triangles.
+    pub fn triangle_count(&self) -> usize {
+        self.triangles.len()
+    }
+}
+
+/// One placement of a mesh in the world.
+#[derive(Clone, Debug)]
+pub struct Instance {
+    /// Object name (glTF node name, OBJ object/group name).
+    pub name: String,
+    /// Index into [`Scene::meshes`].
+    pub mesh: u32,
+    /// Transform from the mesh's object space to world space.
+    pub world_from_object: Mat4,
+    /// Per-object overrides from the scene file.
+    pub overrides: ObjectOverrides,
+}
+
+/// Per-object settings a scene file may override.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObjectOverrides {
+    /// Multiplies the diffuse reflectance of this object (default 1).
+    pub reflectance_scale: f32,
+    /// When true the object is left out of the bake entirely.
+    pub exclude: bool,
+    /// Light-map density in texels per metre, if overridden.
+    pub lightmap_density: Option<f32>,
+}
+
+impl Default for ObjectOverrides {
+    fn default() -> Self {
+        Self {
+            reflectance_scale: 1.0,
+            exclude: false,
+            lightmap_density: None,
+        }
+    }
+}
+
+/// A decoded texture. The solver only needs `mean_linear`; the renderer
+/// keeps the texels.
+#[derive(Clone, Debug)]
+pub struct Texture {
+    /// Where it came from: a path, or `embedded:N` for buffer images.
+    pub source: String,
+    /// Width in texels.
+    pub width: u32,
+    /// Height in texels.
+    pub height: u32,
+    /// RGBA8 texels, sRGB-encoded colour, row-major.
+    pub rgba8: Vec<u8>,
+    /// Mean colour in linear RGB (sRGB decoded before averaging).
+    pub mean_linear: Vec3,
+}
+
+/// A surface material, reduced to what the radiosity pipeline and the
+/// renderer use.
+#[derive(Clone, Debug)]
+pub struct Material {
+    /// Material name.
+    pub name: String,
+    /// Diffuse reflectance the solver uses, per channel in `[0, 0.99]`: the
+    /// base colour factor times the mean of the base colour texture.
+    pub diffuse: Vec3,
+    /// Base colour factor before the texture mean was applied (linear).
+    pub base_color_factor: Vec3,
+    /// Index into [`Scene::textures`] of the base colour texture.
+    pub base_color_texture: Option<u32>,
+    /// Emitted radiance per channel (W·sr⁻¹·m⁻²), ≥ 0.
+    pub emission: Vec3,
+    /// Specular colour for render-time Blinn-Phong (OBJ `Ks`).
+    pub specular: Vec3,
+    /// Blinn-Phong exponent (OBJ `Ns`).
+    pub shininess: f32,
+    /// glTF metallic factor (0 for OBJ).
+    pub metallic: f32,
+    /// glTF roughness factor (1 for OBJ).
+    pub roughness: f32,
+}
+
+impl Material {
+    /// A neutral grey diffuse material used where a file names none.
+    pub fn default_grey(name: &str) -> Self {
+        Self {
+            name: name.to_string(),
+            diffuse: Vec3::splat(DEFAULT_ALBEDO),
+            base_color_factor: Vec3::splat(DEFAULT_ALBEDO),
+            base_color_texture: None,
+            emission: Vec3::ZERO,
+            specular: Vec3::ZERO,
+            shininess: 0.0,
+            metallic: 0.0,
+            roughness: 1.0,
+        }
+    }
+
+    /// True when the material emits light.
+    pub fn is_emissive(&self) -> bool {
+        self.emission.max_element() > 0.0
+    }
+}
+
+/// Albedo used when a material is missing or its texture cannot be read.
+pub const DEFAULT_ALBEDO: f32 = 0.5;
+
+/// Reflectances at or above 1 cannot converge; they are clamped to this.
+pub const MAX_REFLECTANCE: f32 = 0.99;
+
+/// A non-geometric light source.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Light {
+    /// Isotropic point light.
+    Point {
+        /// Name for messages.
+        #[serde(default)]
+        name: String,
+        /// World position.
+        position: Vec3,
+        /// Radiant intensity per channel, W/sr.
+        intensity: Vec3,
+    },
+    /// Spot light with a smooth fall-off between the inner and outer cone.
+    Spot {
+        /// Name for messages.
+        #[serde(default)]
+        name: String,
+        /// World position.
+        position: Vec3,
+        /// Unit direction the spot points along.
+        direction: Vec3,
+        /// Radiant intensity on the axis, per channel, W/sr.
+        intensity: Vec3,
+        /// Inner cone half-angle, radians: full intensity inside.
+        inner_cone: f32,
+        /// Outer cone half-angle, radians: zero outside.
+        outer_cone: f32,
+    },
+    /// A distant light.
+    Directional {
+        /// Name for messages.
+        #[serde(default)]
+        name: String,
+        /// Unit direction the light travels along (from the light to the scene).
+        direction: Vec3,
+        /// Irradiance on a surface facing the light, per channel, W/m².
+        irradiance: Vec3,
+    },
+}
+
+impl Light {
+    /// The light's name.
+    pub fn name(&self) -> &str {
+        match self {
+            Light::Point { name, .. } | Light::Spot { name, .. } | Light::Directional { name, .. } => name,
+        }
+    }
+
+    /// Its strength per channel (intensity or irradiance).
+    pub fn strength(&self) -> Vec3 {
+        match self {
+            Light::Point { intensity, .. } | Light::Spot { intensity, .. } => *intensity,
+            Light::Directional { irradiance, .. } => *irradiance,
+        }
+    }
+}
+
+/// Light arriving from infinitely far away in every direction.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Sky {
+    /// The same radiance from every direction of the upper and lower hemisphere.
+    Uniform {
+        /// Radiance per channel, W·sr⁻¹·m⁻².
+        radiance: Vec3,
+    },
+    /// Radiance interpolated between the horizon and the zenith by the
+    /// sine of the elevation; below the horizon it is the horizon's.
+    Gradient {
+        /// Radiance straight up.
+        zenith: Vec3,
+        /// Radiance at and below the horizon.
+        horizon: Vec3,
+        /// World up direction.
+        #[serde(default = "default_up")]
+        up: Vec3,
+    },
+}
+
+fn default_up() -> Vec3 {
+    Vec3::Y
+}
+
+impl Sky {
+    /// Radiance arriving from unit direction `dir` (pointing towards the sky).
+    pub fn radiance(&self, dir: Vec3) -> Vec3 {
+        match self {
+            Sky::Uniform { radiance } => *radiance,
+            Sky::Gradient { zenith, horizon, up } => {
+                let s = dir.dot(up.normalize_or(Vec3::Y)).clamp(0.0, 1.0);
+                horizon.lerp(*zenith, s)
+            }
+        }
+    }
+}
+
+/// A pinhole camera.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Camera {
+    /// Name, used to pick a camera for rendering.
+    #[serde(default)]
+    pub name: String,
+    /// Eye position, world space.
+    pub position: Vec3,
+    /// Point looked at, world space.
+    pub target: Vec3,
+    /// Up vector.
+    #[serde(default = "default_up")]
+    pub up: Vec3,
+    /// Vertical field of view in degrees.
+    #[serde(default = "default_fov")]
+    pub fov_y_deg: f32,
+}
+
+fn default_fov() -> f32 {
+    45.0
+}
+
+/// A loaded, validated scene.
+#[derive(Clone, Debug, Default)]
+pub struct Scene {
+    /// Unique meshes, object space.
+    pub meshes: Vec<Mesh>,
+    /// Placements of meshes; a mesh may be placed many times.
+    pub instances: Vec<Instance>,
+    /// Materials referenced by `Mesh::material_ids`.
+    pub materials: Vec<Material>,
+    /// Decoded textures referenced by materials.
+    pub textures: Vec<Texture>,
+    /// Point, spot and directional lights.
+    pub lights: Vec<Light>,
+    /// Optional sky.
+    pub sky: Option<Sky>,
+    /// Cameras from the model and the scene file.
+    pub cameras: Vec<Camera>,
+    /// Bake settings (defaults unless a scene file sets them).
+    pub settings: BakeSettings,
+    /// What was fixed up or ignored while loading.
+    pub warnings: Vec<Warning>,
+}
+
+impl Scene {
+    /// Number of triangles in the world, counting every instance.
+    pub fn instanced_triangle_count(&self) -> usize {
+        self.instances
+            .iter()
+            .filter(|i| !i.overrides.exclude)
+            .map(|i| self.meshes[i.mesh as usize].triangles.len())
+            .sum()
+    }
+
+    /// Number of unique triangles over all meshes.
+    pub fn unique_triangle_count(&self) -> usize {
+        self.meshes.iter().map(|m| m.triangles.len()).sum()
+    }
+
+    /// True when anything in the scene emits light.
+    pub fn has_light(&self) -> bool {
+        if self.sky.is_some() || !self.lights.is_empty() {
+            return true;
+        }
+        self.instances.iter().filter(|i| !i.overrides.exclude).any(|inst| {
+            let mesh = &self.meshes[inst.mesh as usize];
+            mesh.material_ids
+                .iter()
+                .any(|&m| self.materials.get(m as usize).is_some_and(Material::is_emissive))
+        })
+    }
+
+    /// World-space axis-aligned bounds of all included instances, or `None`
+    /// for an empty scene.
+    pub fn world_bounds(&self) -> Option<(Vec3, Vec3)> {
+        let mut lo = Vec3::splat(f32::INFINITY);
+        let mut hi = Vec3::splat(f32::NEG_INFINITY);
+        for inst in self.instances.iter().filter(|i| !i.overrides.exclude) {
+            let mesh = &self.meshes[inst.mesh as usize];
+            for p in &mesh.positions {
+                let w = inst.world_from_object.transform_point3(*p);
+                lo = lo.min(w);
+                hi = hi.max(w);
+            }
+        }
+        (lo.x <= hi.x).then_some((lo, hi))
+    }
+}

@@ -1,0 +1,277 @@
+//! The TOML scene file: what model formats lack.
+//!
+//! ```toml
+//! [[model]]                       # one or more
+//! path = "cornell_box.obj"        # relative to this file; `*` matches within a file name
+//! mtl = "override.mtl"            # optional: replaces every mtllib the OBJ names
+//! name = "box/"                   # optional prefix for object names
+//! transform = { translate = [0, 0, 0], rotate_deg = [0, 90, 0], scale = 0.01 }
+//!
+//! [sky]                           # optional
+//! kind = "gradient"               # or "uniform" with `radiance = [r, g, b]`
+//! zenith = [0.4, 0.6, 1.0]
+//! horizon = [1.0, 1.0, 1.0]
+//!
+//! [[light]]                       # optional, any number; world space
+//! kind = "point"                  # "point" | "spot" | "directional"
+//! position = [0, 5, 0]
+//! intensity = [100, 100, 100]     # W/sr per channel
+//!
+//! [[camera]]
+//! name = "front"
+//! position = [278, 273, -800]
+//! target = [278, 273, 0]
+//! fov_y_deg = 39.3
+//!
+//! [[object]]                      # per-object overrides; `*` wildcards
+//! name = "floor*"
+//! reflectance_scale = 0.8
+//! exclude = false
+//! lightmap_density = 64.0         # texels per metre
+//!
+//! [settings]                      # see `BakeSettings`
+//! cluster_compactness = 0.1
+//! ```
+//!
+//! Unknown keys anywhere are errors that name the key and its line.
+
+use std::path::{Path, PathBuf};
+
+use glam::{EulerRot, Mat4, Quat, Vec3};
+use serde::Deserialize;
+
+use crate::error::SceneError;
+use crate::model::{Camera, Light, Scene, Sky};
+use crate::settings::BakeSettings;
+use crate::warning::{Warning, WarningKind};
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Doc {
+    #[serde(default)]
+    model: Vec<ModelEntry>,
+    sky: Option<Sky>,
+    #[serde(default)]
+    light: Vec<Light>,
+    #[serde(default)]
+    camera: Vec<Camera>,
+    #[serde(default)]
+    object: Vec<ObjectEntry>,
+    #[serde(default)]
+    settings: BakeSettings,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelEntry {
+    path: String,
+    mtl: Option<String>,
+    name: Option<String>,
+    #[serde(default)]
+    transform: TransformEntry,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct TransformEntry {
+    #[serde(default)]
+    translate: Option<Vec3>,
+    #[serde(default)]
+    rotate_deg: Option<Vec3>,
+    #[serde(default)]
+    scale: Option<Scale>,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum Scale {
+    Uniform(f32),
+    PerAxis(Vec3),
+}
+
+impl TransformEntry {
+    fn matrix(&self) -> Mat4 {
+        let t = self.translate.unwrap_or(Vec3::ZERO);
+        let r = self.rotate_deg.unwrap_or(Vec3::ZERO);
+        let s = match self.scale {
+            None => Vec3::ONE,
+            Some(Scale::Uniform(k)) => Vec3::splat(k),
+            Some(Scale::PerAxis(v)) => v,
+        };
+        let q = Quat::from_euler(EulerRot::XYZ, r.x.to_radians(), r.y.to_radians(), r.z.to_radians());
+        Mat4::from_scale_rotation_translation(s, q, t)
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ObjectEntry {
+    name: String,
+    reflectance_scale: Option<f32>,
+    exclude: Option<bool>,
+    lightmap_density: Option<f32>,
+}
+
+/// Loads a scene file and every model it names.
+pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let doc: Doc = toml::from_str(&text).map_err(|e| SceneError::SceneFile {
+        file: file.clone(),
+        message: e.to_string().trim_end().to_string(),
+    })?;
+    if doc.model.is_empty() {
+        return Err(SceneError::SceneFile {
+            file,
+            message: "no [[model]] entries: a scene file must reference at least one model".into(),
+        });
+    }
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut scene = Scene {
+        settings: doc.settings,
+        ..Default::default()
+    };
+    for entry in &doc.model {
+        let paths = expand(&dir.join(&entry.path)).map_err(|message| SceneError::SceneFile {
+            file: file.clone(),
+            message,
+        })?;
+        let mtl = entry.mtl.as_ref().map(|m| dir.join(m));
+        let prefix = entry.name.clone().unwrap_or_default();
+        let m = entry.transform.matrix();
+        if !m.is_finite() {
+            return Err(SceneError::InvalidValue {
+                file,
+                object: entry.path.clone(),
+                problem: "model transform is not finite".into(),
+            });
+        }
+        for p in paths {
+            let first_instance = scene.instances.len();
+            crate::load_model_into(&p, mtl.as_deref(), m, &prefix, &mut scene)?;
+            for inst in &mut scene.instances[first_instance..] {
+                // glTF already applied `m` at its root; OBJ instances start at identity.
+                if crate::is_obj(&p) {
+                    inst.world_from_object = m * inst.world_from_object;
+                }
+            }
+        }
+    }
+    if let Some(sky) = doc.sky {
+        scene.sky = Some(sky);
+    }
+    scene.lights.extend(doc.light);
+    scene.cameras.extend(doc.camera);
+    for o in &doc.object {
+        let mut matched = 0;
+        for inst in scene.instances.iter_mut().filter(|i| wildcard(&o.name, &i.name)) {
+            matched += 1;
+            if let Some(s) = o.reflectance_scale {
+                if !(s.is_finite() && s >= 0.0) {
+                    return Err(SceneError::InvalidValue {
+                        file,
+                        object: o.name.clone(),
+                        problem: format!("reflectance_scale must be finite and >= 0, got {s}"),
+                    });
+                }
+                inst.overrides.reflectance_scale = s;
+            }
+            if let Some(e) = o.exclude {
+                inst.overrides.exclude = e;
+            }
+            if let Some(d) = o.lightmap_density {
+                inst.overrides.lightmap_density = Some(d);
+            }
+        }
+        if matched == 0 {
+            scene.warnings.push(Warning::new(
+                WarningKind::UnmatchedOverride,
+                &file,
+                &o.name,
+                "this [[object]] override matches no object",
+            ));
+        }
+    }
+    Ok(scene)
+}
+
+/// Expands a `*` in the last path component (sorted for determinism).
+fn expand(path: &Path) -> Result<Vec<PathBuf>, String> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    if !name.contains('*') {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut out: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| format!("{}: {e}", dir.display()))?
+        .filter_map(|e| e.ok())
+        .filter(|e| wildcard(&name, &e.file_name().to_string_lossy()))
+        .map(|e| e.path())
+        .collect();
+    out.sort();
+    if out.is_empty() {
+        return Err(format!("model pattern {} matches no file", path.display()));
+    }
+    Ok(out)
+}
+
+/// Matches `*` against any run of characters.
+pub(crate) fn wildcard(pattern: &str, text: &str) -> bool {
+    let parts: Vec<&str> = pattern.split('*').collect();
+    if parts.len() == 1 {
+        return pattern == text;
+    }
+    let mut rest = text;
+    if !rest.starts_with(parts[0]) {
+        return false;
+    }
+    rest = &rest[parts[0].len()..];
+    for (i, part) in parts.iter().enumerate().skip(1) {
+        if i == parts.len() - 1 {
+            return rest.ends_with(part);
+        }
+        match rest.find(part) {
+            Some(k) => rest = &rest[k + part.len()..],
+            None => return false,
+        }
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wildcards_match_prefixes_suffixes_and_middles() {
+        assert!(wildcard("sponza_*.obj.gz", "sponza_arch.obj.gz"));
+        assert!(!wildcard("sponza_*.obj.gz", "sponza.mtl"));
+        assert!(wildcard("*", "anything"));
+        assert!(wildcard("a*b*c", "a123b45c"));
+        assert!(!wildcard("a*b*c", "a123c45b"));
+        assert!(wildcard("floor", "floor"));
+        assert!(!wildcard("floor", "floor2"));
+    }
+
+    #[test]
+    fn unknown_keys_are_errors_naming_the_key() {
+        let err = toml::from_str::<Doc>("[[model]]\npath = \"x.obj\"\ncolour = 3\n")
+            .err()
+            .unwrap();
+        assert!(err.to_string().contains("colour"), "{err}");
+        let err = toml::from_str::<Doc>("[[model]]\npath = \"x.obj\"\n[settings]\nbogus = 1\n")
+            .err()
+            .unwrap();
+        assert!(err.to_string().contains("bogus"), "{err}");
+        let err = toml::from_str::<Doc>("[[model]]\npath = \"x.obj\"\n[[light]]\nkind = \"point\"\nposition = [0,0,0]\nintensity = [1,1,1]\nradius = 2\n")
+            .err()
+            .unwrap();
+        assert!(err.to_string().contains("radius"), "{err}");
+    }
+}

@@ -1,0 +1,29 @@
+//! Bake settings carried by a scene file's `[settings]` table.
+//!
+//! | key | type | default | meaning |
+//! |---|---|---|---|
+//! | `cluster_compactness` | float ≥ 0 | 0.1 | k in the face-cluster cost: weight of the compactness term against planarity |
+//! | `cluster_orientation` | float ≥ 0 | 1.0 | weight of the orientation term (how much normals may cancel inside a cluster) |
+//!
+//! Unknown keys are errors that name the key.
+
+use serde::{Deserialize, Serialize};
+
+/// Settings for the whole bake. Each stage reads the fields it needs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BakeSettings {
+    /// Face-cluster compactness weight k (see `facecluster::ClusterParams`).
+    pub cluster_compactness: f64,
+    /// Face-cluster orientation weight (see `facecluster::ClusterParams`).
+    pub cluster_orientation: f64,
+}
+
+impl Default for BakeSettings {
+    fn default() -> Self {
+        Self {
+            cluster_compactness: 0.1,
+            cluster_orientation: 1.0,
+        }
+    }
+}
