@@ -1,0 +1,283 @@
+//! Ray casting: watertightness in closed rooms, agreement with brute force,
+//! instances, and no self-hits.
+
+use glam::{Mat4, Vec3};
+use rayon::prelude::*;
+use volbvh::{MeshRef, Ray, RayScene};
+
+struct Rng(u64);
+impl Rng {
+    fn f(&mut self) -> f32 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+    fn dir(&mut self) -> Vec3 {
+        loop {
+            let v = Vec3::new(self.f() * 2.0 - 1.0, self.f() * 2.0 - 1.0, self.f() * 2.0 - 1.0);
+            let l = v.length_squared();
+            if l > 1e-4 && l <= 1.0 {
+                return v / l.sqrt();
+            }
+        }
+    }
+}
+
+/// A closed axis-aligned room `[0, size]³` with each wall split into an
+/// `n × n` grid of quads: many shared edges and vertices to leak through.
+fn closed_room(size: Vec3, n: usize) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    let mut p = Vec::new();
+    let mut t = Vec::new();
+    let faces: [(Vec3, Vec3, Vec3); 6] = [
+        (Vec3::ZERO, Vec3::X, Vec3::Y),
+        (Vec3::Z, Vec3::Y, Vec3::X),
+        (Vec3::ZERO, Vec3::Z, Vec3::X),
+        (Vec3::Y, Vec3::X, Vec3::Z),
+        (Vec3::ZERO, Vec3::Y, Vec3::Z),
+        (Vec3::X, Vec3::Z, Vec3::Y),
+    ];
+    for (o, u, v) in faces {
+        let base = p.len() as u32;
+        for j in 0..=n {
+            for i in 0..=n {
+                let q = o + u * (i as f32 / n as f32) + v * (j as f32 / n as f32);
+                p.push(q * size);
+            }
+        }
+        let id = |i: usize, j: usize| base + (j * (n + 1) + i) as u32;
+        for j in 0..n {
+            for i in 0..n {
+                t.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                t.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+    }
+    (p, t)
+}
+
+#[test]
+fn ten_million_rays_never_escape_a_closed_room() {
+    let size = Vec3::new(5.528, 5.488, 5.592);
+    let (p, t) = closed_room(size, 12);
+    let scene = RayScene::build(
+        &[MeshRef {
+            positions: &p,
+            triangles: &t,
+        }],
+        &[(0, Mat4::IDENTITY)],
+    );
+    let total: u64 = 10_000_000;
+    let chunks = 1000u64;
+    let escaped: u64 = (0..chunks)
+        .into_par_iter()
+        .map(|c| {
+            let mut rng = Rng(c * 7919 + 1);
+            let mut esc = 0;
+            for k in 0..total / chunks {
+                let o = Vec3::new(rng.f(), rng.f(), rng.f()) * size * 0.98 + size * 0.01;
+                // Half the rays aim exactly at mesh vertices or edge midpoints,
+                // where a non-watertight test leaks.
+                let d = if k % 2 == 0 {
+                    let v = (rng.f() * p.len() as f32) as usize % p.len();
+                    let w = (rng.f() * p.len() as f32) as usize % p.len();
+                    let target = if k % 4 == 0 { p[v] } else { (p[v] + p[w]) * 0.5 };
+                    target - o
+                } else {
+                    rng.dir()
+                };
+                if d.length_squared() == 0.0 {
+                    continue;
+                }
+                if !scene.occluded(&Ray::new(o, d)) {
+                    esc += 1;
+                }
+            }
+            esc
+        })
+        .sum();
+    assert_eq!(escaped, 0, "{escaped} of {total} any-hit rays escaped");
+}
+
+#[test]
+fn closest_hits_never_escape_and_land_on_the_walls() {
+    let size = Vec3::splat(1.0);
+    let (p, t) = closed_room(size, 7);
+    let scene = RayScene::build(
+        &[MeshRef {
+            positions: &p,
+            triangles: &t,
+        }],
+        &[(0, Mat4::IDENTITY)],
+    );
+    let mut rng = Rng(5);
+    for k in 0..1_000_000 {
+        let o = Vec3::new(rng.f(), rng.f(), rng.f()) * 0.9 + Vec3::splat(0.05);
+        let d = if k % 2 == 0 { p[k % p.len()] - o } else { rng.dir() };
+        let hit = scene
+            .intersect(&Ray::new(o, d))
+            .unwrap_or_else(|| panic!("ray {k} from {o} along {d} escaped"));
+        let x = o + d * hit.t;
+        let on_wall = x.min_element().abs() < 1e-4 || (x.max_element() - 1.0).abs() < 1e-4;
+        assert!(on_wall, "hit point {x} is not on a wall");
+    }
+}
+
+fn brute_force(tris: &[[Vec3; 3]], ray: &Ray) -> Option<(f32, usize)> {
+    let mut best: Option<(f32, usize)> = None;
+    for (i, t) in tris.iter().enumerate() {
+        // Double-precision Möller–Trumbore as an independent reference.
+        let (o, d) = (ray.origin.as_dvec3(), ray.direction.as_dvec3());
+        let (a, b, c) = (t[0].as_dvec3(), t[1].as_dvec3(), t[2].as_dvec3());
+        let (e1, e2) = (b - a, c - a);
+        let pv = d.cross(e2);
+        let det = e1.dot(pv);
+        if det.abs() < 1e-18 {
+            continue;
+        }
+        let tv = o - a;
+        let u = tv.dot(pv) / det;
+        let qv = tv.cross(e1);
+        let v = d.dot(qv) / det;
+        let tt = e2.dot(qv) / det;
+        if u >= 0.0
+            && v >= 0.0
+            && u + v <= 1.0
+            && tt > ray.t_min as f64
+            && tt < ray.t_max as f64
+            && best.is_none_or(|(bt, _)| tt < bt as f64)
+        {
+            best = Some((tt as f32, i));
+        }
+    }
+    best
+}
+
+#[test]
+fn closest_hit_agrees_with_brute_force_on_a_triangle_soup() {
+    let mut rng = Rng(11);
+    let tris: Vec<[Vec3; 3]> = (0..2000)
+        .map(|_| {
+            let c = Vec3::new(rng.f(), rng.f(), rng.f()) * 10.0;
+            [c + rng.dir() * 0.5, c + rng.dir() * 0.5, c + rng.dir() * 0.5]
+        })
+        .collect();
+    let scene = RayScene::from_triangles(tris.clone());
+    let rays: Vec<Ray> = (0..3000)
+        .map(|_| Ray::new(Vec3::new(rng.f(), rng.f(), rng.f()) * 10.0, rng.dir()))
+        .collect();
+    let batch = scene.intersect_batch(&rays);
+    let occl = scene.occluded_batch(&rays);
+    let mut hits = 0;
+    for (k, ray) in rays.iter().enumerate() {
+        let want = brute_force(&tris, ray);
+        let got = batch[k];
+        assert_eq!(got.is_some(), occl[k]);
+        match (want, got) {
+            (Some((t, i)), Some(h)) => {
+                hits += 1;
+                assert!((h.t - t).abs() <= 1e-4 * t.max(1.0), "ray {k}: t {} vs {t}", h.t);
+                if h.triangle as usize != i {
+                    // Only acceptable for a (near) tie.
+                    let other = brute_force(&tris[h.triangle as usize..h.triangle as usize + 1], ray).unwrap();
+                    assert!((other.0 - t).abs() < 1e-4 * t.max(1.0));
+                }
+            }
+            (None, None) => {}
+            (w, g) => panic!("ray {k}: brute force {w:?}, bvh {g:?}"),
+        }
+    }
+    assert!(hits > 300, "only {hits} hits: test rays do not exercise the BVH");
+}
+
+#[test]
+fn instances_map_back_to_their_mesh_triangles() {
+    let quad = [
+        Vec3::new(0., 0., 0.),
+        Vec3::new(1., 0., 0.),
+        Vec3::new(1., 1., 0.),
+        Vec3::new(0., 1., 0.),
+    ];
+    let tri = [Vec3::new(0., 0., 0.), Vec3::new(1., 0., 0.), Vec3::new(0., 1., 0.)];
+    let meshes = [
+        MeshRef {
+            positions: &quad,
+            triangles: &[[0, 1, 2], [0, 2, 3]],
+        },
+        MeshRef {
+            positions: &tri,
+            triangles: &[[0, 1, 2]],
+        },
+    ];
+    let instances = [
+        (0, Mat4::IDENTITY),
+        (1, Mat4::from_translation(Vec3::new(5.0, 0.0, 0.0))),
+        (
+            0,
+            Mat4::from_translation(Vec3::new(10.0, 0.0, 0.0)) * Mat4::from_scale(Vec3::splat(2.0)),
+        ),
+    ];
+    let scene = RayScene::build(&meshes, &instances);
+    assert_eq!(scene.triangle_count(), 5);
+    let down = |x: f32, y: f32| {
+        scene
+            .intersect(&Ray::new(Vec3::new(x, y, 1.0), Vec3::NEG_Z))
+            .map(|h| (h.instance, h.triangle))
+    };
+    assert_eq!(down(0.2, 0.7), Some((0, 1)));
+    assert_eq!(down(0.7, 0.2), Some((0, 0)));
+    assert_eq!(down(5.2, 0.2), Some((1, 0)));
+    assert_eq!(down(11.8, 0.5), Some((2, 0)));
+    assert_eq!(down(5.9, 0.9), None);
+}
+
+#[test]
+fn segments_between_surface_points_do_not_hit_their_own_triangles() {
+    let (p, t) = closed_room(Vec3::splat(1.0), 4);
+    let scene = RayScene::build(
+        &[MeshRef {
+            positions: &p,
+            triangles: &t,
+        }],
+        &[(0, Mat4::IDENTITY)],
+    );
+    let mut rng = Rng(3);
+    let point_on = |rng: &mut Rng, tri: [u32; 3]| {
+        let (mut u, mut v) = (rng.f(), rng.f());
+        if u + v > 1.0 {
+            u = 1.0 - u;
+            v = 1.0 - v;
+        }
+        let [a, b, c] = tri.map(|i| p[i as usize]);
+        a + (b - a) * u + (c - a) * v
+    };
+    let mut blocked = 0;
+    for _ in 0..20_000 {
+        let ta = t[(rng.f() * t.len() as f32) as usize % t.len()];
+        let tb = t[(rng.f() * t.len() as f32) as usize % t.len()];
+        let (a, b) = (point_on(&mut rng, ta), point_on(&mut rng, tb));
+        if (a - b).length() < 1e-3 {
+            continue;
+        }
+        // Inside a convex room every pair of wall points sees each other.
+        if scene.occluded(&Ray::segment(a, b, 1e-4)) {
+            blocked += 1;
+        }
+    }
+    assert_eq!(blocked, 0);
+}
+
+#[test]
+fn degenerate_rays_and_empty_scenes_are_misses() {
+    let scene = RayScene::from_triangles(Vec::new());
+    assert!(scene.intersect(&Ray::new(Vec3::ZERO, Vec3::X)).is_none());
+    let scene = RayScene::from_triangles(vec![[
+        Vec3::new(1., -1., -1.),
+        Vec3::new(1., 1., -1.),
+        Vec3::new(1., 0., 1.),
+    ]]);
+    assert!(scene.intersect(&Ray::new(Vec3::ZERO, Vec3::ZERO)).is_none());
+    assert!(scene.intersect(&Ray::new(Vec3::splat(f32::NAN), Vec3::X)).is_none());
+    assert!(scene.intersect(&Ray::new(Vec3::ZERO, Vec3::X)).is_some());
+}
