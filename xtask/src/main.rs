@@ -1,1 +1,171 @@
-fn main() {}
+//! `cargo xtask`: the light baker's pipeline driver.
+//!
+//! | command | what it does |
+//! |---|---|
+//! | `cargo xtask bake [SCENE] [--out DIR] [--until STAGE]` | runs the pipeline; with no SCENE, the bundled Cornell box |
+//! | `cargo xtask bench preprocess` | load + both hierarchies on Sponza and generated CAD scenes: time and peak memory |
+//! | `cargo xtask bench rays` | ray casting throughput on Sponza, one core and all cores |
+//!
+//! SCENE is a `.gltf`, `.glb`, `.obj`, `.obj.gz` or `.toml` scene file, or
+//! `cad:TRIANGLES[:SEED]` (e.g. `cad:250k`) for a generated CAD-like scene.
+//! Errors print their whole context chain and exit with status 2.
+
+mod bench;
+mod pipeline;
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+
+use pipeline::{SceneSource, Stage};
+
+/// Radiosity light baker pipeline.
+#[derive(Parser)]
+#[command(name = "cargo xtask", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Bake a scene (stages 1-2 so far) and write DIR/report.json.
+    Bake {
+        /// Scene file or `cad:TRIANGLES[:SEED]`; default: fixtures/cornell-box/scene.toml.
+        scene: Option<String>,
+        /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Last stage to run.
+        #[arg(long, value_enum, default_value = "bvh")]
+        until: Stage,
+        /// No progress bars (the statistics are still printed).
+        #[arg(long)]
+        quiet: bool,
+        /// Run every hierarchy validator after building (slower).
+        #[arg(long)]
+        check: bool,
+    },
+    /// Run a benchmark and print a Markdown table.
+    Bench {
+        /// Which benchmark.
+        #[arg(value_enum)]
+        what: bench::Which,
+        /// Scenes to run (default: the list).
+        #[arg(long)]
+        scenes: Vec<String>,
+        /// Write the JSON results here too.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+}
+
+/// The workspace root, so `cargo xtask` works from any folder.
+pub fn workspace_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e:#}");
+        std::process::exit(2);
+    }
+}
+
+fn run() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Bake {
+            scene,
+            out,
+            until,
+            quiet,
+            check,
+        } => {
+            let src = match scene {
+                Some(s) => SceneSource::parse(&s)?,
+                None => SceneSource::File(workspace_root().join("fixtures/cornell-box/scene.toml")),
+            };
+            let (baked, report) = pipeline::bake(&src, until, quiet)?;
+            print_report(&report);
+            if check {
+                pipeline::check_well_formed(&baked)?;
+                println!("validators: all hierarchies well formed");
+            }
+            let json = serde_json::to_vec_pretty(&report)?;
+            let path = out.join("report.json");
+            pipeline::write_atomic(&path, &json)?;
+            drop(baked);
+            println!("results: {}", std::fs::canonicalize(&out).unwrap_or(out).display());
+            Ok(())
+        }
+        Command::Bench { what, scenes, json } => {
+            let results = bench::run(what, &scenes).context("benchmark failed")?;
+            if let Some(p) = json {
+                pipeline::write_atomic(&p, &serde_json::to_vec_pretty(&results)?)?;
+            }
+            Ok(())
+        }
+    }
+}
+
+fn mb(b: usize) -> f64 {
+    b as f64 / (1024.0 * 1024.0)
+}
+
+fn print_report(r: &pipeline::Report) {
+    if let Some(l) = &r.load {
+        println!("stage 1 load      {:8.3} s  {}", l.seconds, l.scene);
+        println!(
+            "  {} meshes, {} instances, {} triangles ({} unique), {} materials ({} emissive), {} lights, sky: {}",
+            l.meshes,
+            l.instances,
+            l.instanced_triangles,
+            l.unique_triangles,
+            l.materials,
+            l.emissive_materials,
+            l.lights,
+            l.sky
+        );
+        for w in l.warnings.iter().take(20) {
+            println!("  warning: {w}");
+        }
+        if l.warnings.len() > 20 {
+            println!("  ... and {} more warnings (see report.json)", l.warnings.len() - 20);
+        }
+    }
+    if let Some(c) = &r.cluster {
+        println!("stage 2a cluster  {:8.3} s", c.seconds);
+        println!(
+            "  {} surfaces ({} placed), {} face-cluster nodes, max depth {}, {:.1} MiB",
+            c.surfaces,
+            c.instanced_surfaces,
+            c.nodes,
+            c.max_depth,
+            mb(c.bytes)
+        );
+    }
+    if let Some(b) = &r.bvh {
+        println!("stage 2b bvh      {:8.3} s", b.seconds);
+        println!(
+            "  volume clusters: {} nodes over {} surfaces, depth {}; lights: {} nodes over {} items, depth {}, {} distant",
+            b.volume_nodes, b.volume_items, b.volume_depth, b.light_nodes, b.light_items, b.light_depth, b.distant_lights
+        );
+        println!(
+            "  ray BVH: {} triangles, {} nodes; {:.1} MiB",
+            b.ray_triangles,
+            b.ray_bvh_nodes,
+            mb(b.bytes)
+        );
+    }
+    if let Some(p) = r.peak_memory_bytes {
+        println!(
+            "total {:.3} s on {} threads, peak memory {:.1} MiB ({:.0} bytes/triangle)",
+            r.total_seconds,
+            r.threads,
+            mb(p as usize),
+            r.peak_bytes_per_triangle.unwrap_or(0.0)
+        );
+    }
+}

@@ -60,7 +60,7 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
         scene_file::load_scene_file(path)?
     } else {
         let mut scene = Scene::default();
-        load_model_into(path, None, glam::Mat4::IDENTITY, "", &mut scene)?;
+        load_model_into(path, &[], glam::Mat4::IDENTITY, "", &mut scene)?;
         scene
     };
     validate::validate_scene(&mut scene, &file)?;
@@ -88,7 +88,7 @@ pub(crate) fn is_obj(path: &Path) -> bool {
 
 pub(crate) fn load_model_into(
     path: &Path,
-    mtl: Option<&Path>,
+    mtl: &[std::path::PathBuf],
     world_from_file: glam::Mat4,
     prefix: &str,
     scene: &mut Scene,

@@ -23,10 +23,11 @@ use crate::warning::{Warning, WarningKind};
 
 /// Loads an OBJ (optionally gzip-compressed) into `scene`.
 ///
-/// `mtl_override` replaces every `mtllib` the file names.
+/// `mtl_override`, when not empty, replaces every `mtllib` the file names:
+/// its files' materials are merged in order.
 pub(crate) fn load_obj(
     path: &Path,
-    mtl_override: Option<&Path>,
+    mtl_override: &[PathBuf],
     name_prefix: &str,
     scene: &mut Scene,
 ) -> Result<(), SceneError> {
@@ -42,17 +43,38 @@ pub(crate) fn load_obj(
         ..Default::default()
     };
     let mtl_paths: std::cell::RefCell<Vec<PathBuf>> = Default::default();
+    let mtl_error: std::cell::RefCell<Option<String>> = Default::default();
     let parsed = crate::guard_panic(&file, "OBJ", || {
         tobj::load_obj_buf(&mut BufReader::new(Cursor::new(&bytes)), &opts, |p| {
-            let full = match mtl_override {
-                Some(o) => o.to_path_buf(),
-                None => dir.join(p),
-            };
-            mtl_paths.borrow_mut().push(full.clone());
-            match std::fs::read(&full) {
-                Ok(b) => tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(b))),
-                Err(_) => Err(tobj::LoadError::OpenFileFailed),
+            if mtl_override.is_empty() {
+                let full = dir.join(p);
+                mtl_paths.borrow_mut().push(full.clone());
+                return match std::fs::read(&full) {
+                    Ok(b) => parse_mtl(&b, &full, &mtl_error),
+                    Err(e) => {
+                        *mtl_error.borrow_mut() = Some(format!("{}: {e}", full.display()));
+                        Err(tobj::LoadError::OpenFileFailed)
+                    }
+                };
             }
+            if !mtl_paths.borrow().is_empty() {
+                return Ok((Vec::new(), Default::default())); // already merged
+            }
+            let mut all: Vec<tobj::Material> = Vec::new();
+            let mut names = std::collections::HashMap::new();
+            for full in mtl_override {
+                mtl_paths.borrow_mut().push(full.clone());
+                let b = std::fs::read(full).map_err(|e| {
+                    *mtl_error.borrow_mut() = Some(format!("{}: {e}", full.display()));
+                    tobj::LoadError::OpenFileFailed
+                })?;
+                let (mats, _) = parse_mtl(&b, full, &mtl_error)?;
+                for m in mats {
+                    names.insert(m.name.clone(), all.len());
+                    all.push(m);
+                }
+            }
+            Ok((all, names))
         })
     })?;
     let (models, materials) = parsed.map_err(|e| SceneError::Malformed {
@@ -80,8 +102,9 @@ pub(crate) fn load_obj(
                     &file,
                     "",
                     format!(
-                        "material library {} could not be read ({e}); all faces use the grey default material (albedo {DEFAULT_ALBEDO})",
-                        names.join(", ")
+                        "material library {} could not be read ({}); all faces use the grey default material (albedo {DEFAULT_ALBEDO})",
+                        names.join(", "),
+                        mtl_error.borrow().clone().unwrap_or_else(|| e.to_string())
                     ),
                 ));
             }
@@ -170,6 +193,49 @@ pub(crate) fn load_obj(
         });
     }
     Ok(())
+}
+
+/// Parses an MTL file after checking the colour lines tobj would panic on
+/// (tobj 4.0.5 unwraps `Kd` lines with fewer than three numbers). A single
+/// number means grey, as the MTL specification allows.
+fn parse_mtl(
+    bytes: &[u8],
+    path: &Path,
+    error: &std::cell::RefCell<Option<String>>,
+) -> Result<(Vec<tobj::Material>, std::collections::HashMap<String, usize>), tobj::LoadError> {
+    let text = String::from_utf8_lossy(bytes);
+    let mut clean = String::with_capacity(text.len());
+    for (n, line) in text.lines().enumerate() {
+        let t = line.trim_start();
+        let mut words = t.split_whitespace();
+        let key = words.next().unwrap_or("");
+        if matches!(key, "Ka" | "Kd" | "Ks" | "Ke" | "Tf" | "Kt") {
+            let rest: Vec<&str> = words.collect();
+            let ok = !rest.is_empty() && rest.iter().all(|w| w.parse::<f32>().is_ok());
+            match (ok, rest.len()) {
+                (true, 1) => {
+                    clean.push_str(&format!("{key} {0} {0} {0}\n", rest[0]));
+                    continue;
+                }
+                (true, n3) if n3 >= 3 => {}
+                _ => {
+                    *error.borrow_mut() = Some(format!(
+                        "{}: line {}: '{key}' needs 1 or 3 numbers",
+                        path.display(),
+                        n + 1
+                    ));
+                    return Err(tobj::LoadError::MaterialParseError);
+                }
+            }
+        }
+        clean.push_str(line);
+        clean.push('\n');
+    }
+    tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(clean.into_bytes()))).inspect_err(|e| {
+        error
+            .borrow_mut()
+            .get_or_insert_with(|| format!("{}: {e}", path.display()));
+    })
 }
 
 fn convert_material(m: &tobj::Material, dir: &Path, file: &str, scene: &mut Scene) -> Result<Material, SceneError> {

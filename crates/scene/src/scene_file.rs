@@ -3,7 +3,7 @@
 //! ```toml
 //! [[model]]                       # one or more
 //! path = "cornell_box.obj"        # relative to this file; `*` matches within a file name
-//! mtl = "override.mtl"            # optional: replaces every mtllib the OBJ names
+//! mtl = ["a.mtl", "b.mtl"]       # optional (string or list): replaces every mtllib the OBJ names
 //! name = "box/"                   # optional prefix for object names
 //! transform = { translate = [0, 0, 0], rotate_deg = [0, 90, 0], scale = 0.01 }
 //!
@@ -65,10 +65,20 @@ struct Doc {
 #[serde(deny_unknown_fields)]
 struct ModelEntry {
     path: String,
-    mtl: Option<String>,
+    #[serde(default)]
+    mtl: MtlList,
     name: Option<String>,
     #[serde(default)]
     transform: TransformEntry,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(untagged)]
+enum MtlList {
+    #[default]
+    None,
+    One(String),
+    Many(Vec<String>),
 }
 
 #[derive(Deserialize, Default)]
@@ -139,7 +149,11 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
             file: file.clone(),
             message,
         })?;
-        let mtl = entry.mtl.as_ref().map(|m| dir.join(m));
+        let mtl: Vec<PathBuf> = match &entry.mtl {
+            MtlList::None => Vec::new(),
+            MtlList::One(m) => vec![dir.join(m)],
+            MtlList::Many(v) => v.iter().map(|m| dir.join(m)).collect(),
+        };
         let prefix = entry.name.clone().unwrap_or_default();
         let m = entry.transform.matrix();
         if !m.is_finite() {
@@ -151,7 +165,7 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
         }
         for p in paths {
             let first_instance = scene.instances.len();
-            crate::load_model_into(&p, mtl.as_deref(), m, &prefix, &mut scene)?;
+            crate::load_model_into(&p, &mtl, m, &prefix, &mut scene)?;
             for inst in &mut scene.instances[first_instance..] {
                 // glTF already applied `m` at its root; OBJ instances start at identity.
                 if crate::is_obj(&p) {

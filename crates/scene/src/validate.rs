@@ -24,6 +24,8 @@ pub const DEFAULT_SKY_RADIANCE: f32 = 1.0;
 
 /// Checks and cleans `scene` in place. `file` names the scene for messages.
 pub fn validate_scene(scene: &mut Scene, file: &str) -> Result<(), SceneError> {
+    dedupe_materials(scene);
+    dedupe_warnings(scene);
     // Meshes.
     let mut warnings = Vec::new();
     for mesh in &mut scene.meshes {
@@ -253,6 +255,68 @@ pub fn validate_scene(scene: &mut Scene, file: &str) -> Result<(), SceneError> {
         ));
     }
     Ok(())
+}
+
+/// Merges materials that are identical in every field (several OBJ parts
+/// sharing one MTL file load it once each) and remaps the meshes.
+fn dedupe_materials(scene: &mut Scene) {
+    let key = |m: &crate::model::Material| {
+        let v = |x: Vec3| x.to_array().map(f32::to_bits);
+        (
+            m.name.clone(),
+            v(m.diffuse),
+            v(m.base_color_factor),
+            m.base_color_texture,
+            v(m.emission),
+            v(m.specular),
+            m.shininess.to_bits(),
+            m.metallic.to_bits(),
+            m.roughness.to_bits(),
+        )
+    };
+    let mut first: HashMap<_, u32> = HashMap::new();
+    let mut remap = Vec::with_capacity(scene.materials.len());
+    let mut kept = Vec::new();
+    for m in scene.materials.drain(..) {
+        let next = kept.len() as u32;
+        let id = *first.entry(key(&m)).or_insert(next);
+        if id == next {
+            kept.push(m);
+        }
+        remap.push(id);
+    }
+    scene.materials = kept;
+    for mesh in &mut scene.meshes {
+        for id in &mut mesh.material_ids {
+            if let Some(&r) = remap.get(*id as usize) {
+                *id = r;
+            }
+        }
+    }
+}
+
+/// Collapses warnings that repeat across files into one that counts them.
+fn dedupe_warnings(scene: &mut Scene) {
+    let mut index: HashMap<(String, String), usize> = HashMap::new();
+    let mut counts: Vec<usize> = Vec::new();
+    let mut kept: Vec<Warning> = Vec::new();
+    for w in scene.warnings.drain(..) {
+        let k = (format!("{:?}|{}", w.kind, w.object), w.message.replace(&w.file, ""));
+        match index.get(&k) {
+            Some(&i) => counts[i] += 1,
+            None => {
+                index.insert(k, kept.len());
+                counts.push(1);
+                kept.push(w);
+            }
+        }
+    }
+    for (w, c) in kept.iter_mut().zip(counts) {
+        if c > 1 {
+            w.message.push_str(&format!(" (also in {} more files)", c - 1));
+        }
+    }
+    scene.warnings = kept;
 }
 
 fn invalid(file: &str, object: &str, problem: &str) -> SceneError {

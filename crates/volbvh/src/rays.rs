@@ -16,7 +16,6 @@ use std::time::Duration;
 use glam::{Mat4, Vec3, Vec3A};
 use obvhs::cwbvh::CwBvh;
 use obvhs::ray::{Ray as ObRay, RayHit};
-use obvhs::triangle::Triangle;
 use obvhs::BvhBuildParams;
 use rayon::prelude::*;
 
@@ -124,44 +123,67 @@ impl RayScene {
         Self::from_world_triangles(triangles, vec![0, n])
     }
 
-    fn from_world_triangles(world: Vec<[Vec3; 3]>, instance_start: Vec<u32>) -> Self {
+    fn from_world_triangles(mut world: Vec<[Vec3; 3]>, instance_start: Vec<u32>) -> Self {
         let n = world.len();
-        let mut build: Vec<Triangle> = world
-            .iter()
-            .map(|t| Triangle {
-                v0: t[0].into(),
-                v1: t[1].into(),
-                v2: t[2].into(),
-            })
-            .collect();
-        if let Some(sentinel) = sentinel_triangle(&world) {
-            build.push(sentinel);
-        }
         // Boxes are padded so that the node slab tests, which are not
         // conservative at a box's faces, never cull a ray that grazes a
         // triangle lying on them (for example a room's corner edges).
         let pad = padding(&world);
-        let boxes: Vec<PaddedTri> = build.iter().map(|t| PaddedTri(pad_aabb(t.aabb(), pad))).collect();
-        let bvh = if build.is_empty() {
+        let mut boxes: Vec<PaddedTri> = world
+            .iter()
+            .map(|t| {
+                let b = obvhs::aabb::Aabb::from_points(&[t[0].into(), t[1].into(), t[2].into()]);
+                PaddedTri(pad_aabb(b, pad))
+            })
+            .collect();
+        if let Some(sentinel) = sentinel_triangle(&world) {
+            boxes.push(PaddedTri(obvhs::aabb::Aabb::from_points(&[sentinel[0].into()])));
+            world.push(sentinel);
+        }
+        let bvh = if boxes.is_empty() {
             CwBvh::default()
         } else {
             obvhs::cwbvh::builder::build_cwbvh(&boxes, BvhBuildParams::medium_build(), &mut Duration::default())
         };
-        let mut tris = Vec::with_capacity(bvh.primitive_indices.len());
-        let mut global = Vec::with_capacity(bvh.primitive_indices.len());
-        for &p in &bvh.primitive_indices {
-            if (p as usize) < n {
-                tris.push(world[p as usize]);
-                global.push(p);
-            } else {
-                let t = build[p as usize];
-                tris.push([t.v0.into(), t.v1.into(), t.v2.into()]);
-                global.push(SENTINEL);
+        drop(boxes);
+        // Reorder the triangles into BVH leaf order in place, following the
+        // permutation's cycles (no second copy of the triangles).
+        let order = &bvh.primitive_indices;
+        let mut global: Vec<u32> = order
+            .iter()
+            .map(|&p| if (p as usize) < n { p } else { SENTINEL })
+            .collect();
+        if order.len() == world.len() {
+            let mut done = vec![false; order.len()];
+            for start in 0..order.len() {
+                if done[start] {
+                    continue;
+                }
+                // Position `i` must receive world[order[i]].
+                let first = world[start];
+                let mut i = start;
+                loop {
+                    done[i] = true;
+                    let src = order[i] as usize;
+                    if src == start {
+                        world[i] = first;
+                        break;
+                    }
+                    world[i] = world[src];
+                    i = src;
+                }
             }
+        } else {
+            // A builder that duplicates primitives (spatial splits) gets a copy.
+            world = order.iter().map(|&p| world[p as usize]).collect();
+            global = order
+                .iter()
+                .map(|&p| if (p as usize) < n { p } else { SENTINEL })
+                .collect();
         }
         RayScene {
             bvh,
-            tris,
+            tris: world,
             global,
             instance_start,
         }
@@ -305,7 +327,7 @@ fn padding(world: &[[Vec3; 3]]) -> f32 {
 }
 
 /// A degenerate triangle just beyond the maximum corner of the scene.
-fn sentinel_triangle(world: &[[Vec3; 3]]) -> Option<Triangle> {
+fn sentinel_triangle(world: &[[Vec3; 3]]) -> Option<[Vec3; 3]> {
     let mut hi = Vec3::splat(f32::NEG_INFINITY);
     let mut lo = Vec3::splat(f32::INFINITY);
     for t in world {
@@ -318,8 +340,8 @@ fn sentinel_triangle(world: &[[Vec3; 3]]) -> Option<Triangle> {
         return None;
     }
     let pad = (hi - lo).max_element().max(hi.abs().max_element() * 1e-6).max(1e-30) * 1e-3;
-    let p: Vec3A = (hi + Vec3::splat(pad)).into();
-    Some(Triangle { v0: p, v1: p, v2: p })
+    let p = hi + Vec3::splat(pad);
+    Some([p, p, p])
 }
 
 /// Per-ray precomputation of the watertight test.

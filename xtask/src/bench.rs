@@ -1,0 +1,186 @@
+//! `cargo xtask bench`: benchmarks whose numbers go into `docs/benchmarks.md`.
+//!
+//! Each preprocessing run is a fresh child process (`xtask bake --until bvh`)
+//! so that its peak memory is its own.
+
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use glam::Vec3;
+use serde::Serialize;
+use volbvh::{MeshRef, Ray, RayScene};
+
+use crate::pipeline::{self, SceneSource};
+
+/// Which benchmark to run.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum Which {
+    /// Load + face clusters + volume hierarchy + ray BVH: time and peak memory.
+    Preprocess,
+    /// Closest-hit and any-hit rays per second, one core and all cores.
+    Rays,
+}
+
+/// One row of results.
+#[derive(Debug, Serialize)]
+pub struct Row {
+    scene: String,
+    values: serde_json::Value,
+}
+
+fn default_scenes(which: Which) -> Vec<String> {
+    let sponza = crate::workspace_root()
+        .join("fixtures/sponza/scene.toml")
+        .display()
+        .to_string();
+    match which {
+        Which::Preprocess => vec![sponza, "cad:250k".into(), "cad:1M".into(), "cad:4M".into()],
+        Which::Rays => vec![sponza],
+    }
+}
+
+/// Runs a benchmark and prints a Markdown table.
+pub fn run(which: Which, scenes: &[String]) -> Result<Vec<Row>> {
+    let scenes = if scenes.is_empty() {
+        default_scenes(which)
+    } else {
+        scenes.to_vec()
+    };
+    match which {
+        Which::Preprocess => preprocess(&scenes),
+        Which::Rays => rays(&scenes),
+    }
+}
+
+fn preprocess(scenes: &[String]) -> Result<Vec<Row>> {
+    let exe = std::env::current_exe()?;
+    let tmp = std::env::temp_dir().join(format!("xtask-bench-{}", std::process::id()));
+    let mut rows = Vec::new();
+    println!(
+        "machine: {} threads; each run is `cargo xtask bake SCENE --until bvh` in a fresh process\n",
+        rayon::current_num_threads()
+    );
+    println!(
+        "| scene | triangles | load s | cluster s | bvh s | total s | peak MiB | bytes/tri | s per (n log2 n) × 1e7 |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for s in scenes {
+        let out = tmp.join(rows.len().to_string());
+        let status = std::process::Command::new(&exe)
+            .args(["bake", s, "--until", "bvh", "--quiet", "--out"])
+            .arg(&out)
+            .stdout(std::process::Stdio::null())
+            .status()
+            .with_context(|| format!("running bake on {s}"))?;
+        if !status.success() {
+            bail!("bake of {s} failed");
+        }
+        let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json"))?)?;
+        let n = report["load"]["instanced_triangles"].as_f64().unwrap_or(0.0);
+        let total = report["total_seconds"].as_f64().unwrap_or(0.0);
+        let peak = report["peak_memory_bytes"].as_f64().unwrap_or(0.0);
+        let nlogn = n * n.max(2.0).log2();
+        println!(
+            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0} | {:.0} | {:.3} |",
+            s,
+            n,
+            report["load"]["seconds"].as_f64().unwrap_or(0.0),
+            report["cluster"]["seconds"].as_f64().unwrap_or(0.0),
+            report["bvh"]["seconds"].as_f64().unwrap_or(0.0),
+            total,
+            peak / 1048576.0,
+            peak / n.max(1.0),
+            total / nlogn * 1e7
+        );
+        rows.push(Row {
+            scene: s.clone(),
+            values: report,
+        });
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    Ok(rows)
+}
+
+struct Rng(u64);
+impl Rng {
+    fn f(&mut self) -> f32 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+fn rays(scenes: &[String]) -> Result<Vec<Row>> {
+    let mut rows = Vec::new();
+    println!("| scene | triangles | query | threads | Mrays/s | hit rate | tests/ray |");
+    println!("|---|---|---|---|---|---|---|");
+    for s in scenes {
+        let src = SceneSource::parse(s)?;
+        let (scene, _) = pipeline::load(&src, true)?;
+        let meshes: Vec<MeshRef> = scene
+            .meshes
+            .iter()
+            .map(|m| MeshRef {
+                positions: &m.positions,
+                triangles: &m.triangles,
+            })
+            .collect();
+        let placed: Vec<(u32, glam::Mat4)> = scene
+            .instances
+            .iter()
+            .filter(|i| !i.overrides.exclude)
+            .map(|i| (i.mesh, i.world_from_object))
+            .collect();
+        let rs = RayScene::build(&meshes, &placed);
+        let (lo, hi) = scene.world_bounds().context("empty scene")?;
+        let (c, e) = ((lo + hi) * 0.5, (hi - lo) * 0.4);
+        let mut rng = Rng(42);
+        let n = 2_000_000;
+        let rays: Vec<Ray> = (0..n)
+            .map(|_| {
+                let o = c + e * Vec3::new(rng.f() * 2.0 - 1.0, rng.f() * 2.0 - 1.0, rng.f() * 2.0 - 1.0);
+                let d = loop {
+                    let v = Vec3::new(rng.f() * 2.0 - 1.0, rng.f() * 2.0 - 1.0, rng.f() * 2.0 - 1.0);
+                    if v.length_squared() > 1e-3 && v.length_squared() <= 1.0 {
+                        break v.normalize();
+                    }
+                };
+                Ray::new(o, d)
+            })
+            .collect();
+        let tests: u64 = rays[..20_000]
+            .iter()
+            .map(|r| rs.intersect_counted(r).1.triangle_tests)
+            .sum();
+        let per_ray = tests as f64 / 20_000.0;
+        for threads in [1, rayon::current_num_threads()] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+            let t = Instant::now();
+            let hits = pool
+                .install(|| rs.intersect_batch(&rays))
+                .iter()
+                .filter(|h| h.is_some())
+                .count();
+            let closest = n as f64 / t.elapsed().as_secs_f64() / 1e6;
+            let t = Instant::now();
+            let occluded = pool.install(|| rs.occluded_batch(&rays)).iter().filter(|&&b| b).count();
+            let any = n as f64 / t.elapsed().as_secs_f64() / 1e6;
+            let tri = rs.triangle_count();
+            println!(
+                "| {s} | {tri} | closest-hit | {threads} | {closest:.2} | {:.3} | {per_ray:.1} |",
+                hits as f64 / n as f64
+            );
+            println!(
+                "| {s} | {tri} | any-hit | {threads} | {any:.2} | {:.3} | |",
+                occluded as f64 / n as f64
+            );
+            rows.push(Row {
+                scene: s.clone(),
+                values: serde_json::json!({"threads": threads, "closest_mrays": closest, "any_mrays": any, "tests_per_ray": per_ray}),
+            });
+        }
+    }
+    Ok(rows)
+}

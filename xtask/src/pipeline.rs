@@ -1,0 +1,470 @@
+//! The bake pipeline's stages, each a plain function with a `Stats` struct
+//! that the CLI prints and `report.json` records.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use facecluster::{ClusterParams, FaceClusters};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use scene::Scene;
+use serde::Serialize;
+use volbvh::{Aabb, MeshRef, RayScene, VolumeHierarchy};
+
+/// Where a bake stops.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stage {
+    /// Stage 1: read and validate the scene.
+    Load,
+    /// Stage 2a: face-cluster hierarchies.
+    Cluster,
+    /// Stage 2b: volume hierarchies and the ray-casting BVH.
+    Bvh,
+}
+
+/// What to bake: a file, or a generated CAD-like scene (`cad:TRIANGLES[:SEED]`).
+#[derive(Clone, Debug)]
+pub enum SceneSource {
+    /// A `.gltf`, `.glb`, `.obj`, `.obj.gz` or `.toml` file.
+    File(PathBuf),
+    /// A generated scene.
+    Cad(scene::generate::CadParams),
+}
+
+impl SceneSource {
+    /// Parses a command-line scene argument.
+    pub fn parse(arg: &str) -> Result<Self> {
+        if let Some(rest) = arg.strip_prefix("cad:") {
+            let mut it = rest.split(':');
+            let tris = parse_count(it.next().unwrap_or(""))
+                .with_context(|| format!("'{arg}': expected cad:TRIANGLES[:SEED], e.g. cad:250k"))?;
+            let seed = match it.next() {
+                Some(s) => s.parse().with_context(|| format!("'{arg}': bad seed '{s}'"))?,
+                None => 1,
+            };
+            return Ok(SceneSource::Cad(scene::generate::CadParams { triangles: tris, seed }));
+        }
+        Ok(SceneSource::File(PathBuf::from(arg)))
+    }
+
+    /// A name for messages and reports.
+    pub fn name(&self) -> String {
+        match self {
+            SceneSource::File(p) => p.display().to_string(),
+            SceneSource::Cad(p) => format!("cad:{}:{}", p.triangles, p.seed),
+        }
+    }
+}
+
+/// Parses `250000`, `250k` or `4M`.
+pub fn parse_count(s: &str) -> Result<usize> {
+    let s = s.trim();
+    let (num, mul) = match s.chars().last() {
+        Some('k' | 'K') => (&s[..s.len() - 1], 1_000),
+        Some('m' | 'M') => (&s[..s.len() - 1], 1_000_000),
+        _ => (s, 1),
+    };
+    let n: f64 = num.parse().with_context(|| format!("'{s}' is not a count"))?;
+    anyhow::ensure!(n.is_finite() && n >= 1.0, "'{s}' must be at least 1");
+    Ok((n * mul as f64) as usize)
+}
+
+/// Stage 1 statistics.
+#[derive(Debug, Serialize)]
+pub struct LoadStats {
+    /// The scene's name.
+    pub scene: String,
+    /// Unique meshes.
+    pub meshes: usize,
+    /// Mesh placements.
+    pub instances: usize,
+    /// Triangles over unique meshes.
+    pub unique_triangles: usize,
+    /// Triangles in the world, counting instances.
+    pub instanced_triangles: usize,
+    /// Materials.
+    pub materials: usize,
+    /// Emissive materials.
+    pub emissive_materials: usize,
+    /// Point, spot and directional lights.
+    pub lights: usize,
+    /// Whether a sky is present.
+    pub sky: bool,
+    /// Every warning, as text.
+    pub warnings: Vec<String>,
+    /// Wall time, seconds.
+    pub seconds: f64,
+}
+
+/// Stage 2a statistics.
+#[derive(Debug, Serialize)]
+pub struct ClusterStats {
+    /// Surfaces over unique meshes.
+    pub surfaces: usize,
+    /// Surfaces in the world, counting instances.
+    pub instanced_surfaces: usize,
+    /// Face-cluster nodes (internal; leaves are the triangles).
+    pub nodes: usize,
+    /// Deepest hierarchy.
+    pub max_depth: usize,
+    /// Bytes held by the hierarchies.
+    pub bytes: usize,
+    /// Wall time, seconds.
+    pub seconds: f64,
+}
+
+/// Stage 2b statistics.
+#[derive(Debug, Serialize)]
+pub struct BvhStats {
+    /// Items (surfaces) in the volume hierarchy.
+    pub volume_items: usize,
+    /// Volume-cluster nodes.
+    pub volume_nodes: usize,
+    /// Depth of the volume hierarchy.
+    pub volume_depth: usize,
+    /// Items in the light hierarchy (emitting surfaces, point and spot lights).
+    pub light_items: usize,
+    /// Light-hierarchy nodes.
+    pub light_nodes: usize,
+    /// Depth of the light hierarchy.
+    pub light_depth: usize,
+    /// Directional lights and sky, which have no position and stay outside it.
+    pub distant_lights: usize,
+    /// Triangles in the ray-casting BVH.
+    pub ray_triangles: usize,
+    /// Nodes of the ray-casting BVH (8-wide).
+    pub ray_bvh_nodes: usize,
+    /// Bytes held by the hierarchies and the ray BVH.
+    pub bytes: usize,
+    /// Wall time, seconds.
+    pub seconds: f64,
+}
+
+/// The whole report written to `report.json`.
+#[derive(Debug, Default, Serialize)]
+pub struct Report {
+    /// Stages run.
+    pub stages: Vec<Stage>,
+    /// Stage 1.
+    pub load: Option<LoadStats>,
+    /// Stage 2a.
+    pub cluster: Option<ClusterStats>,
+    /// Stage 2b.
+    pub bvh: Option<BvhStats>,
+    /// Peak resident memory after each stage, bytes: shows which stage set the peak.
+    pub stage_peak_bytes: Vec<(Stage, u64)>,
+    /// Peak resident memory of the process, bytes (Linux `VmHWM`).
+    pub peak_memory_bytes: Option<u64>,
+    /// Peak memory per instanced triangle.
+    pub peak_bytes_per_triangle: Option<f64>,
+    /// Wall time of the whole bake, seconds.
+    pub total_seconds: f64,
+    /// Worker threads used.
+    pub threads: usize,
+}
+
+/// Everything the stages produce, for later stages and tests.
+pub struct Baked {
+    /// The scene.
+    pub scene: Scene,
+    /// Face clusters per unique mesh.
+    pub clusters: Vec<FaceClusters>,
+    /// The volume hierarchy over all surfaces, and what each item is.
+    pub volumes: Option<(VolumeHierarchy, Vec<SurfaceRef>)>,
+    /// The light hierarchy.
+    pub lights: Option<VolumeHierarchy>,
+    /// The ray-casting scene.
+    pub rays: Option<RayScene>,
+}
+
+/// One surface placed in the world: an instance and a surface of its mesh.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct SurfaceRef {
+    /// Instance index.
+    pub instance: u32,
+    /// Surface index within that mesh's [`FaceClusters::surfaces`].
+    pub surface: u32,
+}
+
+fn spinner(msg: &str, quiet: bool) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new_spinner();
+    pb.set_style(ProgressStyle::with_template("{spinner} {msg} {elapsed}").unwrap());
+    pb.set_message(msg.to_string());
+    pb.enable_steady_tick(std::time::Duration::from_millis(120));
+    pb
+}
+
+/// Stage 1.
+pub fn load(src: &SceneSource, quiet: bool) -> Result<(Scene, LoadStats)> {
+    let t = Instant::now();
+    let pb = spinner("loading", quiet);
+    let scene = match src {
+        SceneSource::File(p) => scene::load(p).with_context(|| format!("loading {}", p.display()))?,
+        SceneSource::Cad(params) => scene::validate(scene::generate::cad_scene(params), &src.name())?,
+    };
+    pb.finish_and_clear();
+    let stats = LoadStats {
+        scene: src.name(),
+        meshes: scene.meshes.len(),
+        instances: scene.instances.len(),
+        unique_triangles: scene.unique_triangle_count(),
+        instanced_triangles: scene.instanced_triangle_count(),
+        materials: scene.materials.len(),
+        emissive_materials: scene.materials.iter().filter(|m| m.is_emissive()).count(),
+        lights: scene.lights.len(),
+        sky: scene.sky.is_some(),
+        warnings: scene.warnings.iter().map(|w| w.to_string()).collect(),
+        seconds: t.elapsed().as_secs_f64(),
+    };
+    Ok((scene, stats))
+}
+
+/// Stage 2a: one face-cluster hierarchy set per unique mesh that some
+/// included instance uses (meshes nobody places are not clustered).
+pub fn cluster(scene: &Scene, quiet: bool) -> Result<(Vec<FaceClusters>, ClusterStats)> {
+    let t = Instant::now();
+    let params = ClusterParams {
+        compactness: scene.settings.cluster_compactness,
+        orientation: scene.settings.cluster_orientation,
+    };
+    let mut used = vec![false; scene.meshes.len()];
+    for inst in scene.instances.iter().filter(|i| !i.overrides.exclude) {
+        used[inst.mesh as usize] = true;
+    }
+    let total: u64 = scene
+        .meshes
+        .iter()
+        .zip(&used)
+        .filter(|(_, u)| **u)
+        .map(|(m, _)| m.triangles.len() as u64)
+        .sum();
+    let pb = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(total)
+    };
+    pb.set_style(
+        ProgressStyle::with_template("clustering [{bar:40}] {human_pos}/{human_len} triangles, ETA {eta}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    let clusters: Vec<FaceClusters> = scene
+        .meshes
+        .par_iter()
+        .zip(used.par_iter())
+        .map(|(mesh, &used)| {
+            if !used {
+                return Ok(FaceClusters::default());
+            }
+            let fc = FaceClusters::build(&mesh.positions, &mesh.triangles, Some(&mesh.material_ids), &params)
+                .with_context(|| format!("clustering mesh '{}'", mesh.name))?;
+            pb.inc(mesh.triangles.len() as u64);
+            Ok(fc)
+        })
+        .collect::<Result<_>>()?;
+    pb.finish_and_clear();
+    let surfaces = clusters.iter().map(|c| c.surfaces.len()).sum();
+    let instanced_surfaces = scene
+        .instances
+        .iter()
+        .filter(|i| !i.overrides.exclude)
+        .map(|i| clusters[i.mesh as usize].surfaces.len())
+        .sum();
+    let stats = ClusterStats {
+        surfaces,
+        instanced_surfaces,
+        nodes: clusters.iter().map(|c| c.nodes.len()).sum(),
+        max_depth: clusters.iter().map(FaceClusters::max_depth).max().unwrap_or(0),
+        bytes: clusters.iter().map(FaceClusters::memory_bytes).sum(),
+        seconds: t.elapsed().as_secs_f64(),
+    };
+    Ok((clusters, stats))
+}
+
+/// World-space box of a surface's root cluster under an instance transform.
+fn surface_world_box(scene: &Scene, clusters: &[FaceClusters], s: SurfaceRef) -> Aabb {
+    let inst = &scene.instances[s.instance as usize];
+    let mesh = &scene.meshes[inst.mesh as usize];
+    let fc = &clusters[inst.mesh as usize];
+    let root = fc.surfaces[s.surface as usize].root;
+    let obb = fc.obb(root, &mesh.positions, &mesh.triangles);
+    Aabb::from_points(obb.corners().map(|c| inst.world_from_object.transform_point3(c)))
+}
+
+/// Stage 2b: volume hierarchy over all surfaces, light hierarchy over the
+/// emitters and positional lights, and the ray-casting BVH.
+#[allow(clippy::type_complexity)]
+pub fn bvh(
+    scene: &Scene,
+    clusters: &[FaceClusters],
+    quiet: bool,
+) -> Result<((VolumeHierarchy, Vec<SurfaceRef>), VolumeHierarchy, RayScene, BvhStats)> {
+    let t = Instant::now();
+    let pb = spinner("volume clusters and ray BVH", quiet);
+    let mut refs = Vec::new();
+    for (i, inst) in scene.instances.iter().enumerate() {
+        if inst.overrides.exclude {
+            continue;
+        }
+        for s in 0..clusters[inst.mesh as usize].surfaces.len() {
+            refs.push(SurfaceRef {
+                instance: i as u32,
+                surface: s as u32,
+            });
+        }
+    }
+    let boxes: Vec<Aabb> = refs
+        .par_iter()
+        .map(|&r| surface_world_box(scene, clusters, r))
+        .collect();
+    let emissive = |r: &SurfaceRef| {
+        let inst = &scene.instances[r.instance as usize];
+        let m = clusters[inst.mesh as usize].surfaces[r.surface as usize].material;
+        scene.materials.get(m as usize).is_some_and(|m| m.is_emissive())
+    };
+    let mut light_boxes: Vec<Aabb> = refs
+        .iter()
+        .zip(&boxes)
+        .filter(|(r, _)| emissive(r))
+        .map(|(_, b)| *b)
+        .collect();
+    let mut distant = usize::from(scene.sky.is_some());
+    for l in &scene.lights {
+        match l {
+            scene::Light::Point { position, .. } | scene::Light::Spot { position, .. } => {
+                light_boxes.push(Aabb::from_points([*position]))
+            }
+            scene::Light::Directional { .. } => distant += 1,
+        }
+    }
+    let (volumes, lights) = rayon::join(
+        || VolumeHierarchy::build(&boxes),
+        || VolumeHierarchy::build(&light_boxes),
+    );
+    let meshes: Vec<MeshRef> = scene
+        .meshes
+        .iter()
+        .map(|m| MeshRef {
+            positions: &m.positions,
+            triangles: &m.triangles,
+        })
+        .collect();
+    let placed: Vec<(u32, glam::Mat4)> = scene
+        .instances
+        .iter()
+        .filter(|i| !i.overrides.exclude)
+        .map(|i| (i.mesh, i.world_from_object))
+        .collect();
+    let rays = RayScene::build(&meshes, &placed);
+    pb.finish_and_clear();
+    let vbytes =
+        |v: &VolumeHierarchy| v.nodes.capacity() * std::mem::size_of::<volbvh::VolumeNode>() + v.items.capacity() * 24;
+    let stats = BvhStats {
+        volume_items: boxes.len(),
+        volume_nodes: volumes.nodes.len(),
+        volume_depth: volumes.depth(),
+        light_items: light_boxes.len(),
+        light_nodes: lights.nodes.len(),
+        light_depth: lights.depth(),
+        distant_lights: distant,
+        ray_triangles: rays.triangle_count(),
+        ray_bvh_nodes: rays.bvh_node_count(),
+        bytes: vbytes(&volumes) + vbytes(&lights) + rays.memory_bytes() + refs.capacity() * 8,
+        seconds: t.elapsed().as_secs_f64(),
+    };
+    Ok(((volumes, refs), lights, rays, stats))
+}
+
+/// Peak resident set size of this process (Linux), bytes.
+pub fn peak_memory() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same
+/// folder, then a rename, so a reader never sees a partial file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let tmp = dir.join(format!(
+        ".{}.{}.tmp",
+        path.file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        std::process::id()
+    ));
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    Ok(())
+}
+
+/// Runs the stages up to `until` and returns what they built plus the report.
+pub fn bake(src: &SceneSource, until: Stage, quiet: bool) -> Result<(Baked, Report)> {
+    let t = Instant::now();
+    let mut report = Report {
+        threads: rayon::current_num_threads(),
+        ..Default::default()
+    };
+    let (scene, load_stats) = load(src, quiet)?;
+    report.stages.push(Stage::Load);
+    report.stage_peak_bytes.push((Stage::Load, peak_memory().unwrap_or(0)));
+    report.load = Some(load_stats);
+    let mut baked = Baked {
+        scene,
+        clusters: Vec::new(),
+        volumes: None,
+        lights: None,
+        rays: None,
+    };
+    if until >= Stage::Cluster {
+        let (clusters, stats) = cluster(&baked.scene, quiet)?;
+        baked.clusters = clusters;
+        report.stages.push(Stage::Cluster);
+        report
+            .stage_peak_bytes
+            .push((Stage::Cluster, peak_memory().unwrap_or(0)));
+        report.cluster = Some(stats);
+    }
+    if until >= Stage::Bvh {
+        let (volumes, lights, rays, stats) = bvh(&baked.scene, &baked.clusters, quiet)?;
+        baked.volumes = Some(volumes);
+        baked.lights = Some(lights);
+        baked.rays = Some(rays);
+        report.stages.push(Stage::Bvh);
+        report.stage_peak_bytes.push((Stage::Bvh, peak_memory().unwrap_or(0)));
+        report.bvh = Some(stats);
+    }
+    report.total_seconds = t.elapsed().as_secs_f64();
+    report.peak_memory_bytes = peak_memory();
+    let tris = baked.scene.instanced_triangle_count().max(1) as f64;
+    report.peak_bytes_per_triangle = report.peak_memory_bytes.map(|b| b as f64 / tris);
+    Ok((baked, report))
+}
+
+/// Checks every hierarchy the bake built (used by tests).
+pub fn check_well_formed(b: &Baked) -> Result<()> {
+    for (m, fc) in b.clusters.iter().enumerate() {
+        let mesh = &b.scene.meshes[m];
+        if fc.face_order.is_empty() {
+            continue;
+        }
+        fc.check_well_formed(&mesh.positions, &mesh.triangles, Some(&mesh.material_ids))
+            .map_err(|e| anyhow::anyhow!("mesh '{}': {e}", mesh.name))?;
+    }
+    if let Some((v, _)) = &b.volumes {
+        v.check_well_formed()
+            .map_err(|e| anyhow::anyhow!("volume hierarchy: {e}"))?;
+    }
+    if let Some(l) = &b.lights {
+        l.check_well_formed()
+            .map_err(|e| anyhow::anyhow!("light hierarchy: {e}"))?;
+    }
+    Ok(())
+}
