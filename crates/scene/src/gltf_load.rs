@@ -71,10 +71,24 @@ fn load_inner(
     name_prefix: &str,
     scene: &mut Scene,
 ) -> Result<(), SceneError> {
+    // Split a GLB into its JSON and binary chunks.
+    let (json_bytes, blob): (Vec<u8>, Option<Vec<u8>>) = if bytes.starts_with(b"glTF") {
+        let glb = gltf::binary::Glb::from_slice(bytes).map_err(|e| malformed(file, e.to_string()))?;
+        (glb.json.into_owned(), glb.bin.map(|b| b.into_owned()))
+    } else {
+        (bytes.to_vec(), None)
+    };
+    let mut value: serde_json::Value = serde_json::from_slice(&json_bytes).map_err(|e| malformed(file, e.to_string()))?;
+    // Animations are not baked, and gltf-json 1.4 cannot even parse some
+    // valid ones (KHR_animation_pointer channels without a node).
+    if let Some(obj) = value.as_object_mut() {
+        if obj.remove("animations").is_some() {
+            scene.warnings.push(Warning::new(WarningKind::Ignored, file, "", "animations are ignored; the bake uses the rest pose"));
+        }
+    }
+    let json: gltf::json::Root = serde_json::from_value(value).map_err(|e| malformed(file, e.to_string()))?;
     // gltf-json's validation indexes POSITION accessors without a bounds
     // check (gltf-json 1.4.1, mesh.rs), so check those references first.
-    let raw = gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| malformed(file, e.to_string()))?;
-    let json = raw.document.as_json();
     for (mi, mesh) in json.meshes.iter().enumerate() {
         for (pi, prim) in mesh.primitives.iter().enumerate() {
             for (sem, acc) in &prim.attributes {
@@ -91,10 +105,26 @@ fn load_inner(
             }
         }
     }
-    drop(raw);
-    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| malformed(file, e.to_string()))?;
-    let doc = gltf.document;
-    let buffers = gltf::import_buffers(&doc, Some(base), gltf.blob).map_err(|e| malformed(file, e.to_string()))?;
+    {
+        use gltf::json::validation::{Error as VError, Validate};
+        let mut errors = Vec::new();
+        json.validate(&json, gltf::json::Path::new, &mut |path, err| errors.push((path(), err)));
+        let (unsupported, fatal): (Vec<_>, Vec<_>) = errors.into_iter().partition(|(_, e)| *e == VError::Unsupported);
+        if !fatal.is_empty() {
+            let list: Vec<String> = fatal.iter().map(|(p, e)| format!("{p}: {e}")).collect();
+            return Err(malformed(file, format!("invalid glTF: {}", list.join("; "))));
+        }
+        for (p, _) in unsupported {
+            scene.warnings.push(Warning::new(
+                WarningKind::Ignored,
+                file,
+                p.to_string(),
+                "unsupported extension; baked with the core glTF material instead",
+            ));
+        }
+    }
+    let doc = gltf::Document::from_json_without_validation(json);
+    let buffers = gltf::import_buffers(&doc, Some(base), blob).map_err(|e| malformed(file, e.to_string()))?;
     let mut ctx = Ctx {
         file: file.to_string(),
         base,

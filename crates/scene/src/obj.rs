@@ -210,7 +210,7 @@ fn parse_mtl(
         let mut words = t.split_whitespace();
         let key = words.next().unwrap_or("");
         if matches!(key, "Ka" | "Kd" | "Ks" | "Ke" | "Tf" | "Kt") {
-            let rest: Vec<&str> = words.collect();
+            let rest: Vec<&str> = words.take_while(|w| !w.starts_with('#')).collect();
             let ok = !rest.is_empty() && rest.iter().all(|w| w.parse::<f32>().is_ok());
             match (ok, rest.len()) {
                 (true, 1) => {
