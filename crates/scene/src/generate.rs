@@ -195,8 +195,8 @@ pub fn cad_scene(params: &CadParams) -> Scene {
                     &mut b,
                     major,
                     major * rng.range(0.05, 0.3),
-                    rng.int(48, 256),
-                    rng.int(4, 12),
+                    rng.int(12, 32),
+                    rng.int(32, 96),
                 );
                 "torus"
             }

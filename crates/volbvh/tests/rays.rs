@@ -281,3 +281,22 @@ fn degenerate_rays_and_empty_scenes_are_misses() {
     assert!(scene.intersect(&Ray::new(Vec3::splat(f32::NAN), Vec3::X)).is_none());
     assert!(scene.intersect(&Ray::new(Vec3::ZERO, Vec3::X)).is_some());
 }
+
+#[test]
+fn bvh_quality_holds_on_a_closed_axis_aligned_room() {
+    // Triangle centres lie exactly on the scene's maximum faces here: the
+    // case that collapses obvhs's Morton codes without the sentinel.
+    let (p, t) = closed_room(Vec3::new(5.528, 5.488, 5.592), 20);
+    let scene = RayScene::build(&[MeshRef { positions: &p, triangles: &t }], &[(0, Mat4::IDENTITY)]);
+    let mut rng = Rng(77);
+    let n = 50_000;
+    let mut tests = 0;
+    for _ in 0..n {
+        let o = Vec3::new(rng.f(), rng.f(), rng.f()) * 5.0 + Vec3::splat(0.2);
+        tests += scene.intersect_counted(&Ray::new(o, rng.dir())).1.triangle_tests;
+    }
+    let per_ray = tests as f64 / n as f64;
+    println!("{} triangles: {per_ray:.1} triangle tests per ray", t.len());
+    // 2.1 measured; 4.6 without the padding and sentinel (the Morton problem).
+    assert!(per_ray < 3.5, "{per_ray:.1} triangle tests per ray over {} triangles", t.len());
+}
