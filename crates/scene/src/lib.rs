@@ -30,7 +30,7 @@ pub mod generate;
 mod gltf_load;
 mod model;
 mod obj;
-mod scene_file;
+pub mod scene_file;
 mod settings;
 mod texture;
 pub mod validate;
