@@ -14,8 +14,14 @@ fn allowed_from_doc() -> Vec<(String, BTreeSet<String>)> {
             current = rest.split('`').next().map(str::to_string);
         }
         if let Some(list) = line.strip_prefix("Allowed dependencies:") {
-            let name = current.clone().expect("an Allowed dependencies line outside a crate section");
-            let set = list.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
+            let name = current
+                .clone()
+                .expect("an Allowed dependencies line outside a crate section");
+            let set = list
+                .split(',')
+                .map(|s| s.trim().to_string())
+                .filter(|s| !s.is_empty())
+                .collect();
             out.push((name, set));
         }
     }
@@ -35,21 +41,29 @@ fn manifest_of(name: &str) -> std::path::PathBuf {
 fn every_crate_has_an_architecture_entry_and_keeps_to_its_allowed_dependencies() {
     let entries = allowed_from_doc();
     let ws: toml::Value = toml::from_str(&std::fs::read_to_string(common::root().join("Cargo.toml")).unwrap()).unwrap();
-    let members: Vec<String> = ws["workspace"]["members"].as_array().unwrap().iter().map(|v| v.as_str().unwrap().to_string()).collect();
+    let members: Vec<String> = ws["workspace"]["members"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap().to_string())
+        .collect();
     for m in &members {
-        let manifest: toml::Value = toml::from_str(&std::fs::read_to_string(common::root().join(m).join("Cargo.toml")).unwrap()).unwrap();
+        let manifest: toml::Value =
+            toml::from_str(&std::fs::read_to_string(common::root().join(m).join("Cargo.toml")).unwrap()).unwrap();
         let name = manifest["package"]["name"].as_str().unwrap();
-        let allowed = entries
-            .iter()
-            .find(|(n, _)| n == name)
-            .unwrap_or_else(|| panic!("crate {name} has no '## `{name}`' entry with an Allowed dependencies line in docs/architecture.md"));
+        let allowed = entries.iter().find(|(n, _)| n == name).unwrap_or_else(|| {
+            panic!("crate {name} has no '## `{name}`' entry with an Allowed dependencies line in docs/architecture.md")
+        });
         let deps: BTreeSet<String> = manifest
             .get("dependencies")
             .and_then(|d| d.as_table())
             .map(|t| t.keys().cloned().collect())
             .unwrap_or_default();
         let extra: Vec<&String> = deps.difference(&allowed.1).collect();
-        assert!(extra.is_empty(), "{name} depends on {extra:?}, which docs/architecture.md does not allow");
+        assert!(
+            extra.is_empty(),
+            "{name} depends on {extra:?}, which docs/architecture.md does not allow"
+        );
     }
 }
 
@@ -61,7 +75,9 @@ fn stage_crates_never_depend_on_later_stages() {
         let text = std::fs::read_to_string(manifest_of(name)).unwrap();
         let manifest: toml::Value = toml::from_str(&text).unwrap();
         for section in ["dependencies", "dev-dependencies"] {
-            let Some(t) = manifest.get(section).and_then(|d| d.as_table()) else { continue };
+            let Some(t) = manifest.get(section).and_then(|d| d.as_table()) else {
+                continue;
+            };
             // Stage crates stay independent: none reads another's crate,
             // earlier or later, so each is usable alone.
             for other in &order {
@@ -87,7 +103,10 @@ fn every_rust_file_opens_with_a_module_doc_and_no_test_is_ignored() {
             }
             let ignore_attr = ["#[", "ignore]"].concat();
             if text.contains(&ignore_attr) {
-                bad.push(format!("{}: has an ignored test; gate slow tests on an environment variable instead", f.display()));
+                bad.push(format!(
+                    "{}: has an ignored test; gate slow tests on an environment variable instead",
+                    f.display()
+                ));
             }
         }
     }

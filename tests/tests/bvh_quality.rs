@@ -9,13 +9,22 @@ use volbvh::{MeshRef, Ray, RayScene};
 
 fn tests_per_ray(rel_or_fixture: &std::path::Path) -> (f64, usize) {
     let s = scene::load(rel_or_fixture).unwrap();
-    let meshes: Vec<MeshRef> = s.meshes.iter().map(|m| MeshRef { positions: &m.positions, triangles: &m.triangles }).collect();
+    let meshes: Vec<MeshRef> = s
+        .meshes
+        .iter()
+        .map(|m| MeshRef {
+            positions: &m.positions,
+            triangles: &m.triangles,
+        })
+        .collect();
     let placed: Vec<_> = s.instances.iter().map(|i| (i.mesh, i.world_from_object)).collect();
     let rs = RayScene::build(&meshes, &placed);
     let (lo, hi) = s.world_bounds().unwrap();
     let mut state = 9u64;
     let mut r = || {
-        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (state >> 40) as f32 / (1u64 << 24) as f32
     };
     let n = 50_000;
@@ -33,12 +42,25 @@ fn cornell_boxes_need_few_triangle_tests_per_ray() {
     let cases = [
         // Measured: 3.0, 2.8 and (Water) about 3; a collapsed tree needs several times more.
         (common::root().join("fixtures/cornell-box/scene.toml"), 5.0),
-        (common::scenes_dir().join("cornell-box-mcguire/CornellBox-Sphere.obj"), 5.0),
-        (common::scenes_dir().join("cornell-box-mcguire/CornellBox-Water.obj"), 6.0),
+        (
+            common::scenes_dir().join("cornell-box-mcguire/CornellBox-Sphere.obj"),
+            5.0,
+        ),
+        (
+            common::scenes_dir().join("cornell-box-mcguire/CornellBox-Water.obj"),
+            6.0,
+        ),
     ];
     for (path, limit) in cases {
         let (per_ray, tris) = tests_per_ray(&path);
-        println!("{}: {tris} triangles, {per_ray:.1} triangle tests per ray", path.display());
-        assert!(per_ray < limit, "{}: {per_ray:.1} tests per ray over {tris} triangles (limit {limit})", path.display());
+        println!(
+            "{}: {tris} triangles, {per_ray:.1} triangle tests per ray",
+            path.display()
+        );
+        assert!(
+            per_ray < limit,
+            "{}: {per_ray:.1} tests per ray over {tris} triangles (limit {limit})",
+            path.display()
+        );
     }
 }

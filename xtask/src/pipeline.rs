@@ -231,6 +231,7 @@ pub fn cluster(scene: &Scene, quiet: bool) -> Result<(Vec<FaceClusters>, Cluster
     let params = ClusterParams {
         compactness: scene.settings.cluster_compactness,
         orientation: scene.settings.cluster_orientation,
+        balance: scene.settings.cluster_balance,
     };
     let mut used = vec![false; scene.meshes.len()];
     for inst in scene.instances.iter().filter(|i| !i.overrides.exclude) {

@@ -33,7 +33,12 @@ fn main() {
     for m in &models {
         let base = positions.len() as u32;
         positions.extend(m.mesh.positions.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])));
-        triangles.extend(m.mesh.indices.chunks_exact(3).map(|c| [c[0] + base, c[1] + base, c[2] + base]));
+        triangles.extend(
+            m.mesh
+                .indices
+                .chunks_exact(3)
+                .map(|c| [c[0] + base, c[1] + base, c[2] + base]),
+        );
     }
     let t = std::time::Instant::now();
     let fc = FaceClusters::build(&positions, &triangles, None, &ClusterParams::default()).unwrap_or_else(|e| {
@@ -70,7 +75,11 @@ fn main() {
 
 /// A minimal z-buffer rasterizer: flat shading, view fitted to the bounds.
 fn render(p: &[Vec3], tris: &[[u32; 3]], colour: &[[u8; 3]], w: u32, h: u32) -> image::RgbImage {
-    let (lo, hi) = p.iter().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, u), &v| (l.min(v), u.max(v)));
+    let (lo, hi) = p
+        .iter()
+        .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, u), &v| {
+            (l.min(v), u.max(v))
+        });
     let centre = (lo + hi) * 0.5;
     let radius = (hi - lo).length() * 0.5;
     let eye = centre + Vec3::new(0.6, 0.45, 1.0).normalize() * radius * 2.6;

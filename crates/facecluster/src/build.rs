@@ -147,7 +147,9 @@ pub(crate) fn build(
     if !(params.compactness.is_finite()
         && params.compactness >= 0.0
         && params.orientation.is_finite()
-        && params.orientation >= 0.0)
+        && params.orientation >= 0.0
+        && params.balance.is_finite()
+        && params.balance >= 0.0)
     {
         return Err(ClusterError::InvalidParams);
     }
@@ -245,7 +247,7 @@ struct Slot {
 }
 
 /// The collapse cost of a candidate merged cluster (see `docs/facecluster.md`):
-/// `E = E_fit + orientation · (A − |S|) + compactness · p² / (4π)`.
+/// `E = E_fit + orientation · (A − |S|) + compactness · p² / (4π) + balance · A`.
 ///
 /// Every term is an area (length²), so the order of merges does not change
 /// with the model's scale, and every term grows with the cluster, so small
@@ -257,7 +259,7 @@ pub(crate) fn merge_cost(q: &Quadric, sum_normal: DVec3, area: f64, perimeter: f
     let fit = q.fit_error();
     let orient = (area - sum_normal.length()).max(0.0);
     let shape = perimeter * perimeter / (4.0 * std::f64::consts::PI);
-    fit + params.orientation * orient + params.compactness * shape
+    fit + params.orientation * orient + params.compactness * shape + params.balance * area
 }
 
 fn collapse(c: &Component, positions: &[Vec3], triangles: &[[u32; 3]], params: &ClusterParams) -> Collapsed {

@@ -49,19 +49,22 @@ pub use obb::{convex_hull, min_area_rect_direction, Obb};
 pub use quadric::{smallest_eigenvalue, symmetric_eigen, Quadric};
 
 /// Weights of the collapse cost
-/// `E = E_fit + orientation · (A − |S|) + compactness · p² / (4π)`
+/// `E = E_fit + orientation · (A − |S|) + compactness · p² / (4π) + balance · A`
 /// (see `docs/facecluster.md`).
 ///
 /// | field | default | effect |
 /// |---|---|---|
 /// | `compactness` (k) | 0.1 | larger: rounder clusters and a more balanced tree, at some loss of planarity |
 /// | `orientation` | 1.0 | larger: clusters whose normals cancel (folds, creases) merge later |
+/// | `balance` | 0.3 | larger: a shallower tree where shapes alone cannot tell merges apart (fans of slivers) |
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ClusterParams {
     /// k: weight of the compactness term.
     pub compactness: f64,
     /// Weight of the orientation term.
     pub orientation: f64,
+    /// Weight of the area term.
+    pub balance: f64,
 }
 
 impl Default for ClusterParams {
@@ -69,6 +72,7 @@ impl Default for ClusterParams {
         Self {
             compactness: 0.1,
             orientation: 1.0,
+            balance: 0.3,
         }
     }
 }

@@ -213,3 +213,25 @@ fn output_is_identical_across_thread_counts() {
     let b = four.install(|| FaceClusters::build(&p, &t, None, &ClusterParams::default()).unwrap());
     assert_eq!(a, b);
 }
+
+#[test]
+fn sliver_fans_stay_shallow() {
+    // A disc capped the way CAD tools do it: a fan of slivers from one rim
+    // vertex. Shape alone cannot rank these merges, so without the balance
+    // term the tree degenerates towards a chain. Measured depths for these
+    // 510 faces: 75 with balance 0, 38 with 0.1, 29 with the default 0.3,
+    // 24 with 1 and 21 with 3.
+    let seg = 512u32;
+    let p: Vec<Vec3> = (0..seg)
+        .map(|i| {
+            let a = std::f32::consts::TAU * i as f32 / seg as f32;
+            Vec3::new(a.cos(), a.sin(), 0.0)
+        })
+        .collect();
+    let t: Vec<[u32; 3]> = (1..seg - 1).map(|k| [0, k, k + 1]).collect();
+    let fc = build_checked(&p, &t, None);
+    let depth = fc.max_depth();
+    let log2n = (t.len() as f64).log2();
+    println!("fan of {} slivers: depth {depth}", t.len());
+    assert!((depth as f64) <= 3.5 * log2n, "depth {depth} for {} faces", t.len());
+}

@@ -78,12 +78,18 @@ fn load_inner(
     } else {
         (bytes.to_vec(), None)
     };
-    let mut value: serde_json::Value = serde_json::from_slice(&json_bytes).map_err(|e| malformed(file, e.to_string()))?;
+    let mut value: serde_json::Value =
+        serde_json::from_slice(&json_bytes).map_err(|e| malformed(file, e.to_string()))?;
     // Animations are not baked, and gltf-json 1.4 cannot even parse some
     // valid ones (KHR_animation_pointer channels without a node).
     if let Some(obj) = value.as_object_mut() {
         if obj.remove("animations").is_some() {
-            scene.warnings.push(Warning::new(WarningKind::Ignored, file, "", "animations are ignored; the bake uses the rest pose"));
+            scene.warnings.push(Warning::new(
+                WarningKind::Ignored,
+                file,
+                "",
+                "animations are ignored; the bake uses the rest pose",
+            ));
         }
     }
     let json: gltf::json::Root = serde_json::from_value(value).map_err(|e| malformed(file, e.to_string()))?;
@@ -108,7 +114,9 @@ fn load_inner(
     {
         use gltf::json::validation::{Error as VError, Validate};
         let mut errors = Vec::new();
-        json.validate(&json, gltf::json::Path::new, &mut |path, err| errors.push((path(), err)));
+        json.validate(&json, gltf::json::Path::new, &mut |path, err| {
+            errors.push((path(), err))
+        });
         let (unsupported, fatal): (Vec<_>, Vec<_>) = errors.into_iter().partition(|(_, e)| *e == VError::Unsupported);
         if !fatal.is_empty() {
             let list: Vec<String> = fatal.iter().map(|(p, e)| format!("{p}: {e}")).collect();

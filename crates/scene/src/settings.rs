@@ -4,6 +4,7 @@
 //! |---|---|---|---|
 //! | `cluster_compactness` | float ≥ 0 | 0.1 | k in the face-cluster cost: weight of the compactness term against planarity |
 //! | `cluster_orientation` | float ≥ 0 | 1.0 | weight of the orientation term (how much normals may cancel inside a cluster) |
+//! | `cluster_balance` | float ≥ 0 | 0.3 | weight of the area term that keeps the hierarchy shallow |
 //!
 //! Unknown keys are errors that name the key.
 
@@ -17,6 +18,8 @@ pub struct BakeSettings {
     pub cluster_compactness: f64,
     /// Face-cluster orientation weight (see `facecluster::ClusterParams`).
     pub cluster_orientation: f64,
+    /// Face-cluster balance weight (see `facecluster::ClusterParams`).
+    pub cluster_balance: f64,
 }
 
 impl Default for BakeSettings {
@@ -24,6 +27,7 @@ impl Default for BakeSettings {
         Self {
             cluster_compactness: 0.1,
             cluster_orientation: 1.0,
+            cluster_balance: 0.3,
         }
     }
 }

@@ -33,7 +33,10 @@ fn nan_coordinates_are_rejected_naming_file_object_and_vertex() {
     let e = scene::load(&p).unwrap_err();
     assert!(matches!(e, SceneError::NonFiniteCoordinate { vertex: 1, .. }), "{e}");
     let msg = e.to_string();
-    assert!(msg.contains("nan.obj") && msg.contains("panel") && msg.contains("vertex 1"), "{msg}");
+    assert!(
+        msg.contains("nan.obj") && msg.contains("panel") && msg.contains("vertex 1"),
+        "{msg}"
+    );
     let p = d.file("inf.obj", "o panel\nv 0 0 0\nv 1 inf 0\nv 0 1 0\nf 1 2 3\n");
     assert!(matches!(scene::load(&p), Err(SceneError::NonFiniteCoordinate { .. })));
 }
@@ -44,7 +47,10 @@ fn out_of_range_indices_are_rejected() {
     let p = d.file("oob.obj", &format!("o a\n{QUAD}f 1 2 9\n"));
     let e = scene::load(&p).unwrap_err();
     assert!(e.to_string().contains("oob.obj"), "{e}");
-    assert!(matches!(e, SceneError::IndexOutOfRange { .. } | SceneError::Malformed { .. }), "{e:?}");
+    assert!(
+        matches!(e, SceneError::IndexOutOfRange { .. } | SceneError::Malformed { .. }),
+        "{e:?}"
+    );
 }
 
 #[test]
@@ -62,18 +68,27 @@ fn negative_emission_is_rejected_naming_the_material() {
     );
     d.file("neg2.obj", &format!("o a\n{QUAD}f 1 2 3 4\n"));
     let e = scene::load(&t).unwrap_err();
-    assert!(matches!(e, SceneError::NegativeEmission { .. }) && e.to_string().contains("bulb"), "{e}");
+    assert!(
+        matches!(e, SceneError::NegativeEmission { .. }) && e.to_string().contains("bulb"),
+        "{e}"
+    );
 }
 
 #[test]
 fn degenerate_and_duplicate_triangles_are_dropped_and_counted() {
     let d = Dir::new("degen");
     // Triangle 2 repeats vertex 1, triangle 3 is collinear, 4 and 5 duplicate 1 (5 with other winding).
-    let p = d.file("d.obj", "o a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 1 3\nf 1 2 4\nf 1 2 3\nf 3 2 1\n");
+    let p = d.file(
+        "d.obj",
+        "o a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 1 3\nf 1 2 4\nf 1 2 3\nf 3 2 1\n",
+    );
     let s = scene::load(&p).unwrap();
     assert_eq!(s.instanced_triangle_count(), 1);
     let kinds: Vec<_> = s.warnings.iter().map(|w| w.kind.clone()).collect();
-    assert!(kinds.contains(&WarningKind::DroppedDegenerate { count: 2 }), "{kinds:?}");
+    assert!(
+        kinds.contains(&WarningKind::DroppedDegenerate { count: 2 }),
+        "{kinds:?}"
+    );
     assert!(kinds.contains(&WarningKind::DroppedDuplicate { count: 2 }), "{kinds:?}");
     // Slivers are kept: aspect ratio 1e6 is valid geometry.
     let p = d.file("s.obj", "o a\nv 0 0 0\nv 1 0 0\nv 0.5 0.000001 0\nf 1 2 3\n");
@@ -88,7 +103,11 @@ fn reflectance_of_one_or_more_is_clamped_with_a_warning() {
     let s = scene::load(&p).unwrap();
     let m = s.materials.iter().find(|m| m.name == "white").unwrap();
     assert_eq!(m.diffuse.to_array(), [0.99, 0.99, 0.5]);
-    let w = s.warnings.iter().find(|w| w.kind == WarningKind::ClampedReflectance).unwrap();
+    let w = s
+        .warnings
+        .iter()
+        .find(|w| w.kind == WarningKind::ClampedReflectance)
+        .unwrap();
     assert!(w.message.contains("cannot converge") && w.object == "white", "{w}");
 }
 
@@ -104,23 +123,43 @@ fn a_scene_without_light_gets_a_default_sky_and_a_warning() {
 #[test]
 fn missing_mtl_and_texture_fall_back_with_warnings() {
     let d = Dir::new("miss");
-    let p = d.file("m.obj", &format!("mtllib nowhere.mtl\no a\nusemtl x\n{QUAD}f 1 2 3 4\n"));
+    let p = d.file(
+        "m.obj",
+        &format!("mtllib nowhere.mtl\no a\nusemtl x\n{QUAD}f 1 2 3 4\n"),
+    );
     let s = scene::load(&p).unwrap();
-    let w = s.warnings.iter().find(|w| w.kind == WarningKind::MissingMaterialLibrary).unwrap();
+    let w = s
+        .warnings
+        .iter()
+        .find(|w| w.kind == WarningKind::MissingMaterialLibrary)
+        .unwrap();
     assert!(w.message.contains("nowhere.mtl"), "{w}");
     assert!((s.materials[0].diffuse.x - scene::DEFAULT_ALBEDO).abs() < 1e-6);
 
     d.file("t.mtl", "newmtl tex\nKd 0 0 0\nmap_Kd gone.png\n");
     let p = d.file("t.obj", &format!("mtllib t.mtl\no a\nusemtl tex\n{QUAD}f 1 2 3 4\n"));
     let s = scene::load(&p).unwrap();
-    assert!(s.warnings.iter().any(|w| w.kind == WarningKind::MissingTexture && w.message.contains("gone.png")));
-    assert_eq!(s.materials[0].diffuse.x, scene::DEFAULT_ALBEDO, "Kd 0 with a missing map falls back to grey");
+    assert!(s
+        .warnings
+        .iter()
+        .any(|w| w.kind == WarningKind::MissingTexture && w.message.contains("gone.png")));
+    assert_eq!(
+        s.materials[0].diffuse.x,
+        scene::DEFAULT_ALBEDO,
+        "Kd 0 with a missing map falls back to grey"
+    );
 }
 
 #[test]
 fn texture_mean_becomes_the_reflectance() {
     let d = Dir::new("tex");
-    let img = image::RgbaImage::from_fn(4, 4, |x, _| if x < 2 { image::Rgba([255, 255, 255, 255]) } else { image::Rgba([0, 0, 0, 255]) });
+    let img = image::RgbaImage::from_fn(4, 4, |x, _| {
+        if x < 2 {
+            image::Rgba([255, 255, 255, 255])
+        } else {
+            image::Rgba([0, 0, 0, 255])
+        }
+    });
     img.save(d.0.join("half.png")).unwrap();
     d.file("t.mtl", "newmtl tex\nKd 0.8 0.8 0.8\nmap_Kd half.png\n");
     let p = d.file("t.obj", &format!("mtllib t.mtl\no a\nusemtl tex\n{QUAD}f 1 2 3 4\n"));
@@ -134,10 +173,16 @@ fn texture_mean_becomes_the_reflectance() {
 #[test]
 fn scene_file_errors_name_the_key_and_overrides_apply() {
     let d = Dir::new("toml");
-    d.file("a.obj", &format!("o floor\n{QUAD}f 1 2 3 4\no wall\nv 0 0 1\nv 1 0 1\nv 1 1 1\nf 5 6 7\n"));
+    d.file(
+        "a.obj",
+        &format!("o floor\n{QUAD}f 1 2 3 4\no wall\nv 0 0 1\nv 1 0 1\nv 1 1 1\nf 5 6 7\n"),
+    );
     let p = d.file("bad.toml", "[[model]]\npath = \"a.obj\"\nscael = 2\n");
     let e = scene::load(&p).unwrap_err();
-    assert!(e.to_string().contains("scael") && e.to_string().contains("bad.toml"), "{e}");
+    assert!(
+        e.to_string().contains("scael") && e.to_string().contains("bad.toml"),
+        "{e}"
+    );
     let p = d.file(
         "ok.toml",
         "[[model]]\npath = \"a.obj\"\ntransform = { scale = 2.0, translate = [0, 0, 10] }\n[sky]\nkind = \"uniform\"\nradiance = [1, 1, 1]\n\
@@ -151,7 +196,10 @@ fn scene_file_errors_name_the_key_and_overrides_apply() {
     assert_eq!(s.instanced_triangle_count(), 2);
     let (lo, hi) = s.world_bounds().unwrap();
     assert_eq!((lo.z, hi.x), (10.0, 2.0));
-    assert!(s.warnings.iter().any(|w| w.kind == WarningKind::UnmatchedOverride && w.object == "nothing"));
+    assert!(s
+        .warnings
+        .iter()
+        .any(|w| w.kind == WarningKind::UnmatchedOverride && w.object == "nothing"));
 }
 
 #[test]
@@ -171,5 +219,8 @@ fn unsupported_files_and_missing_files_are_clear_errors() {
     let p = d.file("model.fbx", "binary");
     assert!(matches!(scene::load(&p), Err(SceneError::UnsupportedFormat { .. })));
     let e = scene::load(&d.0.join("absent.obj")).unwrap_err();
-    assert!(matches!(e, SceneError::Io { .. }) && e.to_string().contains("absent.obj"), "{e}");
+    assert!(
+        matches!(e, SceneError::Io { .. }) && e.to_string().contains("absent.obj"),
+        "{e}"
+    );
 }

@@ -287,7 +287,13 @@ fn bvh_quality_holds_on_a_closed_axis_aligned_room() {
     // Triangle centres lie exactly on the scene's maximum faces here: the
     // case that collapses obvhs's Morton codes without the sentinel.
     let (p, t) = closed_room(Vec3::new(5.528, 5.488, 5.592), 20);
-    let scene = RayScene::build(&[MeshRef { positions: &p, triangles: &t }], &[(0, Mat4::IDENTITY)]);
+    let scene = RayScene::build(
+        &[MeshRef {
+            positions: &p,
+            triangles: &t,
+        }],
+        &[(0, Mat4::IDENTITY)],
+    );
     let mut rng = Rng(77);
     let n = 50_000;
     let mut tests = 0;
@@ -298,5 +304,9 @@ fn bvh_quality_holds_on_a_closed_axis_aligned_room() {
     let per_ray = tests as f64 / n as f64;
     println!("{} triangles: {per_ray:.1} triangle tests per ray", t.len());
     // 2.1 measured; 4.6 without the padding and sentinel (the Morton problem).
-    assert!(per_ray < 3.5, "{per_ray:.1} triangle tests per ray over {} triangles", t.len());
+    assert!(
+        per_ray < 3.5,
+        "{per_ray:.1} triangle tests per ray over {} triangles",
+        t.len()
+    );
 }
