@@ -40,19 +40,19 @@ fn default_scenes(which: Which) -> Vec<String> {
 }
 
 /// Runs a benchmark and prints a Markdown table.
-pub fn run(which: Which, scenes: &[String]) -> Result<Vec<Row>> {
+pub fn run(which: Which, scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
     let scenes = if scenes.is_empty() {
         default_scenes(which)
     } else {
         scenes.to_vec()
     };
     match which {
-        Which::Preprocess => preprocess(&scenes),
-        Which::Rays => rays(&scenes),
+        Which::Preprocess => preprocess(&scenes, chunk),
+        Which::Rays => rays(&scenes, chunk),
     }
 }
 
-fn preprocess(scenes: &[String]) -> Result<Vec<Row>> {
+fn preprocess(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
     let exe = std::env::current_exe()?;
     let tmp = std::env::temp_dir().join(format!("xtask-bench-{}", std::process::id()));
     let mut rows = Vec::new();
@@ -66,9 +66,12 @@ fn preprocess(scenes: &[String]) -> Result<Vec<Row>> {
     println!("|---|---|---|---|---|---|---|---|---|");
     for s in scenes {
         let out = tmp.join(rows.len().to_string());
-        let status = std::process::Command::new(&exe)
-            .args(["bake", s, "--until", "bvh", "--quiet", "--out"])
-            .arg(&out)
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.args(["bake", s, "--until", "bvh", "--quiet", "--out"]).arg(&out);
+        if let Some(c) = chunk {
+            cmd.args(["--ray-chunk", &c.to_string()]);
+        }
+        let status = cmd
             .stdout(std::process::Stdio::null())
             .status()
             .with_context(|| format!("running bake on {s}"))?;
@@ -112,10 +115,10 @@ impl Rng {
     }
 }
 
-fn rays(scenes: &[String]) -> Result<Vec<Row>> {
+fn rays(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
-    println!("| scene | triangles | query | threads | Mrays/s | hit rate | tests/ray |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| scene | triangles | chunks | query | threads | Mrays/s | hit rate | tests/ray |");
+    println!("|---|---|---|---|---|---|---|---|");
     for s in scenes {
         let src = SceneSource::parse(s)?;
         let (scene, _) = pipeline::load(&src, true)?;
@@ -133,7 +136,7 @@ fn rays(scenes: &[String]) -> Result<Vec<Row>> {
             .filter(|i| !i.overrides.exclude)
             .map(|i| (i.mesh, i.world_from_object))
             .collect();
-        let rs = RayScene::build(&meshes, &placed);
+        let rs = RayScene::build_chunked(&meshes, &placed, chunk.unwrap_or(scene.settings.ray_chunk_triangles));
         let (lo, hi) = scene.world_bounds().context("empty scene")?;
         let (c, e) = ((lo + hi) * 0.5, (hi - lo) * 0.4);
         let mut rng = Rng(42);

@@ -46,6 +46,9 @@ enum Command {
         /// Run every hierarchy validator after building (slower).
         #[arg(long)]
         check: bool,
+        /// Override the scene's `ray_chunk_triangles` setting.
+        #[arg(long)]
+        ray_chunk: Option<usize>,
     },
     /// Run a benchmark and print a Markdown table.
     Bench {
@@ -58,12 +61,16 @@ enum Command {
         /// Write the JSON results here too.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Triangles per bottom-level ray BVH (default: the scene's setting).
+        #[arg(long)]
+        chunk: Option<usize>,
     },
 }
 
 /// The workspace root, so `cargo xtask` works from any folder.
 pub fn workspace_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    std::fs::canonicalize(&p).unwrap_or(p)
 }
 
 fn main() {
@@ -82,12 +89,13 @@ fn run() -> Result<()> {
             until,
             quiet,
             check,
+            ray_chunk,
         } => {
             let src = match scene {
                 Some(s) => SceneSource::parse(&s)?,
                 None => SceneSource::File(workspace_root().join("fixtures/cornell-box/scene.toml")),
             };
-            let (baked, report) = pipeline::bake(&src, until, quiet)?;
+            let (baked, report) = pipeline::bake(&src, until, quiet, ray_chunk)?;
             print_report(&report);
             if check {
                 pipeline::check_well_formed(&baked)?;
@@ -100,8 +108,13 @@ fn run() -> Result<()> {
             println!("results: {}", std::fs::canonicalize(&out).unwrap_or(out).display());
             Ok(())
         }
-        Command::Bench { what, scenes, json } => {
-            let results = bench::run(what, &scenes).context("benchmark failed")?;
+        Command::Bench {
+            what,
+            scenes,
+            json,
+            chunk,
+        } => {
+            let results = bench::run(what, &scenes, chunk).context("benchmark failed")?;
             if let Some(p) = json {
                 pipeline::write_atomic(&p, &serde_json::to_vec_pretty(&results)?)?;
             }

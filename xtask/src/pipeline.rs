@@ -134,8 +134,10 @@ pub struct BvhStats {
     pub distant_lights: usize,
     /// Triangles in the ray-casting BVH.
     pub ray_triangles: usize,
-    /// Nodes of the ray-casting BVH (8-wide).
+    /// Nodes of the ray-casting BVH (8-wide), both levels.
     pub ray_bvh_nodes: usize,
+    /// Bottom-level chunks of the ray-casting BVH.
+    pub ray_chunks: usize,
     /// Bytes held by the hierarchies and the ray BVH.
     pub bytes: usize,
     /// Wall time, seconds.
@@ -361,7 +363,7 @@ pub fn bvh(
         .filter(|i| !i.overrides.exclude)
         .map(|i| (i.mesh, i.world_from_object))
         .collect();
-    let rays = RayScene::build(&meshes, &placed);
+    let rays = RayScene::build_chunked(&meshes, &placed, scene.settings.ray_chunk_triangles);
     pb.finish_and_clear();
     let vbytes =
         |v: &VolumeHierarchy| v.nodes.capacity() * std::mem::size_of::<volbvh::VolumeNode>() + v.items.capacity() * 24;
@@ -375,6 +377,7 @@ pub fn bvh(
         distant_lights: distant,
         ray_triangles: rays.triangle_count(),
         ray_bvh_nodes: rays.bvh_node_count(),
+        ray_chunks: rays.chunk_count(),
         bytes: vbytes(&volumes) + vbytes(&lights) + rays.memory_bytes() + refs.capacity() * 8,
         seconds: t.elapsed().as_secs_f64(),
     };
@@ -407,13 +410,17 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 }
 
 /// Runs the stages up to `until` and returns what they built plus the report.
-pub fn bake(src: &SceneSource, until: Stage, quiet: bool) -> Result<(Baked, Report)> {
+pub fn bake(src: &SceneSource, until: Stage, quiet: bool, ray_chunk: Option<usize>) -> Result<(Baked, Report)> {
     let t = Instant::now();
     let mut report = Report {
         threads: rayon::current_num_threads(),
         ..Default::default()
     };
-    let (scene, load_stats) = load(src, quiet)?;
+    let (mut scene, load_stats) = load(src, quiet)?;
+    if let Some(c) = ray_chunk {
+        anyhow::ensure!(c >= 1, "--ray-chunk must be at least 1");
+        scene.settings.ray_chunk_triangles = c;
+    }
     report.stages.push(Stage::Load);
     report.stage_peak_bytes.push((Stage::Load, peak_memory().unwrap_or(0)));
     report.load = Some(load_stats);

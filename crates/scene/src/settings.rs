@@ -5,6 +5,7 @@
 //! | `cluster_compactness` | float ≥ 0 | 0.1 | k in the face-cluster cost: weight of the compactness term against planarity |
 //! | `cluster_orientation` | float ≥ 0 | 1.0 | weight of the orientation term (how much normals may cancel inside a cluster) |
 //! | `cluster_balance` | float ≥ 0 | 0.3 | weight of the area term that keeps the hierarchy shallow |
+//! | `ray_chunk_triangles` | integer ≥ 1 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
 //!
 //! Unknown keys are errors that name the key.
 
@@ -20,6 +21,8 @@ pub struct BakeSettings {
     pub cluster_orientation: f64,
     /// Face-cluster balance weight (see `facecluster::ClusterParams`).
     pub cluster_balance: f64,
+    /// Most triangles per bottom-level ray-casting BVH (see `volbvh::RayScene`).
+    pub ray_chunk_triangles: usize,
 }
 
 impl Default for BakeSettings {
@@ -28,6 +31,7 @@ impl Default for BakeSettings {
             cluster_compactness: 0.1,
             cluster_orientation: 1.0,
             cluster_balance: 0.3,
+            ray_chunk_triangles: 1 << 18,
         }
     }
 }

@@ -40,4 +40,4 @@ mod rays;
 
 pub use aabb::Aabb;
 pub use hierarchy::{VolumeHierarchy, VolumeNode, VolumeRef};
-pub use rays::{Hit, MeshRef, Ray, RayScene, TraversalStats};
+pub use rays::{Hit, MeshRef, Ray, RayScene, TraversalStats, CHUNK_TRIANGLES};

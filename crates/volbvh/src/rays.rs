@@ -8,8 +8,14 @@
 //!   triangles, never neither.
 //! - Morton collapse: a triangle centre on the scene's maximum bounding
 //!   face wraps to Morton code 0 and ruins the tree for closed axis-aligned
-//!   rooms. One degenerate sentinel triangle just outside the maximum corner
-//!   moves that face away; it is never reported as a hit.
+//!   rooms. Every primitive box is padded outwards (which the slab tests
+//!   need anyway), so no box centre lies on the bounding box's faces.
+//!
+//! Memory: obvhs's builder needs about 240 bytes per primitive while it
+//! runs. The triangles are therefore split into spatially coherent chunks
+//! of at most [`CHUNK_TRIANGLES`] (recursive median splits on the longest
+//! axis), each with its own CWBVH, under a small top-level CWBVH over the
+//! chunk boxes. The build's transient memory is bounded by one chunk.
 
 use std::time::Duration;
 
@@ -84,26 +90,36 @@ pub struct TraversalStats {
     pub triangle_tests: u64,
 }
 
+/// Most triangles per bottom-level BVH: bounds the builder's transient memory.
+pub const CHUNK_TRIANGLES: usize = 1 << 18;
+
 /// Every triangle of the scene in world space, ready for ray queries.
 pub struct RayScene {
-    bvh: CwBvh,
-    /// Triangles in BVH order, world space.
+    /// Top level: one primitive per chunk.
+    top: CwBvh,
+    /// Bottom levels, with the offset of their triangles in `tris`.
+    chunks: Vec<(CwBvh, u32)>,
+    /// Triangles, world space, chunk after chunk, each chunk in BVH order.
     tris: Vec<[Vec3; 3]>,
-    /// Original global triangle index for each BVH-order triangle
-    /// (`u32::MAX` marks the sentinel).
+    /// Original global triangle index for each entry of `tris`.
     global: Vec<u32>,
     /// First global triangle index of each instance (prefix sums).
     instance_start: Vec<u32>,
 }
 
-const SENTINEL: u32 = u32::MAX;
-
 impl RayScene {
     /// Flattens `instances` (mesh index and world-from-object transform) of
     /// `meshes` into world-space triangles and builds the BVH.
     pub fn build(meshes: &[MeshRef], instances: &[(u32, Mat4)]) -> Self {
+        Self::build_chunked(meshes, instances, CHUNK_TRIANGLES)
+    }
+
+    /// As [`RayScene::build`], with at most `chunk` triangles per bottom-level
+    /// BVH (smaller chunks: less build memory, slightly slower rays).
+    pub fn build_chunked(meshes: &[MeshRef], instances: &[(u32, Mat4)], chunk: usize) -> Self {
         let mut instance_start = Vec::with_capacity(instances.len() + 1);
-        let mut world: Vec<[Vec3; 3]> = Vec::new();
+        let total: usize = instances.iter().map(|&(m, _)| meshes[m as usize].triangles.len()).sum();
+        let mut world: Vec<[Vec3; 3]> = Vec::with_capacity(total);
         for &(m, xf) in instances {
             instance_start.push(world.len() as u32);
             let mesh = meshes[m as usize];
@@ -114,98 +130,159 @@ impl RayScene {
             );
         }
         instance_start.push(world.len() as u32);
-        Self::from_world_triangles(world, instance_start)
+        Self::from_world_triangles(world, instance_start, chunk)
     }
 
     /// Builds over world-space triangles directly (one implicit instance).
     pub fn from_triangles(triangles: Vec<[Vec3; 3]>) -> Self {
         let n = triangles.len() as u32;
-        Self::from_world_triangles(triangles, vec![0, n])
+        Self::from_world_triangles(triangles, vec![0, n], CHUNK_TRIANGLES)
     }
 
-    fn from_world_triangles(mut world: Vec<[Vec3; 3]>, instance_start: Vec<u32>) -> Self {
+    /// As [`RayScene::from_triangles`] with at most `chunk` triangles per chunk.
+    pub fn from_triangles_chunked(triangles: Vec<[Vec3; 3]>, chunk: usize) -> Self {
+        let n = triangles.len() as u32;
+        Self::from_world_triangles(triangles, vec![0, n], chunk)
+    }
+
+    fn from_world_triangles(mut world: Vec<[Vec3; 3]>, instance_start: Vec<u32>, chunk: usize) -> Self {
+        let chunk = chunk.max(1);
         let n = world.len();
         // Boxes are padded so that the node slab tests, which are not
         // conservative at a box's faces, never cull a ray that grazes a
         // triangle lying on them (for example a room's corner edges).
         let pad = padding(&world);
-        let mut boxes: Vec<PaddedTri> = world
-            .iter()
-            .map(|t| {
-                let b = obvhs::aabb::Aabb::from_points(&[t[0].into(), t[1].into(), t[2].into()]);
-                PaddedTri(pad_aabb(b, pad))
-            })
-            .collect();
-        if let Some(sentinel) = sentinel_triangle(&world) {
-            boxes.push(PaddedTri(obvhs::aabb::Aabb::from_points(&[sentinel[0].into()])));
-            world.push(sentinel);
+        let tri_box = |t: &[Vec3; 3]| {
+            pad_aabb(
+                obvhs::aabb::Aabb::from_points(&[t[0].into(), t[1].into(), t[2].into()]),
+                pad,
+            )
+        };
+
+        // Spatial chunks: recursive median splits of the centroids.
+        let mut order: Vec<u32> = (0..n as u32).collect();
+        let mut ranges = Vec::new();
+        let mut work = vec![(0usize, n)];
+        while let Some((lo, hi)) = work.pop() {
+            if hi - lo <= chunk {
+                if hi > lo {
+                    ranges.push((lo, hi));
+                }
+                continue;
+            }
+            let centroid = |i: u32| {
+                let t = &world[i as usize];
+                (t[0] + t[1] + t[2]) / 3.0
+            };
+            let (mut cmin, mut cmax) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+            for &i in &order[lo..hi] {
+                let c = centroid(i);
+                cmin = cmin.min(c);
+                cmax = cmax.max(c);
+            }
+            let ext = cmax - cmin;
+            let axis = if ext.x >= ext.y && ext.x >= ext.z {
+                0
+            } else if ext.y >= ext.z {
+                1
+            } else {
+                2
+            };
+            let mid = lo + (hi - lo) / 2;
+            order[lo..hi].select_nth_unstable_by(mid - lo, |&a, &b| {
+                centroid(a)[axis].total_cmp(&centroid(b)[axis]).then(a.cmp(&b))
+            });
+            work.push((mid, hi));
+            work.push((lo, mid));
         }
-        let bvh = if boxes.is_empty() {
+        ranges.sort_unstable();
+
+        // One CWBVH per chunk; `order` becomes the final triangle order.
+        let mut chunks = Vec::with_capacity(ranges.len());
+        let mut chunk_boxes = Vec::with_capacity(ranges.len());
+        for &(lo, hi) in &ranges {
+            let boxes: Vec<PaddedTri> = order[lo..hi]
+                .iter()
+                .map(|&i| PaddedTri(tri_box(&world[i as usize])))
+                .collect();
+            let bvh =
+                obvhs::cwbvh::builder::build_cwbvh(&boxes, BvhBuildParams::medium_build(), &mut Duration::default());
+            let bounds = boxes.iter().fold(obvhs::aabb::Aabb::empty(), |a, b| a.union(&b.0));
+            drop(boxes);
+            debug_assert_eq!(bvh.primitive_indices.len(), hi - lo);
+            let reordered: Vec<u32> = bvh.primitive_indices.iter().map(|&p| order[lo + p as usize]).collect();
+            order[lo..hi].copy_from_slice(&reordered);
+            chunk_boxes.push(PaddedTri(bounds));
+            chunks.push((bvh, lo as u32));
+        }
+        let top = if chunk_boxes.is_empty() {
             CwBvh::default()
         } else {
-            obvhs::cwbvh::builder::build_cwbvh(&boxes, BvhBuildParams::medium_build(), &mut Duration::default())
+            obvhs::cwbvh::builder::build_cwbvh(&chunk_boxes, BvhBuildParams::medium_build(), &mut Duration::default())
         };
-        drop(boxes);
-        // Reorder the triangles into BVH leaf order in place, following the
-        // permutation's cycles (no second copy of the triangles).
-        let order = &bvh.primitive_indices;
-        let mut global: Vec<u32> = order
-            .iter()
-            .map(|&p| if (p as usize) < n { p } else { SENTINEL })
-            .collect();
-        if order.len() == world.len() {
-            let mut done = vec![false; order.len()];
-            for start in 0..order.len() {
-                if done[start] {
-                    continue;
-                }
-                // Position `i` must receive world[order[i]].
-                let first = world[start];
-                let mut i = start;
-                loop {
-                    done[i] = true;
-                    let src = order[i] as usize;
-                    if src == start {
-                        world[i] = first;
-                        break;
-                    }
-                    world[i] = world[src];
-                    i = src;
-                }
-            }
-        } else {
-            // A builder that duplicates primitives (spatial splits) gets a copy.
-            world = order.iter().map(|&p| world[p as usize]).collect();
-            global = order
+        // Chunk `top.primitive_indices[k]` is the k-th primitive the top level reports.
+        let chunks: Vec<(CwBvh, u32)> = {
+            let mut slots: Vec<Option<(CwBvh, u32)>> = chunks.into_iter().map(Some).collect();
+            top.primitive_indices
                 .iter()
-                .map(|&p| if (p as usize) < n { p } else { SENTINEL })
-                .collect();
+                .map(|&c| slots[c as usize].take().expect("each chunk once"))
+                .collect()
+        };
+
+        // Permute the triangles in place, following the cycles of `order`:
+        // position i receives world[order[i]].
+        let mut done = vec![false; n];
+        for start in 0..n {
+            if done[start] {
+                continue;
+            }
+            let first = world[start];
+            let mut i = start;
+            loop {
+                done[i] = true;
+                let src = order[i] as usize;
+                if src == start {
+                    world[i] = first;
+                    break;
+                }
+                world[i] = world[src];
+                i = src;
+            }
         }
         RayScene {
-            bvh,
+            top,
+            chunks,
             tris: world,
-            global,
+            global: order,
             instance_start,
         }
     }
 
-    /// Number of scene triangles (the sentinel is not counted).
+    /// Number of scene triangles.
     pub fn triangle_count(&self) -> usize {
         *self.instance_start.last().unwrap_or(&0) as usize
     }
 
     /// Approximate heap bytes held.
     pub fn memory_bytes(&self) -> usize {
-        self.bvh.nodes.capacity() * std::mem::size_of::<obvhs::cwbvh::node::CwBvhNode>()
-            + self.bvh.primitive_indices.capacity() * 4
+        let node = std::mem::size_of::<obvhs::cwbvh::node::CwBvhNode>();
+        std::iter::once(&self.top)
+            .chain(self.chunks.iter().map(|c| &c.0))
+            .map(|b| b.nodes.capacity() * node + b.primitive_indices.capacity() * 4)
+            .sum::<usize>()
             + self.tris.capacity() * 36
             + self.global.capacity() * 4
             + self.instance_start.capacity() * 4
     }
 
-    /// Number of BVH nodes (8-wide).
+    /// Number of BVH nodes (8-wide), both levels.
     pub fn bvh_node_count(&self) -> usize {
-        self.bvh.nodes.len()
+        self.top.nodes.len() + self.chunks.iter().map(|c| c.0.nodes.len()).sum::<usize>()
+    }
+
+    /// Number of bottom-level chunks.
+    pub fn chunk_count(&self) -> usize {
+        self.chunks.len()
     }
 
     fn resolve(&self, prim: usize, t: f32, uv: [f32; 2]) -> Hit {
@@ -231,32 +308,34 @@ impl RayScene {
             return (None, stats);
         }
         let w = Watertight::new(ray);
-        let mut hit = RayHit::none();
-        let mut best_uv = [0.0f32; 2];
+        let mut best: Option<usize> = None;
+        let mut top_hit = RayHit::none();
         let ob = ObRay::new(ray.origin.into(), ray.direction.into(), ray.t_min, ray.t_max);
-        self.bvh.ray_traverse(ob, &mut hit, |r, id| {
-            stats.triangle_tests += 1;
-            if self.global[id] == SENTINEL {
-                return f32::INFINITY;
-            }
-            match w.intersect(&self.tris[id], r.tmin, r.tmax) {
-                Some((t, uv)) => {
-                    best_uv = uv;
-                    t
-                }
-                None => f32::INFINITY,
+        self.top.ray_traverse(ob, &mut top_hit, |r, c| {
+            let (bvh, offset) = &self.chunks[c];
+            let offset = *offset as usize;
+            let mut hit = RayHit::none();
+            let inner = ObRay::new(r.origin, r.direction, r.tmin, r.tmax);
+            bvh.ray_traverse(inner, &mut hit, |rr, id| {
+                stats.triangle_tests += 1;
+                w.intersect(&self.tris[offset + id], rr.tmin, rr.tmax)
+                    .map_or(f32::INFINITY, |h| h.0)
+            });
+            if hit.t < r.tmax && hit.primitive_id != u32::MAX {
+                best = Some(offset + hit.primitive_id as usize);
+                hit.t
+            } else {
+                f32::INFINITY
             }
         });
-        if hit.t < ray.t_max && hit.primitive_id != u32::MAX {
-            let prim = hit.primitive_id as usize;
-            // Barycentrics of the winning triangle (recompute: the closure
-            // may have seen later, farther candidates).
-            let uv = w
-                .intersect(&self.tris[prim], ray.t_min, ray.t_max)
-                .map_or(best_uv, |h| h.1);
-            (Some(self.resolve(prim, hit.t, uv)), stats)
-        } else {
-            (None, stats)
+        match best {
+            Some(prim) if top_hit.t < ray.t_max => {
+                let uv = w
+                    .intersect(&self.tris[prim], ray.t_min, ray.t_max)
+                    .map_or([0.0; 2], |h| h.1);
+                (Some(self.resolve(prim, top_hit.t, uv)), stats)
+            }
+            _ => (None, stats),
         }
     }
 
@@ -268,12 +347,19 @@ impl RayScene {
         }
         let w = Watertight::new(ray);
         let ob = ObRay::new(ray.origin.into(), ray.direction.into(), ray.t_min, ray.t_max);
-        !self.bvh.ray_traverse_miss(ob, |r, id| {
-            if self.global[id] == SENTINEL {
-                return f32::INFINITY;
+        !self.top.ray_traverse_miss(ob, |r, c| {
+            let (bvh, offset) = &self.chunks[c];
+            let offset = *offset as usize;
+            let inner = ObRay::new(r.origin, r.direction, r.tmin, r.tmax);
+            let missed = bvh.ray_traverse_miss(inner, |rr, id| {
+                w.intersect(&self.tris[offset + id], rr.tmin, rr.tmax)
+                    .map_or(f32::INFINITY, |h| h.0)
+            });
+            if missed {
+                f32::INFINITY
+            } else {
+                r.tmin
             }
-            w.intersect(&self.tris[id], r.tmin, r.tmax)
-                .map_or(f32::INFINITY, |h| h.0)
         })
     }
 
@@ -324,24 +410,6 @@ fn padding(world: &[[Vec3; 3]]) -> f32 {
     } else {
         0.0
     }
-}
-
-/// A degenerate triangle just beyond the maximum corner of the scene.
-fn sentinel_triangle(world: &[[Vec3; 3]]) -> Option<[Vec3; 3]> {
-    let mut hi = Vec3::splat(f32::NEG_INFINITY);
-    let mut lo = Vec3::splat(f32::INFINITY);
-    for t in world {
-        for v in t {
-            hi = hi.max(*v);
-            lo = lo.min(*v);
-        }
-    }
-    if !(lo.x <= hi.x) {
-        return None;
-    }
-    let pad = (hi - lo).max_element().max(hi.abs().max_element() * 1e-6).max(1e-30) * 1e-3;
-    let p = hi + Vec3::splat(pad);
-    Some([p, p, p])
 }
 
 /// Per-ray precomputation of the watertight test.

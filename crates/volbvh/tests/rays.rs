@@ -163,7 +163,14 @@ fn closest_hit_agrees_with_brute_force_on_a_triangle_soup() {
             [c + rng.dir() * 0.5, c + rng.dir() * 0.5, c + rng.dir() * 0.5]
         })
         .collect();
-    let scene = RayScene::from_triangles(tris.clone());
+    // 2000 triangles in chunks of 97: the two-level path with many chunks.
+    for chunk in [volbvh::CHUNK_TRIANGLES, 97] {
+        check_soup(&tris, chunk, &mut rng);
+    }
+}
+
+fn check_soup(tris: &[[Vec3; 3]], chunk: usize, rng: &mut Rng) {
+    let scene = RayScene::from_triangles_chunked(tris.to_vec(), chunk);
     let rays: Vec<Ray> = (0..3000)
         .map(|_| Ray::new(Vec3::new(rng.f(), rng.f(), rng.f()) * 10.0, rng.dir()))
         .collect();
@@ -171,7 +178,7 @@ fn closest_hit_agrees_with_brute_force_on_a_triangle_soup() {
     let occl = scene.occluded_batch(&rays);
     let mut hits = 0;
     for (k, ray) in rays.iter().enumerate() {
-        let want = brute_force(&tris, ray);
+        let want = brute_force(tris, ray);
         let got = batch[k];
         assert_eq!(got.is_some(), occl[k]);
         match (want, got) {
