@@ -56,14 +56,14 @@ fn preprocess(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
     let exe = std::env::current_exe()?;
     let tmp = std::env::temp_dir().join(format!("xtask-bench-{}", std::process::id()));
     let mut rows = Vec::new();
-    println!(
+    outln!(
         "machine: {} threads; each run is `cargo xtask bake SCENE --until bvh` in a fresh process\n",
         rayon::current_num_threads()
     );
-    println!(
+    outln!(
         "| scene | triangles | load s | cluster s | bvh s | total s | peak MiB | bytes/tri | s per (n log2 n) × 1e7 |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    outln!("|---|---|---|---|---|---|---|---|---|");
     for s in scenes {
         let out = tmp.join(rows.len().to_string());
         let mut cmd = std::process::Command::new(&exe);
@@ -83,7 +83,7 @@ fn preprocess(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
         let total = report["total_seconds"].as_f64().unwrap_or(0.0);
         let peak = report["peak_memory_bytes"].as_f64().unwrap_or(0.0);
         let nlogn = n * n.max(2.0).log2();
-        println!(
+        outln!(
             "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0} | {:.0} | {:.3} |",
             s,
             n,
@@ -117,8 +117,8 @@ impl Rng {
 
 fn rays(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
-    println!("| scene | triangles | chunks | query | threads | Mrays/s | hit rate | tests/ray |");
-    println!("|---|---|---|---|---|---|---|---|");
+    outln!("| scene | triangles | chunks | query | threads | Mrays/s | hit rate | tests/ray |");
+    outln!("|---|---|---|---|---|---|---|---|");
     for s in scenes {
         let src = SceneSource::parse(s)?;
         let (scene, _) = pipeline::load(&src, true)?;
@@ -171,11 +171,11 @@ fn rays(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
             let occluded = pool.install(|| rs.occluded_batch(&rays)).iter().filter(|&&b| b).count();
             let any = n as f64 / t.elapsed().as_secs_f64() / 1e6;
             let tri = rs.triangle_count();
-            println!(
+            outln!(
                 "| {s} | {tri} | closest-hit | {threads} | {closest:.2} | {:.3} | {per_ray:.1} |",
                 hits as f64 / n as f64
             );
-            println!(
+            outln!(
                 "| {s} | {tri} | any-hit | {threads} | {any:.2} | {:.3} | |",
                 occluded as f64 / n as f64
             );

@@ -10,6 +10,13 @@
 //! `cad:TRIANGLES[:SEED]` (e.g. `cad:250k`) for a generated CAD-like scene.
 //! Errors print their whole context chain and exit with status 2.
 
+/// `println!` that ends the program quietly when stdout is a closed pipe.
+macro_rules! outln {
+    ($($t:tt)*) => {
+        $crate::emit(&format!("{}\n", format_args!($($t)*)))
+    };
+}
+
 mod bench;
 mod pipeline;
 
@@ -99,13 +106,16 @@ fn run() -> Result<()> {
             print_report(&report);
             if check {
                 pipeline::check_well_formed(&baked)?;
-                println!("validators: all hierarchies well formed");
+                emit("validators: all hierarchies well formed\n");
             }
             let json = serde_json::to_vec_pretty(&report)?;
             let path = out.join("report.json");
             pipeline::write_atomic(&path, &json)?;
             drop(baked);
-            println!("results: {}", std::fs::canonicalize(&out).unwrap_or(out).display());
+            emit(&format!(
+                "results: {}\n",
+                std::fs::canonicalize(&out).unwrap_or(out).display()
+            ));
             Ok(())
         }
         Command::Bench {
@@ -123,14 +133,30 @@ fn run() -> Result<()> {
     }
 }
 
+/// Writes to stdout; a closed pipe (`| head`) ends the program quietly.
+pub fn emit(text: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: writing to stdout: {e}");
+        std::process::exit(2);
+    }
+}
+
 fn mb(b: usize) -> f64 {
     b as f64 / (1024.0 * 1024.0)
 }
 
 fn print_report(r: &pipeline::Report) {
+    use std::fmt::Write as _;
+    let mut o = String::new();
     if let Some(l) = &r.load {
-        println!("stage 1 load      {:8.3} s  {}", l.seconds, l.scene);
-        println!(
+        let _ = writeln!(o, "stage 1 load      {:8.3} s  {}", l.seconds, l.scene);
+        let _ = writeln!(
+            o,
             "  {} meshes, {} instances, {} triangles ({} unique), {} materials ({} emissive), {} lights, sky: {}",
             l.meshes,
             l.instances,
@@ -142,15 +168,16 @@ fn print_report(r: &pipeline::Report) {
             l.sky
         );
         for w in l.warnings.iter().take(20) {
-            println!("  warning: {w}");
+            let _ = writeln!(o, "  warning: {w}");
         }
         if l.warnings.len() > 20 {
-            println!("  ... and {} more warnings (see report.json)", l.warnings.len() - 20);
+            let _ = writeln!(o, "  ... and {} more warnings (see report.json)", l.warnings.len() - 20);
         }
     }
     if let Some(c) = &r.cluster {
-        println!("stage 2a cluster  {:8.3} s", c.seconds);
-        println!(
+        let _ = writeln!(o, "stage 2a cluster  {:8.3} s", c.seconds);
+        let _ = writeln!(
+            o,
             "  {} surfaces ({} placed), {} face-cluster nodes, max depth {}, {:.1} MiB",
             c.surfaces,
             c.instanced_surfaces,
@@ -160,20 +187,23 @@ fn print_report(r: &pipeline::Report) {
         );
     }
     if let Some(b) = &r.bvh {
-        println!("stage 2b bvh      {:8.3} s", b.seconds);
-        println!(
+        let _ = writeln!(o, "stage 2b bvh      {:8.3} s", b.seconds);
+        let _ = writeln!(o,
             "  volume clusters: {} nodes over {} surfaces, depth {}; lights: {} nodes over {} items, depth {}, {} distant",
             b.volume_nodes, b.volume_items, b.volume_depth, b.light_nodes, b.light_items, b.light_depth, b.distant_lights
         );
-        println!(
-            "  ray BVH: {} triangles, {} nodes; {:.1} MiB",
+        let _ = writeln!(
+            o,
+            "  ray BVH: {} triangles in {} chunks, {} nodes; {:.1} MiB",
             b.ray_triangles,
+            b.ray_chunks,
             b.ray_bvh_nodes,
             mb(b.bytes)
         );
     }
     if let Some(p) = r.peak_memory_bytes {
-        println!(
+        let _ = writeln!(
+            o,
             "total {:.3} s on {} threads, peak memory {:.1} MiB ({:.0} bytes/triangle)",
             r.total_seconds,
             r.threads,
@@ -181,4 +211,5 @@ fn print_report(r: &pipeline::Report) {
             r.peak_bytes_per_triangle.unwrap_or(0.0)
         );
     }
+    emit(&o);
 }

@@ -206,7 +206,7 @@ pub fn load(src: &SceneSource, quiet: bool) -> Result<(Scene, LoadStats)> {
     let t = Instant::now();
     let pb = spinner("loading", quiet);
     let scene = match src {
-        SceneSource::File(p) => scene::load(p).with_context(|| format!("loading {}", p.display()))?,
+        SceneSource::File(p) => scene::load(p).context("stage 1 (load) failed")?,
         SceneSource::Cad(params) => scene::validate(scene::generate::cad_scene(params), &src.name())?,
     };
     pb.finish_and_clear();

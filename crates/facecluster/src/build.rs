@@ -85,7 +85,7 @@ pub(crate) fn dual_graph(positions: &[Vec3], triangles: &[[u32; 3]], materials: 
         i = j;
     }
     // Faces sharing two edges (folds) get one dual edge with the summed length.
-    edges.sort_unstable_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+    edges.sort_unstable_by_key(|a| (a.0, a.1));
     let mut merged: Vec<(u32, u32, f64)> = Vec::with_capacity(edges.len());
     for e in edges {
         match merged.last_mut() {

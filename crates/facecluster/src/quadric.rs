@@ -112,6 +112,7 @@ pub fn smallest_eigenvalue(m: [f64; 6]) -> f64 {
 /// rotations: robust for repeated and zero eigenvalues. Returns eigenvalues
 /// in ascending order and the matching unit eigenvectors as matrix columns,
 /// forming a right-handed frame.
+#[allow(clippy::needless_range_loop)] // the rotation indexes rows and columns alike
 pub fn symmetric_eigen(m: [f64; 6]) -> (DVec3, DMat3) {
     let mut a = [[m[0], m[1], m[2]], [m[1], m[3], m[4]], [m[2], m[4], m[5]]];
     let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
@@ -210,6 +211,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::needless_range_loop)]
     fn triangle_second_moment_matches_monte_carlo() {
         let (p0, p1, p2) = (
             DVec3::new(0.2, -1.0, 0.5),

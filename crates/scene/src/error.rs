@@ -10,12 +10,12 @@ use std::path::PathBuf;
 #[non_exhaustive]
 pub enum SceneError {
     /// The file could not be read. Check the path and permissions.
-    #[error("{path}: cannot read: {source}")]
+    #[error("{path}: cannot read: {cause}")]
     Io {
         /// File that failed.
         path: PathBuf,
-        /// Underlying error.
-        source: std::io::Error,
+        /// Underlying error (already part of the message).
+        cause: std::io::Error,
     },
     /// The extension is not one of `.gltf`, `.glb`, `.obj`, `.obj.gz`, `.toml`.
     #[error("{path}: unsupported file type (expected .gltf, .glb, .obj, .obj.gz or .toml)")]

@@ -45,9 +45,9 @@ pub(crate) fn load_gltf(
     scene: &mut Scene,
 ) -> Result<(), SceneError> {
     let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
+    let bytes = std::fs::read(path).map_err(|cause| SceneError::Io {
         path: path.to_path_buf(),
-        source,
+        cause,
     })?;
     let base = path.parent().unwrap_or(Path::new("."));
     crate::guard_panic(&file, "glTF", || {
@@ -177,7 +177,7 @@ fn load_inner(
                 problem: "is listed as a scene root but also has a parent".into(),
             });
         }
-        visit(&root, world_from_file, &mut on_path, &mut ctx, &doc, name_prefix, scene)?;
+        visit(&root, world_from_file, &mut on_path, &mut ctx, name_prefix, scene)?;
     }
     Ok(())
 }
@@ -193,7 +193,6 @@ fn visit(
     parent: Mat4,
     on_path: &mut [bool],
     ctx: &mut Ctx,
-    doc: &gltf::Document,
     prefix: &str,
     scene: &mut Scene,
 ) -> Result<(), SceneError> {
@@ -278,7 +277,7 @@ fn visit(
         }
     }
     for child in node.children() {
-        visit(&child, world, on_path, ctx, doc, prefix, scene)?;
+        visit(&child, world, on_path, ctx, prefix, scene)?;
     }
     on_path[node.index()] = false;
     Ok(())
@@ -348,10 +347,10 @@ fn check_accessor(acc: &gltf::Accessor, buffers: &[gltf::buffer::Data]) -> Resul
             gltf::accessor::sparse::IndexType::U16 => 2,
             gltf::accessor::sparse::IndexType::U32 => 4,
         };
-        check_view_range(&idx.view(), idx.offset() as usize, n, isize, isize, buffers)
+        check_view_range(&idx.view(), idx.offset(), n, isize, isize, buffers)
             .map_err(|e| format!("accessor {} sparse indices: {e}", acc.index()))?;
         let vals = sparse.values();
-        check_view_range(&vals.view(), vals.offset() as usize, n, elem, elem, buffers)
+        check_view_range(&vals.view(), vals.offset(), n, elem, elem, buffers)
             .map_err(|e| format!("accessor {} sparse values: {e}", acc.index()))?;
     }
     Ok(())

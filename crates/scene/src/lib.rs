@@ -106,9 +106,9 @@ pub(crate) fn load_model_into(
 
 /// Reads a file, gunzipping it when its name ends in `.gz`.
 pub(crate) fn read_maybe_gz(path: &Path) -> Result<Vec<u8>, SceneError> {
-    let io = |source| SceneError::Io {
+    let io = |cause| SceneError::Io {
         path: path.to_path_buf(),
-        source,
+        cause,
     };
     let raw = std::fs::read(path).map_err(io)?;
     if !has_ext(path, "gz") {

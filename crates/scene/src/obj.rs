@@ -35,6 +35,8 @@ pub(crate) fn load_obj(
     let bytes = crate::read_maybe_gz(path)?;
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
 
+    // Some LoadOptions fields exist only with tobj features another crate may enable.
+    #[allow(clippy::needless_update)]
     let opts = tobj::LoadOptions {
         triangulate: false,
         single_index: true,

@@ -38,6 +38,7 @@
 use std::path::{Path, PathBuf};
 
 use glam::{EulerRot, Mat4, Quat, Vec3};
+use rayon::prelude::*;
 use serde::Deserialize;
 
 use crate::error::SceneError;
@@ -125,9 +126,9 @@ struct ObjectEntry {
 /// Loads a scene file and every model it names.
 pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+    let text = std::fs::read_to_string(path).map_err(|cause| SceneError::Io {
         path: path.to_path_buf(),
-        source,
+        cause,
     })?;
     let doc: Doc = toml::from_str(&text).map_err(|e| SceneError::SceneFile {
         file: file.clone(),
@@ -144,6 +145,9 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
         settings: doc.settings,
         ..Default::default()
     };
+    // Expand every entry first, then load the files in parallel, each into
+    // its own scene, and append them in file order (deterministic).
+    let mut jobs: Vec<(PathBuf, Vec<PathBuf>, glam::Mat4, String)> = Vec::new();
     for entry in &doc.model {
         let paths = expand(&dir.join(&entry.path)).map_err(|message| SceneError::SceneFile {
             file: file.clone(),
@@ -164,15 +168,25 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
             });
         }
         for p in paths {
-            let first_instance = scene.instances.len();
-            crate::load_model_into(&p, &mtl, m, &prefix, &mut scene)?;
-            for inst in &mut scene.instances[first_instance..] {
-                // glTF already applied `m` at its root; OBJ instances start at identity.
-                if crate::is_obj(&p) {
-                    inst.world_from_object = m * inst.world_from_object;
+            jobs.push((p, mtl.clone(), m, prefix.clone()));
+        }
+    }
+    let parts: Vec<Result<Scene, SceneError>> = jobs
+        .par_iter()
+        .map(|(p, mtl, m, prefix)| {
+            let mut part = Scene::default();
+            crate::load_model_into(p, mtl, *m, prefix, &mut part)?;
+            if crate::is_obj(p) {
+                // glTF applies `m` at its root; OBJ instances start at identity.
+                for inst in &mut part.instances {
+                    inst.world_from_object = *m * inst.world_from_object;
                 }
             }
-        }
+            Ok(part)
+        })
+        .collect();
+    for part in parts {
+        append(&mut scene, part?);
     }
     if let Some(sky) = doc.sky {
         scene.sky = Some(sky);
@@ -210,6 +224,33 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
         }
     }
     Ok(scene)
+}
+
+/// Appends `src` to `dst`, renumbering its meshes, materials and textures.
+fn append(dst: &mut Scene, src: Scene) {
+    let (mesh_base, mat_base, tex_base) = (
+        dst.meshes.len() as u32,
+        dst.materials.len() as u32,
+        dst.textures.len() as u32,
+    );
+    dst.textures.extend(src.textures);
+    dst.materials.extend(src.materials.into_iter().map(|mut m| {
+        m.base_color_texture = m.base_color_texture.map(|t| t + tex_base);
+        m
+    }));
+    dst.meshes.extend(src.meshes.into_iter().map(|mut m| {
+        for id in &mut m.material_ids {
+            *id += mat_base;
+        }
+        m
+    }));
+    dst.instances.extend(src.instances.into_iter().map(|mut i| {
+        i.mesh += mesh_base;
+        i
+    }));
+    dst.lights.extend(src.lights);
+    dst.cameras.extend(src.cameras);
+    dst.warnings.extend(src.warnings);
 }
 
 /// Expands a `*` in the last path component (sorted for determinism).
