@@ -160,23 +160,24 @@ fn rays(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
         let per_ray = tests as f64 / 20_000.0;
         for threads in [1, rayon::current_num_threads()] {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
-            let t = Instant::now();
-            let hits = pool
-                .install(|| rs.intersect_batch(&rays))
-                .iter()
-                .filter(|h| h.is_some())
-                .count();
-            let closest = n as f64 / t.elapsed().as_secs_f64() / 1e6;
-            let t = Instant::now();
-            let occluded = pool.install(|| rs.occluded_batch(&rays)).iter().filter(|&&b| b).count();
-            let any = n as f64 / t.elapsed().as_secs_f64() / 1e6;
+            // Best of three: these machines are shared and noisy.
+            let (mut closest, mut any, mut hits, mut occluded) = (0f64, 0f64, 0, 0);
+            for _ in 0..3 {
+                let t = Instant::now();
+                hits = pool.install(|| rs.intersect_batch(&rays)).iter().filter(|h| h.is_some()).count();
+                closest = closest.max(n as f64 / t.elapsed().as_secs_f64() / 1e6);
+                let t = Instant::now();
+                occluded = pool.install(|| rs.occluded_batch(&rays)).iter().filter(|&&b| b).count();
+                any = any.max(n as f64 / t.elapsed().as_secs_f64() / 1e6);
+            }
             let tri = rs.triangle_count();
+            let ch = rs.chunk_count();
             outln!(
-                "| {s} | {tri} | closest-hit | {threads} | {closest:.2} | {:.3} | {per_ray:.1} |",
+                "| {s} | {tri} | {ch} | closest-hit | {threads} | {closest:.2} | {:.3} | {per_ray:.1} |",
                 hits as f64 / n as f64
             );
             outln!(
-                "| {s} | {tri} | any-hit | {threads} | {any:.2} | {:.3} | |",
+                "| {s} | {tri} | {ch} | any-hit | {threads} | {any:.2} | {:.3} | |",
                 occluded as f64 / n as f64
             );
             rows.push(Row {
