@@ -164,7 +164,11 @@ fn rays(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
             let (mut closest, mut any, mut hits, mut occluded) = (0f64, 0f64, 0, 0);
             for _ in 0..3 {
                 let t = Instant::now();
-                hits = pool.install(|| rs.intersect_batch(&rays)).iter().filter(|h| h.is_some()).count();
+                hits = pool
+                    .install(|| rs.intersect_batch(&rays))
+                    .iter()
+                    .filter(|h| h.is_some())
+                    .count();
                 closest = closest.max(n as f64 / t.elapsed().as_secs_f64() / 1e6);
                 let t = Instant::now();
                 occluded = pool.install(|| rs.occluded_batch(&rays)).iter().filter(|&&b| b).count();
