@@ -61,7 +61,7 @@ fn preprocess(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
         rayon::current_num_threads()
     );
     outln!(
-        "| scene | triangles | load s | cluster s | bvh s | total s | peak MiB | bytes/tri | s per (n log2 n) × 1e7 |"
+        "| scene | triangles | load s | cluster s | rays + bvh s | total s | peak MiB | bytes/tri | s per (n log2 n) × 1e7 |"
     );
     outln!("|---|---|---|---|---|---|---|---|---|");
     for s in scenes {
@@ -89,7 +89,7 @@ fn preprocess(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
             n,
             report["load"]["seconds"].as_f64().unwrap_or(0.0),
             report["cluster"]["seconds"].as_f64().unwrap_or(0.0),
-            report["bvh"]["seconds"].as_f64().unwrap_or(0.0),
+            report["rays"]["seconds"].as_f64().unwrap_or(0.0) + report["bvh"]["seconds"].as_f64().unwrap_or(0.0),
             total,
             peak / 1048576.0,
             peak / n.max(1.0),

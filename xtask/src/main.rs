@@ -244,6 +244,17 @@ fn print_report(r: &pipeline::Report) {
             let _ = writeln!(o, "  ... and {} more warnings (see report.json)", l.warnings.len() - 20);
         }
     }
+    if let Some(x) = &r.rays {
+        let _ = writeln!(o, "stage 2b rays     {:8.3} s", x.seconds);
+        let _ = writeln!(
+            o,
+            "  ray BVH: {} triangles in {} chunks, {} nodes, {:.1} MiB",
+            x.triangles,
+            x.chunks,
+            x.nodes,
+            mb(x.bytes)
+        );
+    }
     if let Some(c) = &r.cluster {
         let _ = writeln!(o, "stage 2a cluster  {:8.3} s", c.seconds);
         let _ = writeln!(
@@ -258,16 +269,16 @@ fn print_report(r: &pipeline::Report) {
     }
     if let Some(b) = &r.bvh {
         let _ = writeln!(o, "stage 2b bvh      {:8.3} s", b.seconds);
-        let _ = writeln!(o,
-            "  volume clusters: {} nodes over {} surfaces, depth {}; lights: {} nodes over {} items, depth {}, {} distant",
-            b.volume_nodes, b.volume_items, b.volume_depth, b.light_nodes, b.light_items, b.light_depth, b.distant_lights
-        );
         let _ = writeln!(
             o,
-            "  ray BVH: {} triangles in {} chunks, {} nodes; {:.1} MiB",
-            b.ray_triangles,
-            b.ray_chunks,
-            b.ray_bvh_nodes,
+            "  volume clusters: {} nodes over {} surfaces, depth {}; lights: {} nodes over {} items, depth {}, {} distant; {:.1} MiB",
+            b.volume_nodes,
+            b.volume_items,
+            b.volume_depth,
+            b.light_nodes,
+            b.light_items,
+            b.light_depth,
+            b.distant_lights,
             mb(b.bytes)
         );
     }

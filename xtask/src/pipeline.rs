@@ -18,9 +18,13 @@ use volbvh::{Aabb, MeshRef, RayScene, VolumeHierarchy};
 pub enum Stage {
     /// Stage 1: read and validate the scene.
     Load,
+    /// Stage 2b, first half: the ray-casting BVH over all triangles. It needs
+    /// only the scene, and runs before clustering so that its builder's
+    /// transient memory never coincides with the face-cluster hierarchies.
+    Rays,
     /// Stage 2a: face-cluster hierarchies.
     Cluster,
-    /// Stage 2b: volume hierarchies and the ray-casting BVH.
+    /// Stage 2b, second half: the volume and light hierarchies.
     Bvh,
 }
 
@@ -132,13 +136,22 @@ pub struct BvhStats {
     pub light_depth: usize,
     /// Directional lights and sky, which have no position and stay outside it.
     pub distant_lights: usize,
+    /// Bytes held by the two hierarchies.
+    pub bytes: usize,
+    /// Wall time, seconds.
+    pub seconds: f64,
+}
+
+/// Ray-casting BVH statistics.
+#[derive(Debug, Serialize)]
+pub struct RayStats {
     /// Triangles in the ray-casting BVH.
-    pub ray_triangles: usize,
-    /// Nodes of the ray-casting BVH (8-wide), both levels.
-    pub ray_bvh_nodes: usize,
-    /// Bottom-level chunks of the ray-casting BVH.
-    pub ray_chunks: usize,
-    /// Bytes held by the hierarchies and the ray BVH.
+    pub triangles: usize,
+    /// Bottom-level chunks.
+    pub chunks: usize,
+    /// Nodes (8-wide), both levels.
+    pub nodes: usize,
+    /// Bytes held.
     pub bytes: usize,
     /// Wall time, seconds.
     pub seconds: f64,
@@ -151,6 +164,8 @@ pub struct Report {
     pub stages: Vec<Stage>,
     /// Stage 1.
     pub load: Option<LoadStats>,
+    /// Stage 2b, ray-casting BVH.
+    pub rays: Option<RayStats>,
     /// Stage 2a.
     pub cluster: Option<ClusterStats>,
     /// Stage 2b.
@@ -299,16 +314,46 @@ fn surface_world_box(scene: &Scene, clusters: &[FaceClusters], s: SurfaceRef) ->
     Aabb::from_points(obb.corners().map(|c| inst.world_from_object.transform_point3(c)))
 }
 
-/// Stage 2b: volume hierarchy over all surfaces, light hierarchy over the
-/// emitters and positional lights, and the ray-casting BVH.
-#[allow(clippy::type_complexity)]
+/// Stage 2b, first half: every included instance's triangles in the
+/// ray-casting BVH.
+pub fn rays(scene: &Scene, quiet: bool) -> (RayScene, RayStats) {
+    let t = Instant::now();
+    let pb = spinner("ray-casting BVH", quiet);
+    let meshes: Vec<MeshRef> = scene
+        .meshes
+        .iter()
+        .map(|m| MeshRef {
+            positions: &m.positions,
+            triangles: &m.triangles,
+        })
+        .collect();
+    let placed: Vec<(u32, glam::Mat4)> = scene
+        .instances
+        .iter()
+        .filter(|i| !i.overrides.exclude)
+        .map(|i| (i.mesh, i.world_from_object))
+        .collect();
+    let rays = RayScene::build_chunked(&meshes, &placed, scene.settings.ray_chunk_triangles);
+    pb.finish_and_clear();
+    let stats = RayStats {
+        triangles: rays.triangle_count(),
+        chunks: rays.chunk_count(),
+        nodes: rays.bvh_node_count(),
+        bytes: rays.memory_bytes(),
+        seconds: t.elapsed().as_secs_f64(),
+    };
+    (rays, stats)
+}
+
+/// Stage 2b, second half: the volume hierarchy over all surfaces and the
+/// light hierarchy over the emitters and positional lights.
 pub fn bvh(
     scene: &Scene,
     clusters: &[FaceClusters],
     quiet: bool,
-) -> Result<((VolumeHierarchy, Vec<SurfaceRef>), VolumeHierarchy, RayScene, BvhStats)> {
+) -> ((VolumeHierarchy, Vec<SurfaceRef>), VolumeHierarchy, BvhStats) {
     let t = Instant::now();
-    let pb = spinner("volume clusters and ray BVH", quiet);
+    let pb = spinner("volume clusters", quiet);
     let mut refs = Vec::new();
     for (i, inst) in scene.instances.iter().enumerate() {
         if inst.overrides.exclude {
@@ -349,21 +394,6 @@ pub fn bvh(
         || VolumeHierarchy::build(&boxes),
         || VolumeHierarchy::build(&light_boxes),
     );
-    let meshes: Vec<MeshRef> = scene
-        .meshes
-        .iter()
-        .map(|m| MeshRef {
-            positions: &m.positions,
-            triangles: &m.triangles,
-        })
-        .collect();
-    let placed: Vec<(u32, glam::Mat4)> = scene
-        .instances
-        .iter()
-        .filter(|i| !i.overrides.exclude)
-        .map(|i| (i.mesh, i.world_from_object))
-        .collect();
-    let rays = RayScene::build_chunked(&meshes, &placed, scene.settings.ray_chunk_triangles);
     pb.finish_and_clear();
     let vbytes =
         |v: &VolumeHierarchy| v.nodes.capacity() * std::mem::size_of::<volbvh::VolumeNode>() + v.items.capacity() * 24;
@@ -375,13 +405,10 @@ pub fn bvh(
         light_nodes: lights.nodes.len(),
         light_depth: lights.depth(),
         distant_lights: distant,
-        ray_triangles: rays.triangle_count(),
-        ray_bvh_nodes: rays.bvh_node_count(),
-        ray_chunks: rays.chunk_count(),
-        bytes: vbytes(&volumes) + vbytes(&lights) + rays.memory_bytes() + refs.capacity() * 8,
+        bytes: vbytes(&volumes) + vbytes(&lights) + refs.capacity() * 8,
         seconds: t.elapsed().as_secs_f64(),
     };
-    Ok(((volumes, refs), lights, rays, stats))
+    ((volumes, refs), lights, stats)
 }
 
 /// Peak resident set size of this process (Linux), bytes.
@@ -431,6 +458,13 @@ pub fn bake(src: &SceneSource, until: Stage, quiet: bool, ray_chunk: Option<usiz
         lights: None,
         rays: None,
     };
+    if until >= Stage::Rays {
+        let (rays, stats) = rays(&baked.scene, quiet);
+        baked.rays = Some(rays);
+        report.stages.push(Stage::Rays);
+        report.stage_peak_bytes.push((Stage::Rays, peak_memory().unwrap_or(0)));
+        report.rays = Some(stats);
+    }
     if until >= Stage::Cluster {
         let (clusters, stats) = cluster(&baked.scene, quiet)?;
         baked.clusters = clusters;
@@ -441,10 +475,9 @@ pub fn bake(src: &SceneSource, until: Stage, quiet: bool, ray_chunk: Option<usiz
         report.cluster = Some(stats);
     }
     if until >= Stage::Bvh {
-        let (volumes, lights, rays, stats) = bvh(&baked.scene, &baked.clusters, quiet)?;
+        let (volumes, lights, stats) = bvh(&baked.scene, &baked.clusters, quiet);
         baked.volumes = Some(volumes);
         baked.lights = Some(lights);
-        baked.rays = Some(rays);
         report.stages.push(Stage::Bvh);
         report.stage_peak_bytes.push((Stage::Bvh, peak_memory().unwrap_or(0)));
         report.bvh = Some(stats);
