@@ -591,3 +591,30 @@ fn convert_material(m: &gltf::Material, ctx: &mut Ctx, scene: &mut Scene) -> Res
         roughness: pbr.roughness_factor(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gltf::mesh::Mode;
+
+    #[test]
+    fn strips_and_fans_assemble_with_consistent_winding() {
+        let idx = [0, 1, 2, 3, 4];
+        assert_eq!(assemble(Mode::Triangles, &idx[..3]), vec![[0, 1, 2]]);
+        // Strip: every other triangle swaps its first two vertices.
+        assert_eq!(
+            assemble(Mode::TriangleStrip, &idx),
+            vec![[0, 1, 2], [2, 1, 3], [2, 3, 4]]
+        );
+        assert_eq!(assemble(Mode::TriangleFan, &idx), vec![[0, 1, 2], [0, 2, 3], [0, 3, 4]]);
+        assert!(assemble(Mode::TriangleStrip, &idx[..2]).is_empty());
+        assert!(assemble(Mode::Lines, &idx).is_empty());
+    }
+
+    #[test]
+    fn percent_escapes_in_uris_are_decoded() {
+        assert_eq!(percent_decode("my%20tex.png"), "my tex.png");
+        assert_eq!(percent_decode("100%"), "100%");
+        assert_eq!(percent_decode("a%zzb"), "a%zzb");
+    }
+}
