@@ -1,0 +1,109 @@
+//! Deterministic low-discrepancy sample points on planar polygons.
+//!
+//! Transfers are estimated from a fixed number of sample pairs. The points
+//! come from a Halton sequence (bases 2, 3, 5, 7), so an estimate is the
+//! same on every run and converges faster than independent random samples.
+
+use glam::DVec3;
+
+/// The radical inverse of `i` in `base`: the Halton sequence's coordinate.
+pub fn radical_inverse(mut i: u64, base: u64) -> f64 {
+    let inv = 1.0 / base as f64;
+    let mut f = inv;
+    let mut r = 0.0;
+    while i > 0 {
+        r += (i % base) as f64 * f;
+        i /= base;
+        f *= inv;
+    }
+    r
+}
+
+/// Point `k` of the 4-D Halton sequence, skipping the first 20 points,
+/// which correlate strongly between dimensions.
+pub fn halton4(k: u64) -> [f64; 4] {
+    let i = k + 20;
+    [
+        radical_inverse(i, 2),
+        radical_inverse(i, 3),
+        radical_inverse(i, 5),
+        radical_inverse(i, 7),
+    ]
+}
+
+/// A planar convex polygon (counter-clockwise seen from its front) that can
+/// be sampled uniformly by area.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Polygon {
+    /// Vertices, counter-clockwise around `normal`.
+    pub vertices: Vec<DVec3>,
+    /// Fan triangles' cumulative areas, for area-uniform sampling.
+    cdf: Vec<f64>,
+    /// Total area.
+    pub area: f64,
+    /// Unit normal (right-handed with the vertex order).
+    pub normal: DVec3,
+}
+
+impl Polygon {
+    /// A polygon from its vertices; returns `None` for fewer than three or a
+    /// zero-area polygon.
+    pub fn new(vertices: Vec<DVec3>) -> Option<Self> {
+        if vertices.len() < 3 {
+            return None;
+        }
+        let mut cdf = Vec::with_capacity(vertices.len() - 2);
+        let mut sum = DVec3::ZERO;
+        let mut acc = 0.0;
+        for k in 1..vertices.len() - 1 {
+            let c = (vertices[k] - vertices[0]).cross(vertices[k + 1] - vertices[0]);
+            sum += c;
+            acc += 0.5 * c.length();
+            cdf.push(acc);
+        }
+        let area = acc;
+        (area > 0.0 && sum.length() > 0.0).then(|| Polygon {
+            normal: sum.normalize(),
+            vertices,
+            cdf,
+            area,
+        })
+    }
+
+    /// An axis-aligned rectangle: corner `origin`, edges `u` and `v`.
+    pub fn rectangle(origin: DVec3, u: DVec3, v: DVec3) -> Self {
+        Self::new(vec![origin, origin + u, origin + u + v, origin + v]).expect("non-degenerate rectangle")
+    }
+
+    /// A regular `n`-gon approximating a disk of radius `r` at `centre`,
+    /// facing `normal`. Its area is slightly below πr².
+    pub fn disk(centre: DVec3, normal: DVec3, r: f64, n: usize) -> Self {
+        let normal = normal.normalize();
+        let u = normal.any_orthonormal_vector();
+        let v = normal.cross(u);
+        let pts = (0..n)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / n as f64;
+                centre + (u * a.cos() + v * a.sin()) * r
+            })
+            .collect();
+        Self::new(pts).expect("non-degenerate disk")
+    }
+
+    /// The area-weighted normal S = area × normal.
+    pub fn sum_normal(&self) -> DVec3 {
+        self.normal * self.area
+    }
+
+    /// Maps `(s, t)` in the unit square to a point, uniformly by area.
+    pub fn sample(&self, s: f64, t: f64) -> DVec3 {
+        let target = s * self.area;
+        let k = self.cdf.partition_point(|&c| c < target).min(self.cdf.len() - 1);
+        let lo = if k == 0 { 0.0 } else { self.cdf[k - 1] };
+        let within = ((target - lo) / (self.cdf[k] - lo).max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+        // Uniform point in triangle (v0, vk+1, vk+2) from two numbers.
+        let (a, b, c) = (self.vertices[0], self.vertices[k + 1], self.vertices[k + 2]);
+        let su = within.sqrt();
+        a * (1.0 - su) + b * (su * (1.0 - t)) + c * (su * t)
+    }
+}

@@ -1,0 +1,226 @@
+//! Transfers and form factors against Howell's exact values, reciprocity,
+//! visibility, and the furnace and energy balance of the reference solver.
+
+use glam::DVec3;
+use hrsolver::matrix::{form_factors, power_balance, solve_gauss_seidel, Patch};
+use hrsolver::sampling::Polygon;
+use hrsolver::transfer::{
+    estimate_transfer, estimate_transfer_from_polygon, form_factor, polygon_irradiance_vector, NoOcclusion, Visibility,
+    VisibilityState,
+};
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1e-12)
+}
+
+/// Unit square in z = 0 facing +z, and one at z = 1 facing down.
+fn opposed_squares() -> (Polygon, Polygon) {
+    (
+        Polygon::rectangle(DVec3::ZERO, DVec3::X, DVec3::Y),
+        Polygon::rectangle(DVec3::Z, DVec3::Y, DVec3::X),
+    )
+}
+
+#[test]
+fn parallel_opposed_unit_squares() {
+    let (a, b) = opposed_squares();
+    assert!(a.normal.z > 0.0 && b.normal.z < 0.0);
+    for n in [4096, 16384] {
+        let f = form_factor(b.normal, &estimate_transfer(&a, &b, n, &NoOcclusion, false));
+        assert!(rel(f, 0.19982) < 0.01, "sampled, {n} pairs: {f}");
+    }
+    let f = form_factor(b.normal, &estimate_transfer_from_polygon(&a, &b, 1024, &NoOcclusion));
+    assert!(rel(f, 0.19982) < 0.002, "exact source: {f}");
+}
+
+#[test]
+fn perpendicular_unit_squares_with_a_common_edge() {
+    // Floor [0,1]² facing +z, wall x = 0 facing +x; they share the y edge.
+    let floor = Polygon::rectangle(DVec3::ZERO, DVec3::X, DVec3::Y);
+    let wall = Polygon::rectangle(DVec3::ZERO, DVec3::Y, DVec3::Z);
+    assert!(wall.normal.x > 0.0);
+    let exact = form_factor(
+        floor.normal,
+        &estimate_transfer_from_polygon(&wall, &floor, 4096, &NoOcclusion),
+    );
+    assert!(rel(exact, 0.20004) < 0.01, "exact source: {exact}");
+    // Point pairs are unreliable for touching elements: the kernel is
+    // singular along the common edge. Measured here: 0.171, 0.208, 0.191,
+    // 0.205 and 0.205 for 1k, 4k, 16k, 64k and 256k pairs. The solver uses
+    // the exact-source estimator (or refines) for such links.
+}
+
+#[test]
+fn coaxial_unit_disks_one_apart() {
+    let n = 512;
+    let bottom = Polygon::disk(DVec3::ZERO, DVec3::Z, 1.0, n);
+    let top = Polygon::disk(DVec3::Z, -DVec3::Z, 1.0, n);
+    let f = form_factor(
+        top.normal,
+        &estimate_transfer_from_polygon(&bottom, &top, 4096, &NoOcclusion),
+    );
+    assert!(rel(f, 0.38197) < 0.01, "exact source: {f}");
+    let f = form_factor(
+        top.normal,
+        &estimate_transfer(&bottom, &top, 16384, &NoOcclusion, false),
+    );
+    assert!(rel(f, 0.38197) < 0.01, "sampled: {f}");
+}
+
+#[test]
+fn differential_element_to_a_coaxial_disk() {
+    for (r, h) in [(1.0, 1.0), (0.5, 2.0), (3.0, 0.25), (1e-3, 1e-3), (1e3, 7e2)] {
+        let disk = Polygon::disk(DVec3::new(0.0, 0.0, h), -DVec3::Z, r, 4096);
+        let f = DVec3::Z.dot(polygon_irradiance_vector(DVec3::ZERO, &disk));
+        let exact = r * r / (r * r + h * h);
+        assert!(rel(f, exact) < 1e-4, "R {r}, h {h}: {f} vs {exact}");
+    }
+    // Behind the disk there is no light.
+    let disk = Polygon::disk(DVec3::ZERO, DVec3::Z, 1.0, 64);
+    assert_eq!(
+        polygon_irradiance_vector(DVec3::new(0.0, 0.0, -1.0), &disk),
+        DVec3::ZERO
+    );
+}
+
+#[test]
+fn reciprocity_holds_for_unequal_tilted_patches() {
+    let a = Polygon::rectangle(DVec3::ZERO, DVec3::X * 2.0, DVec3::Y * 0.5);
+    let b = Polygon::new(vec![
+        DVec3::new(0.3, 0.0, 1.2),
+        DVec3::new(0.0, 1.0, 2.0),
+        DVec3::new(1.5, 0.2, 1.0),
+    ])
+    .unwrap();
+    let b = if b.normal.z > 0.0 {
+        Polygon::new(b.vertices.iter().rev().copied().collect()).unwrap()
+    } else {
+        b
+    };
+    let f_ab = form_factor(a.normal, &estimate_transfer(&b, &a, 16384, &NoOcclusion, false));
+    let f_ba = form_factor(b.normal, &estimate_transfer(&a, &b, 16384, &NoOcclusion, false));
+    assert!(f_ab > 0.0 && f_ba > 0.0);
+    // The two estimates use different sample pairs, so reciprocity holds
+    // statistically: 3e-4 apart was measured.
+    assert!(
+        rel(a.area * f_ab, b.area * f_ba) < 0.005,
+        "{} vs {}",
+        a.area * f_ab,
+        b.area * f_ba
+    );
+}
+
+/// An infinite opaque plane z = 0.5, cut by a hole x < 0.5.
+struct HalfBlocker;
+impl Visibility for HalfBlocker {
+    fn visible(&self, a: DVec3, b: DVec3) -> bool {
+        if (a.z - 0.5) * (b.z - 0.5) >= 0.0 {
+            return true;
+        }
+        let t = (0.5 - a.z) / (b.z - a.z);
+        let x = a.x + (b.x - a.x) * t;
+        x < 0.5
+    }
+}
+
+#[test]
+fn visibility_is_sampled_and_classified() {
+    let (a, b) = opposed_squares();
+    let open = estimate_transfer(&a, &b, 4096, &NoOcclusion, false);
+    assert_eq!(open.state, VisibilityState::Full);
+    let half = estimate_transfer(&a, &b, 4096, &HalfBlocker, false);
+    assert_eq!(half.state, VisibilityState::Partial);
+    assert!((half.visible_fraction - 0.5).abs() < 0.05, "{}", half.visible_fraction);
+    struct Wall;
+    impl Visibility for Wall {
+        fn visible(&self, _: DVec3, _: DVec3) -> bool {
+            false
+        }
+    }
+    let hidden = estimate_transfer(&a, &b, 256, &Wall, false);
+    assert_eq!(hidden.state, VisibilityState::Hidden);
+    assert_eq!(hidden.m, DVec3::ZERO);
+    // Below a fully visible link, no rays are cast.
+    let skip = estimate_transfer(&a, &b, 256, &Wall, true);
+    assert_eq!(skip.rays, 0);
+    assert_eq!(skip.state, VisibilityState::Full);
+}
+
+/// A closed box [0,1]³ whose faces are split into k×k patches, facing inwards.
+fn closed_box(k: usize, reflectance: f64, emission: f64) -> Vec<Patch> {
+    let mut out = Vec::new();
+    let s = 1.0 / k as f64;
+    let faces = [
+        (DVec3::ZERO, DVec3::Y, DVec3::X),
+        (DVec3::Z, DVec3::X, DVec3::Y),
+        (DVec3::ZERO, DVec3::X, DVec3::Z),
+        (DVec3::Y, DVec3::Z, DVec3::X),
+        (DVec3::ZERO, DVec3::Z, DVec3::Y),
+        (DVec3::X, DVec3::Y, DVec3::Z),
+    ];
+    for (o, u, v) in faces {
+        // Order the edges so that u × v points into the box.
+        let (u, v) = if u.cross(v).dot(DVec3::splat(0.5) - o) > 0.0 {
+            (u, v)
+        } else {
+            (v, u)
+        };
+        for i in 0..k {
+            for j in 0..k {
+                let origin = o + u * (i as f64 * s) + v * (j as f64 * s);
+                out.push(Patch {
+                    polygon: Polygon::rectangle(origin, u * s, v * s),
+                    reflectance: DVec3::splat(reflectance),
+                    emission: DVec3::splat(emission),
+                });
+            }
+        }
+    }
+    for p in &out {
+        assert!(
+            p.polygon.normal.dot(DVec3::splat(0.5) - p.polygon.vertices[0]) > 0.0,
+            "faces inwards"
+        );
+    }
+    out
+}
+
+#[test]
+fn furnace_gives_e_over_one_minus_rho() {
+    for rho in [0.5, 0.9] {
+        let patches = closed_box(3, rho, 1.0);
+        let ff = form_factors(&patches, 64, &NoOcclusion);
+        for i in 0..patches.len() {
+            assert!((ff.row_sum(i) - 1.0).abs() < 1e-4, "row {i} sums to {}", ff.row_sum(i));
+        }
+        let sol = solve_gauss_seidel(&patches, &ff, 1e-9, 10_000);
+        let want = 1.0 / (1.0 - rho);
+        for b in &sol.radiosity {
+            assert!(rel(b.x, want) < 0.01, "rho {rho}: B = {} instead of {want}", b.x);
+        }
+        assert!(sol.residual <= 1e-9);
+    }
+}
+
+#[test]
+fn emitted_power_equals_absorbed_power_in_a_closed_scene() {
+    let mut patches = closed_box(3, 0.7, 0.0);
+    // One emitting patch on the ceiling, coloured walls.
+    patches[10].emission = DVec3::new(10.0, 8.0, 6.0);
+    for (i, p) in patches.iter_mut().enumerate() {
+        if i % 5 == 0 {
+            p.reflectance = DVec3::new(0.8, 0.2, 0.1);
+        }
+    }
+    let ff = form_factors(&patches, 64, &NoOcclusion);
+    let sol = solve_gauss_seidel(&patches, &ff, 1e-10, 10_000);
+    let (emitted, absorbed) = power_balance(&patches, &ff, &sol);
+    for c in 0..3 {
+        assert!(
+            rel(absorbed[c], emitted[c]) < 0.005,
+            "channel {c}: emitted {} absorbed {}",
+            emitted[c],
+            absorbed[c]
+        );
+    }
+}
