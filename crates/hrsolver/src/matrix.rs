@@ -139,8 +139,7 @@ pub fn power_balance(patches: &[Patch], ff: &FormFactors, sol: &MatrixSolution) 
     let n = patches.len();
     let mut emitted = DVec3::ZERO;
     let mut absorbed = DVec3::ZERO;
-    for i in 0..n {
-        let p = &patches[i];
+    for (i, p) in patches.iter().enumerate() {
         let h: DVec3 = (0..n).map(|j| sol.radiosity[j] * ff.get(i, j) as f64).sum();
         emitted += p.emission * p.polygon.area;
         absorbed += (DVec3::ONE - p.reflectance) * h * p.polygon.area;
