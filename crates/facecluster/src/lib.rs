@@ -203,6 +203,17 @@ impl FaceClusters {
         }
     }
 
+    /// Where the faces under `r` sit in [`FaceClusters::face_order`].
+    pub fn face_range(&self, r: NodeRef) -> Range<u32> {
+        match r {
+            NodeRef::Face(f) => {
+                let p = self.face_position[f as usize];
+                p..p + 1
+            }
+            NodeRef::Cluster(i) => self.nodes[i as usize].faces.clone(),
+        }
+    }
+
     /// The children of `r` (none for a face).
     pub fn children(&self, r: NodeRef) -> Option<[NodeRef; 2]> {
         match r {

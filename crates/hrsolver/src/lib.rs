@@ -27,6 +27,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod hierarchical;
 pub mod matrix;
 pub mod sampling;
 pub mod shaft;

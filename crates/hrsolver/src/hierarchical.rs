@@ -1,0 +1,702 @@
+//! Hierarchical face-cluster radiosity over surfaces.
+//!
+//! Elements are face-cluster nodes of each surface, created lazily as
+//! refinement reaches them; the leaves are the input triangles. Links carry
+//! a transfer vector, an error estimate and a visibility state. The solver
+//! interleaves refinement, gathering and push-pull while lowering ε.
+//!
+//! Scope of this version: every pair of surfaces starts with one link
+//! (surface roots), so the initial link count is quadratic in the number of
+//! surfaces; volume clusters as link end points come next. Sources are
+//! sampled with point pairs; see `docs/vector-radiosity.md`.
+//!
+//! Quantities per RGB channel: `b` radiosity (exitance), `e` emitted
+//! exitance, ρ reflectance, E the irradiance vector (one 3-vector per
+//! channel). Leaf radiosity: `b = e + ρ (S · E)⁺ / A`.
+
+use facecluster::{FaceClusters, NodeRef};
+use glam::{DMat3, DMat4, DVec3, Vec3};
+
+use crate::sampling::Polygon;
+use crate::transfer::{estimate_transfer, polygon_irradiance_vector, AreaSampler, Visibility, VisibilityState};
+
+const NONE: u32 = u32::MAX;
+
+/// One mesh's geometry and hierarchy, object space.
+#[derive(Clone, Copy, Debug)]
+pub struct MeshInput<'a> {
+    /// Vertex positions.
+    pub positions: &'a [Vec3],
+    /// Triangles.
+    pub triangles: &'a [[u32; 3]],
+    /// Its face-cluster hierarchies.
+    pub clusters: &'a FaceClusters,
+}
+
+/// One placed surface: a surface of a mesh under a transform, with its material.
+#[derive(Clone, Copy, Debug)]
+pub struct SurfaceInput {
+    /// Index into the meshes.
+    pub mesh: u32,
+    /// Index into that mesh's `FaceClusters::surfaces`.
+    pub surface: u32,
+    /// World from object. Similarity transforms are exact; a non-uniform
+    /// scale makes areas approximate (S is exact: it transforms by the
+    /// cofactor matrix).
+    pub world_from_object: DMat4,
+    /// Diffuse reflectance per channel, in [0, 1).
+    pub reflectance: DVec3,
+    /// Emitted exitance per channel (π × emitted radiance).
+    pub emission: DVec3,
+}
+
+/// Solver settings.
+///
+/// | field | default | meaning |
+/// |---|---|---|
+/// | `samples` | 16 | sample pairs (and rays) per link |
+/// | `epsilon_start` | 1e-2 | first refinement threshold, as a fraction of the total emitted power |
+/// | `epsilon` | 1e-4 | final threshold, same units |
+/// | `epsilon_factor` | 0.25 | ε is multiplied by this after each iteration until it reaches `epsilon` |
+/// | `max_iterations` | 64 | iterations of refine + gather + push-pull |
+/// | `tolerance` | 1e-4 | stop when the relative change in total radiosity power falls below this at the final ε |
+/// | `max_links` | 20,000,000 | memory budget: refinement stops, with a note in the stats, beyond this |
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolverSettings {
+    /// Sample pairs per link.
+    pub samples: usize,
+    /// Starting ε (fraction of total emitted power).
+    pub epsilon_start: f64,
+    /// Final ε.
+    pub epsilon: f64,
+    /// ε schedule factor.
+    pub epsilon_factor: f64,
+    /// Iteration cap.
+    pub max_iterations: usize,
+    /// Convergence tolerance on total power change.
+    pub tolerance: f64,
+    /// Link budget.
+    pub max_links: usize,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        Self {
+            samples: 16,
+            epsilon_start: 1e-2,
+            epsilon: 1e-4,
+            epsilon_factor: 0.25,
+            max_iterations: 64,
+            tolerance: 1e-4,
+            max_links: 20_000_000,
+        }
+    }
+}
+
+/// Per-iteration record.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IterationStats {
+    /// ε used for refinement, absolute (power units).
+    pub epsilon: f64,
+    /// Links after refinement.
+    pub links: usize,
+    /// Elements after refinement.
+    pub elements: usize,
+    /// Total radiosity power Σ b·A (sum of channels).
+    pub total_power: f64,
+    /// Relative change of total power from the previous iteration.
+    pub change: f64,
+    /// Largest error estimate among links that could not be refined further.
+    pub max_link_error: f64,
+}
+
+/// What the solve did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SolveStats {
+    /// One record per iteration.
+    pub iterations: Vec<IterationStats>,
+    /// Rays cast for visibility.
+    pub rays: u64,
+    /// Whether the link budget stopped refinement.
+    pub budget_hit: bool,
+}
+
+#[derive(Clone, Debug)]
+struct Element {
+    surface: u32,
+    node: NodeRef,
+    children: [u32; 2],
+    area: f64,
+    sum_normal: DVec3,
+    centre: DVec3,
+    radius: f64,
+    gathered: [DVec3; 3],
+    irradiance: [DVec3; 3],
+    radiosity: DVec3,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Link {
+    src: u32,
+    rcv: u32,
+    m: DVec3,
+    state: VisibilityState,
+    /// True for an element's link to itself (a curved cluster), which is
+    /// never gathered: it only waits to be refined into its children's links.
+    is_self: bool,
+}
+
+/// The hierarchical solver's state.
+pub struct Solver<'a> {
+    meshes: Vec<MeshInput<'a>>,
+    surfaces: Vec<SurfaceInput>,
+    /// Per mesh: cumulative object-space face areas in `face_order` order.
+    cdf: Vec<Vec<f64>>,
+    elements: Vec<Element>,
+    links: Vec<Link>,
+    roots: Vec<u32>,
+    settings: SolverSettings,
+    total_emitted: f64,
+    /// Statistics so far.
+    pub stats: SolveStats,
+}
+
+/// Sampling view of one element in world space.
+struct ElementSampler<'s, 'a> {
+    solver: &'s Solver<'a>,
+    e: u32,
+}
+
+impl AreaSampler for ElementSampler<'_, '_> {
+    fn sample(&self, s: f64, t: f64) -> DVec3 {
+        self.solver.sample_point(self.e, s, t)
+    }
+    fn area(&self) -> f64 {
+        self.solver.elements[self.e as usize].area
+    }
+    fn sum_normal(&self) -> DVec3 {
+        self.solver.elements[self.e as usize].sum_normal
+    }
+}
+
+/// Transfer exact in a source made of triangles: the sum of their
+/// irradiance vectors at each receiver sample, times sampled visibility.
+fn exact_transfer(
+    polys: &[Polygon],
+    src: &impl AreaSampler,
+    rcv: &impl AreaSampler,
+    n: usize,
+    vis: &impl Visibility,
+    skip_visibility: bool,
+) -> crate::transfer::Transfer {
+    let n = n.max(1);
+    let mut m = DVec3::ZERO;
+    let (mut visible, mut rays) = (0usize, 0usize);
+    for k in 0..n {
+        let h = crate::sampling::halton4(k as u64);
+        let y = rcv.sample(h[2], h[3]);
+        let phi: DVec3 = polys.iter().map(|p| polygon_irradiance_vector(y, p)).sum();
+        if phi == DVec3::ZERO {
+            continue;
+        }
+        let v = skip_visibility || {
+            rays += 1;
+            vis.visible(src.sample(h[0], h[1]), y)
+        };
+        if v {
+            visible += 1;
+            m += phi;
+        }
+    }
+    let state = if skip_visibility || visible == rays {
+        VisibilityState::Full
+    } else if visible == 0 {
+        VisibilityState::Hidden
+    } else {
+        VisibilityState::Partial
+    };
+    crate::transfer::Transfer {
+        m: m / n as f64,
+        visible_fraction: if rays == 0 { 1.0 } else { visible as f64 / rays as f64 },
+        state,
+        rays,
+    }
+}
+
+fn cofactor(m: &DMat4) -> DMat3 {
+    let a = DMat3::from_mat4(*m);
+    let det = a.determinant();
+    if det == 0.0 {
+        return DMat3::ZERO;
+    }
+    a.inverse().transpose() * det
+}
+
+impl<'a> Solver<'a> {
+    /// Sets up the solver with one root element per surface and one link
+    /// between every pair of surfaces that can see each other's front.
+    pub fn new(
+        meshes: Vec<MeshInput<'a>>,
+        surfaces: Vec<SurfaceInput>,
+        settings: SolverSettings,
+        vis: &impl Visibility,
+    ) -> Self {
+        let cdf = meshes
+            .iter()
+            .map(|m| {
+                let mut acc = 0.0;
+                m.clusters
+                    .face_order
+                    .iter()
+                    .map(|&f| {
+                        let [a, b, c] = m.triangles[f as usize].map(|v| m.positions[v as usize].as_dvec3());
+                        acc += 0.5 * (b - a).cross(c - a).length();
+                        acc
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut solver = Solver {
+            meshes,
+            surfaces,
+            cdf,
+            elements: Vec::new(),
+            links: Vec::new(),
+            roots: Vec::new(),
+            settings,
+            total_emitted: 0.0,
+            stats: SolveStats::default(),
+        };
+        for s in 0..solver.surfaces.len() {
+            let surf = solver.surfaces[s];
+            let root = solver.meshes[surf.mesh as usize].clusters.surfaces[surf.surface as usize].root;
+            let e = solver.make_element(s as u32, root);
+            solver.roots.push(e);
+            solver.total_emitted += solver.elements[e as usize].area * surf.emission.element_sum();
+        }
+        let n = solver.roots.len();
+        for i in 0..n {
+            for j in 0..n {
+                let (a, b) = (solver.roots[i], solver.roots[j]);
+                if i == j {
+                    if solver.is_curved(a) {
+                        solver.links.push(Link {
+                            src: a,
+                            rcv: a,
+                            m: DVec3::ZERO,
+                            state: VisibilityState::Unknown,
+                            is_self: true,
+                        });
+                    }
+                } else if solver.may_exchange(a, b) {
+                    let link = solver.new_link(a, b, false, vis);
+                    solver.links.push(link);
+                }
+            }
+        }
+        solver
+    }
+
+    fn is_curved(&self, e: u32) -> bool {
+        let el = &self.elements[e as usize];
+        matches!(el.node, NodeRef::Cluster(_)) && el.sum_normal.length() < el.area * (1.0 - 1e-9)
+    }
+
+    /// False when `rcv` lies entirely behind the plane of a planar `src`,
+    /// or `src` entirely behind a planar `rcv`.
+    fn may_exchange(&self, src: u32, rcv: u32) -> bool {
+        let (s, r) = (&self.elements[src as usize], &self.elements[rcv as usize]);
+        let behind = |a: &Element, b: &Element| {
+            let n = a.sum_normal;
+            let planar = n.length() >= a.area * (1.0 - 1e-6);
+            planar && n.length() > 0.0 && n.normalize().dot(b.centre - a.centre) + b.radius <= 0.0
+        };
+        !behind(s, r) && !behind(r, s)
+    }
+
+    fn make_element(&mut self, surface: u32, node: NodeRef) -> u32 {
+        let surf = self.surfaces[surface as usize];
+        let mesh = self.meshes[surf.mesh as usize];
+        let xf = surf.world_from_object;
+        let cof = cofactor(&xf);
+        let range = mesh.clusters.face_range(node);
+        let cdf = &self.cdf[surf.mesh as usize];
+        let lo = if range.start == 0 {
+            0.0
+        } else {
+            cdf[range.start as usize - 1]
+        };
+        let obj_area = cdf[range.end as usize - 1] - lo;
+        let (obj_s, obb) = match node {
+            NodeRef::Cluster(i) => {
+                let n = &mesh.clusters.nodes[i as usize];
+                (n.sum_normal.as_dvec3(), n.obb)
+            }
+            NodeRef::Face(f) => {
+                let [a, b, c] = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
+                (
+                    (b - a).cross(c - a) * 0.5,
+                    mesh.clusters.obb(node, mesh.positions, mesh.triangles),
+                )
+            }
+        };
+        let sum_normal = cof * obj_s;
+        let det = DMat3::from_mat4(xf).determinant().abs();
+        let area = (obj_area * det.powf(2.0 / 3.0)).max(sum_normal.length());
+        let corners = obb.corners().map(|c| xf.transform_point3(c.as_dvec3()));
+        let centre = corners.iter().copied().sum::<DVec3>() / 8.0;
+        let radius = corners.iter().map(|c| (*c - centre).length()).fold(0.0, f64::max);
+        self.elements.push(Element {
+            surface,
+            node,
+            children: [NONE; 2],
+            area,
+            sum_normal,
+            centre,
+            radius,
+            gathered: [DVec3::ZERO; 3],
+            irradiance: [DVec3::ZERO; 3],
+            radiosity: surf.emission,
+        });
+        self.elements.len() as u32 - 1
+    }
+
+    /// Samples a point uniformly by (object-space) area over an element's faces.
+    fn sample_point(&self, e: u32, s: f64, t: f64) -> DVec3 {
+        let el = &self.elements[e as usize];
+        let surf = &self.surfaces[el.surface as usize];
+        let mesh = &self.meshes[surf.mesh as usize];
+        let range = mesh.clusters.face_range(el.node);
+        let cdf = &self.cdf[surf.mesh as usize];
+        let lo = if range.start == 0 {
+            0.0
+        } else {
+            cdf[range.start as usize - 1]
+        };
+        let hi = cdf[range.end as usize - 1];
+        let target = lo + s * (hi - lo);
+        let slice = &cdf[range.start as usize..range.end as usize];
+        let k = slice.partition_point(|&c| c < target).min(slice.len() - 1);
+        let prev = if range.start as usize + k == 0 {
+            0.0
+        } else {
+            cdf[range.start as usize + k - 1]
+        };
+        let within = ((target - prev) / (cdf[range.start as usize + k] - prev).max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+        let f = mesh.clusters.face_order[range.start as usize + k];
+        let [a, b, c] = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
+        let su = within.sqrt();
+        let p = a * (1.0 - su) + b * (su * (1.0 - t)) + c * (su * t);
+        surf.world_from_object.transform_point3(p)
+    }
+
+    /// Up to this many source faces, a close link's transfer is computed
+    /// exactly in the source (point pairs are unreliable for touching elements).
+    const EXACT_SOURCE_FACES: usize = 32;
+
+    fn source_faces(&self, e: u32) -> Option<Vec<Polygon>> {
+        let el = &self.elements[e as usize];
+        let surf = &self.surfaces[el.surface as usize];
+        let mesh = &self.meshes[surf.mesh as usize];
+        let faces = mesh.clusters.faces(el.node);
+        if faces.len() > Self::EXACT_SOURCE_FACES {
+            return None;
+        }
+        Some(
+            faces
+                .iter()
+                .filter_map(|&f| {
+                    let [a, b, c] = mesh.triangles[f as usize].map(|v| {
+                        surf.world_from_object
+                            .transform_point3(mesh.positions[v as usize].as_dvec3())
+                    });
+                    Polygon::new(vec![a, b, c])
+                })
+                .collect(),
+        )
+    }
+
+    fn new_link(&mut self, src: u32, rcv: u32, skip_visibility: bool, vis: &impl Visibility) -> Link {
+        let (s_el, r_el) = (&self.elements[src as usize], &self.elements[rcv as usize]);
+        let close = (s_el.centre - r_el.centre).length() < 2.0 * (s_el.radius + r_el.radius);
+        let exact = if close { self.source_faces(src) } else { None };
+        let t = match exact {
+            Some(polys) => {
+                let r = ElementSampler { solver: self, e: rcv };
+                let s = ElementSampler { solver: self, e: src };
+                exact_transfer(&polys, &s, &r, self.settings.samples, vis, skip_visibility)
+            }
+            None => {
+                let s = ElementSampler { solver: self, e: src };
+                let r = ElementSampler { solver: self, e: rcv };
+                estimate_transfer(&s, &r, self.settings.samples, vis, skip_visibility)
+            }
+        };
+        self.stats.rays += t.rays as u64;
+        Link {
+            src,
+            rcv,
+            m: t.m,
+            state: if t.m == DVec3::ZERO && t.state == VisibilityState::Full {
+                VisibilityState::Full
+            } else {
+                t.state
+            },
+            is_self: false,
+        }
+    }
+
+    fn ensure_children(&mut self, e: u32) -> Option<[u32; 2]> {
+        let el = &self.elements[e as usize];
+        if el.children[0] != NONE {
+            return Some(el.children);
+        }
+        let surf = self.surfaces[el.surface as usize];
+        let kids = self.meshes[surf.mesh as usize].clusters.children(el.node)?;
+        let surface = el.surface;
+        let a = self.make_element(surface, kids[0]);
+        let b = self.make_element(surface, kids[1]);
+        let parent_b = self.elements[e as usize].radiosity;
+        for k in [a, b] {
+            self.elements[k as usize].radiosity = parent_b;
+        }
+        self.elements[e as usize].children = [a, b];
+        Some([a, b])
+    }
+
+    /// The BFA error estimate of a link: the power it may carry,
+    /// `A_R · |m|₁ · max(b_S) · max(ρ_R)` (ρ_R ≥ 0.05 so that the light
+    /// reaching dark surfaces is still resolved).
+    fn link_error(&self, l: &Link) -> f64 {
+        let r = &self.elements[l.rcv as usize];
+        let s = &self.elements[l.src as usize];
+        let rho = self.surfaces[r.surface as usize].reflectance.max_element().max(0.05);
+        r.area * (l.m.x.abs() + l.m.y.abs() + l.m.z.abs()) * s.radiosity.max_element() * rho
+    }
+
+    /// Error of ignoring a curved cluster's light onto itself: the power its
+    /// "folded" area `A − |S|` could exchange.
+    fn self_error(&self, e: u32) -> f64 {
+        let el = &self.elements[e as usize];
+        let rho = self.surfaces[el.surface as usize].reflectance.max_element().max(0.05);
+        (el.area - el.sum_normal.length()).max(0.0) * el.radiosity.max_element() * rho
+    }
+
+    fn refine(&mut self, eps: f64, vis: &impl Visibility) -> f64 {
+        let mut stack: Vec<Link> = std::mem::take(&mut self.links);
+        let mut kept = Vec::with_capacity(stack.len());
+        let mut max_unrefined = 0.0f64;
+        while let Some(l) = stack.pop() {
+            if l.is_self && self.self_error(l.src) <= eps {
+                kept.push(l);
+                continue;
+            }
+            if l.is_self {
+                // A face cannot see itself; a curved cluster's self-link becomes
+                // links between its children and their own self-links.
+                if let Some([a, b]) = self.ensure_children(l.src) {
+                    for (s, r) in [(a, b), (b, a)] {
+                        if self.may_exchange(s, r) {
+                            let nl = self.new_link(s, r, false, vis);
+                            stack.push(nl);
+                        }
+                    }
+                    for c in [a, b] {
+                        if self.is_curved(c) {
+                            stack.push(Link {
+                                src: c,
+                                rcv: c,
+                                m: DVec3::ZERO,
+                                state: VisibilityState::Unknown,
+                                is_self: true,
+                            });
+                        }
+                    }
+                }
+                continue;
+            }
+            let err = self.link_error(&l);
+            let over_budget = kept.len() + stack.len() >= self.settings.max_links;
+            if err <= eps || l.state == VisibilityState::Hidden || over_budget {
+                if over_budget && err > eps {
+                    self.stats.budget_hit = true;
+                    max_unrefined = max_unrefined.max(err);
+                }
+                kept.push(l);
+                continue;
+            }
+            // Split the end with the larger projected area along the link.
+            let (s, r) = (&self.elements[l.src as usize], &self.elements[l.rcv as usize]);
+            let dir = (r.centre - s.centre).normalize_or_zero();
+            let proj_s = s.sum_normal.dot(dir).abs().max(s.area * 1e-3);
+            let proj_r = r.sum_normal.dot(dir).abs().max(r.area * 1e-3);
+            let first_is_src = proj_s >= proj_r;
+            let end_of = |is_src: bool| if is_src { l.src } else { l.rcv };
+            let (kids, splitting_src) = match self.ensure_children(end_of(first_is_src)) {
+                Some(k) => (Some(k), first_is_src),
+                None => (self.ensure_children(end_of(!first_is_src)), !first_is_src),
+            };
+            match kids {
+                None => {
+                    // Both ends are input triangles: the link stays.
+                    max_unrefined = max_unrefined.max(err);
+                    kept.push(l);
+                }
+                Some(k) => {
+                    let skip = l.state == VisibilityState::Full;
+                    for c in k {
+                        let (ns, nr) = if splitting_src { (c, l.rcv) } else { (l.src, c) };
+                        if self.may_exchange(ns, nr) {
+                            let nl = self.new_link(ns, nr, skip, vis);
+                            stack.push(nl);
+                        }
+                    }
+                }
+            }
+        }
+        self.links = kept;
+        max_unrefined
+    }
+
+    fn gather(&mut self) {
+        for el in &mut self.elements {
+            el.gathered = [DVec3::ZERO; 3];
+        }
+        for l in &self.links {
+            if l.is_self {
+                continue;
+            }
+            let b = self.elements[l.src as usize].radiosity;
+            let g = &mut self.elements[l.rcv as usize].gathered;
+            g[0] += l.m * b.x;
+            g[1] += l.m * b.y;
+            g[2] += l.m * b.z;
+        }
+    }
+
+    fn push_pull(&mut self) {
+        for r in 0..self.roots.len() {
+            let root = self.roots[r];
+            self.push_pull_element(root, [DVec3::ZERO; 3]);
+        }
+    }
+
+    fn push_pull_element(&mut self, e: u32, from_parent: [DVec3; 3]) -> DVec3 {
+        let el = &self.elements[e as usize];
+        let s = el.sum_normal;
+        let mut irr = el.gathered;
+        for c in 0..3 {
+            // δ: light arriving from behind this element is dropped.
+            if s.dot(from_parent[c]) > 0.0 {
+                irr[c] += from_parent[c];
+            }
+        }
+        let children = el.children;
+        let surf = self.surfaces[el.surface as usize];
+        let b = if children[0] == NONE {
+            let a = el.area.max(f64::MIN_POSITIVE);
+            let h = DVec3::new(s.dot(irr[0]).max(0.0), s.dot(irr[1]).max(0.0), s.dot(irr[2]).max(0.0)) / a;
+            surf.emission + surf.reflectance * h
+        } else {
+            let mut acc = DVec3::ZERO;
+            for c in children {
+                let bc = self.push_pull_element(c, irr);
+                acc += bc * self.elements[c as usize].area;
+            }
+            acc / self.elements[e as usize].area.max(f64::MIN_POSITIVE)
+        };
+        let el = &mut self.elements[e as usize];
+        el.irradiance = irr;
+        el.radiosity = b;
+        b
+    }
+
+    fn total_power(&self) -> f64 {
+        self.roots
+            .iter()
+            .map(|&r| self.elements[r as usize].radiosity.element_sum() * self.elements[r as usize].area)
+            .sum()
+    }
+
+    /// Runs the interleaved loop: refine to the current ε, gather, push-pull,
+    /// lower ε; stop when ε is final and the total power changes less than
+    /// the tolerance. `progress` is called after every iteration and may
+    /// return `false` to stop early (the solution so far is kept).
+    pub fn solve(&mut self, vis: &impl Visibility, mut progress: impl FnMut(&IterationStats) -> bool) {
+        let scale = self.total_emitted.max(f64::MIN_POSITIVE);
+        let mut eps_rel = self.settings.epsilon_start.max(self.settings.epsilon);
+        let mut last = self.total_power();
+        for _ in 0..self.settings.max_iterations {
+            let eps = eps_rel * scale;
+            let max_err = self.refine(eps, vis);
+            self.gather();
+            self.push_pull();
+            let total = self.total_power();
+            let change = (total - last).abs() / total.abs().max(f64::MIN_POSITIVE);
+            last = total;
+            let it = IterationStats {
+                epsilon: eps,
+                links: self.links.len(),
+                elements: self.elements.len(),
+                total_power: total,
+                change,
+                max_link_error: max_err,
+            };
+            self.stats.iterations.push(it);
+            if !progress(&it) {
+                break;
+            }
+            let at_final = eps_rel <= self.settings.epsilon * (1.0 + 1e-12);
+            if at_final && change < self.settings.tolerance {
+                break;
+            }
+            eps_rel = (eps_rel * self.settings.epsilon_factor).max(self.settings.epsilon);
+        }
+    }
+
+    /// Radiosity of every face of surface `s`, resolved per face from the
+    /// deepest element holding it: `b = e + ρ (n_face · E)⁺`, so a cluster's
+    /// irradiance vector shades each of its faces by its own orientation.
+    /// Returned as `(face index, area-weighted normal, radiosity)`.
+    pub fn face_radiosity(&self, s: usize) -> Vec<(u32, DVec3, DVec3)> {
+        let surf = self.surfaces[s];
+        let mesh = &self.meshes[surf.mesh as usize];
+        let cof = cofactor(&surf.world_from_object);
+        let mut out = Vec::new();
+        let mut stack = vec![self.roots[s]];
+        while let Some(e) = stack.pop() {
+            let el = &self.elements[e as usize];
+            if el.children[0] != NONE {
+                stack.extend(el.children);
+                continue;
+            }
+            for &f in mesh.clusters.faces(el.node) {
+                let [a, b, c] = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
+                let sn = cof * ((b - a).cross(c - a) * 0.5);
+                let area = sn.length().max(f64::MIN_POSITIVE);
+                let h = DVec3::new(
+                    sn.dot(el.irradiance[0]).max(0.0),
+                    sn.dot(el.irradiance[1]).max(0.0),
+                    sn.dot(el.irradiance[2]).max(0.0),
+                ) / area;
+                out.push((f, sn, surf.emission + surf.reflectance * h));
+            }
+        }
+        out
+    }
+
+    /// Area-weighted mean radiosity of surface `s`.
+    pub fn surface_radiosity(&self, s: usize) -> DVec3 {
+        self.elements[self.roots[s] as usize].radiosity
+    }
+
+    /// Number of links.
+    pub fn link_count(&self) -> usize {
+        self.links.len()
+    }
+
+    /// Number of elements created.
+    pub fn element_count(&self) -> usize {
+        self.elements.len()
+    }
+}
