@@ -50,6 +50,48 @@ pub struct SurfaceInput {
     pub emission: DVec3,
 }
 
+/// A light that is not geometry. Strengths are per RGB channel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LightInput {
+    /// Point light of radiant intensity `intensity` (W/sr).
+    Point {
+        /// World position.
+        position: DVec3,
+        /// Radiant intensity.
+        intensity: DVec3,
+    },
+    /// Spot light: a point light times a smooth cone fall-off.
+    Spot {
+        /// World position.
+        position: DVec3,
+        /// Unit direction the spot points along.
+        direction: DVec3,
+        /// Radiant intensity on the axis.
+        intensity: DVec3,
+        /// Inner cone half-angle (radians): full intensity inside.
+        inner_cone: f64,
+        /// Outer cone half-angle (radians): nothing outside.
+        outer_cone: f64,
+    },
+    /// Distant light travelling along `direction`.
+    Directional {
+        /// Unit travel direction.
+        direction: DVec3,
+        /// Irradiance on a surface facing the light.
+        irradiance: DVec3,
+    },
+    /// Sky: radiance from every direction, interpolated between horizon and
+    /// zenith by the sine of the elevation (equal for a uniform sky).
+    Sky {
+        /// Radiance straight up.
+        zenith: DVec3,
+        /// Radiance at and below the horizon.
+        horizon: DVec3,
+        /// Unit up direction.
+        up: DVec3,
+    },
+}
+
 /// Solver settings.
 ///
 /// | field | default | meaning |
@@ -146,8 +188,21 @@ struct Link {
     is_self: bool,
 }
 
+/// A light's fixed contribution to one element: an irradiance vector per channel.
+#[derive(Clone, Copy, Debug)]
+struct LightLink {
+    light: u32,
+    rcv: u32,
+    e: [DVec3; 3],
+    state: VisibilityState,
+}
+
 /// The hierarchical solver's state.
 pub struct Solver<'a> {
+    lights: Vec<LightInput>,
+    light_links: Vec<LightLink>,
+    /// Length of rays towards distant lights and the sky.
+    far: f64,
     meshes: Vec<MeshInput<'a>>,
     surfaces: Vec<SurfaceInput>,
     /// Per mesh: cumulative object-space face areas in `face_order` order.
@@ -234,10 +289,16 @@ fn cofactor(m: &DMat4) -> DMat3 {
 
 impl<'a> Solver<'a> {
     /// Sets up the solver with one root element per surface and one link
-    /// between every pair of surfaces that can see each other's front.
+    /// between every pair of surfaces that can see each other's front, plus
+    /// one light link from every light to every surface.
+    ///
+    /// `scene_radius` bounds the scene: rays towards distant lights and the
+    /// sky are cast four times that far.
     pub fn new(
         meshes: Vec<MeshInput<'a>>,
         surfaces: Vec<SurfaceInput>,
+        lights: Vec<LightInput>,
+        scene_radius: f64,
         settings: SolverSettings,
         vis: &impl Visibility,
     ) -> Self {
@@ -257,6 +318,9 @@ impl<'a> Solver<'a> {
             })
             .collect();
         let mut solver = Solver {
+            lights,
+            light_links: Vec::new(),
+            far: 4.0 * scene_radius.max(f64::MIN_POSITIVE),
             meshes,
             surfaces,
             cdf,
@@ -273,6 +337,16 @@ impl<'a> Solver<'a> {
             let e = solver.make_element(s as u32, root);
             solver.roots.push(e);
             solver.total_emitted += solver.elements[e as usize].area * surf.emission.element_sum();
+        }
+        for l in 0..solver.lights.len() {
+            for r in 0..solver.roots.len() {
+                let root = solver.roots[r];
+                let ll = solver.new_light_link(l as u32, root, false, vis);
+                solver.total_emitted += solver.elements[root as usize].area
+                    * ll.e.iter().map(|v| v.length()).sum::<f64>()
+                    * solver.surfaces[r].reflectance.max_element().max(0.05);
+                solver.light_links.push(ll);
+            }
         }
         let n = solver.roots.len();
         for i in 0..n {
@@ -446,6 +520,152 @@ impl<'a> Solver<'a> {
         }
     }
 
+    fn new_light_link(&mut self, light: u32, rcv: u32, skip_visibility: bool, vis: &impl Visibility) -> LightLink {
+        let n = self.settings.samples.max(1);
+        let light_input = self.lights[light as usize];
+        let el = &self.elements[rcv as usize];
+        let (s_rcv, area) = (el.sum_normal, el.area);
+        let planar = s_rcv.length() >= area * (1.0 - 1e-6) && s_rcv.length() > 0.0;
+        let normal = s_rcv.normalize_or_zero();
+        let mut e = [DVec3::ZERO; 3];
+        let (mut visible, mut rays) = (0usize, 0usize);
+        let cast = |a: DVec3, b: DVec3, rays: &mut usize| {
+            if skip_visibility {
+                return true;
+            }
+            *rays += 1;
+            vis.visible(a, b)
+        };
+        for k in 0..n {
+            let h = crate::sampling::halton4(k as u64);
+            let y = self.sample_point(rcv, h[2], h[3]);
+            // Per channel strength and unit direction towards the light.
+            let contribution: Option<(DVec3, DVec3)> = match light_input {
+                LightInput::Point { position, intensity }
+                | LightInput::Spot {
+                    position, intensity, ..
+                } => {
+                    let d = position - y;
+                    // Each sample stands for a small disk: bounded at contact.
+                    let d2 = d.length_squared() + area / (std::f64::consts::PI * n as f64);
+                    let dir = d.normalize_or_zero();
+                    let falloff = match light_input {
+                        LightInput::Spot {
+                            direction,
+                            inner_cone,
+                            outer_cone,
+                            ..
+                        } => {
+                            let c = direction.dot(-dir);
+                            let (ci, co) = (inner_cone.cos(), outer_cone.cos());
+                            let t = if ci > co {
+                                ((c - co) / (ci - co)).clamp(0.0, 1.0)
+                            } else if c >= co {
+                                1.0
+                            } else {
+                                0.0
+                            };
+                            t * t
+                        }
+                        _ => 1.0,
+                    };
+                    (falloff > 0.0 && (!planar || normal.dot(dir) > 0.0) && cast(y, position, &mut rays))
+                        .then(|| (intensity * (falloff / d2), dir))
+                }
+                LightInput::Directional { direction, irradiance } => {
+                    let dir = -direction.normalize_or_zero();
+                    ((!planar || normal.dot(dir) > 0.0) && cast(y, y + dir * self.far, &mut rays))
+                        .then_some((irradiance, dir))
+                }
+                LightInput::Sky { zenith, horizon, up } => {
+                    // Uniform directions over the hemisphere in front of a
+                    // planar element, over the whole sphere otherwise.
+                    let z = if planar { h[0] } else { 1.0 - 2.0 * h[0] };
+                    let phi = std::f64::consts::TAU * h[1];
+                    let r = (1.0 - z * z).max(0.0).sqrt();
+                    let (u, v, w) = if planar {
+                        let u = normal.any_orthonormal_vector();
+                        (u, normal.cross(u), normal)
+                    } else {
+                        (DVec3::X, DVec3::Y, DVec3::Z)
+                    };
+                    let dir = u * (r * phi.cos()) + v * (r * phi.sin()) + w * z;
+                    let solid = if planar {
+                        std::f64::consts::TAU
+                    } else {
+                        2.0 * std::f64::consts::TAU
+                    };
+                    let elevation = dir.dot(up).clamp(0.0, 1.0);
+                    let radiance = horizon.lerp(zenith, elevation);
+                    cast(y, y + dir * self.far, &mut rays).then_some((radiance * solid, dir))
+                }
+            };
+            if let Some((strength, dir)) = contribution {
+                visible += 1;
+                e[0] += dir * strength.x;
+                e[1] += dir * strength.y;
+                e[2] += dir * strength.z;
+            }
+        }
+        self.stats.rays += rays as u64;
+        for v in &mut e {
+            *v /= n as f64;
+        }
+        let state = if skip_visibility || visible == rays {
+            VisibilityState::Full
+        } else if visible == 0 {
+            VisibilityState::Hidden
+        } else {
+            VisibilityState::Partial
+        };
+        LightLink { light, rcv, e, state }
+    }
+
+    fn light_error(&self, l: &LightLink) -> f64 {
+        let r = &self.elements[l.rcv as usize];
+        let rho = self.surfaces[r.surface as usize].reflectance.max_element().max(0.05);
+        r.area
+            * l.e
+                .iter()
+                .map(|v| v.x.abs() + v.y.abs() + v.z.abs())
+                .fold(0.0, f64::max)
+            * rho
+    }
+
+    fn refine_lights(&mut self, eps: f64, vis: &impl Visibility) -> f64 {
+        let mut stack = std::mem::take(&mut self.light_links);
+        let mut kept = Vec::with_capacity(stack.len());
+        let mut max_unrefined = 0.0f64;
+        while let Some(l) = stack.pop() {
+            let err = self.light_error(&l);
+            if err <= eps || l.state == VisibilityState::Hidden {
+                kept.push(l);
+                continue;
+            }
+            if kept.len() + stack.len() + self.links.len() >= self.settings.max_links {
+                self.stats.budget_hit = true;
+                max_unrefined = max_unrefined.max(err);
+                kept.push(l);
+                continue;
+            }
+            match self.ensure_children(l.rcv) {
+                None => {
+                    max_unrefined = max_unrefined.max(err);
+                    kept.push(l);
+                }
+                Some(kids) => {
+                    let skip = l.state == VisibilityState::Full;
+                    for c in kids {
+                        let nl = self.new_light_link(l.light, c, skip, vis);
+                        stack.push(nl);
+                    }
+                }
+            }
+        }
+        self.light_links = kept;
+        max_unrefined
+    }
+
     fn ensure_children(&mut self, e: u32) -> Option<[u32; 2]> {
         let el = &self.elements[e as usize];
         if el.children[0] != NONE {
@@ -562,6 +782,12 @@ impl<'a> Solver<'a> {
         for el in &mut self.elements {
             el.gathered = [DVec3::ZERO; 3];
         }
+        for l in &self.light_links {
+            let g = &mut self.elements[l.rcv as usize].gathered;
+            for (gc, ec) in g.iter_mut().zip(l.e) {
+                *gc += ec;
+            }
+        }
         for l in &self.links {
             if l.is_self {
                 continue;
@@ -628,7 +854,7 @@ impl<'a> Solver<'a> {
         let mut last = self.total_power();
         for _ in 0..self.settings.max_iterations {
             let eps = eps_rel * scale;
-            let max_err = self.refine(eps, vis);
+            let max_err = self.refine(eps, vis).max(self.refine_lights(eps, vis));
             self.gather();
             self.push_pull();
             let total = self.total_power();
@@ -636,7 +862,7 @@ impl<'a> Solver<'a> {
             last = total;
             let it = IterationStats {
                 epsilon: eps,
-                links: self.links.len(),
+                links: self.links.len() + self.light_links.len(),
                 elements: self.elements.len(),
                 total_power: total,
                 change,
@@ -690,9 +916,9 @@ impl<'a> Solver<'a> {
         self.elements[self.roots[s] as usize].radiosity
     }
 
-    /// Number of links.
+    /// Number of links (between elements, and from lights).
     pub fn link_count(&self) -> usize {
-        self.links.len()
+        self.links.len() + self.light_links.len()
     }
 
     /// Number of elements created.

@@ -79,7 +79,7 @@ fn furnace_closed_box_gives_e_over_one_minus_rho() {
             epsilon: 1e-5,
             ..Default::default()
         };
-        let mut solver = Solver::new(vec![mesh], surfs, settings, &NoOcclusion);
+        let mut solver = Solver::new(vec![mesh], surfs, Vec::new(), 2.0, settings, &NoOcclusion);
         solver.solve(&NoOcclusion, |_| true);
         let want = 1.0 / (1.0 - rho);
         for s in 0..6 {
@@ -117,7 +117,14 @@ fn cornell_like_box_matches_the_matrix_reference() {
         samples: 16,
         ..Default::default()
     };
-    let mut solver = Solver::new(vec![mesh], surfaces(&fc, material), settings, &NoOcclusion);
+    let mut solver = Solver::new(
+        vec![mesh],
+        surfaces(&fc, material),
+        Vec::new(),
+        2.0,
+        settings,
+        &NoOcclusion,
+    );
     solver.solve(&NoOcclusion, |_| true);
     // Reference: every triangle a patch.
     let patches: Vec<Patch> = t
@@ -151,4 +158,112 @@ fn cornell_like_box_matches_the_matrix_reference() {
         solver.stats.iterations.len()
     );
     assert!(rms < 0.02, "area-weighted relative RMS {rms}");
+}
+
+use hrsolver::hierarchical::LightInput;
+
+/// A single upward-facing unit square made of a k×k grid, as one surface.
+fn floor(k: usize) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    let (mut p, mut t) = (Vec::new(), Vec::new());
+    for j in 0..=k {
+        for i in 0..=k {
+            p.push(Vec3::new(i as f32 / k as f32, j as f32 / k as f32, 0.0));
+        }
+    }
+    let id = |i: usize, j: usize| (j * (k + 1) + i) as u32;
+    for j in 0..k {
+        for i in 0..k {
+            t.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            t.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    (p, t)
+}
+
+fn lit_floor_radiosity(light: LightInput, samples: usize) -> f64 {
+    let (p, t) = floor(8);
+    let fc = FaceClusters::build(&p, &t, None, &ClusterParams::default()).unwrap();
+    let mesh = MeshInput {
+        positions: &p,
+        triangles: &t,
+        clusters: &fc,
+    };
+    let surfs = surfaces(&fc, |_| (DVec3::splat(0.5), DVec3::ZERO));
+    let settings = SolverSettings {
+        samples,
+        epsilon: 1e-6,
+        ..Default::default()
+    };
+    let mut solver = Solver::new(vec![mesh], surfs, vec![light], 2.0, settings, &NoOcclusion);
+    solver.solve(&NoOcclusion, |_| true);
+    solver.surface_radiosity(0).x
+}
+
+#[test]
+fn point_light_over_a_square_gives_intensity_times_solid_angle() {
+    // Mean irradiance = I Ω / A, Ω = 4 asin(ab / sqrt((a² + 4h²)(b² + 4h²))).
+    let h = 1.0f64;
+    let omega = 4.0 * (1.0 / ((1.0 + 4.0 * h * h) * (1.0 + 4.0 * h * h)).sqrt()).asin();
+    let want = 0.5 * 3.0 * omega;
+    let got = lit_floor_radiosity(
+        LightInput::Point {
+            position: DVec3::new(0.5, 0.5, h),
+            intensity: DVec3::splat(3.0),
+        },
+        64,
+    );
+    assert!((got - want).abs() / want < 0.01, "{got} vs {want}");
+}
+
+#[test]
+fn uniform_sky_gives_pi_l_on_an_open_plane_and_sun_gives_e_cos() {
+    let l = 2.0;
+    let got = lit_floor_radiosity(
+        LightInput::Sky {
+            zenith: DVec3::splat(l),
+            horizon: DVec3::splat(l),
+            up: DVec3::Z,
+        },
+        256,
+    );
+    let want = 0.5 * std::f64::consts::PI * l;
+    assert!((got - want).abs() / want < 0.01, "sky: {got} vs {want}");
+    let dir = DVec3::new(0.0, -(60f64.to_radians().sin()), -(60f64.to_radians().cos()));
+    let got = lit_floor_radiosity(
+        LightInput::Directional {
+            direction: dir,
+            irradiance: DVec3::splat(4.0),
+        },
+        16,
+    );
+    let want = 0.5 * 4.0 * 0.5;
+    assert!((got - want).abs() / want < 1e-9, "sun: {got} vs {want}");
+    // A sun below the horizon lights nothing.
+    let got = lit_floor_radiosity(
+        LightInput::Directional {
+            direction: DVec3::Z,
+            irradiance: DVec3::splat(4.0),
+        },
+        16,
+    );
+    assert_eq!(got, 0.0);
+}
+
+#[test]
+fn spot_light_cone_limits_what_it_lights() {
+    // Pointing straight down from 1 above the centre with a 10° outer cone:
+    // only the middle of the floor is lit, far below the point light's value.
+    let spot = LightInput::Spot {
+        position: DVec3::new(0.5, 0.5, 1.0),
+        direction: -DVec3::Z,
+        intensity: DVec3::splat(3.0),
+        inner_cone: 5f64.to_radians(),
+        outer_cone: 10f64.to_radians(),
+    };
+    let point = LightInput::Point {
+        position: DVec3::new(0.5, 0.5, 1.0),
+        intensity: DVec3::splat(3.0),
+    };
+    let (s, p) = (lit_floor_radiosity(spot, 64), lit_floor_radiosity(point, 64));
+    assert!(s > 0.0 && s < 0.2 * p, "spot {s}, point {p}");
 }
