@@ -11,15 +11,7 @@
 //! `cad:TRIANGLES[:SEED]` (e.g. `cad:250k`) for a generated CAD-like scene.
 //! Errors print their whole context chain and exit with status 2.
 
-/// `println!` that ends the program quietly when stdout is a closed pipe.
-macro_rules! outln {
-    ($($t:tt)*) => {
-        $crate::emit(&format!("{}\n", format_args!($($t)*)))
-    };
-}
-
-mod bench;
-mod pipeline;
+use xtask::{bench, emit, outln, pipeline, workspace_root};
 
 use std::path::PathBuf;
 
@@ -38,7 +30,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Bake a scene (stages 1-2 so far) and write DIR/report.json.
+    /// Bake a scene: write DIR/baked.glb and DIR/report.json.
     Bake {
         /// Scene file or `cad:TRIANGLES[:SEED]`; default: fixtures/cornell-box/scene.toml.
         scene: Option<String>,
@@ -46,7 +38,7 @@ enum Command {
         #[arg(long, default_value = "out")]
         out: PathBuf,
         /// Last stage to run.
-        #[arg(long, value_enum, default_value = "bvh")]
+        #[arg(long, value_enum, default_value = "output")]
         until: Stage,
         /// No progress bars (the statistics are still printed).
         #[arg(long)]
@@ -84,12 +76,6 @@ enum Command {
     },
 }
 
-/// The workspace root, so `cargo xtask` works from any folder.
-pub fn workspace_root() -> PathBuf {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
-    std::fs::canonicalize(&p).unwrap_or(p)
-}
-
 fn main() {
     if let Err(e) = run() {
         eprintln!("error: {e:#}");
@@ -112,7 +98,7 @@ fn run() -> Result<()> {
                 Some(s) => SceneSource::parse(&s)?,
                 None => SceneSource::File(workspace_root().join("fixtures/cornell-box/scene.toml")),
             };
-            let (baked, report) = pipeline::bake(&src, until, quiet, ray_chunk)?;
+            let (baked, report) = pipeline::bake(&src, until, quiet, ray_chunk, &out)?;
             print_report(&report);
             if check {
                 pipeline::check_well_formed(&baked)?;
@@ -203,19 +189,6 @@ fn write_obj(s: &scene::Scene, obj_path: &std::path::Path) -> (String, String) {
     (obj, mtl)
 }
 
-/// Writes to stdout; a closed pipe (`| head`) ends the program quietly.
-pub fn emit(text: &str) {
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    if let Err(e) = out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
-        if e.kind() == std::io::ErrorKind::BrokenPipe {
-            std::process::exit(0);
-        }
-        eprintln!("error: writing to stdout: {e}");
-        std::process::exit(2);
-    }
-}
-
 fn mb(b: usize) -> f64 {
     b as f64 / (1024.0 * 1024.0)
 }
@@ -280,6 +253,35 @@ fn print_report(r: &pipeline::Report) {
             b.light_depth,
             b.distant_lights,
             mb(b.bytes)
+        );
+    }
+    if let Some(sv) = &r.solve {
+        let _ = writeln!(o, "stage 3-4 solve   {:8.3} s", sv.seconds);
+        let _ = writeln!(
+            o,
+            "  {} surfaces, {} lights, {} links, {} elements, {} rays, {} iterations, final change {:.2e}{}",
+            sv.surfaces,
+            sv.lights,
+            sv.links,
+            sv.elements,
+            sv.rays,
+            sv.iterations,
+            sv.final_residual,
+            if sv.budget_hit {
+                " (link budget reached: refinement stopped early)"
+            } else {
+                ""
+            }
+        );
+    }
+    if let Some(x) = &r.output {
+        let _ = writeln!(o, "stage 5 output    {:8.3} s", x.seconds);
+        let _ = writeln!(
+            o,
+            "  baked.glb: {} vertices, {} triangles, {:.1} MiB",
+            x.vertices,
+            x.triangles,
+            mb(x.bytes)
         );
     }
     if let Some(p) = r.peak_memory_bytes {

@@ -26,6 +26,10 @@ pub enum Stage {
     Cluster,
     /// Stage 2b, second half: the volume and light hierarchies.
     Bvh,
+    /// Stages 3–4: the hierarchical radiosity solve.
+    Solve,
+    /// Stage 5: reconstruction, tone mapping and `baked.glb`.
+    Output,
 }
 
 /// What to bake: a file, or a generated CAD-like scene (`cad:TRIANGLES[:SEED]`).
@@ -170,6 +174,10 @@ pub struct Report {
     pub cluster: Option<ClusterStats>,
     /// Stage 2b.
     pub bvh: Option<BvhStats>,
+    /// Stages 3–4.
+    pub solve: Option<crate::solve::SolveStats>,
+    /// Stage 5.
+    pub output: Option<crate::solve::OutputStats>,
     /// Peak resident memory after each stage, bytes: shows which stage set the peak.
     pub stage_peak_bytes: Vec<(Stage, u64)>,
     /// Peak resident memory of the process, bytes (Linux `VmHWM`).
@@ -437,7 +445,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 }
 
 /// Runs the stages up to `until` and returns what they built plus the report.
-pub fn bake(src: &SceneSource, until: Stage, quiet: bool, ray_chunk: Option<usize>) -> Result<(Baked, Report)> {
+pub fn bake(
+    src: &SceneSource,
+    until: Stage,
+    quiet: bool,
+    ray_chunk: Option<usize>,
+    out: &Path,
+) -> Result<(Baked, Report)> {
     let t = Instant::now();
     let mut report = Report {
         threads: rayon::current_num_threads(),
@@ -481,6 +495,18 @@ pub fn bake(src: &SceneSource, until: Stage, quiet: bool, ray_chunk: Option<usiz
         report.stages.push(Stage::Bvh);
         report.stage_peak_bytes.push((Stage::Bvh, peak_memory().unwrap_or(0)));
         report.bvh = Some(stats);
+    }
+    if until >= Stage::Solve {
+        let rays = baked.rays.as_ref().expect("the ray stage ran");
+        let (solution, stats) = crate::solve::solve(&baked.scene, &baked.clusters, rays, quiet)?;
+        report.stages.push(Stage::Solve);
+        report.stage_peak_bytes.push((Stage::Solve, peak_memory().unwrap_or(0)));
+        report.solve = Some(stats);
+        if until >= Stage::Output {
+            let stats = crate::solve::write_output(&baked.scene, &solution, &out.join("baked.glb"))?;
+            report.stages.push(Stage::Output);
+            report.output = Some(stats);
+        }
     }
     report.total_seconds = t.elapsed().as_secs_f64();
     report.peak_memory_bytes = peak_memory();

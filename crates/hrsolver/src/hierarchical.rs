@@ -18,7 +18,9 @@ use facecluster::{FaceClusters, NodeRef};
 use glam::{DMat3, DMat4, DVec3, Vec3};
 
 use crate::sampling::Polygon;
-use crate::transfer::{estimate_transfer, polygon_irradiance_vector, AreaSampler, Visibility, VisibilityState};
+use crate::transfer::{
+    clipped_irradiance_vector, estimate_transfer, polygon_irradiance_vector, AreaSampler, Visibility, VisibilityState,
+};
 
 const NONE: u32 = u32::MAX;
 
@@ -247,10 +249,18 @@ fn exact_transfer(
     let n = n.max(1);
     let mut m = DVec3::ZERO;
     let (mut visible, mut rays) = (0usize, 0usize);
+    let s_rcv = rcv.sum_normal();
+    let rcv_planar = s_rcv.length() >= rcv.area() * (1.0 - 1e-6) && s_rcv.length() > 0.0;
     for k in 0..n {
         let h = crate::sampling::halton4(k as u64);
         let y = rcv.sample(h[2], h[3]);
-        let phi: DVec3 = polys.iter().map(|p| polygon_irradiance_vector(y, p)).sum();
+        // Per face, so that a planar receiver ignores the faces behind it.
+        let phi: DVec3 = if rcv_planar {
+            let n = s_rcv.normalize();
+            polys.iter().map(|p| clipped_irradiance_vector(y, n, p)).sum()
+        } else {
+            polys.iter().map(|p| polygon_irradiance_vector(y, p)).sum()
+        };
         if phi == DVec3::ZERO {
             continue;
         }

@@ -12,7 +12,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::sampling::{halton4, Polygon};
-use crate::transfer::{polygon_irradiance_vector, Visibility};
+use crate::transfer::{clipped_irradiance_vector, Visibility};
 
 /// A planar patch with its material.
 #[derive(Clone, Debug)]
@@ -68,7 +68,7 @@ pub fn form_factors(patches: &[Patch], samples: usize, vis: &impl Visibility) ->
                     let pj = &patches[j].polygon;
                     let mut acc = 0.0;
                     for (y, h) in &pts {
-                        let phi = polygon_irradiance_vector(*y, pj);
+                        let phi = clipped_irradiance_vector(*y, pi.normal, pj);
                         let f = pi.normal.dot(phi);
                         if f <= 0.0 {
                             continue;

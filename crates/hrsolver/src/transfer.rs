@@ -106,6 +106,10 @@ pub fn estimate_transfer(
 ) -> Transfer {
     let n = n.max(1);
     let s_src = src.sum_normal();
+    // A planar receiver takes no light from behind its plane (a curved one
+    // keeps every direction: its faces face many ways).
+    let s_rcv = rcv.sum_normal();
+    let rcv_planar = s_rcv.length() >= rcv.area() * (1.0 - 1e-6) && s_rcv.length() > 0.0;
     let reg = src.area().max(rcv.area()) / n as f64;
     let mut m = DVec3::ZERO;
     let mut visible = 0usize;
@@ -121,8 +125,9 @@ pub fn estimate_transfer(
         }
         let dir = r / d2.sqrt();
         let cos_s = s_src.dot(dir);
-        if cos_s <= 0.0 {
-            // The source faces away: no light, and no ray needed.
+        if cos_s <= 0.0 || (rcv_planar && s_rcv.dot(dir) >= 0.0) {
+            // The source faces away, or lies behind a planar receiver: no
+            // light, and no ray needed.
             continue;
         }
         let v = if skip_visibility {
@@ -181,6 +186,33 @@ pub fn polygon_irradiance_vector(y: DVec3, poly: &Polygon) -> DVec3 {
     -phi / std::f64::consts::TAU
 }
 
+/// The irradiance vector at `y` on a surface with unit normal `n`: the
+/// polygon is first clipped to the half-space in front of that surface, so
+/// the part below its horizon contributes nothing (the exact form factor for
+/// polygons that straddle the receiver's plane).
+pub fn clipped_irradiance_vector(y: DVec3, n: DVec3, poly: &Polygon) -> DVec3 {
+    let side = |p: DVec3| n.dot(p - y);
+    let k = poly.vertices.len();
+    if poly.vertices.iter().all(|&p| side(p) >= 0.0) {
+        return polygon_irradiance_vector(y, poly);
+    }
+    let mut clipped = Vec::with_capacity(k + 1);
+    for i in 0..k {
+        let (a, b) = (poly.vertices[i], poly.vertices[(i + 1) % k]);
+        let (da, db) = (side(a), side(b));
+        if da >= 0.0 {
+            clipped.push(a);
+        }
+        if (da >= 0.0) != (db >= 0.0) {
+            clipped.push(a + (b - a) * (da / (da - db)));
+        }
+    }
+    match Polygon::new(clipped) {
+        Some(c) => polygon_irradiance_vector(y, &c),
+        None => DVec3::ZERO,
+    }
+}
+
 /// Transfer from a planar polygon, exact in the source: for each of `n`
 /// receiver samples, the polygon's irradiance vector times its visibility
 /// (one ray to a sampled source point).
@@ -191,12 +223,18 @@ pub fn estimate_transfer_from_polygon(
     vis: &impl Visibility,
 ) -> Transfer {
     let n = n.max(1);
+    let s_rcv = rcv.sum_normal();
+    let rcv_planar = s_rcv.length() >= rcv.area() * (1.0 - 1e-6) && s_rcv.length() > 0.0;
     let mut m = DVec3::ZERO;
     let (mut visible, mut rays) = (0usize, 0usize);
     for k in 0..n {
         let h = halton4(k as u64);
         let y = rcv.sample(h[2], h[3]);
-        let phi = polygon_irradiance_vector(y, src);
+        let phi = if rcv_planar {
+            clipped_irradiance_vector(y, s_rcv.normalize(), src)
+        } else {
+            polygon_irradiance_vector(y, src)
+        };
         if phi == DVec3::ZERO {
             continue;
         }

@@ -224,3 +224,26 @@ fn emitted_power_equals_absorbed_power_in_a_closed_scene() {
         );
     }
 }
+
+#[test]
+fn planar_receivers_take_no_light_from_behind_their_plane() {
+    // Regression: a wall straddling the receiver's plane lit a block face
+    // from inside the block (found on the Cornell box's short block).
+    // Receiver: unit square z = 0 facing +z. Source: the wall y = 1.5,
+    // facing -y, from z = -1 to 1; only its upper half can light the square.
+    let rcv = Polygon::rectangle(DVec3::ZERO, DVec3::X, DVec3::Y);
+    let full = Polygon::rectangle(DVec3::new(0.0, 1.5, -1.0), DVec3::X, DVec3::Z * 2.0);
+    let upper = Polygon::rectangle(DVec3::new(0.0, 1.5, 0.0), DVec3::X, DVec3::Z);
+    assert!(full.normal.y < 0.0 && upper.normal.y < 0.0);
+    let exact_full = estimate_transfer_from_polygon(&full, &rcv, 4096, &NoOcclusion).m;
+    let exact_upper = estimate_transfer_from_polygon(&upper, &rcv, 4096, &NoOcclusion).m;
+    assert!(
+        (exact_full - exact_upper).length() < 1e-12,
+        "{exact_full} vs {exact_upper}"
+    );
+    let f_full = form_factor(rcv.normal, &estimate_transfer(&full, &rcv, 16384, &NoOcclusion, false));
+    let f_upper = form_factor(rcv.normal, &estimate_transfer(&upper, &rcv, 16384, &NoOcclusion, false));
+    assert!(rel(f_full, f_upper) < 0.02, "{f_full} vs {f_upper}");
+    // And the irradiance vector has no component from below.
+    assert!(exact_full.z > 0.0);
+}

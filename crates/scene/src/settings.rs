@@ -5,6 +5,8 @@
 //! | `cluster_compactness` | float ≥ 0 | 0.1 | k in the face-cluster cost: weight of the compactness term against planarity |
 //! | `cluster_orientation` | float ≥ 0 | 1.0 | weight of the orientation term (how much normals may cancel inside a cluster) |
 //! | `cluster_balance` | float ≥ 0 | 0.3 | weight of the area term that keeps the hierarchy shallow |
+//! | `solver_samples` | integer ≥ 1 | 16 | sample pairs (and visibility rays) per link |
+//! | `solver_epsilon` | float > 0 | 1e-4 | final refinement threshold, as a fraction of the power the scene receives |
 //! | `ray_chunk_triangles` | integer ≥ 1 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
 //!
 //! Unknown keys are errors that name the key.
@@ -23,6 +25,10 @@ pub struct BakeSettings {
     pub cluster_balance: f64,
     /// Most triangles per bottom-level ray-casting BVH (see `volbvh::RayScene`).
     pub ray_chunk_triangles: usize,
+    /// Sample pairs per link (see `hrsolver::hierarchical::SolverSettings`).
+    pub solver_samples: usize,
+    /// Final refinement threshold ε, relative.
+    pub solver_epsilon: f64,
 }
 
 impl Default for BakeSettings {
@@ -32,6 +38,8 @@ impl Default for BakeSettings {
             cluster_orientation: 1.0,
             cluster_balance: 0.3,
             ray_chunk_triangles: 1 << 18,
+            solver_samples: 16,
+            solver_epsilon: 1e-4,
         }
     }
 }

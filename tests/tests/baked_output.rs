@@ -1,0 +1,168 @@
+//! End to end: bake the bundled Cornell box in process and check
+//! `baked.glb`: attributes, physical sanity, the Khronos glTF Validator,
+//! determinism across thread counts, and agreement with the matrix
+//! reference solver on the same triangles.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use xtask::pipeline::{bake, SceneSource, Stage};
+
+fn cornell() -> SceneSource {
+    SceneSource::File(common::root().join("fixtures/cornell-box/scene.toml"))
+}
+
+fn out_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("bake-out-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn read_radiosity(glb: &Path) -> Vec<[f32; 3]> {
+    let (doc, buffers, _) = gltf::import(glb).unwrap();
+    let mut out = Vec::new();
+    for mesh in doc.meshes() {
+        for prim in mesh.primitives() {
+            let (_, acc) = prim
+                .attributes()
+                .find(|(s, _)| matches!(s, gltf::Semantic::Extras(n) if n == "RADIOSITY"))
+                .expect("_RADIOSITY attribute");
+            let view = acc.view().unwrap();
+            let data = &buffers[view.buffer().index()][view.offset()..view.offset() + view.length()];
+            out.extend(
+                data.chunks_exact(12)
+                    .map(|c| [0, 4, 8].map(|k| f32::from_le_bytes([c[k], c[k + 1], c[k + 2], c[k + 3]]))),
+            );
+            assert!(
+                prim.reader(|b| Some(&buffers[b.index()])).read_colors(0).is_some(),
+                "COLOR_0"
+            );
+        }
+    }
+    out
+}
+
+#[test]
+fn cornell_bake_writes_a_plausible_baked_gltf() {
+    let dir = out_dir("cornell");
+    let (_, report) = bake(&cornell(), Stage::Output, true, None, &dir).unwrap();
+    let glb = dir.join("baked.glb");
+    let rad = read_radiosity(&glb);
+    assert_eq!(rad.len(), report.output.as_ref().unwrap().vertices);
+    assert!(rad.iter().all(|c| c.iter().all(|x| x.is_finite() && *x >= 0.0)));
+    // The light's own exitance is π × (18.387, 10.9873, 2.75357); its vertices carry at least that.
+    let emitted_r = std::f32::consts::PI * 18.387;
+    let bright = rad.iter().filter(|c| c[0] >= emitted_r * 0.999).count();
+    assert!(
+        bright >= 4,
+        "{bright} vertices at least as bright as the light's emission"
+    );
+    // Nearly everything is lit: the file's floor also holds the blocks'
+    // footprints, which lie under the blocks and rightly stay dark.
+    let lit = rad.iter().filter(|c| c[0] > 0.0).count();
+    assert!(lit * 10 >= rad.len() * 8, "only {lit} of {} vertices lit", rad.len());
+    let solve = report.solve.as_ref().unwrap();
+    assert!(solve.iterations > 1 && solve.final_residual < 1e-3, "{solve:?}");
+    assert!(!solve.convergence.is_empty());
+}
+
+#[test]
+fn baked_gltf_passes_the_khronos_validator() {
+    let dir = out_dir("validator");
+    bake(&cornell(), Stage::Output, true, None, &dir).unwrap();
+    let node_path = std::env::var("GLTF_VALIDATOR_NODE_PATH")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| common::root().join("target/node/node_modules"));
+    let have = node_path.join("gltf-validator").exists()
+        && std::process::Command::new("node").arg("--version").output().is_ok();
+    if !have {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must install the validator: npm install --prefix target/node gltf-validator (see .ci/run)"
+        );
+        println!("skipped: gltf-validator not found under {} (run .ci/run once, or npm install --prefix target/node gltf-validator)", node_path.display());
+        return;
+    }
+    let out = std::process::Command::new("node")
+        .arg(common::root().join("tests/validate_gltf.js"))
+        .arg(dir.join("baked.glb"))
+        .env("NODE_PATH", &node_path)
+        .output()
+        .unwrap();
+    let report = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "validator found errors:\n{report}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(report.contains("\"numErrors\": 0"), "{report}");
+}
+
+#[test]
+fn bakes_are_bit_identical_whatever_the_thread_count() {
+    let run = |threads: usize| {
+        let dir = out_dir(&format!("threads{threads}"));
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| bake(&cornell(), Stage::Output, true, None, &dir))
+            .unwrap();
+        std::fs::read(dir.join("baked.glb")).unwrap()
+    };
+    let one = run(1);
+    let two = run(2);
+    assert!(one == two, "baked.glb differs between 1 and 2 threads");
+}
+
+#[test]
+fn cornell_hierarchical_solution_matches_the_matrix_reference() {
+    use hrsolver::matrix::{form_factors, solve_gauss_seidel, Patch};
+    use hrsolver::sampling::Polygon;
+    let dir = out_dir("reference");
+    let (baked, _) = bake(&cornell(), Stage::Bvh, true, None, &dir).unwrap();
+    let rays = baked.rays.as_ref().unwrap();
+    let (sol, _) = xtask::solve::solve(&baked.scene, &baked.clusters, rays, true).unwrap();
+    // Reference over the same triangles, with the same ray-cast visibility.
+    let scene = &baked.scene;
+    let mut patches = Vec::new();
+    let mut index = std::collections::HashMap::new();
+    for (i, inst) in scene.instances.iter().enumerate() {
+        let mesh = &scene.meshes[inst.mesh as usize];
+        for (f, t) in mesh.triangles.iter().enumerate() {
+            let mat = &scene.materials[mesh.material_ids[f] as usize];
+            let poly = Polygon::new(
+                t.iter()
+                    .map(|&v| {
+                        inst.world_from_object
+                            .transform_point3(mesh.positions[v as usize])
+                            .as_dvec3()
+                    })
+                    .collect(),
+            )
+            .unwrap();
+            index.insert((i, f as u32), patches.len());
+            patches.push(Patch {
+                polygon: poly,
+                reflectance: mat.diffuse.as_dvec3(),
+                emission: mat.emission.as_dvec3() * std::f64::consts::PI,
+            });
+        }
+    }
+    let vis = xtask::solve::RayVisibility(rays);
+    let ff = form_factors(&patches, 256, &vis);
+    let reference = solve_gauss_seidel(&patches, &ff, 1e-10, 10_000);
+    let (mut num, mut den) = (0.0, 0.0);
+    for (s, &(inst, _)) in sol.placed.iter().enumerate() {
+        for &(f, sn, b) in &sol.faces[s] {
+            let r = reference.radiosity[index[&(inst, f)]];
+            if r.max_element() > 100.0 {
+                continue; // the light itself: both equal its emission plus a little
+            }
+            num += sn.length() * (b - r).length_squared();
+            den += sn.length() * r.length_squared();
+        }
+    }
+    let rms = (num / den).sqrt();
+    println!("area-weighted relative RMS against the matrix solution: {rms:.4}");
+    assert!(rms < 0.05, "relative RMS {rms}");
+}

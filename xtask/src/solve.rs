@@ -1,0 +1,364 @@
+//! Stages 3–4 (solve) and the baked glTF output, wired from the scene, the
+//! face clusters and the ray-casting BVH.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use anyhow::Result;
+use facecluster::FaceClusters;
+use glam::{DMat4, DVec3};
+use hrsolver::hierarchical::{IterationStats, LightInput, MeshInput, Solver, SolverSettings, SurfaceInput};
+use hrsolver::tonemap::Reinhard;
+use hrsolver::transfer::Visibility;
+use indicatif::{ProgressBar, ProgressStyle};
+use scene::{Light, Scene, Sky};
+use serde::Serialize;
+use volbvh::{Ray, RayScene};
+
+/// Visibility for the solver, by ray casting. Segments are shortened by a
+/// fraction of their length at both ends so their own surfaces do not count.
+pub struct RayVisibility<'a>(pub &'a RayScene);
+
+impl Visibility for RayVisibility<'_> {
+    fn visible(&self, a: DVec3, b: DVec3) -> bool {
+        !self.0.occluded(&Ray::segment(a.as_vec3(), b.as_vec3(), 1e-4))
+    }
+}
+
+/// One iteration, as recorded in `report.json`.
+#[derive(Debug, Serialize)]
+pub struct IterationRecord {
+    /// Absolute ε used for refinement.
+    pub epsilon: f64,
+    /// Links after refinement.
+    pub links: usize,
+    /// Elements after refinement.
+    pub elements: usize,
+    /// Σ b·A over the scene (all channels).
+    pub total_power: f64,
+    /// Relative change of the total power.
+    pub change: f64,
+    /// Largest error of a link that could not be refined (leaf to leaf).
+    pub max_link_error: f64,
+}
+
+/// Solve statistics.
+#[derive(Debug, Serialize)]
+pub struct SolveStats {
+    /// Surfaces placed in the solver.
+    pub surfaces: usize,
+    /// Non-geometric lights (point, spot, directional, sky).
+    pub lights: usize,
+    /// Links at the end.
+    pub links: usize,
+    /// Elements created.
+    pub elements: usize,
+    /// Rays cast.
+    pub rays: u64,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Relative change of total power in the last iteration.
+    pub final_residual: f64,
+    /// Whether the link budget stopped refinement.
+    pub budget_hit: bool,
+    /// Per-iteration convergence record.
+    pub convergence: Vec<IterationRecord>,
+    /// Wall time, seconds.
+    pub seconds: f64,
+}
+
+/// Output statistics.
+#[derive(Debug, Serialize)]
+pub struct OutputStats {
+    /// Vertices written.
+    pub vertices: usize,
+    /// Triangles written.
+    pub triangles: usize,
+    /// Bytes of `baked.glb`.
+    pub bytes: usize,
+    /// Wall time, seconds.
+    pub seconds: f64,
+}
+
+/// Placed surfaces in solver order: (instance, surface index in its mesh).
+fn placed_surfaces(scene: &Scene, clusters: &[FaceClusters]) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    for (i, inst) in scene.instances.iter().enumerate() {
+        if inst.overrides.exclude {
+            continue;
+        }
+        for s in 0..clusters[inst.mesh as usize].surfaces.len() {
+            out.push((i, s));
+        }
+    }
+    out
+}
+
+fn light_inputs(scene: &Scene) -> Vec<LightInput> {
+    let v = |x: glam::Vec3| x.as_dvec3();
+    let mut out: Vec<LightInput> = scene
+        .lights
+        .iter()
+        .map(|l| match l {
+            Light::Point {
+                position, intensity, ..
+            } => LightInput::Point {
+                position: v(*position),
+                intensity: v(*intensity),
+            },
+            Light::Spot {
+                position,
+                direction,
+                intensity,
+                inner_cone,
+                outer_cone,
+                ..
+            } => LightInput::Spot {
+                position: v(*position),
+                direction: v(*direction),
+                intensity: v(*intensity),
+                inner_cone: *inner_cone as f64,
+                outer_cone: *outer_cone as f64,
+            },
+            Light::Directional {
+                direction, irradiance, ..
+            } => LightInput::Directional {
+                direction: v(*direction),
+                irradiance: v(*irradiance),
+            },
+        })
+        .collect();
+    match &scene.sky {
+        Some(Sky::Uniform { radiance }) => out.push(LightInput::Sky {
+            zenith: v(*radiance),
+            horizon: v(*radiance),
+            up: DVec3::Y,
+        }),
+        Some(Sky::Gradient { zenith, horizon, up }) => out.push(LightInput::Sky {
+            zenith: v(*zenith),
+            horizon: v(*horizon),
+            up: v(*up).normalize_or(DVec3::Y),
+        }),
+        None => {}
+    }
+    out
+}
+
+/// The solved scene: per placed surface, per face `(face, area normal, radiosity)`.
+pub struct Solution {
+    /// `(instance, surface)` per solver surface.
+    pub placed: Vec<(usize, usize)>,
+    /// Face radiosities per solver surface.
+    pub faces: Vec<Vec<(u32, DVec3, DVec3)>>,
+}
+
+/// Stages 3–4: the hierarchical solve.
+pub fn solve(scene: &Scene, clusters: &[FaceClusters], rays: &RayScene, quiet: bool) -> Result<(Solution, SolveStats)> {
+    let t = Instant::now();
+    let placed = placed_surfaces(scene, clusters);
+    let meshes: Vec<MeshInput> = scene
+        .meshes
+        .iter()
+        .zip(clusters)
+        .map(|(m, c)| MeshInput {
+            positions: &m.positions,
+            triangles: &m.triangles,
+            clusters: c,
+        })
+        .collect();
+    let surfaces: Vec<SurfaceInput> = placed
+        .iter()
+        .map(|&(i, s)| {
+            let inst = &scene.instances[i];
+            let fc = &clusters[inst.mesh as usize];
+            let mat = &scene.materials[fc.surfaces[s].material as usize];
+            let rho = (mat.diffuse.as_dvec3() * inst.overrides.reflectance_scale as f64)
+                .min(DVec3::splat(scene::MAX_REFLECTANCE as f64));
+            SurfaceInput {
+                mesh: inst.mesh,
+                surface: s as u32,
+                world_from_object: DMat4::from_cols_array(&inst.world_from_object.to_cols_array().map(|x| x as f64)),
+                reflectance: rho,
+                // Emitted exitance is π × emitted radiance.
+                emission: mat.emission.as_dvec3() * std::f64::consts::PI,
+            }
+        })
+        .collect();
+    let lights = light_inputs(scene);
+    let radius = scene
+        .world_bounds()
+        .map_or(1.0, |(lo, hi)| ((hi - lo).length() as f64 * 0.5).max(1e-30));
+    let settings = SolverSettings {
+        samples: scene.settings.solver_samples,
+        epsilon: scene.settings.solver_epsilon,
+        ..Default::default()
+    };
+    let vis = RayVisibility(rays);
+    let n_lights = lights.len();
+    let mut solver = Solver::new(meshes, surfaces, lights, radius, settings, &vis);
+    let steps = ((settings.epsilon_start / settings.epsilon).ln() / (1.0 / settings.epsilon_factor).ln())
+        .ceil()
+        .max(0.0) as u64
+        + 3;
+    let pb = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(steps)
+    };
+    pb.set_style(
+        ProgressStyle::with_template("solving [{bar:40}] {pos}/{len} iterations, ETA {eta} {msg}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    solver.solve(&vis, |it: &IterationStats| {
+        if pb.position() + 1 >= pb.length().unwrap_or(0) {
+            pb.inc_length(1);
+        }
+        pb.inc(1);
+        pb.set_message(format!("{} links, change {:.1e}", it.links, it.change));
+        true
+    });
+    pb.finish_and_clear();
+    let faces = (0..placed.len()).map(|s| solver.face_radiosity(s)).collect();
+    let st = &solver.stats;
+    let stats = SolveStats {
+        surfaces: placed.len(),
+        lights: n_lights,
+        links: solver.link_count(),
+        elements: solver.element_count(),
+        rays: st.rays,
+        iterations: st.iterations.len(),
+        final_residual: st.iterations.last().map_or(0.0, |i| i.change),
+        budget_hit: st.budget_hit,
+        convergence: st
+            .iterations
+            .iter()
+            .map(|i| IterationRecord {
+                epsilon: i.epsilon,
+                links: i.links,
+                elements: i.elements,
+                total_power: i.total_power,
+                change: i.change,
+                max_link_error: i.max_link_error,
+            })
+            .collect(),
+        seconds: t.elapsed().as_secs_f64(),
+    };
+    Ok((Solution { placed, faces }, stats))
+}
+
+/// Reconstruction and output: per-vertex radiosity (the area-weighted mean
+/// of the adjacent faces of the same surface: with one reflectance and
+/// emission per surface this is the interpolated irradiance at the vertex),
+/// Reinhard tone mapping over all vertices, and `baked.glb`.
+pub fn write_output(scene: &Scene, sol: &Solution, path: &std::path::Path) -> Result<OutputStats> {
+    let t = Instant::now();
+    struct Acc {
+        sum_b: DVec3,
+        area: f64,
+        normal: DVec3,
+    }
+    // Per instance: output vertices keyed by (surface, input vertex).
+    let mut per_instance: HashMap<usize, (Vec<(usize, u32)>, HashMap<(usize, u32), u32>, Vec<Acc>, Vec<u32>)> =
+        HashMap::new();
+    for (si, &(inst, surf)) in sol.placed.iter().enumerate() {
+        let mesh = &scene.meshes[scene.instances[inst].mesh as usize];
+        let entry = per_instance
+            .entry(inst)
+            .or_insert_with(|| (Vec::new(), HashMap::new(), Vec::new(), Vec::new()));
+        for &(f, sn, b) in &sol.faces[si] {
+            let area = sn.length();
+            for &v in &mesh.triangles[f as usize] {
+                let key = (surf, v);
+                let next = entry.0.len() as u32;
+                let id = *entry.1.entry(key).or_insert_with(|| {
+                    entry.0.push(key);
+                    entry.2.push(Acc {
+                        sum_b: DVec3::ZERO,
+                        area: 0.0,
+                        normal: DVec3::ZERO,
+                    });
+                    next
+                });
+                let acc = &mut entry.2[id as usize];
+                acc.sum_b += b * area;
+                acc.area += area;
+                acc.normal += sn;
+                entry.3.push(id);
+            }
+        }
+    }
+    // Tone map all vertices together, weighted by their area share.
+    let mut order: Vec<usize> = per_instance.keys().copied().collect();
+    order.sort_unstable();
+    let mut all_b = Vec::new();
+    let mut all_w = Vec::new();
+    for i in &order {
+        for acc in &per_instance[i].2 {
+            all_b.push(if acc.area > 0.0 {
+                acc.sum_b / acc.area
+            } else {
+                DVec3::ZERO
+            });
+            all_w.push(acc.area / 3.0);
+        }
+    }
+    let mapped = Reinhard::default().map(&all_b, Some(&all_w));
+    let mut k = 0;
+    let mut meshes = Vec::new();
+    let (mut vertices, mut triangles) = (0, 0);
+    for i in &order {
+        let (keys, _, accs, indices) = &per_instance[i];
+        let inst = &scene.instances[*i];
+        let mesh = &scene.meshes[inst.mesh as usize];
+        let n = keys.len();
+        let positions = keys
+            .iter()
+            .map(|&(_, v)| mesh.positions[v as usize].to_array())
+            .collect();
+        let normals = keys
+            .iter()
+            .zip(accs)
+            .map(|(&(_, v), a)| {
+                let own = mesh.normals.as_ref().map(|nrm| nrm[v as usize].normalize_or_zero());
+                let n = own
+                    .filter(|n| *n != glam::Vec3::ZERO)
+                    .unwrap_or_else(|| a.normal.normalize_or(DVec3::Z).as_vec3());
+                n.to_array()
+            })
+            .collect();
+        let uvs = mesh
+            .uvs
+            .as_ref()
+            .map(|uv| keys.iter().map(|&(_, v)| uv[v as usize].to_array()).collect());
+        let colors = mapped[k..k + n].iter().map(|c| c.as_vec3().to_array()).collect();
+        let radiosity = all_b[k..k + n].iter().map(|c| c.as_vec3().to_array()).collect();
+        k += n;
+        vertices += n;
+        triangles += indices.len() / 3;
+        meshes.push(lightbake::BakedMesh {
+            name: inst.name.clone(),
+            world_from_object: inst.world_from_object,
+            positions,
+            normals,
+            uvs,
+            colors,
+            radiosity,
+            indices: indices.clone(),
+        });
+    }
+    let glb = lightbake::write_glb(&meshes)?;
+    crate::pipeline::write_atomic(path, &glb)?;
+    // Preview render next to it.
+    let img = crate::preview::render(&meshes, scene.cameras.first(), 640, 480);
+    let mut png = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
+    let dir = path.parent().unwrap_or(std::path::Path::new(".")).join("preview");
+    crate::pipeline::write_atomic(&dir.join("final.png"), &png)?;
+    Ok(OutputStats {
+        vertices,
+        triangles,
+        bytes: glb.len(),
+        seconds: t.elapsed().as_secs_f64(),
+    })
+}
