@@ -258,9 +258,10 @@ pub fn write_output(scene: &Scene, sol: &Solution, path: &std::path::Path) -> Re
         area: f64,
         normal: DVec3,
     }
-    // Per instance: output vertices keyed by (surface, input vertex).
-    let mut per_instance: HashMap<usize, (Vec<(usize, u32)>, HashMap<(usize, u32), u32>, Vec<Acc>, Vec<u32>)> =
-        HashMap::new();
+    /// Per instance: output vertices as (surface, input vertex), their
+    /// lookup, their accumulators, and the output indices.
+    type InstanceOut = (Vec<(usize, u32)>, HashMap<(usize, u32), u32>, Vec<Acc>, Vec<u32>);
+    let mut per_instance: HashMap<usize, InstanceOut> = HashMap::new();
     for (si, &(inst, surf)) in sol.placed.iter().enumerate() {
         let mesh = &scene.meshes[scene.instances[inst].mesh as usize];
         let entry = per_instance

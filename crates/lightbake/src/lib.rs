@@ -80,7 +80,7 @@ fn check(m: &BakedMesh) -> Result<(), BakeOutputError> {
     {
         return Err(bad("vertex arrays have different lengths".into()));
     }
-    if m.indices.len() % 3 != 0 {
+    if !m.indices.len().is_multiple_of(3) {
         return Err(bad("index count is not a multiple of 3".into()));
     }
     if let Some(&i) = m.indices.iter().find(|&&i| i as usize >= n) {
@@ -104,7 +104,7 @@ struct Builder {
 
 impl Builder {
     fn push_view(&mut self, bytes: &[u8], target: u32) -> usize {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let offset = self.bin.len();
@@ -179,7 +179,7 @@ pub fn write_glb(meshes: &[BakedMesh]) -> Result<Vec<u8>, BakeOutputError> {
         }
         nodes.push(node);
     }
-    while b.bin.len() % 4 != 0 {
+    while !b.bin.len().is_multiple_of(4) {
         b.bin.push(0);
     }
     let node_ids: Vec<usize> = (0..nodes.len()).collect();
@@ -214,7 +214,7 @@ pub fn write_glb(meshes: &[BakedMesh]) -> Result<Vec<u8>, BakeOutputError> {
         }
     }
     let mut json_bytes = serde_json::to_vec(&doc).expect("serialisable");
-    while json_bytes.len() % 4 != 0 {
+    while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
     let has_bin = !b.bin.is_empty();
