@@ -184,6 +184,9 @@ struct Link {
     src: u32,
     rcv: u32,
     m: DVec3,
+    /// L1 norm of the unoccluded transfer: the error bound where visibility
+    /// is uncertain.
+    potential: f64,
     state: VisibilityState,
     /// True for an element's link to itself (a curved cluster), which is
     /// never gathered: it only waits to be refined into its children's links.
@@ -196,6 +199,8 @@ struct LightLink {
     light: u32,
     rcv: u32,
     e: [DVec3; 3],
+    /// Largest channel L1 norm of the unoccluded irradiance vector.
+    potential: f64,
     state: VisibilityState,
 }
 
@@ -236,6 +241,15 @@ impl AreaSampler for ElementSampler<'_, '_> {
     }
 }
 
+/// How much more a link into a curved receiver may be in error: one
+/// irradiance vector per channel cannot hold light arriving from opposite
+/// sides, and δ-clipping then drops it, so links into folded clusters are
+/// refined until the receivers are nearly flat. `1 + 20 (1 − |S| / A)`.
+fn curvature_weight(e: &Element) -> f64 {
+    let folded = (1.0 - e.sum_normal.length() / e.area.max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+    1.0 + 20.0 * folded
+}
+
 /// Transfer exact in a source made of triangles: the sum of their
 /// irradiance vectors at each receiver sample, times sampled visibility.
 fn exact_transfer(
@@ -248,6 +262,7 @@ fn exact_transfer(
 ) -> crate::transfer::Transfer {
     let n = n.max(1);
     let mut m = DVec3::ZERO;
+    let mut free = DVec3::ZERO;
     let (mut visible, mut rays) = (0usize, 0usize);
     let s_rcv = rcv.sum_normal();
     let rcv_planar = s_rcv.length() >= rcv.area() * (1.0 - 1e-6) && s_rcv.length() > 0.0;
@@ -268,6 +283,7 @@ fn exact_transfer(
             rays += 1;
             vis.visible(src.sample(h[0], h[1]), y)
         };
+        free += phi;
         if v {
             visible += 1;
             m += phi;
@@ -281,6 +297,7 @@ fn exact_transfer(
         VisibilityState::Partial
     };
     crate::transfer::Transfer {
+        unoccluded: free / n as f64,
         m: m / n as f64,
         visible_fraction: if rays == 0 { 1.0 } else { visible as f64 / rays as f64 },
         state,
@@ -368,6 +385,7 @@ impl<'a> Solver<'a> {
                             src: a,
                             rcv: a,
                             m: DVec3::ZERO,
+                            potential: 0.0,
                             state: VisibilityState::Unknown,
                             is_self: true,
                         });
@@ -521,6 +539,7 @@ impl<'a> Solver<'a> {
             src,
             rcv,
             m: t.m,
+            potential: t.unoccluded.x.abs() + t.unoccluded.y.abs() + t.unoccluded.z.abs(),
             state: if t.m == DVec3::ZERO && t.state == VisibilityState::Full {
                 VisibilityState::Full
             } else {
@@ -538,6 +557,7 @@ impl<'a> Solver<'a> {
         let planar = s_rcv.length() >= area * (1.0 - 1e-6) && s_rcv.length() > 0.0;
         let normal = s_rcv.normalize_or_zero();
         let mut e = [DVec3::ZERO; 3];
+        let mut free = [DVec3::ZERO; 3];
         let (mut visible, mut rays) = (0usize, 0usize);
         let cast = |a: DVec3, b: DVec3, rays: &mut usize| {
             if skip_visibility {
@@ -550,7 +570,8 @@ impl<'a> Solver<'a> {
             let h = crate::sampling::halton4(k as u64);
             let y = self.sample_point(rcv, h[2], h[3]);
             // Per channel strength and unit direction towards the light.
-            let contribution: Option<(DVec3, DVec3)> = match light_input {
+            // (strength, direction towards the light, unblocked)
+            let contribution: Option<(DVec3, DVec3, bool)> = match light_input {
                 LightInput::Point { position, intensity }
                 | LightInput::Spot {
                     position, intensity, ..
@@ -579,13 +600,13 @@ impl<'a> Solver<'a> {
                         }
                         _ => 1.0,
                     };
-                    (falloff > 0.0 && (!planar || normal.dot(dir) > 0.0) && cast(y, position, &mut rays))
-                        .then(|| (intensity * (falloff / d2), dir))
+                    (falloff > 0.0 && (!planar || normal.dot(dir) > 0.0))
+                        .then(|| (intensity * (falloff / d2), dir, cast(y, position, &mut rays)))
                 }
                 LightInput::Directional { direction, irradiance } => {
                     let dir = -direction.normalize_or_zero();
-                    ((!planar || normal.dot(dir) > 0.0) && cast(y, y + dir * self.far, &mut rays))
-                        .then_some((irradiance, dir))
+                    (!planar || normal.dot(dir) > 0.0)
+                        .then(|| (irradiance, dir, cast(y, y + dir * self.far, &mut rays)))
                 }
                 LightInput::Sky { zenith, horizon, up } => {
                     // Uniform directions over the hemisphere in front of a
@@ -607,20 +628,29 @@ impl<'a> Solver<'a> {
                     };
                     let elevation = dir.dot(up).clamp(0.0, 1.0);
                     let radiance = horizon.lerp(zenith, elevation);
-                    cast(y, y + dir * self.far, &mut rays).then_some((radiance * solid, dir))
+                    Some((radiance * solid, dir, cast(y, y + dir * self.far, &mut rays)))
                 }
             };
-            if let Some((strength, dir)) = contribution {
-                visible += 1;
-                e[0] += dir * strength.x;
-                e[1] += dir * strength.y;
-                e[2] += dir * strength.z;
+            if let Some((strength, dir, seen)) = contribution {
+                free[0] += dir * strength.x;
+                free[1] += dir * strength.y;
+                free[2] += dir * strength.z;
+                if seen {
+                    visible += 1;
+                    e[0] += dir * strength.x;
+                    e[1] += dir * strength.y;
+                    e[2] += dir * strength.z;
+                }
             }
         }
         self.stats.rays += rays as u64;
-        for v in &mut e {
+        for v in e.iter_mut().chain(free.iter_mut()) {
             *v /= n as f64;
         }
+        let potential = free
+            .iter()
+            .map(|v| v.x.abs() + v.y.abs() + v.z.abs())
+            .fold(0.0, f64::max);
         let state = if skip_visibility || visible == rays {
             VisibilityState::Full
         } else if visible == 0 {
@@ -628,18 +658,26 @@ impl<'a> Solver<'a> {
         } else {
             VisibilityState::Partial
         };
-        LightLink { light, rcv, e, state }
+        LightLink {
+            light,
+            rcv,
+            e,
+            potential,
+            state,
+        }
     }
 
     fn light_error(&self, l: &LightLink) -> f64 {
         let r = &self.elements[l.rcv as usize];
         let rho = self.surfaces[r.surface as usize].reflectance.max_element().max(0.05);
-        r.area
-            * l.e
-                .iter()
+        let e1 = if l.state == VisibilityState::Full {
+            l.e.iter()
                 .map(|v| v.x.abs() + v.y.abs() + v.z.abs())
                 .fold(0.0, f64::max)
-            * rho
+        } else {
+            l.potential
+        };
+        r.area * e1 * rho * curvature_weight(r)
     }
 
     fn refine_lights(&mut self, eps: f64, vis: &impl Visibility) -> f64 {
@@ -648,7 +686,7 @@ impl<'a> Solver<'a> {
         let mut max_unrefined = 0.0f64;
         while let Some(l) = stack.pop() {
             let err = self.light_error(&l);
-            if err <= eps || l.state == VisibilityState::Hidden {
+            if err <= eps {
                 kept.push(l);
                 continue;
             }
@@ -701,7 +739,15 @@ impl<'a> Solver<'a> {
         let r = &self.elements[l.rcv as usize];
         let s = &self.elements[l.src as usize];
         let rho = self.surfaces[r.surface as usize].reflectance.max_element().max(0.05);
-        r.area * (l.m.x.abs() + l.m.y.abs() + l.m.z.abs()) * s.radiosity.max_element() * rho
+        // Where rays disagreed or all hit something, the light that could get
+        // through bounds the error: a shadow boundary is refined, and a link
+        // whose few samples were all blocked is not trusted at face value.
+        let m1 = if l.state == VisibilityState::Full {
+            l.m.x.abs() + l.m.y.abs() + l.m.z.abs()
+        } else {
+            l.potential
+        };
+        r.area * m1 * s.radiosity.max_element() * rho * curvature_weight(r)
     }
 
     /// Error of ignoring a curved cluster's light onto itself: the power its
@@ -737,6 +783,7 @@ impl<'a> Solver<'a> {
                                 src: c,
                                 rcv: c,
                                 m: DVec3::ZERO,
+                                potential: 0.0,
                                 state: VisibilityState::Unknown,
                                 is_self: true,
                             });
@@ -747,7 +794,7 @@ impl<'a> Solver<'a> {
             }
             let err = self.link_error(&l);
             let over_budget = kept.len() + stack.len() >= self.settings.max_links;
-            if err <= eps || l.state == VisibilityState::Hidden || over_budget {
+            if err <= eps || over_budget {
                 if over_budget && err > eps {
                     self.stats.budget_hit = true;
                     max_unrefined = max_unrefined.max(err);

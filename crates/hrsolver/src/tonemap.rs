@@ -6,8 +6,9 @@
 //! | `white` (L_white) | the largest scaled luminance | scaled luminance that maps to 1; smaller values burn out highlights |
 //!
 //! With `L` the scaled luminance `a · Lw / L̄w` (L̄w the log-average of the
-//! world luminance, `exp(mean(ln(δ + Lw)))` with δ = 1e-9 of the largest
-//! luminance, so that scaling the scene changes nothing), the display luminance is `Ld = L (1 + L / L_white²) / (1 + L)`,
+//! world luminance, `exp(mean(ln(δ + Lw)))` over the values above δ = 1e-6
+//! of the largest luminance — relative, so that scaling the scene changes
+//! nothing, and unlit surfaces do not set the exposure), the display luminance is `Ld = L (1 + L / L_white²) / (1 + L)`,
 //! and each RGB channel is scaled by `Ld / Lw`. Luminance uses Rec. 709
 //! weights.
 

@@ -62,6 +62,10 @@ pub struct Transfer {
     pub state: VisibilityState,
     /// Rays cast.
     pub rays: usize,
+    /// The transfer vector with every sample counted as visible: what could
+    /// get through. Error estimates use it where visibility is uncertain,
+    /// so that a link whose few rays all hit a blocker is still refined.
+    pub unoccluded: DVec3,
 }
 
 /// An element that can be sampled uniformly by area.
@@ -112,6 +116,7 @@ pub fn estimate_transfer(
     let rcv_planar = s_rcv.length() >= rcv.area() * (1.0 - 1e-6) && s_rcv.length() > 0.0;
     let reg = src.area().max(rcv.area()) / n as f64;
     let mut m = DVec3::ZERO;
+    let mut free = DVec3::ZERO;
     let mut visible = 0usize;
     let mut rays = 0usize;
     for k in 0..n {
@@ -136,13 +141,16 @@ pub fn estimate_transfer(
             rays += 1;
             vis.visible(x, y)
         };
+        let contribution = -dir * (cos_s / (std::f64::consts::PI * d2 + reg));
+        free += contribution;
         if v {
             visible += 1;
-            m += -dir * (cos_s / (std::f64::consts::PI * d2 + reg));
+            m += contribution;
         }
     }
     let considered = if skip_visibility { visible } else { rays };
     Transfer {
+        unoccluded: free / n as f64,
         m: m / n as f64,
         visible_fraction: if considered == 0 {
             1.0
@@ -226,6 +234,7 @@ pub fn estimate_transfer_from_polygon(
     let s_rcv = rcv.sum_normal();
     let rcv_planar = s_rcv.length() >= rcv.area() * (1.0 - 1e-6) && s_rcv.length() > 0.0;
     let mut m = DVec3::ZERO;
+    let mut free = DVec3::ZERO;
     let (mut visible, mut rays) = (0usize, 0usize);
     for k in 0..n {
         let h = halton4(k as u64);
@@ -239,12 +248,14 @@ pub fn estimate_transfer_from_polygon(
             continue;
         }
         rays += 1;
+        free += phi;
         if vis.visible(src.sample(h[0], h[1]), y) {
             visible += 1;
             m += phi;
         }
     }
     Transfer {
+        unoccluded: free / n as f64,
         m: m / n as f64,
         visible_fraction: if rays == 0 { 1.0 } else { visible as f64 / rays as f64 },
         state: state_of(visible, rays.max(1)),
