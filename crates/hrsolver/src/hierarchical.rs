@@ -245,9 +245,11 @@ impl AreaSampler for ElementSampler<'_, '_> {
 /// irradiance vector per channel cannot hold light arriving from opposite
 /// sides, and δ-clipping then drops it, so links into folded clusters are
 /// refined until the receivers are nearly flat. `1 + 20 (1 − |S| / A)`.
+const CURVATURE_WEIGHT: f64 = 1000.0;
+
 fn curvature_weight(e: &Element) -> f64 {
     let folded = (1.0 - e.sum_normal.length() / e.area.max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
-    1.0 + 20.0 * folded
+    1.0 + CURVATURE_WEIGHT * folded
 }
 
 /// Transfer exact in a source made of triangles: the sum of their
@@ -365,17 +367,19 @@ impl<'a> Solver<'a> {
             solver.roots.push(e);
             solver.total_emitted += solver.elements[e as usize].area * surf.emission.element_sum();
         }
-        for l in 0..solver.lights.len() {
-            for r in 0..solver.roots.len() {
-                let root = solver.roots[r];
-                let ll = solver.new_light_link(l as u32, root, false, vis);
-                solver.total_emitted += solver.elements[root as usize].area
-                    * ll.e.iter().map(|v| v.length()).sum::<f64>()
-                    * solver.surfaces[r].reflectance.max_element().max(0.05);
-                solver.light_links.push(ll);
-            }
+        let light_pending: Vec<(u32, u32, bool)> = (0..solver.lights.len() as u32)
+            .flat_map(|l| solver.roots.iter().map(move |&r| (l, r, false)))
+            .collect();
+        let made = solver.new_light_links(&light_pending, vis);
+        for ll in &made {
+            let el = &solver.elements[ll.rcv as usize];
+            solver.total_emitted += el.area
+                * ll.e.iter().map(|v| v.length()).sum::<f64>()
+                * solver.surfaces[el.surface as usize].reflectance.max_element().max(0.05);
         }
+        solver.light_links = made;
         let n = solver.roots.len();
+        let mut pending = Vec::new();
         for i in 0..n {
             for j in 0..n {
                 let (a, b) = (solver.roots[i], solver.roots[j]);
@@ -391,11 +395,12 @@ impl<'a> Solver<'a> {
                         });
                     }
                 } else if solver.may_exchange(a, b) {
-                    let link = solver.new_link(a, b, false, vis);
-                    solver.links.push(link);
+                    pending.push((a, b, false));
                 }
             }
         }
+        let made = solver.new_links(&pending, vis);
+        solver.links.extend(made);
         solver
     }
 
@@ -518,7 +523,7 @@ impl<'a> Solver<'a> {
         )
     }
 
-    fn new_link(&mut self, src: u32, rcv: u32, skip_visibility: bool, vis: &impl Visibility) -> Link {
+    fn new_link(&self, src: u32, rcv: u32, skip_visibility: bool, vis: &impl Visibility) -> (Link, u64) {
         let (s_el, r_el) = (&self.elements[src as usize], &self.elements[rcv as usize]);
         let close = (s_el.centre - r_el.centre).length() < 2.0 * (s_el.radius + r_el.radius);
         let exact = if close { self.source_faces(src) } else { None };
@@ -534,8 +539,7 @@ impl<'a> Solver<'a> {
                 estimate_transfer(&s, &r, self.settings.samples, vis, skip_visibility)
             }
         };
-        self.stats.rays += t.rays as u64;
-        Link {
+        let link = Link {
             src,
             rcv,
             m: t.m,
@@ -546,10 +550,24 @@ impl<'a> Solver<'a> {
                 t.state
             },
             is_self: false,
-        }
+        };
+        (link, t.rays as u64)
     }
 
-    fn new_light_link(&mut self, light: u32, rcv: u32, skip_visibility: bool, vis: &impl Visibility) -> LightLink {
+    /// Estimates many links in parallel; the result is in input order, so
+    /// it does not depend on the thread count.
+    fn new_links(&mut self, pending: &[(u32, u32, bool)], vis: &impl Visibility) -> Vec<Link> {
+        use rayon::prelude::*;
+        let made: Vec<(Link, u64)> = pending
+            .par_iter()
+            .with_min_len(64)
+            .map(|&(s, r, skip)| self.new_link(s, r, skip, vis))
+            .collect();
+        self.stats.rays += made.iter().map(|m| m.1).sum::<u64>();
+        made.into_iter().map(|m| m.0).collect()
+    }
+
+    fn new_light_link(&self, light: u32, rcv: u32, skip_visibility: bool, vis: &impl Visibility) -> (LightLink, u64) {
         let n = self.settings.samples.max(1);
         let light_input = self.lights[light as usize];
         let el = &self.elements[rcv as usize];
@@ -643,7 +661,6 @@ impl<'a> Solver<'a> {
                 }
             }
         }
-        self.stats.rays += rays as u64;
         for v in e.iter_mut().chain(free.iter_mut()) {
             *v /= n as f64;
         }
@@ -658,13 +675,27 @@ impl<'a> Solver<'a> {
         } else {
             VisibilityState::Partial
         };
-        LightLink {
-            light,
-            rcv,
-            e,
-            potential,
-            state,
-        }
+        (
+            LightLink {
+                light,
+                rcv,
+                e,
+                potential,
+                state,
+            },
+            rays as u64,
+        )
+    }
+
+    fn new_light_links(&mut self, pending: &[(u32, u32, bool)], vis: &impl Visibility) -> Vec<LightLink> {
+        use rayon::prelude::*;
+        let made: Vec<(LightLink, u64)> = pending
+            .par_iter()
+            .with_min_len(64)
+            .map(|&(l, r, skip)| self.new_light_link(l, r, skip, vis))
+            .collect();
+        self.stats.rays += made.iter().map(|m| m.1).sum::<u64>();
+        made.into_iter().map(|m| m.0).collect()
     }
 
     fn light_error(&self, l: &LightLink) -> f64 {
@@ -681,34 +712,38 @@ impl<'a> Solver<'a> {
     }
 
     fn refine_lights(&mut self, eps: f64, vis: &impl Visibility) -> f64 {
-        let mut stack = std::mem::take(&mut self.light_links);
-        let mut kept = Vec::with_capacity(stack.len());
+        let mut frontier = std::mem::take(&mut self.light_links);
+        let mut kept = Vec::with_capacity(frontier.len());
         let mut max_unrefined = 0.0f64;
-        while let Some(l) = stack.pop() {
-            let err = self.light_error(&l);
-            if err <= eps {
-                kept.push(l);
-                continue;
-            }
-            if kept.len() + stack.len() + self.links.len() >= self.settings.max_links {
-                self.stats.budget_hit = true;
-                max_unrefined = max_unrefined.max(err);
-                kept.push(l);
-                continue;
-            }
-            match self.ensure_children(l.rcv) {
-                None => {
+        // Breadth-first rounds: decide sequentially, estimate in parallel.
+        while !frontier.is_empty() {
+            let mut pending = Vec::new();
+            for l in frontier.drain(..) {
+                let err = self.light_error(&l);
+                if err <= eps {
+                    kept.push(l);
+                    continue;
+                }
+                if kept.len() + pending.len() + self.links.len() >= self.settings.max_links {
+                    self.stats.budget_hit = true;
                     max_unrefined = max_unrefined.max(err);
                     kept.push(l);
+                    continue;
                 }
-                Some(kids) => {
-                    let skip = l.state == VisibilityState::Full;
-                    for c in kids {
-                        let nl = self.new_light_link(l.light, c, skip, vis);
-                        stack.push(nl);
+                match self.ensure_children(l.rcv) {
+                    None => {
+                        max_unrefined = max_unrefined.max(err);
+                        kept.push(l);
+                    }
+                    Some(kids) => {
+                        let skip = l.state == VisibilityState::Full;
+                        for c in kids {
+                            pending.push((l.light, c, skip));
+                        }
                     }
                 }
             }
+            frontier = self.new_light_links(&pending, vis);
         }
         self.light_links = kept;
         max_unrefined
@@ -759,77 +794,84 @@ impl<'a> Solver<'a> {
     }
 
     fn refine(&mut self, eps: f64, vis: &impl Visibility) -> f64 {
-        let mut stack: Vec<Link> = std::mem::take(&mut self.links);
-        let mut kept = Vec::with_capacity(stack.len());
+        let mut frontier: Vec<Link> = std::mem::take(&mut self.links);
+        let mut kept = Vec::with_capacity(frontier.len());
         let mut max_unrefined = 0.0f64;
-        while let Some(l) = stack.pop() {
-            if l.is_self && self.self_error(l.src) <= eps {
-                kept.push(l);
-                continue;
-            }
-            if l.is_self {
-                // A face cannot see itself; a curved cluster's self-link becomes
-                // links between its children and their own self-links.
-                if let Some([a, b]) = self.ensure_children(l.src) {
-                    for (s, r) in [(a, b), (b, a)] {
-                        if self.may_exchange(s, r) {
-                            let nl = self.new_link(s, r, false, vis);
-                            stack.push(nl);
+        // Breadth-first rounds: every decision (and element creation) is
+        // sequential and in a fixed order; the transfers of the new links
+        // are estimated in parallel.
+        while !frontier.is_empty() {
+            let mut pending: Vec<(u32, u32, bool)> = Vec::new();
+            let mut next_self: Vec<Link> = Vec::new();
+            for l in frontier.drain(..) {
+                if l.is_self {
+                    if self.self_error(l.src) <= eps {
+                        kept.push(l);
+                        continue;
+                    }
+                    // A face cannot see itself; a curved cluster's self-link
+                    // becomes links between its children and their own self-links.
+                    if let Some([a, b]) = self.ensure_children(l.src) {
+                        for (s, r) in [(a, b), (b, a)] {
+                            if self.may_exchange(s, r) {
+                                pending.push((s, r, false));
+                            }
+                        }
+                        for c in [a, b] {
+                            if self.is_curved(c) {
+                                next_self.push(Link {
+                                    src: c,
+                                    rcv: c,
+                                    m: DVec3::ZERO,
+                                    potential: 0.0,
+                                    state: VisibilityState::Unknown,
+                                    is_self: true,
+                                });
+                            }
                         }
                     }
-                    for c in [a, b] {
-                        if self.is_curved(c) {
-                            stack.push(Link {
-                                src: c,
-                                rcv: c,
-                                m: DVec3::ZERO,
-                                potential: 0.0,
-                                state: VisibilityState::Unknown,
-                                is_self: true,
-                            });
-                        }
+                    continue;
+                }
+                let err = self.link_error(&l);
+                let over_budget = kept.len() + pending.len() >= self.settings.max_links;
+                if err <= eps || over_budget {
+                    if over_budget && err > eps {
+                        self.stats.budget_hit = true;
+                        max_unrefined = max_unrefined.max(err);
                     }
-                }
-                continue;
-            }
-            let err = self.link_error(&l);
-            let over_budget = kept.len() + stack.len() >= self.settings.max_links;
-            if err <= eps || over_budget {
-                if over_budget && err > eps {
-                    self.stats.budget_hit = true;
-                    max_unrefined = max_unrefined.max(err);
-                }
-                kept.push(l);
-                continue;
-            }
-            // Split the end with the larger projected area along the link.
-            let (s, r) = (&self.elements[l.src as usize], &self.elements[l.rcv as usize]);
-            let dir = (r.centre - s.centre).normalize_or_zero();
-            let proj_s = s.sum_normal.dot(dir).abs().max(s.area * 1e-3);
-            let proj_r = r.sum_normal.dot(dir).abs().max(r.area * 1e-3);
-            let first_is_src = proj_s >= proj_r;
-            let end_of = |is_src: bool| if is_src { l.src } else { l.rcv };
-            let (kids, splitting_src) = match self.ensure_children(end_of(first_is_src)) {
-                Some(k) => (Some(k), first_is_src),
-                None => (self.ensure_children(end_of(!first_is_src)), !first_is_src),
-            };
-            match kids {
-                None => {
-                    // Both ends are input triangles: the link stays.
-                    max_unrefined = max_unrefined.max(err);
                     kept.push(l);
+                    continue;
                 }
-                Some(k) => {
-                    let skip = l.state == VisibilityState::Full;
-                    for c in k {
-                        let (ns, nr) = if splitting_src { (c, l.rcv) } else { (l.src, c) };
-                        if self.may_exchange(ns, nr) {
-                            let nl = self.new_link(ns, nr, skip, vis);
-                            stack.push(nl);
+                // Split the end with the larger projected area along the link.
+                let (s, r) = (&self.elements[l.src as usize], &self.elements[l.rcv as usize]);
+                let dir = (r.centre - s.centre).normalize_or_zero();
+                let proj_s = s.sum_normal.dot(dir).abs().max(s.area * 1e-3);
+                let proj_r = r.sum_normal.dot(dir).abs().max(r.area * 1e-3);
+                let first_is_src = proj_s >= proj_r;
+                let end_of = |is_src: bool| if is_src { l.src } else { l.rcv };
+                let (kids, splitting_src) = match self.ensure_children(end_of(first_is_src)) {
+                    Some(k) => (Some(k), first_is_src),
+                    None => (self.ensure_children(end_of(!first_is_src)), !first_is_src),
+                };
+                match kids {
+                    None => {
+                        // Both ends are input triangles: the link stays.
+                        max_unrefined = max_unrefined.max(err);
+                        kept.push(l);
+                    }
+                    Some(k) => {
+                        let skip = l.state == VisibilityState::Full;
+                        for c in k {
+                            let (ns, nr) = if splitting_src { (c, l.rcv) } else { (l.src, c) };
+                            if self.may_exchange(ns, nr) {
+                                pending.push((ns, nr, skip));
+                            }
                         }
                     }
                 }
             }
+            frontier = self.new_links(&pending, vis);
+            frontier.extend(next_self);
         }
         self.links = kept;
         max_unrefined

@@ -6,7 +6,7 @@
 //! | `white` (L_white) | the largest scaled luminance | scaled luminance that maps to 1; smaller values burn out highlights |
 //!
 //! With `L` the scaled luminance `a · Lw / L̄w` (L̄w the log-average of the
-//! world luminance, `exp(mean(ln(δ + Lw)))` over the values above δ = 1e-6
+//! world luminance, `exp(mean(ln(δ + Lw)))` over the values above δ = 1e-3
 //! of the largest luminance — relative, so that scaling the scene changes
 //! nothing, and unlit surfaces do not set the exposure), the display luminance is `Ld = L (1 + L / L_white²) / (1 + L)`,
 //! and each RGB channel is scaled by `Ld / Lw`. Luminance uses Rec. 709
