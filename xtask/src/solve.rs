@@ -40,6 +40,8 @@ pub struct IterationRecord {
     pub change: f64,
     /// Largest error of a link that could not be refined (leaf to leaf).
     pub max_link_error: f64,
+    /// Seconds since the solve started.
+    pub seconds: f64,
 }
 
 /// Solve statistics.
@@ -240,6 +242,7 @@ pub fn solve(scene: &Scene, clusters: &[FaceClusters], rays: &RayScene, quiet: b
                 total_power: i.total_power,
                 change: i.change,
                 max_link_error: i.max_link_error,
+                seconds: i.seconds,
             })
             .collect(),
         seconds: t.elapsed().as_secs_f64(),

@@ -152,6 +152,8 @@ pub struct IterationStats {
     pub change: f64,
     /// Largest error estimate among links that could not be refined further.
     pub max_link_error: f64,
+    /// Seconds since the solver was created (initial linking included).
+    pub seconds: f64,
 }
 
 /// What the solve did.
@@ -206,6 +208,7 @@ struct LightLink {
 
 /// The hierarchical solver's state.
 pub struct Solver<'a> {
+    started: std::time::Instant,
     lights: Vec<LightInput>,
     light_links: Vec<LightLink>,
     /// Length of rays towards distant lights and the sky.
@@ -244,7 +247,9 @@ impl AreaSampler for ElementSampler<'_, '_> {
 /// How much more a link into a curved receiver may be in error: one
 /// irradiance vector per channel cannot hold light arriving from opposite
 /// sides, and δ-clipping then drops it, so links into folded clusters are
-/// refined until the receivers are nearly flat. `1 + 20 (1 − |S| / A)`.
+/// refined until the receivers are nearly flat: `1 + 1000 (1 − |S| / A)`.
+/// (20 left the shadowed sides of Sponza's columns black; 1000 costs about
+/// 2× the solve time there.)
 const CURVATURE_WEIGHT: f64 = 1000.0;
 
 fn curvature_weight(e: &Element) -> f64 {
@@ -346,7 +351,9 @@ impl<'a> Solver<'a> {
                     .collect()
             })
             .collect();
+        let started = std::time::Instant::now();
         let mut solver = Solver {
+            started,
             lights,
             light_links: Vec::new(),
             far: 4.0 * scene_radius.max(f64::MIN_POSITIVE),
@@ -966,6 +973,7 @@ impl<'a> Solver<'a> {
                 total_power: total,
                 change,
                 max_link_error: max_err,
+                seconds: self.started.elapsed().as_secs_f64(),
             };
             self.stats.iterations.push(it);
             if !progress(&it) {
