@@ -102,8 +102,8 @@ pub enum LightInput {
 /// | `epsilon_start` | 1e-2 | first refinement threshold, as a fraction of the total emitted power |
 /// | `epsilon` | 1e-4 | final threshold, same units |
 /// | `epsilon_factor` | 0.25 | ε is multiplied by this after each iteration until it reaches `epsilon` |
-/// | `max_iterations` | 64 | iterations of refine + gather + push-pull |
-/// | `tolerance` | 1e-4 | stop when the relative change in total radiosity power falls below this at the final ε |
+/// | `max_iterations` | 10,000 | iterations of refine (while it changes anything) + gather + push-pull |
+/// | `tolerance` | 1e-4 | stop at the final ε when the relative change in total power, times ρ/(1 − ρ) for the largest ρ (the light still to come), falls below this |
 /// | `max_links` | 20,000,000 | memory budget: refinement stops, with a note in the stats, beyond this |
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolverSettings {
@@ -130,7 +130,7 @@ impl Default for SolverSettings {
             epsilon_start: 1e-2,
             epsilon: 1e-4,
             epsilon_factor: 0.25,
-            max_iterations: 64,
+            max_iterations: 10_000,
             tolerance: 1e-4,
             max_links: 20_000_000,
         }
@@ -310,6 +310,13 @@ fn exact_transfer(
         state,
         rays,
     }
+}
+
+/// Number of input faces under element `e`.
+fn mesh_faces(solver: &Solver, e: u32) -> usize {
+    let el = &solver.elements[e as usize];
+    let surf = &solver.surfaces[el.surface as usize];
+    solver.meshes[surf.mesh as usize].clusters.face_range(el.node).len()
 }
 
 fn cofactor(m: &DMat4) -> DMat3 {
@@ -507,6 +514,8 @@ impl<'a> Solver<'a> {
     /// Up to this many source faces, a close link's transfer is computed
     /// exactly in the source (point pairs are unreliable for touching elements).
     const EXACT_SOURCE_FACES: usize = 32;
+    /// Sources with at most this many faces are always integrated exactly.
+    const ALWAYS_EXACT_FACES: usize = 2;
 
     fn source_faces(&self, e: u32) -> Option<Vec<Polygon>> {
         let el = &self.elements[e as usize];
@@ -533,7 +542,11 @@ impl<'a> Solver<'a> {
     fn new_link(&self, src: u32, rcv: u32, skip_visibility: bool, vis: &impl Visibility) -> (Link, u64) {
         let (s_el, r_el) = (&self.elements[src as usize], &self.elements[rcv as usize]);
         let close = (s_el.centre - r_el.centre).length() < 2.0 * (s_el.radius + r_el.radius);
-        let exact = if close { self.source_faces(src) } else { None };
+        // Small sources are always integrated exactly (cheap, and it removes
+        // the sampling noise that 1/(1 − ρ) amplifies in bright scenes);
+        // larger ones only when close, where point pairs are unreliable.
+        let small = mesh_faces(self, src) <= Self::ALWAYS_EXACT_FACES;
+        let exact = if close || small { self.source_faces(src) } else { None };
         let t = match exact {
             Some(polys) => {
                 let r = ElementSampler { solver: self, e: rcv };
@@ -958,9 +971,30 @@ impl<'a> Solver<'a> {
         let scale = self.total_emitted.max(f64::MIN_POSITIVE);
         let mut eps_rel = self.settings.epsilon_start.max(self.settings.epsilon);
         let mut last = self.total_power();
+        // The light still to come after a sweep that changed the total by Δ
+        // is at most Δ ρ/(1 − ρ) (a geometric series), so the stop test uses
+        // that bound: bright, closed scenes (ρ → 1) keep sweeping.
+        let rho_max = self
+            .surfaces
+            .iter()
+            .map(|s| s.reflectance.max_element())
+            .fold(0.0, f64::max)
+            .min(0.999_999);
+        let tail = rho_max / (1.0 - rho_max);
+        let mut refined_last = true;
         for _ in 0..self.settings.max_iterations {
             let eps = eps_rel * scale;
-            let max_err = self.refine(eps, vis).max(self.refine_lights(eps, vis));
+            let at_final = eps_rel <= self.settings.epsilon * (1.0 + 1e-12);
+            // At the final ε, once a refinement pass changed nothing, only
+            // gather and push-pull remain (they are cheap).
+            let max_err = if refined_last || !at_final {
+                let before = (self.links.len(), self.light_links.len(), self.elements.len());
+                let e = self.refine(eps, vis).max(self.refine_lights(eps, vis));
+                refined_last = before != (self.links.len(), self.light_links.len(), self.elements.len());
+                e
+            } else {
+                self.stats.iterations.last().map_or(0.0, |i| i.max_link_error)
+            };
             self.gather();
             self.push_pull();
             let total = self.total_power();
@@ -979,8 +1013,7 @@ impl<'a> Solver<'a> {
             if !progress(&it) {
                 break;
             }
-            let at_final = eps_rel <= self.settings.epsilon * (1.0 + 1e-12);
-            if at_final && change < self.settings.tolerance {
+            if at_final && !refined_last && change * tail.max(1.0) < self.settings.tolerance {
                 break;
             }
             eps_rel = (eps_rel * self.settings.epsilon_factor).max(self.settings.epsilon);

@@ -96,6 +96,82 @@ fn furnace_closed_box_gives_e_over_one_minus_rho() {
     }
 }
 
+/// Relative RMS of the hierarchical solution against the matrix reference
+/// on the coloured box, for one final ε.
+fn box_error(epsilon: f64) -> (f64, usize) {
+    let (p, t, m) = box_mesh(6);
+    let fc = FaceClusters::build(&p, &t, Some(&m), &ClusterParams::default()).unwrap();
+    let material = |w: u32| match w {
+        1 => (DVec3::splat(0.7), DVec3::new(8.0, 7.0, 6.0)),
+        4 => (DVec3::new(0.6, 0.1, 0.1), DVec3::ZERO),
+        5 => (DVec3::new(0.1, 0.6, 0.1), DVec3::ZERO),
+        _ => (DVec3::splat(0.7), DVec3::ZERO),
+    };
+    let mesh = MeshInput {
+        positions: &p,
+        triangles: &t,
+        clusters: &fc,
+    };
+    let settings = SolverSettings {
+        epsilon,
+        epsilon_start: epsilon.max(1e-2),
+        ..Default::default()
+    };
+    let mut solver = Solver::new(
+        vec![mesh],
+        surfaces(&fc, material),
+        Vec::new(),
+        2.0,
+        settings,
+        &NoOcclusion,
+    );
+    solver.solve(&NoOcclusion, |_| true);
+    let patches: Vec<Patch> = t
+        .iter()
+        .zip(&m)
+        .map(|(tri, &w)| {
+            let (rho, e) = material(w);
+            Patch {
+                polygon: Polygon::new(tri.map(|v| p[v as usize].as_dvec3()).to_vec()).unwrap(),
+                reflectance: rho,
+                emission: e,
+            }
+        })
+        .collect();
+    let ff = form_factors(&patches, 64, &NoOcclusion);
+    let reference = solve_gauss_seidel(&patches, &ff, 1e-10, 10_000);
+    let (mut num, mut den) = (0.0, 0.0);
+    for s in 0..fc.surfaces.len() {
+        for (f, sn, b) in solver.face_radiosity(s) {
+            let r = reference.radiosity[f as usize];
+            num += sn.length() * (b - r).length_squared();
+            den += sn.length() * r.length_squared();
+        }
+    }
+    ((num / den).sqrt(), solver.link_count())
+}
+
+#[test]
+fn error_does_not_grow_as_epsilon_falls() {
+    let ladder = [1e-1, 1e-2, 1e-3, 1e-4, 1e-5];
+    let runs: Vec<(f64, usize)> = ladder.iter().map(|&e| box_error(e)).collect();
+    println!("epsilon ladder (rms, links): {runs:?}");
+    for w in runs.windows(2) {
+        assert!(
+            w[1].0 <= w[0].0 * 1.05 + 1e-4,
+            "error grew from {} to {} as epsilon fell",
+            w[0].0,
+            w[1].0
+        );
+        assert!(w[1].1 >= w[0].1, "a smaller epsilon must not have fewer links");
+    }
+    assert!(runs.last().unwrap().0 < 0.02);
+    assert!(
+        runs[0].0 > runs.last().unwrap().0,
+        "the ladder must show an improvement"
+    );
+}
+
 #[test]
 fn cornell_like_box_matches_the_matrix_reference() {
     // One emitting ceiling patch, coloured side walls.
