@@ -155,7 +155,15 @@ pub struct Solution {
 }
 
 /// Stages 3–4: the hierarchical solve.
-pub fn solve(scene: &Scene, clusters: &[FaceClusters], rays: &RayScene, quiet: bool) -> Result<(Solution, SolveStats)> {
+/// `preview_dir`, when given, receives `iter-NNN.png` previews while solving:
+/// after the first iteration and then at most every two seconds.
+pub fn solve(
+    scene: &Scene,
+    clusters: &[FaceClusters],
+    rays: &RayScene,
+    quiet: bool,
+    preview_dir: Option<&std::path::Path>,
+) -> Result<(Solution, SolveStats)> {
     let t = Instant::now();
     let placed = placed_surfaces(scene, clusters);
     let meshes: Vec<MeshInput> = scene
@@ -212,14 +220,26 @@ pub fn solve(scene: &Scene, clusters: &[FaceClusters], rays: &RayScene, quiet: b
             .unwrap()
             .progress_chars("=> "),
     );
-    solver.solve(&vis, |it: &IterationStats| {
+    let mut last_preview: Option<Instant> = None;
+    while let Some(it) = solver.step(&vis) {
+        let it: IterationStats = it;
         if pb.position() + 1 >= pb.length().unwrap_or(0) {
             pb.inc_length(1);
         }
         pb.inc(1);
         pb.set_message(format!("{} links, change {:.1e}", it.links, it.change));
-        true
-    });
+        if let Some(dir) = preview_dir {
+            if last_preview.is_none_or(|t| t.elapsed().as_secs_f64() >= 2.0) {
+                let partial = Solution {
+                    placed: placed.clone(),
+                    faces: (0..placed.len()).map(|s| solver.face_radiosity(s)).collect(),
+                };
+                let name = format!("iter-{:03}.png", solver.stats.iterations.len());
+                write_preview(scene, &build_meshes(scene, &partial), &dir.join(name))?;
+                last_preview = Some(Instant::now());
+            }
+        }
+    }
     pb.finish_and_clear();
     let faces = (0..placed.len()).map(|s| solver.face_radiosity(s)).collect();
     let st = &solver.stats;
@@ -256,6 +276,31 @@ pub fn solve(scene: &Scene, clusters: &[FaceClusters], rays: &RayScene, quiet: b
 /// Reinhard tone mapping over all vertices, and `baked.glb`.
 pub fn write_output(scene: &Scene, sol: &Solution, path: &std::path::Path) -> Result<OutputStats> {
     let t = Instant::now();
+    let meshes = build_meshes(scene, sol);
+    let vertices = meshes.iter().map(|m| m.positions.len()).sum();
+    let triangles = meshes.iter().map(|m| m.indices.len() / 3).sum();
+    let glb = lightbake::write_glb(&meshes)?;
+    crate::pipeline::write_atomic(path, &glb)?;
+    let dir = path.parent().unwrap_or(std::path::Path::new(".")).join("preview");
+    write_preview(scene, &meshes, &dir.join("final.png"))?;
+    Ok(OutputStats {
+        vertices,
+        triangles,
+        bytes: glb.len(),
+        seconds: t.elapsed().as_secs_f64(),
+    })
+}
+
+/// Renders the CPU preview of `meshes` to a PNG at `path`.
+pub fn write_preview(scene: &Scene, meshes: &[lightbake::BakedMesh], path: &std::path::Path) -> Result<()> {
+    let img = crate::preview::render(meshes, scene.cameras.first(), 640, 480);
+    let mut png = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
+    crate::pipeline::write_atomic(path, &png)
+}
+
+/// The output meshes: one per placed instance, vertices split per surface.
+pub fn build_meshes(scene: &Scene, sol: &Solution) -> Vec<lightbake::BakedMesh> {
     struct Acc {
         sum_b: DVec3,
         area: f64,
@@ -310,7 +355,6 @@ pub fn write_output(scene: &Scene, sol: &Solution, path: &std::path::Path) -> Re
     let mapped = Reinhard::default().map(&all_b, Some(&all_w));
     let mut k = 0;
     let mut meshes = Vec::new();
-    let (mut vertices, mut triangles) = (0, 0);
     for i in &order {
         let (keys, _, accs, indices) = &per_instance[i];
         let inst = &scene.instances[*i];
@@ -338,8 +382,6 @@ pub fn write_output(scene: &Scene, sol: &Solution, path: &std::path::Path) -> Re
         let colors = mapped[k..k + n].iter().map(|c| c.as_vec3().to_array()).collect();
         let radiosity = all_b[k..k + n].iter().map(|c| c.as_vec3().to_array()).collect();
         k += n;
-        vertices += n;
-        triangles += indices.len() / 3;
         meshes.push(lightbake::BakedMesh {
             name: inst.name.clone(),
             world_from_object: inst.world_from_object,
@@ -351,18 +393,5 @@ pub fn write_output(scene: &Scene, sol: &Solution, path: &std::path::Path) -> Re
             indices: indices.clone(),
         });
     }
-    let glb = lightbake::write_glb(&meshes)?;
-    crate::pipeline::write_atomic(path, &glb)?;
-    // Preview render next to it.
-    let img = crate::preview::render(&meshes, scene.cameras.first(), 640, 480);
-    let mut png = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
-    let dir = path.parent().unwrap_or(std::path::Path::new(".")).join("preview");
-    crate::pipeline::write_atomic(&dir.join("final.png"), &png)?;
-    Ok(OutputStats {
-        vertices,
-        triangles,
-        bytes: glb.len(),
-        seconds: t.elapsed().as_secs_f64(),
-    })
+    meshes
 }

@@ -209,6 +209,9 @@ struct LightLink {
 /// The hierarchical solver's state.
 pub struct Solver<'a> {
     started: std::time::Instant,
+    eps_rel: f64,
+    refined_last: bool,
+    done: bool,
     lights: Vec<LightInput>,
     light_links: Vec<LightLink>,
     /// Length of rays towards distant lights and the sky.
@@ -361,6 +364,9 @@ impl<'a> Solver<'a> {
         let started = std::time::Instant::now();
         let mut solver = Solver {
             started,
+            eps_rel: settings.epsilon_start.max(settings.epsilon),
+            refined_last: true,
+            done: false,
             lights,
             light_links: Vec::new(),
             far: 4.0 * scene_radius.max(f64::MIN_POSITIVE),
@@ -968,9 +974,49 @@ impl<'a> Solver<'a> {
     /// the tolerance. `progress` is called after every iteration and may
     /// return `false` to stop early (the solution so far is kept).
     pub fn solve(&mut self, vis: &impl Visibility, mut progress: impl FnMut(&IterationStats) -> bool) {
+        while let Some(it) = self.step(vis) {
+            if !progress(&it) {
+                break;
+            }
+        }
+    }
+
+    /// Runs one iteration (refine while it changes anything, gather,
+    /// push-pull) and returns its record, or `None` once converged or at the
+    /// iteration cap. Between steps the solution can be read (for example
+    /// with [`Solver::face_radiosity`]) for a progressive preview.
+    pub fn step(&mut self, vis: &impl Visibility) -> Option<IterationStats> {
+        if self.done || self.stats.iterations.len() >= self.settings.max_iterations {
+            return None;
+        }
         let scale = self.total_emitted.max(f64::MIN_POSITIVE);
-        let mut eps_rel = self.settings.epsilon_start.max(self.settings.epsilon);
-        let mut last = self.total_power();
+        let eps = self.eps_rel * scale;
+        let at_final = self.eps_rel <= self.settings.epsilon * (1.0 + 1e-12);
+        // At the final ε, once a refinement pass changed nothing, only
+        // gather and push-pull remain (they are cheap).
+        let max_err = if self.refined_last || !at_final {
+            let before = (self.links.len(), self.light_links.len(), self.elements.len());
+            let e = self.refine(eps, vis).max(self.refine_lights(eps, vis));
+            self.refined_last = before != (self.links.len(), self.light_links.len(), self.elements.len());
+            e
+        } else {
+            self.stats.iterations.last().map_or(0.0, |i| i.max_link_error)
+        };
+        self.gather();
+        self.push_pull();
+        let total = self.total_power();
+        let last = self.stats.iterations.last().map_or(0.0, |i| i.total_power);
+        let change = (total - last).abs() / total.abs().max(f64::MIN_POSITIVE);
+        let it = IterationStats {
+            epsilon: eps,
+            links: self.links.len() + self.light_links.len(),
+            elements: self.elements.len(),
+            total_power: total,
+            change,
+            max_link_error: max_err,
+            seconds: self.started.elapsed().as_secs_f64(),
+        };
+        self.stats.iterations.push(it);
         // The light still to come after a sweep that changed the total by Δ
         // is at most Δ ρ/(1 − ρ) (a geometric series), so the stop test uses
         // that bound: bright, closed scenes (ρ → 1) keep sweeping.
@@ -980,44 +1026,12 @@ impl<'a> Solver<'a> {
             .map(|s| s.reflectance.max_element())
             .fold(0.0, f64::max)
             .min(0.999_999);
-        let tail = rho_max / (1.0 - rho_max);
-        let mut refined_last = true;
-        for _ in 0..self.settings.max_iterations {
-            let eps = eps_rel * scale;
-            let at_final = eps_rel <= self.settings.epsilon * (1.0 + 1e-12);
-            // At the final ε, once a refinement pass changed nothing, only
-            // gather and push-pull remain (they are cheap).
-            let max_err = if refined_last || !at_final {
-                let before = (self.links.len(), self.light_links.len(), self.elements.len());
-                let e = self.refine(eps, vis).max(self.refine_lights(eps, vis));
-                refined_last = before != (self.links.len(), self.light_links.len(), self.elements.len());
-                e
-            } else {
-                self.stats.iterations.last().map_or(0.0, |i| i.max_link_error)
-            };
-            self.gather();
-            self.push_pull();
-            let total = self.total_power();
-            let change = (total - last).abs() / total.abs().max(f64::MIN_POSITIVE);
-            last = total;
-            let it = IterationStats {
-                epsilon: eps,
-                links: self.links.len() + self.light_links.len(),
-                elements: self.elements.len(),
-                total_power: total,
-                change,
-                max_link_error: max_err,
-                seconds: self.started.elapsed().as_secs_f64(),
-            };
-            self.stats.iterations.push(it);
-            if !progress(&it) {
-                break;
-            }
-            if at_final && !refined_last && change * tail.max(1.0) < self.settings.tolerance {
-                break;
-            }
-            eps_rel = (eps_rel * self.settings.epsilon_factor).max(self.settings.epsilon);
+        let tail = (rho_max / (1.0 - rho_max)).max(1.0);
+        if at_final && !self.refined_last && change * tail < self.settings.tolerance {
+            self.done = true;
         }
+        self.eps_rel = (self.eps_rel * self.settings.epsilon_factor).max(self.settings.epsilon);
+        Some(it)
     }
 
     /// Radiosity of every face of surface `s`, resolved per face from the
