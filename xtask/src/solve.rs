@@ -201,6 +201,10 @@ pub fn solve(
     let settings = SolverSettings {
         samples: scene.settings.solver_samples,
         epsilon: scene.settings.solver_epsilon,
+        schedule: match scene.settings.solver_schedule {
+            scene::SolverSchedule::Interleaved => hrsolver::hierarchical::Schedule::Interleaved,
+            scene::SolverSchedule::Scheduled => hrsolver::hierarchical::Schedule::Scheduled,
+        },
         ..Default::default()
     };
     let vis = RayVisibility(rays);

@@ -94,6 +94,18 @@ pub enum LightInput {
     },
 }
 
+/// How refinement and iteration interleave.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Schedule {
+    /// Refine, gather and push-pull once per iteration, lowering ε each time
+    /// (fast first pictures).
+    #[default]
+    Interleaved,
+    /// Refine to ε, then gather and push-pull until converged, then lower ε
+    /// and repeat.
+    Scheduled,
+}
+
 /// Solver settings.
 ///
 /// | field | default | meaning |
@@ -105,6 +117,7 @@ pub enum LightInput {
 /// | `max_iterations` | 10,000 | iterations of refine (while it changes anything) + gather + push-pull |
 /// | `tolerance` | 1e-4 | stop at the final ε when the relative change in total power, times ρ/(1 − ρ) for the largest ρ (the light still to come), falls below this |
 /// | `max_links` | 20,000,000 | memory budget: refinement stops, with a note in the stats, beyond this |
+/// | `schedule` | interleaved | [`Schedule`]: interleaved or scheduled refinement |
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolverSettings {
     /// Sample pairs per link.
@@ -121,6 +134,8 @@ pub struct SolverSettings {
     pub tolerance: f64,
     /// Link budget.
     pub max_links: usize,
+    /// Interleaved or scheduled.
+    pub schedule: Schedule,
 }
 
 impl Default for SolverSettings {
@@ -133,6 +148,7 @@ impl Default for SolverSettings {
             max_iterations: 10_000,
             tolerance: 1e-4,
             max_links: 20_000_000,
+            schedule: Schedule::Interleaved,
         }
     }
 }
@@ -212,6 +228,7 @@ pub struct Solver<'a> {
     eps_rel: f64,
     refined_last: bool,
     done: bool,
+    level_converged: bool,
     lights: Vec<LightInput>,
     light_links: Vec<LightLink>,
     /// Length of rays towards distant lights and the sky.
@@ -367,6 +384,7 @@ impl<'a> Solver<'a> {
             eps_rel: settings.epsilon_start.max(settings.epsilon),
             refined_last: true,
             done: false,
+            level_converged: true,
             lights,
             light_links: Vec::new(),
             far: 4.0 * scene_radius.max(f64::MIN_POSITIVE),
@@ -992,9 +1010,17 @@ impl<'a> Solver<'a> {
         let scale = self.total_emitted.max(f64::MIN_POSITIVE);
         let eps = self.eps_rel * scale;
         let at_final = self.eps_rel <= self.settings.epsilon * (1.0 + 1e-12);
-        // At the final ε, once a refinement pass changed nothing, only
-        // gather and push-pull remain (they are cheap).
-        let max_err = if self.refined_last || !at_final {
+        // Interleaved: refine every iteration until, at the final ε, a pass
+        // changes nothing; then only gather and push-pull remain (cheap).
+        // Scheduled: refine only once the current ε level has converged.
+        let refine_now = match self.settings.schedule {
+            Schedule::Interleaved => self.refined_last || !at_final,
+            Schedule::Scheduled => self.level_converged,
+        };
+        if refine_now {
+            self.level_converged = false;
+        }
+        let max_err = if refine_now {
             let before = (self.links.len(), self.light_links.len(), self.elements.len());
             let e = self.refine(eps, vis).max(self.refine_lights(eps, vis));
             self.refined_last = before != (self.links.len(), self.light_links.len(), self.elements.len());
@@ -1027,10 +1053,25 @@ impl<'a> Solver<'a> {
             .fold(0.0, f64::max)
             .min(0.999_999);
         let tail = (rho_max / (1.0 - rho_max)).max(1.0);
-        if at_final && !self.refined_last && change * tail < self.settings.tolerance {
-            self.done = true;
+        let converged = change * tail < self.settings.tolerance;
+        match self.settings.schedule {
+            Schedule::Interleaved => {
+                if at_final && !self.refined_last && converged {
+                    self.done = true;
+                }
+                self.eps_rel = (self.eps_rel * self.settings.epsilon_factor).max(self.settings.epsilon);
+            }
+            Schedule::Scheduled => {
+                if converged && !refine_now {
+                    self.level_converged = true;
+                    if at_final {
+                        self.done = true;
+                    } else {
+                        self.eps_rel = (self.eps_rel * self.settings.epsilon_factor).max(self.settings.epsilon);
+                    }
+                }
+            }
         }
-        self.eps_rel = (self.eps_rel * self.settings.epsilon_factor).max(self.settings.epsilon);
         Some(it)
     }
 

@@ -146,3 +146,46 @@ pub fn power_balance(patches: &[Patch], ff: &FormFactors, sol: &MatrixSolution) 
     }
     (emitted, absorbed)
 }
+
+/// Progressive refinement ("shooting", Cohen et al. 1988) over the same
+/// form factors: repeatedly shoot the patch with the most unshot power,
+/// until the unshot power is below `tolerance` of the emitted power or after
+/// `max_shots`. Converges to the same solution as [`solve_gauss_seidel`], and
+/// gives a usable picture after a few shots.
+pub fn solve_shooting(patches: &[Patch], ff: &FormFactors, tolerance: f64, max_shots: usize) -> MatrixSolution {
+    let n = patches.len();
+    let mut b: Vec<DVec3> = patches.iter().map(|p| p.emission).collect();
+    let mut unshot = b.clone();
+    let power = |i: usize, u: &[DVec3]| u[i].element_sum() * patches[i].polygon.area;
+    let emitted: f64 = (0..n).map(|i| power(i, &unshot)).sum::<f64>().max(f64::MIN_POSITIVE);
+    let mut shots = 0;
+    let mut residual = 1.0;
+    while shots < max_shots {
+        // Deterministic choice: the largest unshot power, lowest index on ties.
+        let (i, p) = (0..n)
+            .map(|i| (i, power(i, &unshot)))
+            .fold((0, -1.0), |a, x| if x.1 > a.1 { x } else { a });
+        residual = p.max(0.0) / emitted;
+        if residual <= tolerance {
+            break;
+        }
+        let shoot = unshot[i];
+        unshot[i] = DVec3::ZERO;
+        for j in 0..n {
+            // Reciprocity: F_ji = F_ij A_i / A_j; the full matrix has both.
+            let f = ff.get(j, i) as f64;
+            if f == 0.0 {
+                continue;
+            }
+            let d = patches[j].reflectance * shoot * f;
+            b[j] += d;
+            unshot[j] += d;
+        }
+        shots += 1;
+    }
+    MatrixSolution {
+        radiosity: b,
+        iterations: shots,
+        residual,
+    }
+}

@@ -2,7 +2,7 @@
 //! visibility, and the furnace and energy balance of the reference solver.
 
 use glam::DVec3;
-use hrsolver::matrix::{form_factors, power_balance, solve_gauss_seidel, Patch};
+use hrsolver::matrix::{form_factors, power_balance, solve_gauss_seidel, solve_shooting, Patch};
 use hrsolver::sampling::Polygon;
 use hrsolver::transfer::{
     estimate_transfer, estimate_transfer_from_polygon, form_factor, polygon_irradiance_vector, NoOcclusion, Visibility,
@@ -246,4 +246,24 @@ fn planar_receivers_take_no_light_from_behind_their_plane() {
     assert!(rel(f_full, f_upper) < 0.02, "{f_full} vs {f_upper}");
     // And the irradiance vector has no component from below.
     assert!(exact_full.z > 0.0);
+}
+
+#[test]
+fn shooting_converges_to_the_gauss_seidel_solution() {
+    let mut patches = closed_box(3, 0.7, 0.0);
+    patches[10].emission = DVec3::new(10.0, 8.0, 6.0);
+    let ff = form_factors(&patches, 64, &NoOcclusion);
+    let gs = solve_gauss_seidel(&patches, &ff, 1e-12, 10_000);
+    let shot = solve_shooting(&patches, &ff, 1e-9, 100_000);
+    assert!(shot.residual <= 1e-9, "{}", shot.residual);
+    for (a, b) in shot.radiosity.iter().zip(&gs.radiosity) {
+        assert!(
+            (*a - *b).abs().max_element() <= 1e-6 * b.max_element().max(1.0),
+            "{a} vs {b}"
+        );
+    }
+    // A few shots already carry most of the light.
+    let early = solve_shooting(&patches, &ff, 0.0, 20);
+    let total = |s: &[DVec3]| s.iter().map(|x| x.element_sum()).sum::<f64>();
+    assert!(total(&early.radiosity) > 0.6 * total(&gs.radiosity));
 }

@@ -2,7 +2,7 @@
 
 use facecluster::{ClusterParams, FaceClusters};
 use glam::{DMat4, DVec3, Vec3};
-use hrsolver::hierarchical::{MeshInput, Solver, SolverSettings, SurfaceInput};
+use hrsolver::hierarchical::{MeshInput, Schedule, Solver, SolverSettings, SurfaceInput};
 use hrsolver::matrix::{form_factors, solve_gauss_seidel, Patch};
 use hrsolver::sampling::Polygon;
 use hrsolver::transfer::NoOcclusion;
@@ -99,6 +99,10 @@ fn furnace_closed_box_gives_e_over_one_minus_rho() {
 /// Relative RMS of the hierarchical solution against the matrix reference
 /// on the coloured box, for one final ε.
 fn box_error(epsilon: f64) -> (f64, usize) {
+    box_error_with(epsilon, Schedule::Interleaved)
+}
+
+fn box_error_with(epsilon: f64, schedule: Schedule) -> (f64, usize) {
     let (p, t, m) = box_mesh(6);
     let fc = FaceClusters::build(&p, &t, Some(&m), &ClusterParams::default()).unwrap();
     let material = |w: u32| match w {
@@ -342,4 +346,12 @@ fn spot_light_cone_limits_what_it_lights() {
     };
     let (s, p) = (lit_floor_radiosity(spot, 64), lit_floor_radiosity(point, 64));
     assert!(s > 0.0 && s < 0.2 * p, "spot {s}, point {p}");
+}
+
+#[test]
+fn scheduled_variant_reaches_the_same_accuracy() {
+    let (interleaved, li) = box_error_with(1e-4, Schedule::Interleaved);
+    let (scheduled, ls) = box_error_with(1e-4, Schedule::Scheduled);
+    println!("interleaved {interleaved:.4} ({li} links), scheduled {scheduled:.4} ({ls} links)");
+    assert!(scheduled < 0.02 && (scheduled - interleaved).abs() < 0.01);
 }

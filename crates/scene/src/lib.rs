@@ -43,7 +43,7 @@ pub use error::SceneError;
 pub use model::{
     Camera, Instance, Light, Material, Mesh, ObjectOverrides, Scene, Sky, Texture, DEFAULT_ALBEDO, MAX_REFLECTANCE,
 };
-pub use settings::BakeSettings;
+pub use settings::{BakeSettings, SolverSchedule};
 pub use texture::srgb_to_linear;
 pub use warning::{Warning, WarningKind};
 

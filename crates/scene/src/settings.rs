@@ -7,6 +7,7 @@
 //! | `cluster_balance` | float ≥ 0 | 0.3 | weight of the area term that keeps the hierarchy shallow |
 //! | `solver_samples` | integer ≥ 1 | 16 | sample pairs (and visibility rays) per link |
 //! | `solver_epsilon` | float > 0 | 1e-4 | final refinement threshold, as a fraction of the power the scene receives |
+//! | `solver_schedule` | `"interleaved"` or `"scheduled"` | interleaved | refine every iteration while lowering ε, or converge fully at each ε before lowering it |
 //! | `ray_chunk_triangles` | integer ≥ 1 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
 //!
 //! Unknown keys are errors that name the key.
@@ -29,6 +30,19 @@ pub struct BakeSettings {
     pub solver_samples: usize,
     /// Final refinement threshold ε, relative.
     pub solver_epsilon: f64,
+    /// How refinement and iteration interleave.
+    pub solver_schedule: SolverSchedule,
+}
+
+/// The solver's schedule (see `hrsolver::hierarchical::Schedule`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SolverSchedule {
+    /// Refine, gather and push-pull once per iteration, lowering ε each time.
+    #[default]
+    Interleaved,
+    /// Converge at each ε before lowering it.
+    Scheduled,
 }
 
 impl Default for BakeSettings {
@@ -40,6 +54,7 @@ impl Default for BakeSettings {
             ray_chunk_triangles: 1 << 18,
             solver_samples: 16,
             solver_epsilon: 1e-4,
+            solver_schedule: SolverSchedule::Interleaved,
         }
     }
 }
