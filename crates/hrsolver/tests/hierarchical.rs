@@ -119,6 +119,7 @@ fn box_error_with(epsilon: f64, schedule: Schedule) -> (f64, usize) {
     let settings = SolverSettings {
         epsilon,
         epsilon_start: epsilon.max(1e-2),
+        schedule,
         ..Default::default()
     };
     let mut solver = Solver::new(
