@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use glam::Vec3;
 use serde::Serialize;
-use volbvh::{MeshRef, Ray, RayScene};
+use volbvh::Ray;
 
 use crate::pipeline::{self, SceneSource};
 
@@ -121,22 +121,11 @@ fn rays(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
     outln!("|---|---|---|---|---|---|---|---|");
     for s in scenes {
         let src = SceneSource::parse(s)?;
-        let (scene, _) = pipeline::load(&src, true)?;
-        let meshes: Vec<MeshRef> = scene
-            .meshes
-            .iter()
-            .map(|m| MeshRef {
-                positions: &m.positions,
-                triangles: &m.triangles,
-            })
-            .collect();
-        let placed: Vec<(u32, glam::Mat4)> = scene
-            .instances
-            .iter()
-            .filter(|i| !i.overrides.exclude)
-            .map(|i| (i.mesh, i.world_from_object))
-            .collect();
-        let rs = RayScene::build_chunked(&meshes, &placed, chunk.unwrap_or(scene.settings.ray_chunk_triangles));
+        let (mut scene, _) = pipeline::load(&src, true)?;
+        if let Some(c) = chunk {
+            scene.settings.ray_chunk_triangles = c.max(1);
+        }
+        let (rs, _) = pipeline::rays(&scene, true);
         let (lo, hi) = scene.world_bounds().context("empty scene")?;
         let (c, e) = ((lo + hi) * 0.5, (hi - lo) * 0.4);
         let mut rng = Rng(42);

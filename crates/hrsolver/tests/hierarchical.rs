@@ -179,65 +179,9 @@ fn error_does_not_grow_as_epsilon_falls() {
 
 #[test]
 fn cornell_like_box_matches_the_matrix_reference() {
-    // One emitting ceiling patch, coloured side walls.
-    let (p, t, m) = box_mesh(6);
-    let fc = FaceClusters::build(&p, &t, Some(&m), &ClusterParams::default()).unwrap();
-    let material = |w: u32| match w {
-        1 => (DVec3::splat(0.7), DVec3::new(8.0, 7.0, 6.0)),
-        4 => (DVec3::new(0.6, 0.1, 0.1), DVec3::ZERO),
-        5 => (DVec3::new(0.1, 0.6, 0.1), DVec3::ZERO),
-        _ => (DVec3::splat(0.7), DVec3::ZERO),
-    };
-    let mesh = MeshInput {
-        positions: &p,
-        triangles: &t,
-        clusters: &fc,
-    };
-    let settings = SolverSettings {
-        epsilon: 1e-5,
-        samples: 16,
-        ..Default::default()
-    };
-    let mut solver = Solver::new(
-        vec![mesh],
-        surfaces(&fc, material),
-        Vec::new(),
-        2.0,
-        settings,
-        &NoOcclusion,
-    );
-    solver.solve(&NoOcclusion, |_| true);
-    // Reference: every triangle a patch.
-    let patches: Vec<Patch> = t
-        .iter()
-        .zip(&m)
-        .map(|(tri, &w)| {
-            let (rho, e) = material(w);
-            Patch {
-                polygon: Polygon::new(tri.map(|v| p[v as usize].as_dvec3()).to_vec()).unwrap(),
-                reflectance: rho,
-                emission: e,
-            }
-        })
-        .collect();
-    let ff = form_factors(&patches, 64, &NoOcclusion);
-    let reference = solve_gauss_seidel(&patches, &ff, 1e-10, 10_000);
-    let (mut num, mut den) = (0.0, 0.0);
-    for s in 0..fc.surfaces.len() {
-        for (f, sn, b) in solver.face_radiosity(s) {
-            let r = reference.radiosity[f as usize];
-            let a = sn.length();
-            num += a * (b - r).length_squared();
-            den += a * r.length_squared();
-        }
-    }
-    let rms = (num / den).sqrt();
-    println!(
-        "relative RMS {rms:.4}, {} links, {} elements, {} iterations",
-        solver.link_count(),
-        solver.element_count(),
-        solver.stats.iterations.len()
-    );
+    // One emitting ceiling, coloured side walls; every triangle a patch in the reference.
+    let (rms, links) = box_error(1e-5);
+    println!("relative RMS {rms:.4}, {links} links");
     assert!(rms < 0.02, "area-weighted relative RMS {rms}");
 }
 
