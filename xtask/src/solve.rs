@@ -63,6 +63,8 @@ pub struct SolveStats {
     pub final_residual: f64,
     /// Whether the link budget stopped refinement.
     pub budget_hit: bool,
+    /// Refined links proven fully visible by a shaft test (their children cast no rays).
+    pub shafts_proven: u64,
     /// Per-iteration convergence record.
     pub convergence: Vec<IterationRecord>,
     /// Wall time, seconds.
@@ -256,6 +258,7 @@ pub fn solve(
         iterations: st.iterations.len(),
         final_residual: st.iterations.last().map_or(0.0, |i| i.change),
         budget_hit: st.budget_hit,
+        shafts_proven: st.shafts_proven,
         convergence: st
             .iterations
             .iter()

@@ -18,6 +18,7 @@ use facecluster::{FaceClusters, NodeRef};
 use glam::{DMat3, DMat4, DVec3, Vec3};
 
 use crate::sampling::Polygon;
+use crate::shaft::{Box3, Cap, Shaft, ShaftTest};
 use crate::transfer::{
     clipped_irradiance_vector, estimate_transfer, polygon_irradiance_vector, AreaSampler, Visibility, VisibilityState,
 };
@@ -181,6 +182,8 @@ pub struct SolveStats {
     pub rays: u64,
     /// Whether the link budget stopped refinement.
     pub budget_hit: bool,
+    /// Refined links whose full visibility a shaft test proved.
+    pub shafts_proven: u64,
 }
 
 #[derive(Clone, Debug)]
@@ -205,6 +208,9 @@ struct Link {
     /// L1 norm of the unoccluded transfer: the error bound where visibility
     /// is uncertain.
     potential: f64,
+    /// True once full visibility is proven (by this link's shaft, or a
+    /// parent's): refinement below it casts no rays.
+    proven: bool,
     state: VisibilityState,
     /// True for an element's link to itself (a curved cluster), which is
     /// never gathered: it only waits to be refined into its children's links.
@@ -222,8 +228,79 @@ struct LightLink {
     state: VisibilityState,
 }
 
+/// A node of the solver's own box tree over surfaces, for shaft tests.
+#[derive(Clone, Debug)]
+struct OccluderNode {
+    bounds: Box3,
+    children: [u32; 2],
+    /// The surface at a leaf, `NONE` inside.
+    surface: u32,
+}
+
+/// Median-split box tree over surface boxes; node 0 is the root.
+fn build_occluders(boxes: &[Box3]) -> Vec<OccluderNode> {
+    let mut nodes = Vec::with_capacity(boxes.len() * 2);
+    if boxes.is_empty() {
+        return nodes;
+    }
+    let mut ids: Vec<u32> = (0..boxes.len() as u32).collect();
+    // (range start, end, slot to patch in the parent, which child)
+    let mut work = vec![(0usize, ids.len(), usize::MAX, 0usize)];
+    while let Some((lo, hi, parent, slot)) = work.pop() {
+        let bounds = ids[lo..hi].iter().fold(
+            Box3 {
+                min: DVec3::INFINITY,
+                max: DVec3::NEG_INFINITY,
+            },
+            |b, &i| {
+                let x = &boxes[i as usize];
+                Box3 {
+                    min: b.min.min(x.min),
+                    max: b.max.max(x.max),
+                }
+            },
+        );
+        let me = nodes.len();
+        if parent != usize::MAX {
+            let p: &mut OccluderNode = &mut nodes[parent];
+            p.children[slot] = me as u32;
+        }
+        if hi - lo == 1 {
+            nodes.push(OccluderNode {
+                bounds,
+                children: [NONE; 2],
+                surface: ids[lo],
+            });
+            continue;
+        }
+        nodes.push(OccluderNode {
+            bounds,
+            children: [NONE; 2],
+            surface: NONE,
+        });
+        let ext = bounds.max - bounds.min;
+        let axis = if ext.x >= ext.y && ext.x >= ext.z {
+            0
+        } else if ext.y >= ext.z {
+            1
+        } else {
+            2
+        };
+        let mid = lo + (hi - lo) / 2;
+        let key = |i: u32| {
+            let b = &boxes[i as usize];
+            (b.min[axis] + b.max[axis]) * 0.5
+        };
+        ids[lo..hi].select_nth_unstable_by(mid - lo, |&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
+        work.push((mid, hi, me, 1));
+        work.push((lo, mid, me, 0));
+    }
+    nodes
+}
+
 /// The hierarchical solver's state.
 pub struct Solver<'a> {
+    occluders: Vec<OccluderNode>,
     started: std::time::Instant,
     eps_rel: f64,
     refined_last: bool,
@@ -380,6 +457,7 @@ impl<'a> Solver<'a> {
             .collect();
         let started = std::time::Instant::now();
         let mut solver = Solver {
+            occluders: Vec::new(),
             started,
             eps_rel: settings.epsilon_start.max(settings.epsilon),
             refined_last: true,
@@ -405,6 +483,8 @@ impl<'a> Solver<'a> {
             solver.roots.push(e);
             solver.total_emitted += solver.elements[e as usize].area * surf.emission.element_sum();
         }
+        let boxes: Vec<Box3> = solver.roots.iter().map(|&r| solver.element_box(r)).collect();
+        solver.occluders = build_occluders(&boxes);
         let light_pending: Vec<(u32, u32, bool)> = (0..solver.lights.len() as u32)
             .flat_map(|l| solver.roots.iter().map(move |&r| (l, r, false)))
             .collect();
@@ -429,6 +509,7 @@ impl<'a> Solver<'a> {
                             m: DVec3::ZERO,
                             potential: 0.0,
                             state: VisibilityState::Unknown,
+                            proven: false,
                             is_self: true,
                         });
                     }
@@ -445,6 +526,102 @@ impl<'a> Solver<'a> {
     fn is_curved(&self, e: u32) -> bool {
         let el = &self.elements[e as usize];
         matches!(el.node, NodeRef::Cluster(_)) && el.sum_normal.length() < el.area * (1.0 - 1e-9)
+    }
+
+    /// World-space box of an element (its oriented box's corners).
+    fn element_box(&self, e: u32) -> Box3 {
+        let el = &self.elements[e as usize];
+        self.node_box(el.surface, el.node)
+    }
+
+    fn node_box(&self, surface: u32, node: NodeRef) -> Box3 {
+        let surf = &self.surfaces[surface as usize];
+        let mesh = &self.meshes[surf.mesh as usize];
+        match node {
+            NodeRef::Cluster(i) => Box3::around(
+                mesh.clusters.nodes[i as usize]
+                    .obb
+                    .corners()
+                    .map(|c| surf.world_from_object.transform_point3(c.as_dvec3())),
+            ),
+            NodeRef::Face(f) => Box3::around(mesh.triangles[f as usize].map(|v| {
+                surf.world_from_object
+                    .transform_point3(mesh.positions[v as usize].as_dvec3())
+            })),
+        }
+    }
+
+    fn is_planar(&self, e: u32) -> bool {
+        let el = &self.elements[e as usize];
+        el.sum_normal.length() >= el.area * (1.0 - 1e-6) && el.sum_normal.length() > 0.0
+    }
+
+    /// True when no geometry but the two elements can lie in the shaft
+    /// between them (Haines), capped by their planes. Only for planar pairs.
+    fn shaft_clear(&self, a: u32, b: u32) -> bool {
+        if !self.is_planar(a) || !self.is_planar(b) {
+            return false;
+        }
+        let (ea, eb) = (&self.elements[a as usize], &self.elements[b as usize]);
+        let (ba, bb) = (self.element_box(a), self.element_box(b));
+        let scale = (ba.max - ba.min)
+            .max(bb.max - bb.min)
+            .max_element()
+            .max(f64::MIN_POSITIVE);
+        // Caps moved a hair into the shaft, so that geometry coplanar with
+        // an element (its neighbours on the same wall) falls outside.
+        let cap = |e: &Element, other: &Element| {
+            let n = e.sum_normal.normalize();
+            let n = if n.dot(other.centre - e.centre) >= 0.0 { n } else { -n };
+            Cap {
+                point: e.centre + n * (scale * 1e-6),
+                normal: n,
+            }
+        };
+        let shaft = Shaft::new(ba, bb, &[cap(ea, eb), cap(eb, ea)]);
+        let range_of = |e: &Element| {
+            let surf = &self.surfaces[e.surface as usize];
+            (e.surface, self.meshes[surf.mesh as usize].clusters.face_range(e.node))
+        };
+        let (ra, rb) = (range_of(ea), range_of(eb));
+        let inside = |surface: u32, r: &std::ops::Range<u32>| {
+            [&ra, &rb]
+                .iter()
+                .any(|(s, x)| *s == surface && x.start <= r.start && r.end <= x.end)
+        };
+        let mut stack = vec![0u32];
+        while let Some(i) = stack.pop() {
+            let Some(node) = self.occluders.get(i as usize) else {
+                break;
+            };
+            if shaft.test(&node.bounds) == ShaftTest::Outside {
+                continue;
+            }
+            if node.surface == NONE {
+                stack.extend(node.children);
+                continue;
+            }
+            // Descend the surface's face clusters, skipping the end points.
+            let surface = node.surface;
+            let surf = &self.surfaces[surface as usize];
+            let mesh = &self.meshes[surf.mesh as usize];
+            let root = mesh.clusters.surfaces[surf.surface as usize].root;
+            let mut inner = vec![root];
+            while let Some(n) = inner.pop() {
+                let range = mesh.clusters.face_range(n);
+                if inside(surface, &range) {
+                    continue;
+                }
+                if shaft.test(&self.node_box(surface, n)) == ShaftTest::Outside {
+                    continue;
+                }
+                match mesh.clusters.children(n) {
+                    Some(kids) => inner.extend(kids),
+                    None => return false, // a face inside the shaft
+                }
+            }
+        }
+        true
     }
 
     /// False when `rcv` lies entirely behind the plane of a planar `src`,
@@ -588,11 +765,8 @@ impl<'a> Solver<'a> {
             rcv,
             m: t.m,
             potential: t.unoccluded.x.abs() + t.unoccluded.y.abs() + t.unoccluded.z.abs(),
-            state: if t.m == DVec3::ZERO && t.state == VisibilityState::Full {
-                VisibilityState::Full
-            } else {
-                t.state
-            },
+            state: t.state,
+            proven: skip_visibility,
             is_self: false,
         };
         (link, t.rays as u64)
@@ -869,6 +1043,7 @@ impl<'a> Solver<'a> {
                                     m: DVec3::ZERO,
                                     potential: 0.0,
                                     state: VisibilityState::Unknown,
+                                    proven: false,
                                     is_self: true,
                                 });
                             }
@@ -904,7 +1079,15 @@ impl<'a> Solver<'a> {
                         kept.push(l);
                     }
                     Some(k) => {
-                        let skip = l.state == VisibilityState::Full;
+                        // Every sample ray got through: that is only a
+                        // sample. Its children skip rays only when the
+                        // shaft, capped by the element planes, provably holds
+                        // no other geometry (tested here, lazily: only links
+                        // that are refined need the proof).
+                        let skip = l.state == VisibilityState::Full && (l.proven || self.shaft_clear(l.src, l.rcv));
+                        if skip {
+                            self.stats.shafts_proven += 1;
+                        }
                         for c in k {
                             let (ns, nr) = if splitting_src { (c, l.rcv) } else { (l.src, c) };
                             if self.may_exchange(ns, nr) {

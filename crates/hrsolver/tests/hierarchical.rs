@@ -300,3 +300,64 @@ fn scheduled_variant_reaches_the_same_accuracy() {
     println!("interleaved {interleaved:.4} ({li} links), scheduled {scheduled:.4} ({ls} links)");
     assert!(scheduled < 0.02 && (scheduled - interleaved).abs() < 0.01);
 }
+
+/// Two facing squares (the lower emits), optionally with a small blocker
+/// quad between them; returns the number of shaft proofs.
+fn facing_squares(blocker: bool) -> u64 {
+    let (mut p, mut t) = floor(4);
+    let mut m = vec![0u32; t.len()];
+    // The upper square at z = 1, facing down.
+    let base = p.len() as u32;
+    let (q, tq) = floor(4);
+    p.extend(q.iter().map(|v| Vec3::new(v.x, v.y, 1.0)));
+    t.extend(tq.iter().map(|x| [x[0] + base, x[2] + base, x[1] + base]));
+    m.extend(std::iter::repeat_n(1u32, tq.len()));
+    if blocker {
+        // A 0.2-wide square at z = 0.5, off to one side.
+        let b = p.len() as u32;
+        p.extend([
+            Vec3::new(0.1, 0.1, 0.5),
+            Vec3::new(0.3, 0.1, 0.5),
+            Vec3::new(0.3, 0.3, 0.5),
+            Vec3::new(0.1, 0.3, 0.5),
+        ]);
+        t.extend([[b, b + 1, b + 2], [b, b + 2, b + 3]]);
+        m.extend([2, 2]);
+    }
+    let fc = FaceClusters::build(&p, &t, Some(&m), &ClusterParams::default()).unwrap();
+    let material = |w: u32| {
+        if w == 0 {
+            (DVec3::splat(0.5), DVec3::ONE)
+        } else {
+            (DVec3::splat(0.5), DVec3::ZERO)
+        }
+    };
+    let mesh = MeshInput {
+        positions: &p,
+        triangles: &t,
+        clusters: &fc,
+    };
+    let settings = SolverSettings {
+        epsilon: 1e-6,
+        ..Default::default()
+    };
+    let mut solver = Solver::new(
+        vec![mesh],
+        surfaces(&fc, material),
+        Vec::new(),
+        2.0,
+        settings,
+        &NoOcclusion,
+    );
+    solver.solve(&NoOcclusion, |_| true);
+    solver.stats.shafts_proven
+}
+
+#[test]
+fn shafts_prove_visibility_only_when_no_geometry_is_in_the_way() {
+    let open = facing_squares(false);
+    let blocked = facing_squares(true);
+    println!("shaft proofs: {open} open, {blocked} with a blocker");
+    assert!(open > 0, "an empty shaft between facing squares must be proven");
+    assert!(blocked < open, "a blocker in the shaft must prevent some proofs");
+}
