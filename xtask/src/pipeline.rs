@@ -32,7 +32,7 @@ pub enum Stage {
     Output,
 }
 
-/// What to bake: a file, or a generated CAD-like scene (`cad:TRIANGLES[:SEED]`).
+/// What to bake: a file, or a generated CAD-like scene (`cad:TRIANGLES[:SEED[:PARTS]]`).
 #[derive(Clone, Debug)]
 pub enum SceneSource {
     /// A `.gltf`, `.glb`, `.obj`, `.obj.gz` or `.toml` file.
@@ -52,7 +52,15 @@ impl SceneSource {
                 Some(s) => s.parse().with_context(|| format!("'{arg}': bad seed '{s}'"))?,
                 None => 1,
             };
-            return Ok(SceneSource::Cad(scene::generate::CadParams { triangles: tris, seed }));
+            let parts = match it.next() {
+                Some(p) => Some(p.parse().with_context(|| format!("'{arg}': bad part count '{p}'"))?),
+                None => None,
+            };
+            return Ok(SceneSource::Cad(scene::generate::CadParams {
+                triangles: tris,
+                seed,
+                parts,
+            }));
         }
         Ok(SceneSource::File(PathBuf::from(arg)))
     }
@@ -61,7 +69,10 @@ impl SceneSource {
     pub fn name(&self) -> String {
         match self {
             SceneSource::File(p) => p.display().to_string(),
-            SceneSource::Cad(p) => format!("cad:{}:{}", p.triangles, p.seed),
+            SceneSource::Cad(p) => match p.parts {
+                Some(n) => format!("cad:{}:{}:{}", p.triangles, p.seed, n),
+                None => format!("cad:{}:{}", p.triangles, p.seed),
+            },
         }
     }
 }

@@ -589,8 +589,16 @@ impl<'a> Solver<'a> {
                 .iter()
                 .any(|(s, x)| *s == surface && x.start <= r.start && r.end <= x.end)
         };
+        // A bounded search: a proof that needs more box tests than this is
+        // abandoned (the link then just keeps sampling), so the cost of a
+        // shaft test does not grow with the tessellation.
+        let mut budget = 256usize;
         let mut stack = vec![0u32];
         while let Some(i) = stack.pop() {
+            budget = match budget.checked_sub(1) {
+                Some(b) => b,
+                None => return false,
+            };
             let Some(node) = self.occluders.get(i as usize) else {
                 break;
             };
@@ -608,6 +616,10 @@ impl<'a> Solver<'a> {
             let root = mesh.clusters.surfaces[surf.surface as usize].root;
             let mut inner = vec![root];
             while let Some(n) = inner.pop() {
+                budget = match budget.checked_sub(1) {
+                    Some(b) => b,
+                    None => return false,
+                };
                 let range = mesh.clusters.face_range(n);
                 if inside(surface, &range) {
                     continue;

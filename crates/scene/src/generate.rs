@@ -8,7 +8,7 @@
 //! emissive ceiling panel make the scene bakeable as it is.
 //!
 //! ```
-//! let scene = scene::generate::cad_scene(&scene::generate::CadParams { triangles: 10_000, seed: 7 });
+//! let scene = scene::generate::cad_scene(&scene::generate::CadParams { triangles: 10_000, seed: 7, parts: None });
 //! assert!(scene.unique_triangle_count() >= 10_000);
 //! ```
 
@@ -25,6 +25,12 @@ pub struct CadParams {
     pub triangles: usize,
     /// Seed: the same seed and size give the same scene, bit for bit.
     pub seed: u64,
+    /// With `Some(P)`: exactly P parts whose shapes and places depend only
+    /// on the seed, tessellated finer or coarser to reach `triangles`. The
+    /// same geometry at any tessellation, for measuring how cost grows with
+    /// tessellation alone. With `None`, parts are added until the count is
+    /// reached (the scene grows).
+    pub parts: Option<usize>,
 }
 
 /// A tiny, stable PRNG (SplitMix64), so scenes never change with a crate update.
@@ -153,6 +159,97 @@ fn panel(b: &mut Builder, radius: f32, angle: f32, len: f32, seg: u32) {
     }
 }
 
+/// One part's shape before tessellation.
+#[derive(Clone, Copy)]
+enum Shape {
+    Cylinder {
+        r: f32,
+        len: f32,
+        seg: u32,
+    },
+    Torus {
+        major: f32,
+        minor: f32,
+        nu: u32,
+        nv: u32,
+    },
+    Bracket {
+        r: f32,
+        width: f32,
+        plate: f32,
+        seg: u32,
+    },
+    Panel {
+        radius: f32,
+        angle: f32,
+        len: f32,
+        seg: u32,
+    },
+}
+
+impl Shape {
+    fn random(rng: &mut Rng) -> Shape {
+        match rng.int(0, 3) {
+            0 => Shape::Cylinder {
+                r: rng.range(0.05, 0.5),
+                len: rng.range(0.5, 3.0),
+                seg: rng.int(24, 256),
+            },
+            1 => {
+                let major = rng.range(0.3, 1.0);
+                Shape::Torus {
+                    major,
+                    minor: major * rng.range(0.05, 0.3),
+                    nu: rng.int(12, 32),
+                    nv: rng.int(32, 96),
+                }
+            }
+            2 => Shape::Bracket {
+                r: rng.range(0.05, 0.3),
+                width: rng.range(0.5, 2.0),
+                plate: rng.range(0.3, 1.5),
+                seg: rng.int(16, 128),
+            },
+            _ => Shape::Panel {
+                radius: rng.range(1.0, 4.0),
+                angle: rng.range(0.3, 1.5),
+                len: rng.range(0.5, 3.0),
+                seg: rng.int(64, 512),
+            },
+        }
+    }
+
+    /// Triangles at tessellation factor `f` (segments × f; the torus scales
+    /// both directions by √f).
+    fn build(self, b: &mut Builder, f: f64) -> &'static str {
+        let sc = |n: u32, min: u32| ((n as f64 * f).round() as u32).max(min);
+        let sq = |n: u32, min: u32| ((n as f64 * f.sqrt()).round() as u32).max(min);
+        match self {
+            Shape::Cylinder { r, len, seg } => {
+                cylinder(b, r, len, sc(seg, 3));
+                "cylinder"
+            }
+            Shape::Torus { major, minor, nu, nv } => {
+                torus(b, major, minor, sq(nu, 3), sq(nv, 3));
+                "torus"
+            }
+            Shape::Bracket { r, width, plate, seg } => {
+                fillet_bracket(b, r, width, plate, sc(seg, 1));
+                "bracket"
+            }
+            Shape::Panel {
+                radius,
+                angle,
+                len,
+                seg,
+            } => {
+                panel(b, radius, angle, len, sc(seg, 1));
+                "panel"
+            }
+        }
+    }
+}
+
 /// Generates a CAD-like scene of about `params.triangles` triangles.
 pub fn cad_scene(params: &CadParams) -> Scene {
     let mut rng = Rng(params.seed ^ 0x5EED_CAD0);
@@ -177,11 +274,49 @@ pub fn cad_scene(params: &CadParams) -> Scene {
     scene.materials.push(light);
 
     // Parts average about 700 triangles; spread them so density is constant.
-    let expected_parts = (params.triangles as f32 / 700.0).max(1.0);
+    let expected_parts = params
+        .parts
+        .map_or((params.triangles as f32 / 700.0).max(1.0), |p| p.max(1) as f32);
     let extent = 4.0 * expected_parts.cbrt();
     let mut total = 0usize;
     let mut part = 0usize;
-    while total < params.triangles {
+    if let Some(count) = params.parts {
+        // Fixed geometry: shapes and placements first, then one tessellation
+        // factor for all of them.
+        let specs: Vec<(Shape, Mat4, u32)> = (0..count.max(1))
+            .map(|_| {
+                let shape = Shape::random(&mut rng);
+                let rot = Quat::from_euler(
+                    glam::EulerRot::XYZ,
+                    rng.range(0.0, TAU),
+                    rng.range(0.0, TAU),
+                    rng.range(0.0, TAU),
+                );
+                let pos = Vec3::new(
+                    rng.range(0.0, extent),
+                    rng.range(0.5, extent + 0.5),
+                    rng.range(0.0, extent),
+                );
+                (shape, Mat4::from_rotation_translation(rot, pos), rng.int(0, 3))
+            })
+            .collect();
+        let base: usize = specs
+            .iter()
+            .map(|(shape, _, _)| {
+                let mut b = Builder::default();
+                shape.build(&mut b, 1.0);
+                b.triangles.len()
+            })
+            .sum();
+        let f = params.triangles as f64 / base.max(1) as f64;
+        for (i, (shape, world, material)) in specs.into_iter().enumerate() {
+            let mut b = Builder::default();
+            let name = shape.build(&mut b, f);
+            push_part(&mut scene, format!("{name}-{i}"), b, world, material);
+        }
+        part = usize::MAX; // skip the growing loop below
+    }
+    while part != usize::MAX && total < params.triangles {
         let mut b = Builder::default();
         let kind = rng.int(0, 3);
         let name = match kind {
@@ -288,14 +423,17 @@ mod tests {
         let a = cad_scene(&CadParams {
             triangles: 20_000,
             seed: 3,
+            parts: None,
         });
         let b = cad_scene(&CadParams {
             triangles: 20_000,
             seed: 3,
+            parts: None,
         });
         let c = cad_scene(&CadParams {
             triangles: 20_000,
             seed: 4,
+            parts: None,
         });
         let flat = |s: &Scene| {
             s.meshes
@@ -310,10 +448,46 @@ mod tests {
     }
 
     #[test]
+    fn fixed_parts_keep_the_geometry_and_change_only_the_tessellation() {
+        let at = |triangles| {
+            cad_scene(&CadParams {
+                triangles,
+                seed: 5,
+                parts: Some(30),
+            })
+        };
+        let (coarse, fine) = (at(20_000), at(200_000));
+        assert_eq!(coarse.meshes.len(), fine.meshes.len());
+        assert_eq!(coarse.meshes.len(), 32, "30 parts, a floor and a light");
+        for (want, s) in [(20_000, &coarse), (200_000, &fine)] {
+            let n = s.unique_triangle_count() as f64;
+            assert!((n / want as f64 - 1.0).abs() < 0.2, "{n} triangles for {want}");
+        }
+        // Same parts in the same places: each part's bounds barely move.
+        for (a, b) in coarse.meshes.iter().zip(&fine.meshes) {
+            let bounds = |m: &Mesh| {
+                m.positions
+                    .iter()
+                    .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, h), p| {
+                        (l.min(*p), h.max(*p))
+                    })
+            };
+            let ((la, ha), (lb, hb)) = (bounds(a), bounds(b));
+            let size = (ha - la).length();
+            assert!(
+                (la - lb).length() < 0.1 * size && (ha - hb).length() < 0.1 * size,
+                "{}",
+                a.name
+            );
+        }
+    }
+
+    #[test]
     fn parts_are_sliver_heavy() {
         let s = cad_scene(&CadParams {
             triangles: 20_000,
             seed: 1,
+            parts: None,
         });
         let mut thin = 0;
         let mut all = 0;
