@@ -201,17 +201,10 @@ impl RayScene {
         let mut chunks = Vec::with_capacity(ranges.len());
         let mut chunk_boxes = Vec::with_capacity(ranges.len());
         for &(lo, hi) in &ranges {
-            let boxes: Vec<PaddedTri> = order[lo..hi]
-                .iter()
-                .map(|&i| PaddedTri(tri_box(&world[i as usize])))
-                .collect();
-            let bvh =
-                obvhs::cwbvh::builder::build_cwbvh(&boxes, BvhBuildParams::medium_build(), &mut Duration::default());
-            let bounds = boxes.iter().fold(obvhs::aabb::Aabb::empty(), |a, b| a.union(&b.0));
-            drop(boxes);
-            debug_assert_eq!(bvh.primitive_indices.len(), hi - lo);
-            let reordered: Vec<u32> = bvh.primitive_indices.iter().map(|&p| order[lo + p as usize]).collect();
-            order[lo..hi].copy_from_slice(&reordered);
+            let bvh = build_chunk(&world, &order[lo..hi], pad);
+            let bounds = order[lo..hi].iter().fold(obvhs::aabb::Aabb::empty(), |b, &i| {
+                b.union(&tri_box(&world[i as usize]))
+            });
             chunk_boxes.push(PaddedTri(bounds));
             chunks.push((bvh, lo as u32));
         }
@@ -318,11 +311,12 @@ impl RayScene {
             let inner = ObRay::new(r.origin, r.direction, r.tmin, r.tmax);
             bvh.ray_traverse(inner, &mut hit, |rr, id| {
                 stats.triangle_tests += 1;
-                w.intersect(&self.tris[offset + id], rr.tmin, rr.tmax)
+                let tri = offset + bvh.primitive_indices[id] as usize;
+                w.intersect(&self.tris[tri], rr.tmin, rr.tmax)
                     .map_or(f32::INFINITY, |h| h.0)
             });
             if hit.t < r.tmax && hit.primitive_id != u32::MAX {
-                best = Some(offset + hit.primitive_id as usize);
+                best = Some(offset + bvh.primitive_indices[hit.primitive_id as usize] as usize);
                 hit.t
             } else {
                 f32::INFINITY
@@ -352,7 +346,8 @@ impl RayScene {
             let offset = *offset as usize;
             let inner = ObRay::new(r.origin, r.direction, r.tmin, r.tmax);
             let missed = bvh.ray_traverse_miss(inner, |rr, id| {
-                w.intersect(&self.tris[offset + id], rr.tmin, rr.tmax)
+                let tri = offset + bvh.primitive_indices[id] as usize;
+                w.intersect(&self.tris[tri], rr.tmin, rr.tmax)
                     .map_or(f32::INFINITY, |h| h.0)
             });
             if missed {
@@ -376,6 +371,45 @@ impl RayScene {
 
 fn valid(ray: &Ray) -> bool {
     ray.origin.is_finite() && ray.direction.is_finite() && ray.direction != Vec3::ZERO && ray.t_min <= ray.t_max
+}
+
+fn build_chunk(world: &[[Vec3; 3]], ids: &[u32], pad: f32) -> CwBvh {
+    use obvhs::aabb::Aabb;
+    let tris: Vec<obvhs::triangle::Triangle> = ids
+        .iter()
+        .map(|&i| {
+            let t = &world[i as usize];
+            obvhs::triangle::Triangle {
+                v0: t[0].into(),
+                v1: t[1].into(),
+                v2: t[2].into(),
+            }
+        })
+        .collect();
+    let mut aabbs: Vec<Aabb> = tris.iter().map(|t| t.aabb()).collect();
+    let mut indices: Vec<u32> = (0..tris.len() as u32).collect();
+    let (mut avg, mut largest) = (0.0f32, 0.0f32);
+    for a in &aabbs {
+        let h = a.half_area();
+        avg += h;
+        largest = largest.max(h);
+    }
+    avg /= aabbs.len().max(1) as f32;
+    obvhs::splits::split_aabbs_preset(&mut aabbs, &mut indices, &tris, avg, largest);
+    for a in &mut aabbs {
+        *a = pad_aabb(*a, pad);
+    }
+    let params = BvhBuildParams::medium_build();
+    let mut bvh2 = obvhs::ploc::PlocBuilder::with_capacity(aabbs.len()).build(
+        params.ploc_search_distance,
+        &aabbs,
+        indices,
+        params.sort_precision,
+        params.search_depth_threshold,
+    );
+    bvh2.uses_spatial_splits = aabbs.len() > tris.len();
+    obvhs::bvh2::reinsertion::ReinsertionOptimizer::default().run(&mut bvh2, params.reinsertion_batch_ratio, None);
+    obvhs::cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh(&bvh2, params.max_prims_per_leaf.clamp(1, 3), true, false)
 }
 
 /// A triangle's padded box, as obvhs sees it.
