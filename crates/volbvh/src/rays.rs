@@ -16,6 +16,12 @@
 //! of at most [`CHUNK_TRIANGLES`] (recursive median splits on the longest
 //! axis), each with its own CWBVH, under a small top-level CWBVH over the
 //! chunk boxes. The build's transient memory is bounded by one chunk.
+//!
+//! Slivers: large triangle boxes are split spatially before the build
+//! (obvhs's `split_aabbs_preset`), so leaves may name a triangle more than
+//! once; the traversal maps leaf ids through each chunk's
+//! `primitive_indices`. This halves the triangle tests per ray on
+//! sliver-heavy CAD meshes.
 
 use std::time::Duration;
 
