@@ -318,44 +318,7 @@ pub fn cad_scene(params: &CadParams) -> Scene {
     }
     while part != usize::MAX && total < params.triangles {
         let mut b = Builder::default();
-        let kind = rng.int(0, 3);
-        let name = match kind {
-            0 => {
-                cylinder(&mut b, rng.range(0.05, 0.5), rng.range(0.5, 3.0), rng.int(24, 256));
-                "cylinder"
-            }
-            1 => {
-                let major = rng.range(0.3, 1.0);
-                torus(
-                    &mut b,
-                    major,
-                    major * rng.range(0.05, 0.3),
-                    rng.int(12, 32),
-                    rng.int(32, 96),
-                );
-                "torus"
-            }
-            2 => {
-                fillet_bracket(
-                    &mut b,
-                    rng.range(0.05, 0.3),
-                    rng.range(0.5, 2.0),
-                    rng.range(0.3, 1.5),
-                    rng.int(16, 128),
-                );
-                "bracket"
-            }
-            _ => {
-                panel(
-                    &mut b,
-                    rng.range(1.0, 4.0),
-                    rng.range(0.3, 1.5),
-                    rng.range(0.5, 3.0),
-                    rng.int(64, 512),
-                );
-                "panel"
-            }
-        };
+        let name = Shape::random(&mut rng).build(&mut b, 1.0);
         let rot = Quat::from_euler(
             glam::EulerRot::XYZ,
             rng.range(0.0, TAU),
