@@ -63,6 +63,14 @@ fn cornell_bake_writes_a_plausible_baked_gltf() {
     // footprints, which lie under the blocks and rightly stay dark.
     let lit = rad.iter().filter(|c| c[0] > 0.0).count();
     assert!(lit * 10 >= rad.len() * 8, "only {lit} of {} vertices lit", rad.len());
+    // Previews: one while solving, one at the end.
+    assert!(dir.join("preview/iter-001.png").exists(), "no progressive preview");
+    let final_png = image::open(dir.join("preview/final.png")).unwrap().to_rgb8();
+    let lit = final_png.pixels().filter(|p| p.0.iter().any(|&c| c > 40)).count();
+    assert!(
+        lit * 4 > final_png.pixels().len(),
+        "the final preview is mostly dark: {lit} lit pixels"
+    );
     let solve = report.solve.as_ref().unwrap();
     assert!(solve.iterations > 1 && solve.final_residual < 1e-3, "{solve:?}");
     assert!(!solve.convergence.is_empty());
