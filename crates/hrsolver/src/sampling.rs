@@ -70,13 +70,20 @@ impl Polygon {
         })
     }
 
-    /// An axis-aligned rectangle: corner `origin`, edges `u` and `v`.
+    /// A rectangle (parallelogram): corner `origin`, edges `u` and `v`.
+    ///
+    /// # Panics
+    /// When `u` and `v` span no area; use [`Polygon::new`] to get `None` instead.
     pub fn rectangle(origin: DVec3, u: DVec3, v: DVec3) -> Self {
         Self::new(vec![origin, origin + u, origin + u + v, origin + v]).expect("non-degenerate rectangle")
     }
 
     /// A regular `n`-gon approximating a disk of radius `r` at `centre`,
     /// facing `normal`. Its area is slightly below πr².
+    ///
+    /// # Panics
+    /// When `r` is zero, `n < 3` or `normal` is zero; use [`Polygon::new`]
+    /// to get `None` instead.
     pub fn disk(centre: DVec3, normal: DVec3, r: f64, n: usize) -> Self {
         let normal = normal.normalize();
         let u = normal.any_orthonormal_vector();
