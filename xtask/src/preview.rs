@@ -1,6 +1,8 @@
 //! A CPU preview of the baked result: a z-buffered, Gouraud-shaded render
-//! of the tone-mapped vertex colours, from the scene's first camera or a
-//! view fitted to the scene. The wgpu renderer replaces it once it exists.
+//! of the vertex radiosity, from the scene's first camera or a view fitted
+//! to the scene, tone mapped (Reinhard) over the pixels in view, so the
+//! exposure suits what the camera sees rather than the whole scene. The wgpu
+//! renderer replaces it once it exists.
 
 use glam::Vec3;
 use lightbake::BakedMesh;
@@ -32,7 +34,7 @@ pub fn render(meshes: &[BakedMesh], camera: Option<&scene::Camera>, width: u32, 
     let upv = right.cross(fwd);
     let focal = 1.0 / (fov.to_radians() * 0.5).tan();
     let aspect = width as f32 / height as f32;
-    let mut img = image::RgbImage::from_pixel(width, height, image::Rgb([20, 20, 24]));
+    let mut img: Vec<Option<Vec3>> = vec![None; (width * height) as usize];
     let mut depth = vec![f32::INFINITY; (width * height) as usize];
     let near = radius * 1e-3;
     let project = |q: Vec3| {
@@ -53,7 +55,7 @@ pub fn render(meshes: &[BakedMesh], camera: Option<&scene::Camera>, width: u32, 
             // Clip against the near plane, carrying colours along.
             let vin: Vec<(Vec3, Vec3)> = t
                 .iter()
-                .map(|&i| (cam[i as usize], Vec3::from_array(m.colors[i as usize])))
+                .map(|&i| (cam[i as usize], Vec3::from_array(m.radiosity[i as usize])))
                 .collect();
             let mut poly: Vec<(Vec3, Vec3)> = Vec::with_capacity(4);
             for k in 0..3 {
@@ -75,12 +77,22 @@ pub fn render(meshes: &[BakedMesh], camera: Option<&scene::Camera>, width: u32, 
             }
         }
     }
-    img
+    // Exposure from the pixels in view.
+    let lit: Vec<glam::DVec3> = img.iter().flatten().map(|c| c.as_dvec3()).collect();
+    let mapped = hrsolver::tonemap::Reinhard::default().map_srgb8(&lit, None);
+    let mut k = 0;
+    let mut out = image::RgbImage::from_pixel(width, height, image::Rgb([20, 20, 24]));
+    for (i, px) in img.iter().enumerate() {
+        if px.is_some() {
+            out.put_pixel(i as u32 % width, i as u32 / width, image::Rgb(mapped[k]));
+            k += 1;
+        }
+    }
+    out
 }
 
-/// Fills one projected triangle with perspective-correct colours.
-fn raster(img: &mut image::RgbImage, depth: &mut [f32], s: [Vec3; 3], c: [Vec3; 3], width: u32, height: u32) {
-    let encode = |x: f32| (hrsolver::tonemap::linear_to_srgb(x as f64) * 255.0 + 0.5) as u8;
+/// Fills one projected triangle with perspective-correct values.
+fn raster(img: &mut [Option<Vec3>], depth: &mut [f32], s: [Vec3; 3], c: [Vec3; 3], width: u32, height: u32) {
     let area = (s[1].x - s[0].x) * (s[2].y - s[0].y) - (s[2].x - s[0].x) * (s[1].y - s[0].y);
     if !(area.abs() > 1e-12) {
         return;
@@ -103,11 +115,7 @@ fn raster(img: &mut image::RgbImage, depth: &mut [f32], s: [Vec3; 3], c: [Vec3; 
             if z.is_finite() && z < depth[i] {
                 depth[i] = z;
                 let col = (c[0] * (w0 / s[0].z) + c[1] * (w1 / s[1].z) + c[2] * (w2 / s[2].z)) * z;
-                img.put_pixel(
-                    x as u32,
-                    y as u32,
-                    image::Rgb([encode(col.x), encode(col.y), encode(col.z)]),
-                );
+                img[i] = Some(col.max(Vec3::ZERO));
             }
         }
     }
