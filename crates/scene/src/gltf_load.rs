@@ -356,6 +356,28 @@ fn check_accessor(acc: &gltf::Accessor, buffers: &[gltf::buffer::Data]) -> Resul
     Ok(())
 }
 
+/// The component types and shapes the gltf crate's readers accept for the
+/// attributes we read (they hit `unreachable!` on anything else).
+fn check_attribute_type(semantic: &gltf::Semantic, acc: &gltf::Accessor) -> Result<(), String> {
+    use gltf::accessor::{DataType as T, Dimensions as D};
+    let (t, d) = (acc.data_type(), acc.dimensions());
+    let ok = match semantic {
+        gltf::Semantic::Positions | gltf::Semantic::Normals => t == T::F32 && d == D::Vec3,
+        gltf::Semantic::TexCoords(_) => matches!(t, T::F32 | T::U8 | T::U16) && d == D::Vec2,
+        gltf::Semantic::Colors(_) => matches!(t, T::F32 | T::U8 | T::U16) && matches!(d, D::Vec3 | D::Vec4),
+        gltf::Semantic::Tangents => t == T::F32 && d == D::Vec4,
+        _ => true,
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "attribute {semantic:?} (accessor {}) has unsupported type {t:?} {d:?}",
+            acc.index()
+        ))
+    }
+}
+
 fn convert_mesh(mesh: &gltf::Mesh, ctx: &mut Ctx, scene: &mut Scene) -> Result<Option<u32>, SceneError> {
     if let Some(&i) = ctx.mesh_map.get(&mesh.index()) {
         return Ok(Some(i));
@@ -384,11 +406,26 @@ fn convert_mesh(mesh: &gltf::Mesh, ctx: &mut Ctx, scene: &mut Scene) -> Result<O
             ));
             continue;
         }
-        for (_, acc) in prim.attributes() {
+        for (semantic, acc) in prim.attributes() {
             check_accessor(&acc, &ctx.buffers).map_err(|e| malformed(&ctx.file, format!("mesh '{mname}': {e}")))?;
+            check_attribute_type(&semantic, &acc).map_err(|e| malformed(&ctx.file, format!("mesh '{mname}': {e}")))?;
         }
         if let Some(acc) = prim.indices() {
             check_accessor(&acc, &ctx.buffers).map_err(|e| malformed(&ctx.file, format!("mesh '{mname}': {e}")))?;
+            use gltf::accessor::{DataType, Dimensions};
+            if !matches!(acc.data_type(), DataType::U8 | DataType::U16 | DataType::U32)
+                || acc.dimensions() != Dimensions::Scalar
+            {
+                return Err(malformed(
+                    &ctx.file,
+                    format!(
+                        "mesh '{mname}': indices must be unsigned integer scalars, accessor {} is {:?} {:?}",
+                        acc.index(),
+                        acc.data_type(),
+                        acc.dimensions()
+                    ),
+                ));
+            }
         }
         let reader = prim.reader(|b| ctx.buffers.get(b.index()).map(|d| d.0.as_slice()));
         let Some(pos) = reader.read_positions() else {

@@ -224,3 +224,26 @@ fn unsupported_files_and_missing_files_are_clear_errors() {
         "{e}"
     );
 }
+
+#[test]
+fn gltf_indices_of_a_float_type_are_an_error_not_a_panic() {
+    // Regression (fuzzing): the gltf crate's reader hits `unreachable!` on
+    // index accessors that are not unsigned integers.
+    let d = Dir::new("gltfidx");
+    let bin: Vec<u8> = [0f32, 0., 0., 1., 0., 0., 0., 1., 0.]
+        .iter()
+        .flat_map(|x| x.to_le_bytes())
+        .chain([0f32, 1., 2.].iter().flat_map(|x| x.to_le_bytes()))
+        .collect();
+    std::fs::write(d.0.join("b.bin"), &bin).unwrap();
+    let gltf = r#"{"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],
+      "meshes":[{"primitives":[{"attributes":{"POSITION":0},"indices":1}]}],
+      "buffers":[{"uri":"b.bin","byteLength":48}],
+      "bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},{"buffer":0,"byteOffset":36,"byteLength":12}],
+      "accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]},
+                   {"bufferView":1,"componentType":5126,"count":3,"type":"SCALAR"}]}"#;
+    let p = d.file("idx.gltf", gltf);
+    let e = scene::load(&p).unwrap_err();
+    assert!(matches!(e, SceneError::Malformed { .. }), "{e:?}");
+    assert!(e.to_string().contains("indices"), "{e}");
+}
