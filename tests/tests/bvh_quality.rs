@@ -5,20 +5,12 @@
 mod common;
 
 use glam::Vec3;
-use volbvh::{MeshRef, Ray, RayScene};
+use volbvh::Ray;
 
 fn tests_per_ray(rel_or_fixture: &std::path::Path) -> (f64, usize) {
     let s = scene::load(rel_or_fixture).unwrap();
-    let meshes: Vec<MeshRef> = s
-        .meshes
-        .iter()
-        .map(|m| MeshRef {
-            positions: &m.positions,
-            triangles: &m.triangles,
-        })
-        .collect();
-    let placed: Vec<_> = s.instances.iter().map(|i| (i.mesh, i.world_from_object)).collect();
-    let rs = RayScene::build(&meshes, &placed);
+    // The ray BVH exactly as the bake builds it.
+    let (rs, _) = xtask::pipeline::rays(&s, true);
     let (lo, hi) = s.world_bounds().unwrap();
     let mut state = 9u64;
     let mut r = || {

@@ -7,43 +7,11 @@ use hrsolver::matrix::{form_factors, solve_gauss_seidel, Patch};
 use hrsolver::sampling::Polygon;
 use hrsolver::transfer::NoOcclusion;
 
-/// A closed unit box, each wall a k×k grid of quads split into triangles,
-/// wound to face inwards; material id = wall.
+mod common;
+
+/// The closed unit box of `common::box_mesh`, each wall a k×k grid.
 fn box_mesh(k: usize) -> (Vec<Vec3>, Vec<[u32; 3]>, Vec<u32>) {
-    let faces = [
-        (Vec3::ZERO, Vec3::X, Vec3::Y),
-        (Vec3::Z, Vec3::X, Vec3::Y),
-        (Vec3::ZERO, Vec3::X, Vec3::Z),
-        (Vec3::Y, Vec3::X, Vec3::Z),
-        (Vec3::ZERO, Vec3::Y, Vec3::Z),
-        (Vec3::X, Vec3::Y, Vec3::Z),
-    ];
-    let (mut p, mut t, mut m) = (Vec::new(), Vec::new(), Vec::new());
-    for (w, (o, u, v)) in faces.into_iter().enumerate() {
-        let inward = u.cross(v).dot(Vec3::splat(0.5) - o) > 0.0;
-        let base = p.len() as u32;
-        for j in 0..=k {
-            for i in 0..=k {
-                p.push(o + u * (i as f32 / k as f32) + v * (j as f32 / k as f32));
-            }
-        }
-        let id = |i: usize, j: usize| base + (j * (k + 1) + i) as u32;
-        for j in 0..k {
-            for i in 0..k {
-                let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
-                if inward {
-                    t.push([a, b, c]);
-                    t.push([a, c, d]);
-                } else {
-                    t.push([a, c, b]);
-                    t.push([a, d, c]);
-                }
-                m.push(w as u32);
-                m.push(w as u32);
-            }
-        }
-    }
-    (p, t, m)
+    common::box_mesh(Vec3::ONE, k)
 }
 
 fn surfaces(fc: &FaceClusters, material: impl Fn(u32) -> (DVec3, DVec3)) -> Vec<SurfaceInput> {
