@@ -10,6 +10,7 @@ macro_rules! outln {
 }
 
 pub mod bench;
+pub mod compare;
 pub mod pipeline;
 pub mod preview;
 pub mod solve;

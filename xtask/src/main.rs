@@ -5,6 +5,7 @@
 //! | `cargo xtask bake [SCENE] [--out DIR] [--until STAGE]` | runs the pipeline; with no SCENE, the bundled Cornell box |
 //! | `cargo xtask gen cad:20k --out cad.obj` | writes a generated CAD-like scene as OBJ + MTL |
 //! | `cargo xtask bench preprocess` | load + both hierarchies on Sponza and generated CAD scenes: time and peak memory |
+//! | `cargo xtask compare A.glb B.glb` | area-weighted difference of A's radiosity from reference B's (same scene) |
 //! | `cargo xtask bench rays` | ray casting throughput on Sponza, one core and all cores |
 //!
 //! SCENE is a `.gltf`, `.glb`, `.obj`, `.obj.gz` or `.toml` scene file, or
@@ -59,6 +60,13 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Compare two bakes of the same scene: A's radiosity against reference B's.
+    Compare {
+        /// The bake to measure (`baked.glb`).
+        a: PathBuf,
+        /// The reference bake (`baked.glb`).
+        b: PathBuf,
+    },
     /// Run a benchmark and print a Markdown table.
     Bench {
         /// Which benchmark.
@@ -112,6 +120,18 @@ fn run() -> Result<()> {
                 "results: {}\n",
                 std::fs::canonicalize(&out).unwrap_or(out).display()
             ));
+            Ok(())
+        }
+        Command::Compare { a, b } => {
+            let c = xtask::compare::compare(&a, &b)?;
+            outln!(
+                "{} vertices: relative RMS {:.3}%, mean |A − B| {:.3}%, mean {:.6e} against {:.6e}",
+                c.vertices,
+                c.relative_rms * 100.0,
+                c.relative_mean_abs * 100.0,
+                c.mean,
+                c.mean_reference
+            );
             Ok(())
         }
         Command::Gen { scene, out } => {

@@ -65,6 +65,9 @@ pub enum BakeOutputError {
         /// What is wrong.
         problem: String,
     },
+    /// Bytes that are not a GLB this crate wrote.
+    #[error("not a baked GLB: {0}")]
+    InvalidFile(String),
 }
 
 fn check(m: &BakedMesh) -> Result<(), BakeOutputError> {
@@ -236,4 +239,102 @@ pub fn write_glb(meshes: &[BakedMesh]) -> Result<Vec<u8>, BakeOutputError> {
 
 fn gl_meshes_is_empty(doc: &Value) -> bool {
     doc["meshes"].as_array().is_none_or(|m| m.is_empty())
+}
+
+/// Reads a GLB written by [`write_glb`] back into meshes (for comparing
+/// bakes and for tests). Other glTF files are refused with a reason: this
+/// is not a general glTF reader.
+pub fn read_glb(bytes: &[u8]) -> Result<Vec<BakedMesh>, BakeOutputError> {
+    let bad = |why: &str| BakeOutputError::InvalidFile(why.to_string());
+    let u32_at = |o: usize| -> Result<u32, BakeOutputError> {
+        bytes
+            .get(o..o + 4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .ok_or_else(|| bad("truncated"))
+    };
+    if bytes.get(0..4) != Some(b"glTF") || u32_at(4)? != 2 {
+        return Err(bad("no glTF 2 header"));
+    }
+    let json_len = u32_at(12)? as usize;
+    if bytes.get(16..20) != Some(b"JSON") {
+        return Err(bad("first chunk is not JSON"));
+    }
+    let json_bytes = bytes
+        .get(20..20 + json_len)
+        .ok_or_else(|| bad("truncated JSON chunk"))?;
+    let doc: Value = serde_json::from_slice(json_bytes).map_err(|e| bad(&format!("JSON: {e}")))?;
+    let bin_at = 20 + json_len;
+    let bin: &[u8] = if bytes.len() > bin_at {
+        let n = u32_at(bin_at)? as usize;
+        bytes
+            .get(bin_at + 8..bin_at + 8 + n)
+            .ok_or_else(|| bad("truncated BIN chunk"))?
+    } else {
+        &[]
+    };
+    let floats = |acc: &Value, comps: usize| -> Result<Vec<f32>, BakeOutputError> {
+        let i = acc.as_u64().ok_or_else(|| bad("accessor index"))? as usize;
+        let a = &doc["accessors"][i];
+        if a["componentType"].as_u64() != Some(5126) {
+            return Err(bad("attribute is not float"));
+        }
+        let count = a["count"].as_u64().ok_or_else(|| bad("accessor count"))? as usize;
+        let v = &doc["bufferViews"][a["bufferView"].as_u64().ok_or_else(|| bad("buffer view"))? as usize];
+        let off = v["byteOffset"].as_u64().unwrap_or(0) as usize + a["byteOffset"].as_u64().unwrap_or(0) as usize;
+        let data = bin
+            .get(off..off + count * comps * 4)
+            .ok_or_else(|| bad("accessor out of the buffer"))?;
+        Ok(data
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect())
+    };
+    let vec3 = |acc: &Value| -> Result<Vec<[f32; 3]>, BakeOutputError> {
+        Ok(floats(acc, 3)?.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+    };
+    let mut out = Vec::new();
+    for node in doc["nodes"].as_array().map(Vec::as_slice).unwrap_or(&[]) {
+        let Some(mi) = node["mesh"].as_u64() else { continue };
+        let mesh = &doc["meshes"][mi as usize];
+        let prim = &mesh["primitives"][0];
+        let attrs = &prim["attributes"];
+        let ia = &doc["accessors"][prim["indices"].as_u64().ok_or_else(|| bad("no indices"))? as usize];
+        if ia["componentType"].as_u64() != Some(5125) {
+            return Err(bad("indices are not u32"));
+        }
+        let count = ia["count"].as_u64().ok_or_else(|| bad("index count"))? as usize;
+        let v = &doc["bufferViews"][ia["bufferView"].as_u64().ok_or_else(|| bad("index view"))? as usize];
+        let off = v["byteOffset"].as_u64().unwrap_or(0) as usize;
+        let indices = bin
+            .get(off..off + count * 4)
+            .ok_or_else(|| bad("indices out of the buffer"))?
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let matrix = match node["matrix"].as_array() {
+            Some(m) if m.len() == 16 => {
+                let a: Vec<f32> = m.iter().map(|x| x.as_f64().unwrap_or(0.0) as f32).collect();
+                glam::Mat4::from_cols_slice(&a)
+            }
+            Some(_) => return Err(bad("node matrix")),
+            None => glam::Mat4::IDENTITY,
+        };
+        let uvs = match attrs.get("TEXCOORD_0") {
+            Some(a) => Some(floats(a, 2)?.chunks_exact(2).map(|c| [c[0], c[1]]).collect()),
+            None => None,
+        };
+        let m = BakedMesh {
+            name: node["name"].as_str().unwrap_or("").to_string(),
+            world_from_object: matrix,
+            positions: vec3(&attrs["POSITION"])?,
+            normals: vec3(&attrs["NORMAL"])?,
+            uvs,
+            colors: vec3(&attrs["COLOR_0"])?,
+            radiosity: vec3(&attrs["_RADIOSITY"])?,
+            indices,
+        };
+        check(&m).map_err(|e| bad(&e.to_string()))?;
+        out.push(m);
+    }
+    Ok(out)
 }

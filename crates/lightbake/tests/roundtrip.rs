@@ -53,3 +53,21 @@ fn bad_meshes_are_typed_errors() {
     let glb = write_glb(&[]).unwrap();
     assert!(gltf::Gltf::from_slice(&glb).is_ok());
 }
+
+#[test]
+fn read_glb_returns_what_write_glb_wrote() {
+    let meshes = vec![quad("a", 0.0), quad("b", 5.0)];
+    let glb = write_glb(&meshes).unwrap();
+    assert_eq!(lightbake::read_glb(&glb).unwrap(), meshes);
+}
+
+#[test]
+fn read_glb_refuses_other_bytes_without_panicking() {
+    let glb = write_glb(&[quad("a", 0.0)]).unwrap();
+    for cut in [0, 3, 12, 20, 40, glb.len() / 2, glb.len() - 1] {
+        assert!(lightbake::read_glb(&glb[..cut]).is_err(), "cut at {cut}");
+    }
+    let mut flipped = glb.clone();
+    flipped[30] ^= 0xff;
+    let _ = lightbake::read_glb(&flipped);
+}

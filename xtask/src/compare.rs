@@ -1,0 +1,85 @@
+//! `cargo xtask compare A.glb B.glb`: how far one bake's radiosity is from
+//! another's on the same geometry (for example a fast setting against a
+//! slow reference).
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use glam::Vec3;
+use serde::Serialize;
+
+/// The difference between two bakes, over vertex radiosity (channel mean),
+/// each vertex weighted by a third of the world area of its triangles.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct Comparison {
+    /// Vertices compared.
+    pub vertices: usize,
+    /// Area-weighted mean radiosity of the reference (B).
+    pub mean_reference: f64,
+    /// Area-weighted mean radiosity of A.
+    pub mean: f64,
+    /// Area-weighted RMS of A − B, relative to B's mean.
+    pub relative_rms: f64,
+    /// Area-weighted mean of |A − B|, relative to B's mean.
+    pub relative_mean_abs: f64,
+}
+
+fn read(path: &Path) -> Result<Vec<lightbake::BakedMesh>> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    lightbake::read_glb(&bytes).with_context(|| format!("{}", path.display()))
+}
+
+/// Compares bake `a` against reference `b`; they must hold the same meshes
+/// with the same vertices (bakes of one scene with different settings).
+pub fn compare(a: &Path, b: &Path) -> Result<Comparison> {
+    let (ma, mb) = (read(a)?, read(b)?);
+    anyhow::ensure!(
+        ma.len() == mb.len(),
+        "{} has {} meshes, {} has {}",
+        a.display(),
+        ma.len(),
+        b.display(),
+        mb.len()
+    );
+    let (mut w_sum, mut sa, mut sb, mut sq, mut sabs, mut n) = (0.0f64, 0.0, 0.0, 0.0, 0.0, 0usize);
+    for (x, y) in ma.iter().zip(&mb) {
+        anyhow::ensure!(
+            x.positions.len() == y.positions.len() && x.indices == y.indices,
+            "mesh '{}' differs in its vertices or triangles between the two bakes",
+            x.name
+        );
+        let mut w = vec![0.0f64; x.positions.len()];
+        let world: Vec<Vec3> = x
+            .positions
+            .iter()
+            .map(|p| x.world_from_object.transform_point3(Vec3::from(*p)))
+            .collect();
+        for t in x.indices.chunks_exact(3) {
+            let [i, j, k] = [t[0], t[1], t[2]].map(|v| v as usize);
+            let area = 0.5 * (world[j] - world[i]).cross(world[k] - world[i]).length() as f64;
+            for v in [i, j, k] {
+                w[v] += area / 3.0;
+            }
+        }
+        for (v, &wv) in w.iter().enumerate() {
+            let la = x.radiosity[v].iter().map(|&c| c as f64).sum::<f64>() / 3.0;
+            let lb = y.radiosity[v].iter().map(|&c| c as f64).sum::<f64>() / 3.0;
+            w_sum += wv;
+            sa += wv * la;
+            sb += wv * lb;
+            sq += wv * (la - lb) * (la - lb);
+            sabs += wv * (la - lb).abs();
+        }
+        n += x.positions.len();
+    }
+    let w_sum = w_sum.max(f64::MIN_POSITIVE);
+    let mean_b = sb / w_sum;
+    let scale = mean_b.abs().max(f64::MIN_POSITIVE);
+    Ok(Comparison {
+        vertices: n,
+        mean_reference: mean_b,
+        mean: sa / w_sum,
+        relative_rms: (sq / w_sum).sqrt() / scale,
+        relative_mean_abs: sabs / w_sum / scale,
+    })
+}
