@@ -129,7 +129,15 @@ fn cornell_hierarchical_solution_matches_the_matrix_reference() {
     let dir = out_dir("reference");
     let (baked, _) = bake(&cornell(), Stage::Bvh, true, None, &dir).unwrap();
     let rays = baked.rays.as_ref().unwrap();
-    let (sol, _) = xtask::solve::solve(&baked.scene, &baked.clusters, rays, true, None).unwrap();
+    let (sol, _) = xtask::solve::solve(
+        &baked.scene,
+        &baked.clusters,
+        rays,
+        baked.volumes.as_ref().map(|v| &v.0),
+        true,
+        None,
+    )
+    .unwrap();
     // Reference over the same triangles, with the same ray-cast visibility.
     let scene = &baked.scene;
     let mut patches = Vec::new();

@@ -510,7 +510,9 @@ pub fn bake(
     if until >= Stage::Solve {
         let rays = baked.rays.as_ref().expect("the ray stage ran");
         let previews = (until >= Stage::Output).then(|| out.join("preview"));
-        let (solution, stats) = crate::solve::solve(&baked.scene, &baked.clusters, rays, quiet, previews.as_deref())?;
+        let volumes = baked.volumes.as_ref().map(|v| &v.0);
+        let (solution, stats) =
+            crate::solve::solve(&baked.scene, &baked.clusters, rays, volumes, quiet, previews.as_deref())?;
         report.stages.push(Stage::Solve);
         report.stage_peak_bytes.push((Stage::Solve, peak_memory().unwrap_or(0)));
         report.solve = Some(stats);

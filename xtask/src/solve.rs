@@ -4,10 +4,12 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use facecluster::FaceClusters;
 use glam::{DMat4, DVec3};
-use hrsolver::hierarchical::{IterationStats, LightInput, MeshInput, Solver, SolverSettings, SurfaceInput};
+use hrsolver::hierarchical::{
+    IterationStats, LightInput, MeshInput, Solver, SolverSettings, SurfaceInput, VolumeChild, VolumeTree,
+};
 use hrsolver::tonemap::Reinhard;
 use hrsolver::transfer::Visibility;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -42,6 +44,10 @@ pub struct IterationRecord {
     pub max_link_error: f64,
     /// Seconds since the solve started.
     pub seconds: f64,
+    /// Seconds spent refining in this iteration.
+    pub refine_seconds: f64,
+    /// Rays cast so far.
+    pub rays: u64,
 }
 
 /// Solve statistics.
@@ -156,13 +162,28 @@ pub struct Solution {
     pub faces: Vec<Vec<(u32, DVec3, DVec3)>>,
 }
 
-/// Stages 3–4: the hierarchical solve.
+/// The pipeline's volume hierarchy (over the placed surfaces, in solver
+/// order) as the solver's volume tree.
+fn volume_tree(h: &volbvh::VolumeHierarchy) -> VolumeTree {
+    let child = |r: volbvh::VolumeRef| match r {
+        volbvh::VolumeRef::Cluster(i) => VolumeChild::Volume(i),
+        volbvh::VolumeRef::Item(i) => VolumeChild::Surface(i),
+    };
+    VolumeTree {
+        nodes: h.nodes.iter().map(|n| n.children.map(child)).collect(),
+        root: h.root.map(child),
+    }
+}
+
+/// Stages 3–4: the hierarchical solve, over the pipeline's volume
+/// hierarchy when given (else the solver builds its own).
 /// `preview_dir`, when given, receives `iter-NNN.png` previews while solving:
 /// after the first iteration and then at most every two seconds.
 pub fn solve(
     scene: &Scene,
     clusters: &[FaceClusters],
     rays: &RayScene,
+    volumes: Option<&volbvh::VolumeHierarchy>,
     quiet: bool,
     preview_dir: Option<&std::path::Path>,
 ) -> Result<(Solution, SolveStats)> {
@@ -207,11 +228,16 @@ pub fn solve(
             scene::SolverSchedule::Interleaved => hrsolver::hierarchical::Schedule::Interleaved,
             scene::SolverSchedule::Scheduled => hrsolver::hierarchical::Schedule::Scheduled,
         },
+        volume_clusters: scene.settings.solver_volume_clusters,
         ..Default::default()
     };
     let vis = RayVisibility(rays);
     let n_lights = lights.len();
-    let mut solver = Solver::new(meshes, surfaces, lights, radius, settings, &vis);
+    let mut solver = match volumes {
+        Some(v) => Solver::with_volumes(meshes, surfaces, volume_tree(v), lights, radius, settings, &vis)
+            .context("the volume hierarchy does not match the placed surfaces")?,
+        None => Solver::new(meshes, surfaces, lights, radius, settings, &vis),
+    };
     let steps = ((settings.epsilon_start / settings.epsilon).ln() / (1.0 / settings.epsilon_factor).ln())
         .ceil()
         .max(0.0) as u64
@@ -270,6 +296,8 @@ pub fn solve(
                 change: i.change,
                 max_link_error: i.max_link_error,
                 seconds: i.seconds,
+                refine_seconds: i.refine_seconds,
+                rays: i.rays,
             })
             .collect(),
         seconds: t.elapsed().as_secs_f64(),

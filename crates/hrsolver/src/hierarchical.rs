@@ -5,10 +5,17 @@
 //! a transfer vector, an error estimate and a visibility state. The solver
 //! interleaves refinement, gathering and push-pull while lowering ε.
 //!
-//! Scope of this version: every pair of surfaces starts with one link
-//! (surface roots), so the initial link count is quadratic in the number of
-//! surfaces; volume clusters as link end points come next. Sources are
-//! sampled with point pairs; see `docs/vector-radiosity.md`.
+//! Above the surfaces sits a volume-cluster tree (the pipeline's SAH
+//! hierarchy, or a median split built here). The solve starts from a
+//! single self-link on its root; refining a volume's self-link links its
+//! children to each other, so only the transfers that carry light are
+//! opened down to surfaces, and far, dim exchanges stay between clusters.
+//! A volume cluster shows `(S · r̂)⁺ + (A − |S|)/4` towards a receiver
+//! (its surfaces face every way), passes its irradiance to its children
+//! unclipped, and is always opened when close to the other end of a link.
+//!
+//! New links get their unoccluded transfer first, which is all that the
+//! refinement decision needs; rays are cast only for the links that stay.
 //!
 //! Quantities per RGB channel: `b` radiosity (exitance), `e` emitted
 //! exitance, ρ reflectance, E the irradiance vector (one 3-vector per
@@ -95,6 +102,122 @@ pub enum LightInput {
     },
 }
 
+/// A child of a volume cluster: another volume cluster or a surface.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VolumeChild {
+    /// Index into [`VolumeTree::nodes`].
+    Volume(u32),
+    /// Index into the solver's surfaces.
+    Surface(u32),
+}
+
+/// A binary volume-cluster tree over the surfaces (thesis §4.3): each node
+/// holds its two children. Every surface must appear exactly once, every
+/// node must be reachable from `root` exactly once.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct VolumeTree {
+    /// Inner clusters.
+    pub nodes: Vec<[VolumeChild; 2]>,
+    /// The root; `None` only without surfaces.
+    pub root: Option<VolumeChild>,
+}
+
+impl VolumeTree {
+    /// A median-split tree over surface boxes (largest axis, box centres),
+    /// for callers without a hierarchy of their own. Deterministic.
+    pub fn median_split(boxes: &[Box3]) -> Self {
+        let mut tree = VolumeTree::default();
+        if boxes.is_empty() {
+            return tree;
+        }
+        let mut ids: Vec<u32> = (0..boxes.len() as u32).collect();
+        // (range, node to patch, which child); usize::MAX patches the root.
+        let mut work = vec![(0usize, ids.len(), usize::MAX, 0usize)];
+        while let Some((lo, hi, parent, slot)) = work.pop() {
+            let me = if hi - lo == 1 {
+                VolumeChild::Surface(ids[lo])
+            } else {
+                VolumeChild::Volume(tree.nodes.len() as u32)
+            };
+            if parent == usize::MAX {
+                tree.root = Some(me);
+            } else {
+                tree.nodes[parent][slot] = me;
+            }
+            let VolumeChild::Volume(v) = me else { continue };
+            tree.nodes.push([me; 2]);
+            let bounds = ids[lo..hi]
+                .iter()
+                .fold(Box3::EMPTY, |b, &i| b.union(&boxes[i as usize]));
+            let ext = bounds.max - bounds.min;
+            let axis = if ext.x >= ext.y && ext.x >= ext.z {
+                0
+            } else if ext.y >= ext.z {
+                1
+            } else {
+                2
+            };
+            let mid = lo + (hi - lo) / 2;
+            let key = |i: u32| {
+                let b = &boxes[i as usize];
+                (b.min[axis] + b.max[axis]) * 0.5
+            };
+            ids[lo..hi].select_nth_unstable_by(mid - lo, |&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
+            work.push((mid, hi, v as usize, 1));
+            work.push((lo, mid, v as usize, 0));
+        }
+        tree
+    }
+
+    /// Checks that the tree covers `surfaces` surfaces exactly once each and
+    /// every node exactly once, with no cycles.
+    pub fn check(&self, surfaces: usize) -> Result<(), SolverError> {
+        let bad = |why: String| Err(SolverError::InvalidVolumeTree(why));
+        let Some(root) = self.root else {
+            return if surfaces == 0 {
+                Ok(())
+            } else {
+                bad(format!("no root over {surfaces} surfaces"))
+            };
+        };
+        let mut seen_surface = vec![false; surfaces];
+        let mut seen_node = vec![false; self.nodes.len()];
+        let mut stack = vec![root];
+        while let Some(c) = stack.pop() {
+            match c {
+                VolumeChild::Surface(s) => match seen_surface.get_mut(s as usize) {
+                    None => return bad(format!("surface {s} out of range ({surfaces} surfaces)")),
+                    Some(true) => return bad(format!("surface {s} appears twice")),
+                    Some(x) => *x = true,
+                },
+                VolumeChild::Volume(v) => match seen_node.get_mut(v as usize) {
+                    None => return bad(format!("node {v} out of range ({} nodes)", self.nodes.len())),
+                    Some(true) => return bad(format!("node {v} is reached twice")),
+                    Some(x) => {
+                        *x = true;
+                        stack.extend(self.nodes[v as usize]);
+                    }
+                },
+            }
+        }
+        if let Some(s) = seen_surface.iter().position(|&x| !x) {
+            return bad(format!("surface {s} is not in the tree"));
+        }
+        if let Some(v) = seen_node.iter().position(|&x| !x) {
+            return bad(format!("node {v} is not reachable from the root"));
+        }
+        Ok(())
+    }
+}
+
+/// What the solver refuses.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum SolverError {
+    /// A volume tree that does not cover the surfaces exactly once.
+    #[error("invalid volume tree: {0}")]
+    InvalidVolumeTree(String),
+}
+
 /// How refinement and iteration interleave.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Schedule {
@@ -119,6 +242,7 @@ pub enum Schedule {
 /// | `tolerance` | 1e-4 | stop at the final ε when the relative change in total power, times ρ/(1 − ρ) for the largest ρ (the light still to come), falls below this |
 /// | `max_links` | 20,000,000 | memory budget: refinement stops, with a note in the stats, beyond this |
 /// | `schedule` | interleaved | [`Schedule`]: interleaved or scheduled refinement |
+/// | `volume_clusters` | true | start from one self-link on the volume-cluster root (off: one link per pair of surfaces, quadratic) |
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolverSettings {
     /// Sample pairs per link.
@@ -137,6 +261,8 @@ pub struct SolverSettings {
     pub max_links: usize,
     /// Interleaved or scheduled.
     pub schedule: Schedule,
+    /// Volume clusters as link end points above the surfaces.
+    pub volume_clusters: bool,
 }
 
 impl Default for SolverSettings {
@@ -150,6 +276,7 @@ impl Default for SolverSettings {
             tolerance: 1e-4,
             max_links: 20_000_000,
             schedule: Schedule::Interleaved,
+            volume_clusters: true,
         }
     }
 }
@@ -171,6 +298,10 @@ pub struct IterationStats {
     pub max_link_error: f64,
     /// Seconds since the solver was created (initial linking included).
     pub seconds: f64,
+    /// Seconds this iteration spent refining (links and light links).
+    pub refine_seconds: f64,
+    /// Rays cast so far (initial links included).
+    pub rays: u64,
 }
 
 /// What the solve did.
@@ -188,8 +319,14 @@ pub struct SolveStats {
 
 #[derive(Clone, Debug)]
 struct Element {
+    /// The surface, or `NONE` for a volume cluster.
     surface: u32,
+    /// The face-cluster node (unused for a volume cluster).
     node: NodeRef,
+    /// The volume-tree node of a volume cluster, `NONE` for surface elements.
+    volume: u32,
+    /// Largest reflectance of any channel below (for error estimates).
+    rho: f64,
     children: [u32; 2],
     area: f64,
     sum_normal: DVec3,
@@ -217,6 +354,21 @@ struct Link {
     is_self: bool,
 }
 
+impl Link {
+    /// The not-gathered link of an element to itself.
+    fn self_link(e: u32) -> Link {
+        Link {
+            src: e,
+            rcv: e,
+            m: DVec3::ZERO,
+            potential: 0.0,
+            state: VisibilityState::Unknown,
+            proven: false,
+            is_self: true,
+        }
+    }
+}
+
 /// A light's fixed contribution to one element: an irradiance vector per channel.
 #[derive(Clone, Copy, Debug)]
 struct LightLink {
@@ -237,63 +389,42 @@ struct OccluderNode {
     surface: u32,
 }
 
-/// Median-split box tree over surface boxes; node 0 is the root.
-fn build_occluders(boxes: &[Box3]) -> Vec<OccluderNode> {
-    let mut nodes = Vec::with_capacity(boxes.len() * 2);
-    if boxes.is_empty() {
+/// The occluder tree for shaft tests: the volume tree with boxes; node 0
+/// is the root, children follow their parents.
+fn occluders_from_tree(tree: &VolumeTree, boxes: &[Box3]) -> Vec<OccluderNode> {
+    let mut nodes: Vec<OccluderNode> = Vec::with_capacity(boxes.len() * 2);
+    let Some(root) = tree.root else {
         return nodes;
-    }
-    let mut ids: Vec<u32> = (0..boxes.len() as u32).collect();
-    // (range start, end, slot to patch in the parent, which child)
-    let mut work = vec![(0usize, ids.len(), usize::MAX, 0usize)];
-    while let Some((lo, hi, parent, slot)) = work.pop() {
-        let bounds = ids[lo..hi].iter().fold(
-            Box3 {
-                min: DVec3::INFINITY,
-                max: DVec3::NEG_INFINITY,
-            },
-            |b, &i| {
-                let x = &boxes[i as usize];
-                Box3 {
-                    min: b.min.min(x.min),
-                    max: b.max.max(x.max),
-                }
-            },
-        );
+    };
+    let mut work = vec![(root, usize::MAX, 0usize)];
+    while let Some((c, parent, slot)) = work.pop() {
         let me = nodes.len();
         if parent != usize::MAX {
-            let p: &mut OccluderNode = &mut nodes[parent];
-            p.children[slot] = me as u32;
+            nodes[parent].children[slot] = me as u32;
         }
-        if hi - lo == 1 {
-            nodes.push(OccluderNode {
-                bounds,
+        match c {
+            VolumeChild::Surface(s) => nodes.push(OccluderNode {
+                bounds: boxes[s as usize],
                 children: [NONE; 2],
-                surface: ids[lo],
-            });
-            continue;
+                surface: s,
+            }),
+            VolumeChild::Volume(v) => {
+                nodes.push(OccluderNode {
+                    bounds: Box3::EMPTY,
+                    children: [NONE; 2],
+                    surface: NONE,
+                });
+                let [a, b] = tree.nodes[v as usize];
+                work.push((b, me, 1));
+                work.push((a, me, 0));
+            }
         }
-        nodes.push(OccluderNode {
-            bounds,
-            children: [NONE; 2],
-            surface: NONE,
-        });
-        let ext = bounds.max - bounds.min;
-        let axis = if ext.x >= ext.y && ext.x >= ext.z {
-            0
-        } else if ext.y >= ext.z {
-            1
-        } else {
-            2
-        };
-        let mid = lo + (hi - lo) / 2;
-        let key = |i: u32| {
-            let b = &boxes[i as usize];
-            (b.min[axis] + b.max[axis]) * 0.5
-        };
-        ids[lo..hi].select_nth_unstable_by(mid - lo, |&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
-        work.push((mid, hi, me, 1));
-        work.push((lo, mid, me, 0));
+    }
+    for i in (0..nodes.len()).rev() {
+        if nodes[i].surface == NONE {
+            let [a, b] = nodes[i].children;
+            nodes[i].bounds = nodes[a as usize].bounds.union(&nodes[b as usize].bounds);
+        }
     }
     nodes
 }
@@ -317,6 +448,15 @@ pub struct Solver<'a> {
     elements: Vec<Element>,
     links: Vec<Link>,
     roots: Vec<u32>,
+    /// The element everything hangs from: the volume root (or the only
+    /// surface); `NONE` without volume clusters or without surfaces.
+    top: u32,
+    /// Per volume-tree node: its box and its run of `vol_order`.
+    vol_boxes: Vec<Box3>,
+    vol_range: Vec<(u32, u32)>,
+    /// Surfaces in the volume tree's leaf order, and their cumulative areas.
+    vol_order: Vec<u32>,
+    vol_cdf: Vec<f64>,
     settings: SolverSettings,
     total_emitted: f64,
     /// Statistics so far.
@@ -339,6 +479,9 @@ impl AreaSampler for ElementSampler<'_, '_> {
     fn sum_normal(&self) -> DVec3 {
         self.solver.elements[self.e as usize].sum_normal
     }
+    fn projected_area(&self, dir: DVec3) -> f64 {
+        self.solver.projected_area(self.e, dir)
+    }
 }
 
 /// How much more a link into a curved receiver may be in error: one
@@ -348,6 +491,12 @@ impl AreaSampler for ElementSampler<'_, '_> {
 /// (20 left the shadowed sides of Sponza's columns black; 1000 costs about
 /// 2× the solve time there.)
 const CURVATURE_WEIGHT: f64 = 1000.0;
+
+/// A link with a volume-cluster end is "close" when the centres are nearer
+/// than this many times the sum of the bounding radii; close volume links
+/// are opened whenever any light could pass (1.0 instead: 1.7× the error
+/// against linking all pairs in `tests/volume_clusters.rs`, for 2% fewer links).
+const CLOSE: f64 = 2.0;
 
 fn curvature_weight(e: &Element) -> f64 {
     let folded = (1.0 - e.sum_normal.length() / e.area.max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
@@ -412,6 +561,9 @@ fn exact_transfer(
 /// Number of input faces under element `e`.
 fn mesh_faces(solver: &Solver, e: u32) -> usize {
     let el = &solver.elements[e as usize];
+    if el.volume != NONE {
+        return usize::MAX;
+    }
     let surf = &solver.surfaces[el.surface as usize];
     solver.meshes[surf.mesh as usize].clusters.face_range(el.node).len()
 }
@@ -426,15 +578,57 @@ fn cofactor(m: &DMat4) -> DMat3 {
 }
 
 impl<'a> Solver<'a> {
-    /// Sets up the solver with one root element per surface and one link
-    /// between every pair of surfaces that can see each other's front, plus
-    /// one light link from every light to every surface.
+    /// Sets up the solver over `surfaces`, with a median-split volume tree
+    /// over their boxes (see [`Solver::with_volumes`] to pass the pipeline's
+    /// own), and one light link from every light to every surface.
+    ///
+    /// With [`SolverSettings::volume_clusters`] on (the default) the only
+    /// initial link is the volume root's link to itself: refinement opens
+    /// it into links between clusters, and only the transfers that carry
+    /// light reach the surfaces. Off, every pair of surfaces that can see
+    /// each other's front starts with a link.
     ///
     /// `scene_radius` bounds the scene: rays towards distant lights and the
     /// sky are cast four times that far.
     pub fn new(
         meshes: Vec<MeshInput<'a>>,
         surfaces: Vec<SurfaceInput>,
+        lights: Vec<LightInput>,
+        scene_radius: f64,
+        settings: SolverSettings,
+        vis: &impl Visibility,
+    ) -> Self {
+        Self::build(meshes, surfaces, None, lights, scene_radius, settings, vis)
+    }
+
+    /// As [`Solver::new`], over a given volume-cluster tree (for example
+    /// the pipeline's SAH hierarchy); refused when the tree does not hold
+    /// every surface exactly once.
+    pub fn with_volumes(
+        meshes: Vec<MeshInput<'a>>,
+        surfaces: Vec<SurfaceInput>,
+        volumes: VolumeTree,
+        lights: Vec<LightInput>,
+        scene_radius: f64,
+        settings: SolverSettings,
+        vis: &impl Visibility,
+    ) -> Result<Self, SolverError> {
+        volumes.check(surfaces.len())?;
+        Ok(Self::build(
+            meshes,
+            surfaces,
+            Some(volumes),
+            lights,
+            scene_radius,
+            settings,
+            vis,
+        ))
+    }
+
+    fn build(
+        meshes: Vec<MeshInput<'a>>,
+        surfaces: Vec<SurfaceInput>,
+        volumes: Option<VolumeTree>,
         lights: Vec<LightInput>,
         scene_radius: f64,
         settings: SolverSettings,
@@ -472,6 +666,11 @@ impl<'a> Solver<'a> {
             elements: Vec::new(),
             links: Vec::new(),
             roots: Vec::new(),
+            top: NONE,
+            vol_boxes: Vec::new(),
+            vol_range: Vec::new(),
+            vol_order: Vec::new(),
+            vol_cdf: Vec::new(),
             settings,
             total_emitted: 0.0,
             stats: SolveStats::default(),
@@ -484,18 +683,26 @@ impl<'a> Solver<'a> {
             solver.total_emitted += solver.elements[e as usize].area * surf.emission.element_sum();
         }
         let boxes: Vec<Box3> = solver.roots.iter().map(|&r| solver.element_box(r)).collect();
-        solver.occluders = build_occluders(&boxes);
+        let tree = volumes.unwrap_or_else(|| VolumeTree::median_split(&boxes));
+        solver.occluders = occluders_from_tree(&tree, &boxes);
+        if settings.volume_clusters {
+            solver.make_volume_elements(&tree, &boxes);
+        }
         let light_pending: Vec<(u32, u32, bool)> = (0..solver.lights.len() as u32)
             .flat_map(|l| solver.roots.iter().map(move |&r| (l, r, false)))
             .collect();
-        let made = solver.new_light_links(&light_pending, vis);
+        let made = solver.new_light_links(&light_pending, false, vis);
         for ll in &made {
             let el = &solver.elements[ll.rcv as usize];
-            solver.total_emitted += el.area
-                * ll.e.iter().map(|v| v.length()).sum::<f64>()
-                * solver.surfaces[el.surface as usize].reflectance.max_element().max(0.05);
+            solver.total_emitted += el.area * ll.e.iter().map(|v| v.length()).sum::<f64>() * el.rho.max(0.05);
         }
         solver.light_links = made;
+        if solver.top != NONE {
+            if solver.is_curved(solver.top) {
+                solver.links.push(Link::self_link(solver.top));
+            }
+            return solver;
+        }
         let n = solver.roots.len();
         let mut pending = Vec::new();
         for i in 0..n {
@@ -503,34 +710,126 @@ impl<'a> Solver<'a> {
                 let (a, b) = (solver.roots[i], solver.roots[j]);
                 if i == j {
                     if solver.is_curved(a) {
-                        solver.links.push(Link {
-                            src: a,
-                            rcv: a,
-                            m: DVec3::ZERO,
-                            potential: 0.0,
-                            state: VisibilityState::Unknown,
-                            proven: false,
-                            is_self: true,
-                        });
+                        solver.links.push(Link::self_link(a));
                     }
                 } else if solver.may_exchange(a, b) {
                     pending.push((a, b, false));
                 }
             }
         }
-        let made = solver.new_links(&pending, vis);
+        let made = solver.new_links(&pending, true, vis);
         solver.links.extend(made);
         solver
     }
 
+    /// Creates an element for every volume-tree node (there are fewer than
+    /// surfaces, and each is needed as soon as the root's self-link is
+    /// refined) and sets `top`.
+    fn make_volume_elements(&mut self, tree: &VolumeTree, boxes: &[Box3]) {
+        let Some(root) = tree.root else {
+            return;
+        };
+        // Pre-order: parents before children, surfaces left to right.
+        let mut pre = Vec::with_capacity(tree.nodes.len());
+        let mut stack = vec![root];
+        while let Some(c) = stack.pop() {
+            match c {
+                VolumeChild::Surface(s) => self.vol_order.push(s),
+                VolumeChild::Volume(v) => {
+                    pre.push(v);
+                    let [a, b] = tree.nodes[v as usize];
+                    stack.push(b);
+                    stack.push(a);
+                }
+            }
+        }
+        let mut acc = 0.0;
+        let mut pos = vec![0u32; self.surfaces.len()];
+        for (i, &s) in self.vol_order.iter().enumerate() {
+            pos[s as usize] = i as u32;
+            acc += self.elements[self.roots[s as usize] as usize].area;
+            self.vol_cdf.push(acc);
+        }
+        self.vol_boxes = vec![Box3::EMPTY; tree.nodes.len()];
+        self.vol_range = vec![(0, 0); tree.nodes.len()];
+        let mut element_of = vec![NONE; tree.nodes.len()];
+        for &v in pre.iter().rev() {
+            let kids = tree.nodes[v as usize];
+            let mut children = [NONE; 2];
+            let mut ranges = [(0u32, 0u32); 2];
+            let mut bounds = Box3::EMPTY;
+            for (k, c) in kids.iter().enumerate() {
+                match *c {
+                    VolumeChild::Surface(s) => {
+                        children[k] = self.roots[s as usize];
+                        ranges[k] = (pos[s as usize], pos[s as usize] + 1);
+                        bounds = bounds.union(&boxes[s as usize]);
+                    }
+                    VolumeChild::Volume(w) => {
+                        children[k] = element_of[w as usize];
+                        ranges[k] = self.vol_range[w as usize];
+                        bounds = bounds.union(&self.vol_boxes[w as usize]);
+                    }
+                }
+            }
+            self.vol_boxes[v as usize] = bounds;
+            self.vol_range[v as usize] = (ranges[0].0.min(ranges[1].0), ranges[0].1.max(ranges[1].1));
+            let [a, b] = children.map(|c| &self.elements[c as usize]);
+            let area = a.area + b.area;
+            let centre = (bounds.min + bounds.max) * 0.5;
+            let element = Element {
+                surface: NONE,
+                node: NodeRef::Cluster(NONE),
+                volume: v,
+                rho: a.rho.max(b.rho),
+                children,
+                area,
+                sum_normal: a.sum_normal + b.sum_normal,
+                centre,
+                radius: (bounds.max - centre).length(),
+                gathered: [DVec3::ZERO; 3],
+                irradiance: [DVec3::ZERO; 3],
+                radiosity: (a.radiosity * a.area + b.radiosity * b.area) / area.max(f64::MIN_POSITIVE),
+            };
+            element_of[v as usize] = self.elements.len() as u32;
+            self.elements.push(element);
+        }
+        self.top = match root {
+            VolumeChild::Surface(s) => self.roots[s as usize],
+            VolumeChild::Volume(v) => element_of[v as usize],
+        };
+    }
+
+    /// The area element `e` shows towards `dir` as a source. Face clusters:
+    /// `S · dir`. Volume clusters hold surfaces facing every way, so their
+    /// normals cancel in S: the part of the area that S does not account
+    /// for is taken as isotropic (a quarter of it, the mean projected area
+    /// of randomly oriented surfaces), `(S · dir)⁺ + (A − |S|) / 4`.
+    fn projected_area(&self, e: u32, dir: DVec3) -> f64 {
+        let el = &self.elements[e as usize];
+        if el.volume == NONE {
+            el.sum_normal.dot(dir)
+        } else {
+            el.sum_normal.dot(dir).max(0.0) + (el.area - el.sum_normal.length()).max(0.0) * 0.25
+        }
+    }
+
+    /// Whether `e` may send light to itself: a folded face cluster, or any
+    /// volume cluster (whose surfaces may face each other).
     fn is_curved(&self, e: u32) -> bool {
         let el = &self.elements[e as usize];
+        if el.volume != NONE {
+            return el.sum_normal.length() < el.area * (1.0 - 1e-9);
+        }
         matches!(el.node, NodeRef::Cluster(_)) && el.sum_normal.length() < el.area * (1.0 - 1e-9)
     }
 
     /// World-space box of an element (its oriented box's corners).
     fn element_box(&self, e: u32) -> Box3 {
         let el = &self.elements[e as usize];
+        if el.volume != NONE {
+            return self.vol_boxes[el.volume as usize];
+        }
         self.node_box(el.surface, el.node)
     }
 
@@ -553,7 +852,7 @@ impl<'a> Solver<'a> {
 
     fn is_planar(&self, e: u32) -> bool {
         let el = &self.elements[e as usize];
-        el.sum_normal.length() >= el.area * (1.0 - 1e-6) && el.sum_normal.length() > 0.0
+        el.volume == NONE && el.sum_normal.length() >= el.area * (1.0 - 1e-6) && el.sum_normal.length() > 0.0
     }
 
     /// True when no geometry but the two elements can lie in the shaft
@@ -683,6 +982,8 @@ impl<'a> Solver<'a> {
         self.elements.push(Element {
             surface,
             node,
+            volume: NONE,
+            rho: surf.reflectance.max_element(),
             children: [NONE; 2],
             area,
             sum_normal,
@@ -698,6 +999,18 @@ impl<'a> Solver<'a> {
     /// Samples a point uniformly by (object-space) area over an element's faces.
     fn sample_point(&self, e: u32, s: f64, t: f64) -> DVec3 {
         let el = &self.elements[e as usize];
+        if el.volume != NONE {
+            // Pick a surface by area, then a point on it.
+            let (lo_i, hi_i) = self.vol_range[el.volume as usize];
+            let at = |i: u32| if i == 0 { 0.0 } else { self.vol_cdf[i as usize - 1] };
+            let (lo, hi) = (at(lo_i), at(hi_i));
+            let target = lo + s * (hi - lo);
+            let slice = &self.vol_cdf[lo_i as usize..hi_i as usize];
+            let k = lo_i + slice.partition_point(|&c| c < target).min(slice.len() - 1) as u32;
+            let within = ((target - at(k)) / (self.vol_cdf[k as usize] - at(k)).max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+            let surface = self.vol_order[k as usize];
+            return self.sample_point(self.roots[surface as usize], within, t);
+        }
         let surf = &self.surfaces[el.surface as usize];
         let mesh = &self.meshes[surf.mesh as usize];
         let range = mesh.clusters.face_range(el.node);
@@ -732,6 +1045,9 @@ impl<'a> Solver<'a> {
 
     fn source_faces(&self, e: u32) -> Option<Vec<Polygon>> {
         let el = &self.elements[e as usize];
+        if el.volume != NONE {
+            return None;
+        }
         let surf = &self.surfaces[el.surface as usize];
         let mesh = &self.meshes[surf.mesh as usize];
         let faces = mesh.clusters.faces(el.node);
@@ -752,7 +1068,13 @@ impl<'a> Solver<'a> {
         )
     }
 
-    fn new_link(&self, src: u32, rcv: u32, skip_visibility: bool, vis: &impl Visibility) -> (Link, u64) {
+    /// Estimates a link. `proven`: full visibility is known (no rays).
+    /// `defer`: no rays yet either, but the visibility is unknown: the link
+    /// gets its unoccluded transfer and state `Unknown`, enough to decide
+    /// whether to refine it (the error does not depend on the rays, see
+    /// [`Solver::link_error`]); only links that are kept are then sampled.
+    fn new_link(&self, src: u32, rcv: u32, proven: bool, defer: bool, vis: &impl Visibility) -> (Link, u64) {
+        let skip_visibility = proven || defer;
         let (s_el, r_el) = (&self.elements[src as usize], &self.elements[rcv as usize]);
         let close = (s_el.centre - r_el.centre).length() < 2.0 * (s_el.radius + r_el.radius);
         // Small sources are always integrated exactly (cheap, and it removes
@@ -777,8 +1099,12 @@ impl<'a> Solver<'a> {
             rcv,
             m: t.m,
             potential: t.unoccluded.x.abs() + t.unoccluded.y.abs() + t.unoccluded.z.abs(),
-            state: t.state,
-            proven: skip_visibility,
+            state: if proven || !defer {
+                t.state
+            } else {
+                VisibilityState::Unknown
+            },
+            proven,
             is_self: false,
         };
         (link, t.rays as u64)
@@ -786,18 +1112,27 @@ impl<'a> Solver<'a> {
 
     /// Estimates many links in parallel; the result is in input order, so
     /// it does not depend on the thread count.
-    fn new_links(&mut self, pending: &[(u32, u32, bool)], vis: &impl Visibility) -> Vec<Link> {
+    fn new_links(&mut self, pending: &[(u32, u32, bool)], defer: bool, vis: &impl Visibility) -> Vec<Link> {
         use rayon::prelude::*;
         let made: Vec<(Link, u64)> = pending
             .par_iter()
             .with_min_len(64)
-            .map(|&(s, r, skip)| self.new_link(s, r, skip, vis))
+            .map(|&(s, r, proven)| self.new_link(s, r, proven, defer, vis))
             .collect();
         self.stats.rays += made.iter().map(|m| m.1).sum::<u64>();
         made.into_iter().map(|m| m.0).collect()
     }
 
-    fn new_light_link(&self, light: u32, rcv: u32, skip_visibility: bool, vis: &impl Visibility) -> (LightLink, u64) {
+    /// As [`Solver::new_link`], for a light.
+    fn new_light_link(
+        &self,
+        light: u32,
+        rcv: u32,
+        proven: bool,
+        defer: bool,
+        vis: &impl Visibility,
+    ) -> (LightLink, u64) {
+        let skip_visibility = proven || defer;
         let n = self.settings.samples.max(1);
         let light_input = self.lights[light as usize];
         let el = &self.elements[rcv as usize];
@@ -898,7 +1233,9 @@ impl<'a> Solver<'a> {
             .iter()
             .map(|v| v.x.abs() + v.y.abs() + v.z.abs())
             .fold(0.0, f64::max);
-        let state = if skip_visibility || visible == rays {
+        let state = if defer && !proven {
+            VisibilityState::Unknown
+        } else if skip_visibility || visible == rays {
             VisibilityState::Full
         } else if visible == 0 {
             VisibilityState::Hidden
@@ -917,12 +1254,12 @@ impl<'a> Solver<'a> {
         )
     }
 
-    fn new_light_links(&mut self, pending: &[(u32, u32, bool)], vis: &impl Visibility) -> Vec<LightLink> {
+    fn new_light_links(&mut self, pending: &[(u32, u32, bool)], defer: bool, vis: &impl Visibility) -> Vec<LightLink> {
         use rayon::prelude::*;
         let made: Vec<(LightLink, u64)> = pending
             .par_iter()
             .with_min_len(64)
-            .map(|&(l, r, skip)| self.new_light_link(l, r, skip, vis))
+            .map(|&(l, r, proven)| self.new_light_link(l, r, proven, defer, vis))
             .collect();
         self.stats.rays += made.iter().map(|m| m.1).sum::<u64>();
         made.into_iter().map(|m| m.0).collect()
@@ -930,7 +1267,7 @@ impl<'a> Solver<'a> {
 
     fn light_error(&self, l: &LightLink) -> f64 {
         let r = &self.elements[l.rcv as usize];
-        let rho = self.surfaces[r.surface as usize].reflectance.max_element().max(0.05);
+        let rho = r.rho.max(0.05);
         let e1 = if l.state == VisibilityState::Full {
             l.e.iter()
                 .map(|v| v.x.abs() + v.y.abs() + v.z.abs())
@@ -973,7 +1310,16 @@ impl<'a> Solver<'a> {
                     }
                 }
             }
-            frontier = self.new_light_links(&pending, vis);
+            frontier = self.new_light_links(&pending, true, vis);
+        }
+        // Rays only for the links that stay.
+        let unsampled: Vec<usize> = (0..kept.len())
+            .filter(|&i| kept[i].state == VisibilityState::Unknown)
+            .collect();
+        let pending: Vec<(u32, u32, bool)> = unsampled.iter().map(|&i| (kept[i].light, kept[i].rcv, false)).collect();
+        let sampled = self.new_light_links(&pending, false, vis);
+        for (i, l) in unsampled.into_iter().zip(sampled) {
+            kept[i] = l;
         }
         self.light_links = kept;
         max_unrefined
@@ -1003,7 +1349,18 @@ impl<'a> Solver<'a> {
     fn link_error(&self, l: &Link) -> f64 {
         let r = &self.elements[l.rcv as usize];
         let s = &self.elements[l.src as usize];
-        let rho = self.surfaces[r.surface as usize].reflectance.max_element().max(0.05);
+        // Point pairs cannot estimate a transfer between close elements
+        // (the kernel peaks where they nearly touch), and only surfaces
+        // have an exact estimator: a volume cluster near the other end is
+        // always opened.
+        let rho = r.rho.max(0.05);
+        let volume_end = s.volume != NONE || r.volume != NONE;
+        if volume_end && (s.centre - r.centre).length() < CLOSE * (s.radius + r.radius) {
+            // Bounded by what could pass at all: no more than S sends, no
+            // more than R can take (F ≤ 1). Zero while S is dark, so dark
+            // clusters stay closed until light reaches them.
+            return r.area.min(s.area) * s.radiosity.max_element() * rho * curvature_weight(r);
+        }
         // Where rays disagreed or all hit something, the light that could get
         // through bounds the error: a shadow boundary is refined, and a link
         // whose few samples were all blocked is not trusted at face value.
@@ -1012,14 +1369,17 @@ impl<'a> Solver<'a> {
         } else {
             l.potential
         };
-        r.area * m1 * s.radiosity.max_element() * rho * curvature_weight(r)
+        // A volume source's isotropic share (`projected_area`) may be off by
+        // up to 4× where all its surfaces face the receiver.
+        let source_weight = if s.volume == NONE { 1.0 } else { 4.0 };
+        r.area * m1 * s.radiosity.max_element() * rho * curvature_weight(r) * source_weight
     }
 
     /// Error of ignoring a curved cluster's light onto itself: the power its
     /// "folded" area `A − |S|` could exchange.
     fn self_error(&self, e: u32) -> f64 {
         let el = &self.elements[e as usize];
-        let rho = self.surfaces[el.surface as usize].reflectance.max_element().max(0.05);
+        let rho = el.rho.max(0.05);
         (el.area - el.sum_normal.length()).max(0.0) * el.radiosity.max_element() * rho
     }
 
@@ -1035,7 +1395,10 @@ impl<'a> Solver<'a> {
             let mut next_self: Vec<Link> = Vec::new();
             for l in frontier.drain(..) {
                 if l.is_self {
-                    if self.self_error(l.src) <= eps {
+                    // A volume cluster's self-link always opens (into
+                    // links between its children, which then carry an
+                    // estimate however small): kept, it would drop that light.
+                    if self.elements[l.src as usize].volume == NONE && self.self_error(l.src) <= eps {
                         kept.push(l);
                         continue;
                     }
@@ -1049,15 +1412,7 @@ impl<'a> Solver<'a> {
                         }
                         for c in [a, b] {
                             if self.is_curved(c) {
-                                next_self.push(Link {
-                                    src: c,
-                                    rcv: c,
-                                    m: DVec3::ZERO,
-                                    potential: 0.0,
-                                    state: VisibilityState::Unknown,
-                                    proven: false,
-                                    is_self: true,
-                                });
+                                next_self.push(Link::self_link(c));
                             }
                         }
                     }
@@ -1076,9 +1431,14 @@ impl<'a> Solver<'a> {
                 // Split the end with the larger projected area along the link.
                 let (s, r) = (&self.elements[l.src as usize], &self.elements[l.rcv as usize]);
                 let dir = (r.centre - s.centre).normalize_or_zero();
-                let proj_s = s.sum_normal.dot(dir).abs().max(s.area * 1e-3);
-                let proj_r = r.sum_normal.dot(dir).abs().max(r.area * 1e-3);
-                let first_is_src = proj_s >= proj_r;
+                let proj_s = self.projected_area(l.src, dir).abs().max(s.area * 1e-3);
+                let proj_r = self.projected_area(l.rcv, -dir).abs().max(r.area * 1e-3);
+                // A volume cluster opposite a surface is opened first.
+                let first_is_src = match (s.volume != NONE, r.volume != NONE) {
+                    (true, false) => true,
+                    (false, true) => false,
+                    _ => proj_s >= proj_r,
+                };
                 let end_of = |is_src: bool| if is_src { l.src } else { l.rcv };
                 let (kids, splitting_src) = match self.ensure_children(end_of(first_is_src)) {
                     Some(k) => (Some(k), first_is_src),
@@ -1096,7 +1456,8 @@ impl<'a> Solver<'a> {
                         // shaft, capped by the element planes, provably holds
                         // no other geometry (tested here, lazily: only links
                         // that are refined need the proof).
-                        let skip = l.state == VisibilityState::Full && (l.proven || self.shaft_clear(l.src, l.rcv));
+                        let maybe_clear = matches!(l.state, VisibilityState::Full | VisibilityState::Unknown);
+                        let skip = l.proven || (maybe_clear && self.shaft_clear(l.src, l.rcv));
                         if skip {
                             self.stats.shafts_proven += 1;
                         }
@@ -1109,8 +1470,18 @@ impl<'a> Solver<'a> {
                     }
                 }
             }
-            frontier = self.new_links(&pending, vis);
+            frontier = self.new_links(&pending, true, vis);
             frontier.extend(next_self);
+        }
+        // Rays only for the links that stay (most new links are refined at
+        // once, and their rays would be wasted).
+        let unsampled: Vec<usize> = (0..kept.len())
+            .filter(|&i| !kept[i].is_self && kept[i].state == VisibilityState::Unknown)
+            .collect();
+        let pending: Vec<(u32, u32, bool)> = unsampled.iter().map(|&i| (kept[i].src, kept[i].rcv, false)).collect();
+        let sampled = self.new_links(&pending, false, vis);
+        for (i, l) in unsampled.into_iter().zip(sampled) {
+            kept[i] = l;
         }
         self.links = kept;
         max_unrefined
@@ -1139,6 +1510,10 @@ impl<'a> Solver<'a> {
     }
 
     fn push_pull(&mut self) {
+        if self.top != NONE {
+            self.push_pull_element(self.top, [DVec3::ZERO; 3]);
+            return;
+        }
         for r in 0..self.roots.len() {
             let root = self.roots[r];
             self.push_pull_element(root, [DVec3::ZERO; 3]);
@@ -1150,14 +1525,15 @@ impl<'a> Solver<'a> {
         let s = el.sum_normal;
         let mut irr = el.gathered;
         for c in 0..3 {
-            // δ: light arriving from behind this element is dropped.
-            if s.dot(from_parent[c]) > 0.0 {
+            // δ: light arriving from behind this element is dropped. A
+            // volume cluster passes everything on: its surfaces face every way.
+            if el.volume != NONE || s.dot(from_parent[c]) > 0.0 {
                 irr[c] += from_parent[c];
             }
         }
         let children = el.children;
-        let surf = self.surfaces[el.surface as usize];
         let b = if children[0] == NONE {
+            let surf = self.surfaces[el.surface as usize];
             let a = el.area.max(f64::MIN_POSITIVE);
             let h = DVec3::new(s.dot(irr[0]).max(0.0), s.dot(irr[1]).max(0.0), s.dot(irr[2]).max(0.0)) / a;
             surf.emission + surf.reflectance * h
@@ -1215,9 +1591,12 @@ impl<'a> Solver<'a> {
         if refine_now {
             self.level_converged = false;
         }
+        let mut refine_seconds = 0.0;
         let max_err = if refine_now {
             let before = (self.links.len(), self.light_links.len(), self.elements.len());
+            let t0 = std::time::Instant::now();
             let e = self.refine(eps, vis).max(self.refine_lights(eps, vis));
+            refine_seconds = t0.elapsed().as_secs_f64();
             self.refined_last = before != (self.links.len(), self.light_links.len(), self.elements.len());
             e
         } else {
@@ -1236,6 +1615,8 @@ impl<'a> Solver<'a> {
             change,
             max_link_error: max_err,
             seconds: self.started.elapsed().as_secs_f64(),
+            refine_seconds,
+            rays: self.stats.rays,
         };
         self.stats.iterations.push(it);
         // The light still to come after a sweep that changed the total by Δ
@@ -1273,7 +1654,8 @@ impl<'a> Solver<'a> {
     /// Radiosity of every face of surface `s`, resolved per face from the
     /// deepest element holding it: `b = e + ρ (n_face · E)⁺`, so a cluster's
     /// irradiance vector shades each of its faces by its own orientation.
-    /// Returned as `(face index, area-weighted normal, radiosity)`.
+    /// Returned as `(face index, area-weighted normal, radiosity)`, sorted
+    /// by face index.
     pub fn face_radiosity(&self, s: usize) -> Vec<(u32, DVec3, DVec3)> {
         let surf = self.surfaces[s];
         let mesh = &self.meshes[surf.mesh as usize];
@@ -1298,6 +1680,9 @@ impl<'a> Solver<'a> {
                 out.push((f, sn, surf.emission + surf.reflectance * h));
             }
         }
+        // In face order, whatever the refinement: outputs built from this
+        // keep one vertex layout across settings and re-solves.
+        out.sort_unstable_by_key(|x| x.0);
         out
     }
 

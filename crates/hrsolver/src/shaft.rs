@@ -16,6 +16,12 @@ pub struct Box3 {
 }
 
 impl Box3 {
+    /// The empty box (the identity of [`Box3::union`]).
+    pub const EMPTY: Box3 = Box3 {
+        min: DVec3::INFINITY,
+        max: DVec3::NEG_INFINITY,
+    };
+
     /// The box around `points`.
     pub fn around(points: impl IntoIterator<Item = DVec3>) -> Self {
         let mut b = Box3 {
@@ -29,7 +35,8 @@ impl Box3 {
         b
     }
 
-    fn union(&self, o: &Box3) -> Box3 {
+    /// The box around both.
+    pub fn union(&self, o: &Box3) -> Box3 {
         Box3 {
             min: self.min.min(o.min),
             max: self.max.max(o.max),

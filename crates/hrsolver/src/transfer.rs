@@ -76,6 +76,12 @@ pub trait AreaSampler {
     fn area(&self) -> f64;
     /// S: the area-weighted normal sum.
     fn sum_normal(&self) -> DVec3;
+    /// The area this element shows towards unit direction `dir`, as a
+    /// source: `S · dir` (exact for planar elements; non-positive means it
+    /// sends nothing that way). Volume clusters override it.
+    fn projected_area(&self, dir: DVec3) -> f64 {
+        self.sum_normal().dot(dir)
+    }
 }
 
 impl AreaSampler for Polygon {
@@ -109,7 +115,6 @@ pub fn estimate_transfer(
     skip_visibility: bool,
 ) -> Transfer {
     let n = n.max(1);
-    let s_src = src.sum_normal();
     // A planar receiver takes no light from behind its plane (a curved one
     // keeps every direction: its faces face many ways).
     let s_rcv = rcv.sum_normal();
@@ -129,7 +134,7 @@ pub fn estimate_transfer(
             continue;
         }
         let dir = r / d2.sqrt();
-        let cos_s = s_src.dot(dir);
+        let cos_s = src.projected_area(dir);
         if cos_s <= 0.0 || (rcv_planar && s_rcv.dot(dir) >= 0.0) {
             // The source faces away, or lies behind a planar receiver: no
             // light, and no ray needed.

@@ -8,6 +8,7 @@
 //! | `solver_samples` | integer ≥ 1 | 16 | sample pairs (and visibility rays) per link |
 //! | `solver_epsilon` | float > 0 | 1e-4 | final refinement threshold, as a fraction of the power the scene receives |
 //! | `solver_schedule` | `"interleaved"` or `"scheduled"` | interleaved | refine every iteration while lowering ε, or converge fully at each ε before lowering it |
+//! | `solver_volume_clusters` | bool | true | start from the volume-cluster root's self-link (false: one initial link per pair of surfaces, quadratic; for comparison) |
 //! | `ray_chunk_triangles` | integer ≥ 1 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
 //!
 //! Unknown keys are errors that name the key.
@@ -32,6 +33,8 @@ pub struct BakeSettings {
     pub solver_epsilon: f64,
     /// How refinement and iteration interleave.
     pub solver_schedule: SolverSchedule,
+    /// Volume clusters as link end points above the surfaces.
+    pub solver_volume_clusters: bool,
 }
 
 /// The solver's schedule (see `hrsolver::hierarchical::Schedule`).
@@ -55,6 +58,7 @@ impl Default for BakeSettings {
             solver_samples: 16,
             solver_epsilon: 1e-4,
             solver_schedule: SolverSchedule::Interleaved,
+            solver_volume_clusters: true,
         }
     }
 }
