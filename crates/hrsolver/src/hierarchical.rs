@@ -335,6 +335,11 @@ struct Element {
     gathered: [DVec3; 3],
     irradiance: [DVec3; 3],
     radiosity: DVec3,
+    /// Power vector per channel, `P = Σ b S` over the children (eq. 4.18):
+    /// `b S` at an element without children.
+    power: [DVec3; 3],
+    /// Largest radiosity per channel among the elements below.
+    b_max: DVec3,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -790,6 +795,8 @@ impl<'a> Solver<'a> {
                 gathered: [DVec3::ZERO; 3],
                 irradiance: [DVec3::ZERO; 3],
                 radiosity: (a.radiosity * a.area + b.radiosity * b.area) / area.max(f64::MIN_POSITIVE),
+                power: [0, 1, 2].map(|c| a.power[c] + b.power[c]),
+                b_max: a.b_max.max(b.b_max),
             };
             element_of[v as usize] = self.elements.len() as u32;
             self.elements.push(element);
@@ -992,6 +999,8 @@ impl<'a> Solver<'a> {
             gathered: [DVec3::ZERO; 3],
             irradiance: [DVec3::ZERO; 3],
             radiosity: surf.emission,
+            power: [0, 1, 2].map(|c| sum_normal * surf.emission[c]),
+            b_max: surf.emission,
         });
         self.elements.len() as u32 - 1
     }
@@ -1337,7 +1346,10 @@ impl<'a> Solver<'a> {
         let b = self.make_element(surface, kids[1]);
         let parent_b = self.elements[e as usize].radiosity;
         for k in [a, b] {
-            self.elements[k as usize].radiosity = parent_b;
+            let el = &mut self.elements[k as usize];
+            el.radiosity = parent_b;
+            el.power = [0, 1, 2].map(|c| el.sum_normal * parent_b[c]);
+            el.b_max = parent_b;
         }
         self.elements[e as usize].children = [a, b];
         Some([a, b])
@@ -1501,12 +1513,33 @@ impl<'a> Solver<'a> {
             if l.is_self {
                 continue;
             }
-            let b = self.elements[l.src as usize].radiosity;
+            let b = self.source_radiosity(l.src, l.rcv);
             let g = &mut self.elements[l.rcv as usize].gathered;
             g[0] += l.m * b.x;
             g[1] += l.m * b.y;
             g[2] += l.m * b.z;
         }
+    }
+
+    /// The radiosity a link carries from `src` towards `rcv`. A face cluster
+    /// whose children differ sends more of what its faces towards the
+    /// receiver emit: with d the direction between centres,
+    /// `b_eff = (P · d) / (S · d)` per channel (equal to b when the
+    /// radiosity is uniform or the cluster is planar), kept within
+    /// `[0, b_max]`. Where S barely faces d (curved clusters seen edge-on)
+    /// and for volume clusters, the mean radiosity b.
+    fn source_radiosity(&self, src: u32, rcv: u32) -> DVec3 {
+        let s = &self.elements[src as usize];
+        if s.volume != NONE || s.children[0] == NONE {
+            return s.radiosity;
+        }
+        let d = (self.elements[rcv as usize].centre - s.centre).normalize_or_zero();
+        let sd = s.sum_normal.dot(d);
+        if sd <= 0.1 * s.sum_normal.length() || sd <= 0.0 {
+            return s.radiosity;
+        }
+        let eff = DVec3::new(s.power[0].dot(d), s.power[1].dot(d), s.power[2].dot(d)) / sd;
+        eff.clamp(DVec3::ZERO, s.b_max)
     }
 
     fn push_pull(&mut self) {
@@ -1532,22 +1565,36 @@ impl<'a> Solver<'a> {
             }
         }
         let children = el.children;
-        let b = if children[0] == NONE {
+        let (b, power, b_max) = if children[0] == NONE {
             let surf = self.surfaces[el.surface as usize];
             let a = el.area.max(f64::MIN_POSITIVE);
             let h = DVec3::new(s.dot(irr[0]).max(0.0), s.dot(irr[1]).max(0.0), s.dot(irr[2]).max(0.0)) / a;
-            surf.emission + surf.reflectance * h
+            let b = surf.emission + surf.reflectance * h;
+            (b, [0, 1, 2].map(|c| s * b[c]), b)
         } else {
             let mut acc = DVec3::ZERO;
+            let mut power = [DVec3::ZERO; 3];
+            let mut b_max = DVec3::ZERO;
             for c in children {
                 let bc = self.push_pull_element(c, irr);
-                acc += bc * self.elements[c as usize].area;
+                let child = &self.elements[c as usize];
+                acc += bc * child.area;
+                for (p, q) in power.iter_mut().zip(child.power) {
+                    *p += q;
+                }
+                b_max = b_max.max(child.b_max);
             }
-            acc / self.elements[e as usize].area.max(f64::MIN_POSITIVE)
+            (
+                acc / self.elements[e as usize].area.max(f64::MIN_POSITIVE),
+                power,
+                b_max,
+            )
         };
         let el = &mut self.elements[e as usize];
         el.irradiance = irr;
         el.radiosity = b;
+        el.power = power;
+        el.b_max = b_max;
         b
     }
 

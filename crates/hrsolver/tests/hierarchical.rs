@@ -329,3 +329,78 @@ fn shafts_prove_visibility_only_when_no_geometry_is_in_the_way() {
     assert!(open > 0, "an empty shaft between facing squares must be proven");
     assert!(blocked < open, "a blocker in the shaft must prevent some proofs");
 }
+
+#[test]
+fn power_vectors_carry_a_folded_sources_uneven_light() {
+    // An L of two unit squares as one surface: x = 0 facing +x, lit by a
+    // sun from +x, and y = 0 facing +y, in the dark. A small receiver far
+    // off along +x, facing the L, sees only the lit square: its irradiance
+    // is b₁ A₁ / (π r²). With the L's mean radiosity and its S the link
+    // would carry half of that; the power vector P = Σ b S keeps it.
+    let p = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::new(0.0, 1.0, 1.0),
+        Vec3::new(0.0, 0.0, 1.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 1.0),
+    ];
+    // +x normals: (0,0,0),(0,1,0),(0,1,1); +y normals: (0,0,0),(0,0,1),(1,0,1).
+    let t = vec![[0, 1, 2], [0, 2, 3], [0, 3, 5], [0, 5, 4]];
+    let r = 10.0f32;
+    let s = 0.05f32;
+    let rp = vec![
+        Vec3::new(r, 0.5 - s, 0.5 - s),
+        Vec3::new(r, 0.5 - s, 0.5 + s),
+        Vec3::new(r, 0.5 + s, 0.5 + s),
+        Vec3::new(r, 0.5 + s, 0.5 - s),
+    ];
+    let rt = vec![[0, 1, 2], [0, 2, 3]]; // facing −x
+    let fc = FaceClusters::build(&p, &t, None, &ClusterParams::default()).unwrap();
+    let rfc = FaceClusters::build(&rp, &rt, None, &ClusterParams::default()).unwrap();
+    assert_eq!(fc.surfaces.len(), 1);
+    let meshes = vec![
+        MeshInput {
+            positions: &p,
+            triangles: &t,
+            clusters: &fc,
+        },
+        MeshInput {
+            positions: &rp,
+            triangles: &rt,
+            clusters: &rfc,
+        },
+    ];
+    let surf = |mesh: u32, rho: f64| SurfaceInput {
+        mesh,
+        surface: 0,
+        world_from_object: DMat4::IDENTITY,
+        reflectance: DVec3::splat(rho),
+        emission: DVec3::ZERO,
+    };
+    let sun = LightInput::Directional {
+        direction: DVec3::NEG_X,
+        irradiance: DVec3::ONE,
+    };
+    let settings = SolverSettings {
+        epsilon: 1e-3,
+        ..Default::default()
+    };
+    let mut solver = Solver::new(
+        meshes,
+        vec![surf(0, 0.5), surf(1, 0.5)],
+        vec![sun],
+        12.0,
+        settings,
+        &NoOcclusion,
+    );
+    solver.solve(&NoOcclusion, |_| true);
+    // The lit square: b₁ = ρ E₀ = 0.5; the dark one gets only the
+    // receiver's faint light.
+    let want_e = 0.5 * 1.0 / (std::f64::consts::PI * (r as f64 - 0.5).powi(2));
+    let got_e = solver.surface_radiosity(1).x / 0.5;
+    assert!(
+        (got_e - want_e).abs() < 0.05 * want_e,
+        "receiver irradiance {got_e:.4e}, want {want_e:.4e}"
+    );
+}
