@@ -224,7 +224,7 @@ pub struct SurfaceRef {
     pub surface: u32,
 }
 
-fn spinner(msg: &str, quiet: bool) -> ProgressBar {
+pub(crate) fn spinner(msg: &str, quiet: bool) -> ProgressBar {
     if quiet {
         return ProgressBar::hidden();
     }

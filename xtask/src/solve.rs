@@ -71,6 +71,10 @@ pub struct SolveStats {
     pub budget_hit: bool,
     /// Refined links proven fully visible by a shaft test (their children cast no rays).
     pub shafts_proven: u64,
+    /// Rays cast by the final gather (0 when it is off).
+    pub final_gather_rays: u64,
+    /// Seconds of the final gather.
+    pub final_gather_seconds: f64,
     /// Per-iteration convergence record.
     pub convergence: Vec<IterationRecord>,
     /// Wall time, seconds.
@@ -160,6 +164,48 @@ pub struct Solution {
     pub placed: Vec<(usize, usize)>,
     /// Face radiosities per solver surface.
     pub faces: Vec<Vec<(u32, DVec3, DVec3)>>,
+    /// Final-gathered radiosity per `(instance, surface, input vertex)`,
+    /// when the final gather ran; it replaces the face average there.
+    pub gathered: Option<HashMap<(usize, usize, u32), DVec3>>,
+}
+
+/// Final gather at every output vertex: one point per (surface, vertex),
+/// on the first face that holds it, with the area-weighted normal of its
+/// faces on that surface.
+fn gather_vertices(
+    scene: &Scene,
+    placed: &[(usize, usize)],
+    faces: &[Vec<(u32, DVec3, DVec3)>],
+    solver: &Solver,
+    samples: usize,
+    vis: &RayVisibility,
+) -> (HashMap<(usize, usize, u32), DVec3>, u64) {
+    use hrsolver::hierarchical::GatherPoint;
+    let mut keys = Vec::new();
+    let mut points: Vec<GatherPoint> = Vec::new();
+    for (si, &(inst, surf)) in placed.iter().enumerate() {
+        let instance = &scene.instances[inst];
+        let mesh = &scene.meshes[instance.mesh as usize];
+        let xf = DMat4::from_cols_array(&instance.world_from_object.to_cols_array().map(|x| x as f64));
+        let mut index: HashMap<u32, usize> = HashMap::new();
+        for &(f, sn, _) in &faces[si] {
+            for &v in &mesh.triangles[f as usize] {
+                let i = *index.entry(v).or_insert_with(|| {
+                    keys.push((inst, surf, v));
+                    points.push(GatherPoint {
+                        surface: si as u32,
+                        face: f,
+                        position: xf.transform_point3(mesh.positions[v as usize].as_dvec3()),
+                        normal: DVec3::ZERO,
+                    });
+                    points.len() - 1
+                });
+                points[i].normal += sn;
+            }
+        }
+    }
+    let (b, rays) = solver.final_gather(&points, samples, vis);
+    (keys.into_iter().zip(b).collect(), rays)
 }
 
 /// The pipeline's volume hierarchy (over the placed surfaces, in solver
@@ -265,6 +311,7 @@ pub fn solve(
                 let partial = Solution {
                     placed: placed.clone(),
                     faces: (0..placed.len()).map(|s| solver.face_radiosity(s)).collect(),
+                    gathered: None,
                 };
                 let name = format!("iter-{:03}.png", solver.stats.iterations.len());
                 write_preview(scene, &build_meshes(scene, &partial), &dir.join(name))?;
@@ -273,7 +320,18 @@ pub fn solve(
         }
     }
     pb.finish_and_clear();
-    let faces = (0..placed.len()).map(|s| solver.face_radiosity(s)).collect();
+    let faces: Vec<_> = (0..placed.len()).map(|s| solver.face_radiosity(s)).collect();
+    let fg_samples = scene.settings.solver_final_gather_samples;
+    let fg_start = Instant::now();
+    let (gathered, fg_rays) = if fg_samples > 0 {
+        let pb = crate::pipeline::spinner("final gather at the vertices", quiet);
+        let (g, rays) = gather_vertices(scene, &placed, &faces, &solver, fg_samples, &vis);
+        pb.finish_and_clear();
+        (Some(g), rays)
+    } else {
+        (None, 0)
+    };
+    let fg_seconds = fg_start.elapsed().as_secs_f64();
     let st = &solver.stats;
     let stats = SolveStats {
         surfaces: placed.len(),
@@ -285,6 +343,8 @@ pub fn solve(
         final_residual: st.iterations.last().map_or(0.0, |i| i.change),
         budget_hit: st.budget_hit,
         shafts_proven: st.shafts_proven,
+        final_gather_rays: fg_rays,
+        final_gather_seconds: fg_seconds,
         convergence: st
             .iterations
             .iter()
@@ -302,12 +362,20 @@ pub fn solve(
             .collect(),
         seconds: t.elapsed().as_secs_f64(),
     };
-    Ok((Solution { placed, faces }, stats))
+    Ok((
+        Solution {
+            placed,
+            faces,
+            gathered,
+        },
+        stats,
+    ))
 }
 
-/// Reconstruction and output: per-vertex radiosity (the area-weighted mean
-/// of the adjacent faces of the same surface: with one reflectance and
-/// emission per surface this is the interpolated irradiance at the vertex),
+/// Reconstruction and output: per-vertex radiosity (the final gather's
+/// value where it ran, else the area-weighted mean of the adjacent faces of
+/// the same surface: with one reflectance and emission per surface this is
+/// the interpolated irradiance at the vertex),
 /// Reinhard tone mapping over all vertices, and `baked.glb`.
 pub fn write_output(scene: &Scene, sol: &Solution, path: &std::path::Path) -> Result<OutputStats> {
     let t = Instant::now();
@@ -378,11 +446,13 @@ pub fn build_meshes(scene: &Scene, sol: &Solution) -> Vec<lightbake::BakedMesh> 
     let mut all_b = Vec::new();
     let mut all_w = Vec::new();
     for i in &order {
-        for acc in &per_instance[i].2 {
-            all_b.push(if acc.area > 0.0 {
-                acc.sum_b / acc.area
-            } else {
-                DVec3::ZERO
+        let (keys, _, accs, _) = &per_instance[i];
+        for (&(surf, v), acc) in keys.iter().zip(accs) {
+            let gathered = sol.gathered.as_ref().and_then(|g| g.get(&(*i, surf, v)));
+            all_b.push(match gathered {
+                Some(b) => *b,
+                None if acc.area > 0.0 => acc.sum_b / acc.area,
+                None => DVec3::ZERO,
             });
             all_w.push(acc.area / 3.0);
         }

@@ -210,6 +210,19 @@ impl VolumeTree {
     }
 }
 
+/// A point where [`Solver::final_gather`] evaluates the radiosity.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GatherPoint {
+    /// The solver surface it lies on.
+    pub surface: u32,
+    /// A face of that surface's mesh that holds it.
+    pub face: u32,
+    /// World position.
+    pub position: DVec3,
+    /// World unit normal.
+    pub normal: DVec3,
+}
+
 /// What the solver refuses.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum SolverError {
@@ -327,6 +340,8 @@ struct Element {
     volume: u32,
     /// Largest reflectance of any channel below (for error estimates).
     rho: f64,
+    /// The parent element (`NONE` at the top).
+    parent: u32,
     children: [u32; 2],
     area: f64,
     sum_normal: DVec3,
@@ -786,6 +801,7 @@ impl<'a> Solver<'a> {
                 surface: NONE,
                 node: NodeRef::Cluster(NONE),
                 volume: v,
+                parent: NONE,
                 rho: a.rho.max(b.rho),
                 children,
                 area,
@@ -798,7 +814,11 @@ impl<'a> Solver<'a> {
                 power: [0, 1, 2].map(|c| a.power[c] + b.power[c]),
                 b_max: a.b_max.max(b.b_max),
             };
-            element_of[v as usize] = self.elements.len() as u32;
+            let me = self.elements.len() as u32;
+            for c in children {
+                self.elements[c as usize].parent = me;
+            }
+            element_of[v as usize] = me;
             self.elements.push(element);
         }
         self.top = match root {
@@ -990,6 +1010,7 @@ impl<'a> Solver<'a> {
             surface,
             node,
             volume: NONE,
+            parent: NONE,
             rho: surf.reflectance.max_element(),
             children: [NONE; 2],
             area,
@@ -1132,6 +1153,82 @@ impl<'a> Solver<'a> {
         made.into_iter().map(|m| m.0).collect()
     }
 
+    /// One sample of a light seen from `y`: (strength per channel, unit
+    /// direction towards the light, far end of the visibility segment), or
+    /// `None` when it cannot reach y. `front`: the normal of a planar
+    /// receiver (nothing from behind it; the sky is sampled over its
+    /// hemisphere, else over the sphere). `disk`: the area one sample stands
+    /// for, which bounds a point light's 1/r² at contact. `h`: the sample's
+    /// Halton point (h[0], h[1] pick the sky direction).
+    fn light_sample(
+        &self,
+        light: &LightInput,
+        y: DVec3,
+        front: Option<DVec3>,
+        h: [f64; 4],
+        disk: f64,
+    ) -> Option<(DVec3, DVec3, DVec3)> {
+        let faces = |dir: DVec3| front.is_none_or(|n| n.dot(dir) > 0.0);
+        match *light {
+            LightInput::Point { position, intensity }
+            | LightInput::Spot {
+                position, intensity, ..
+            } => {
+                let d = position - y;
+                let d2 = d.length_squared() + disk;
+                let dir = d.normalize_or_zero();
+                let falloff = match *light {
+                    LightInput::Spot {
+                        direction,
+                        inner_cone,
+                        outer_cone,
+                        ..
+                    } => {
+                        let c = direction.dot(-dir);
+                        let (ci, co) = (inner_cone.cos(), outer_cone.cos());
+                        let t = if ci > co {
+                            ((c - co) / (ci - co)).clamp(0.0, 1.0)
+                        } else if c >= co {
+                            1.0
+                        } else {
+                            0.0
+                        };
+                        t * t
+                    }
+                    _ => 1.0,
+                };
+                (falloff > 0.0 && d2 > 0.0 && faces(dir)).then(|| (intensity * (falloff / d2), dir, position))
+            }
+            LightInput::Directional { direction, irradiance } => {
+                let dir = -direction.normalize_or_zero();
+                faces(dir).then(|| (irradiance, dir, y + dir * self.far))
+            }
+            LightInput::Sky { zenith, horizon, up } => {
+                // Uniform directions over the hemisphere in front of a
+                // planar receiver, over the whole sphere otherwise.
+                let z = if front.is_some() { h[0] } else { 1.0 - 2.0 * h[0] };
+                let phi = std::f64::consts::TAU * h[1];
+                let r = (1.0 - z * z).max(0.0).sqrt();
+                let (u, v, w) = match front {
+                    Some(n) => {
+                        let u = n.any_orthonormal_vector();
+                        (u, n.cross(u), n)
+                    }
+                    None => (DVec3::X, DVec3::Y, DVec3::Z),
+                };
+                let dir = u * (r * phi.cos()) + v * (r * phi.sin()) + w * z;
+                let solid = if front.is_some() {
+                    std::f64::consts::TAU
+                } else {
+                    2.0 * std::f64::consts::TAU
+                };
+                let elevation = dir.dot(up).clamp(0.0, 1.0);
+                let radiance = horizon.lerp(zenith, elevation);
+                Some((radiance * solid, dir, y + dir * self.far))
+            }
+        }
+    }
+
     /// As [`Solver::new_link`], for a light.
     fn new_light_link(
         &self,
@@ -1158,71 +1255,14 @@ impl<'a> Solver<'a> {
             *rays += 1;
             vis.visible(a, b)
         };
+        let front = planar.then_some(normal);
+        let disk = area / (std::f64::consts::PI * n as f64);
         for k in 0..n {
             let h = crate::sampling::halton4(k as u64);
             let y = self.sample_point(rcv, h[2], h[3]);
-            // Per channel strength and unit direction towards the light.
-            // (strength, direction towards the light, unblocked)
-            let contribution: Option<(DVec3, DVec3, bool)> = match light_input {
-                LightInput::Point { position, intensity }
-                | LightInput::Spot {
-                    position, intensity, ..
-                } => {
-                    let d = position - y;
-                    // Each sample stands for a small disk: bounded at contact.
-                    let d2 = d.length_squared() + area / (std::f64::consts::PI * n as f64);
-                    let dir = d.normalize_or_zero();
-                    let falloff = match light_input {
-                        LightInput::Spot {
-                            direction,
-                            inner_cone,
-                            outer_cone,
-                            ..
-                        } => {
-                            let c = direction.dot(-dir);
-                            let (ci, co) = (inner_cone.cos(), outer_cone.cos());
-                            let t = if ci > co {
-                                ((c - co) / (ci - co)).clamp(0.0, 1.0)
-                            } else if c >= co {
-                                1.0
-                            } else {
-                                0.0
-                            };
-                            t * t
-                        }
-                        _ => 1.0,
-                    };
-                    (falloff > 0.0 && (!planar || normal.dot(dir) > 0.0))
-                        .then(|| (intensity * (falloff / d2), dir, cast(y, position, &mut rays)))
-                }
-                LightInput::Directional { direction, irradiance } => {
-                    let dir = -direction.normalize_or_zero();
-                    (!planar || normal.dot(dir) > 0.0)
-                        .then(|| (irradiance, dir, cast(y, y + dir * self.far, &mut rays)))
-                }
-                LightInput::Sky { zenith, horizon, up } => {
-                    // Uniform directions over the hemisphere in front of a
-                    // planar element, over the whole sphere otherwise.
-                    let z = if planar { h[0] } else { 1.0 - 2.0 * h[0] };
-                    let phi = std::f64::consts::TAU * h[1];
-                    let r = (1.0 - z * z).max(0.0).sqrt();
-                    let (u, v, w) = if planar {
-                        let u = normal.any_orthonormal_vector();
-                        (u, normal.cross(u), normal)
-                    } else {
-                        (DVec3::X, DVec3::Y, DVec3::Z)
-                    };
-                    let dir = u * (r * phi.cos()) + v * (r * phi.sin()) + w * z;
-                    let solid = if planar {
-                        std::f64::consts::TAU
-                    } else {
-                        2.0 * std::f64::consts::TAU
-                    };
-                    let elevation = dir.dot(up).clamp(0.0, 1.0);
-                    let radiance = horizon.lerp(zenith, elevation);
-                    Some((radiance * solid, dir, cast(y, y + dir * self.far, &mut rays)))
-                }
-            };
+            let contribution = self
+                .light_sample(&light_input, y, front, h, disk)
+                .map(|(strength, dir, to)| (strength, dir, cast(y, to, &mut rays)));
             if let Some((strength, dir, seen)) = contribution {
                 free[0] += dir * strength.x;
                 free[1] += dir * strength.y;
@@ -1350,6 +1390,7 @@ impl<'a> Solver<'a> {
             el.radiosity = parent_b;
             el.power = [0, 1, 2].map(|c| el.sum_normal * parent_b[c]);
             el.b_max = parent_b;
+            el.parent = e;
         }
         self.elements[e as usize].children = [a, b];
         Some([a, b])
@@ -1731,6 +1772,183 @@ impl<'a> Solver<'a> {
         // keep one vertex layout across settings and re-solves.
         out.sort_unstable_by_key(|x| x.0);
         out
+    }
+
+    /// Final gather: the radiosity at each point, with the light of every
+    /// link that reaches the point's element or any element above it
+    /// evaluated afresh at the point itself, with `samples` visibility rays
+    /// per link, from the converged radiosities (one more bounce, resolved
+    /// at the point instead of per element: shadows and gradients finer
+    /// than the elements). Returns the radiosities in input order and the
+    /// rays cast. Points whose surface or face is out of range get zero.
+    pub fn final_gather(&self, points: &[GatherPoint], samples: usize, vis: &impl Visibility) -> (Vec<DVec3>, u64) {
+        use rayon::prelude::*;
+        let samples = samples.max(1);
+        // Incoming links and light links per receiver, as CSR lists.
+        let csr = |rcvs: &mut dyn Iterator<Item = u32>| {
+            let rcvs: Vec<u32> = rcvs.collect();
+            let mut start = vec![0u32; self.elements.len() + 1];
+            for &r in &rcvs {
+                start[r as usize + 1] += 1;
+            }
+            for i in 0..self.elements.len() {
+                start[i + 1] += start[i];
+            }
+            let mut fill = start.clone();
+            let mut list = vec![0u32; rcvs.len()];
+            for (i, &r) in rcvs.iter().enumerate() {
+                list[fill[r as usize] as usize] = i as u32;
+                fill[r as usize] += 1;
+            }
+            (start, list)
+        };
+        let links_in = csr(&mut self
+            .links
+            .iter()
+            .map(|l| if l.is_self { NONE } else { l.rcv })
+            .filter(|&r| r != NONE));
+        let link_ids: Vec<u32> = (0..self.links.len() as u32)
+            .filter(|&i| !self.links[i as usize].is_self)
+            .collect();
+        let lights_in = csr(&mut self.light_links.iter().map(|l| l.rcv));
+        // Each face's position in its mesh's face order.
+        let face_pos: Vec<Vec<u32>> = self
+            .meshes
+            .iter()
+            .map(|m| {
+                let mut pos = vec![0u32; m.triangles.len()];
+                for (i, &f) in m.clusters.face_order.iter().enumerate() {
+                    pos[f as usize] = i as u32;
+                }
+                pos
+            })
+            .collect();
+        let results: Vec<(DVec3, u64)> = points
+            .par_iter()
+            .with_min_len(16)
+            .map(|p| {
+                let Some(surf) = self.surfaces.get(p.surface as usize) else {
+                    return (DVec3::ZERO, 0);
+                };
+                let mesh = &self.meshes[surf.mesh as usize];
+                let Some(&at) = face_pos[surf.mesh as usize].get(p.face as usize) else {
+                    return (DVec3::ZERO, 0);
+                };
+                // The deepest element holding the face.
+                let mut e = self.roots[p.surface as usize];
+                while self.elements[e as usize].children[0] != NONE {
+                    let kids = self.elements[e as usize].children;
+                    e = kids
+                        .into_iter()
+                        .find(|&c| mesh.clusters.face_range(self.elements[c as usize].node).contains(&at))
+                        .unwrap_or(kids[0]);
+                }
+                let n = p.normal.normalize_or_zero();
+                // A vertex lies on the planes of its neighbours (a floor's
+                // corner on the walls), where their irradiance is 0/0: gather
+                // a thousandth of the way into the face instead, the limit.
+                let centroid = mesh.triangles[p.face as usize]
+                    .iter()
+                    .map(|&v| {
+                        surf.world_from_object
+                            .transform_point3(mesh.positions[v as usize].as_dvec3())
+                    })
+                    .sum::<DVec3>()
+                    / 3.0;
+                let y = p.position + (centroid - p.position) * 1e-3;
+                let mut irr = [DVec3::ZERO; 3];
+                let mut rays = 0u64;
+                while e != NONE {
+                    let (start, list) = &links_in;
+                    for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
+                        let l = &self.links[link_ids[li as usize] as usize];
+                        let (m, r) = self.point_transfer(l.src, y, n, samples, vis);
+                        rays += r;
+                        let b = self.source_radiosity(l.src, e);
+                        irr[0] += m * b.x;
+                        irr[1] += m * b.y;
+                        irr[2] += m * b.z;
+                    }
+                    let (start, list) = &lights_in;
+                    for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
+                        let light = &self.lights[self.light_links[li as usize].light as usize];
+                        // Only the sky varies between samples.
+                        let k_max = if matches!(light, LightInput::Sky { .. }) {
+                            samples
+                        } else {
+                            1
+                        };
+                        let mut sum = [DVec3::ZERO; 3];
+                        for k in 0..k_max {
+                            let h = crate::sampling::halton4(k as u64);
+                            if let Some((strength, dir, to)) = self.light_sample(light, y, Some(n), h, 0.0) {
+                                rays += 1;
+                                if vis.visible(y, to) {
+                                    for c in 0..3 {
+                                        sum[c] += dir * strength[c];
+                                    }
+                                }
+                            }
+                        }
+                        for c in 0..3 {
+                            irr[c] += sum[c] / k_max as f64;
+                        }
+                    }
+                    e = self.elements[e as usize].parent;
+                }
+                let h = DVec3::new(n.dot(irr[0]).max(0.0), n.dot(irr[1]).max(0.0), n.dot(irr[2]).max(0.0));
+                (surf.emission + surf.reflectance * h, rays)
+            })
+            .collect();
+        let rays = results.iter().map(|r| r.1).sum();
+        (results.into_iter().map(|r| r.0).collect(), rays)
+    }
+
+    /// The irradiance vector at point `y` (normal `n`) per unit radiosity
+    /// of `src`, with `samples` rays: exact in the source (clipped polygon
+    /// irradiance vectors, times the visible fraction) for sources of at
+    /// most [`Solver::EXACT_SOURCE_FACES`] faces near y, point samples
+    /// otherwise.
+    fn point_transfer(&self, src: u32, y: DVec3, n: DVec3, samples: usize, vis: &impl Visibility) -> (DVec3, u64) {
+        let s = &self.elements[src as usize];
+        let near = (s.centre - y).length() < 2.0 * s.radius;
+        let small = mesh_faces(self, src) <= Self::ALWAYS_EXACT_FACES;
+        if near || small {
+            if let Some(polys) = self.source_faces(src) {
+                let phi: DVec3 = polys.iter().map(|p| clipped_irradiance_vector(y, n, p)).sum();
+                if phi == DVec3::ZERO {
+                    return (DVec3::ZERO, 0);
+                }
+                let seen = (0..samples)
+                    .filter(|&k| {
+                        let h = crate::sampling::halton4(k as u64);
+                        vis.visible(self.sample_point(src, h[0], h[1]), y)
+                    })
+                    .count();
+                return (phi * (seen as f64 / samples as f64), samples as u64);
+            }
+        }
+        let reg = s.area / samples as f64;
+        let (mut m, mut rays) = (DVec3::ZERO, 0u64);
+        for k in 0..samples {
+            let h = crate::sampling::halton4(k as u64);
+            let x = self.sample_point(src, h[0], h[1]);
+            let r = y - x;
+            let d2 = r.length_squared();
+            if d2 == 0.0 {
+                continue;
+            }
+            let dir = r / d2.sqrt();
+            let cos_s = self.projected_area(src, dir);
+            if cos_s <= 0.0 || n.dot(dir) >= 0.0 {
+                continue;
+            }
+            rays += 1;
+            if vis.visible(x, y) {
+                m += -dir * (cos_s / (std::f64::consts::PI * d2 + reg));
+            }
+        }
+        (m / samples as f64, rays)
     }
 
     /// Area-weighted mean radiosity of surface `s`.

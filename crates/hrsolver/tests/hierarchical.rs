@@ -2,7 +2,7 @@
 
 use facecluster::{ClusterParams, FaceClusters};
 use glam::{DMat4, DVec3, Vec3};
-use hrsolver::hierarchical::{MeshInput, Schedule, Solver, SolverSettings, SurfaceInput};
+use hrsolver::hierarchical::{GatherPoint, MeshInput, Schedule, Solver, SolverSettings, SurfaceInput};
 use hrsolver::matrix::{form_factors, solve_gauss_seidel, Patch};
 use hrsolver::sampling::Polygon;
 use hrsolver::transfer::NoOcclusion;
@@ -403,4 +403,128 @@ fn power_vectors_carry_a_folded_sources_uneven_light() {
         (got_e - want_e).abs() < 0.05 * want_e,
         "receiver irradiance {got_e:.4e}, want {want_e:.4e}"
     );
+}
+
+/// Blocks segments that cross the square [0.35, 0.65]² at z = 0.5.
+struct SquareBlocker;
+
+impl hrsolver::transfer::Visibility for SquareBlocker {
+    fn visible(&self, a: DVec3, b: DVec3) -> bool {
+        if (a.z - 0.5) * (b.z - 0.5) >= 0.0 {
+            return true;
+        }
+        let t = (0.5 - a.z) / (b.z - a.z);
+        let p = a + (b - a) * t;
+        !(0.35..=0.65).contains(&p.x) || !(0.35..=0.65).contains(&p.y)
+    }
+}
+
+#[test]
+fn final_gather_resolves_a_shadow_at_the_vertices() {
+    // A floor under a point light, a square blocker casting a shadow from
+    // 0.2 to 0.8 on each axis. Solved coarsely (ε = 1e-2), the vertices'
+    // radiosity averaged from their faces blurs the shadow edge; the final
+    // gather evaluates the light at each vertex and matches the exact
+    // ρ I cos θ / r² (or 0 in the shadow).
+    let k = 16;
+    let (p, t) = floor(k);
+    let fc = FaceClusters::build(&p, &t, None, &ClusterParams::default()).unwrap();
+    let mesh = MeshInput {
+        positions: &p,
+        triangles: &t,
+        clusters: &fc,
+    };
+    let light_at = DVec3::new(0.5, 0.5, 1.0);
+    let light = LightInput::Point {
+        position: light_at,
+        intensity: DVec3::ONE,
+    };
+    let surfs = surfaces(&fc, |_| (DVec3::splat(0.5), DVec3::ZERO));
+    let settings = SolverSettings {
+        epsilon: 1e-2,
+        ..Default::default()
+    };
+    let mut solver = Solver::new(vec![mesh], surfs, vec![light], 2.0, settings, &SquareBlocker);
+    solver.solve(&SquareBlocker, |_| true);
+    // Per vertex: the exact value, the face average, the final gather.
+    let faces = solver.face_radiosity(0);
+    let mut sum = vec![(0.0f64, 0.0f64); p.len()];
+    for (f, sn, b) in &faces {
+        for &v in &t[*f as usize] {
+            sum[v as usize].0 += b.x * sn.length();
+            sum[v as usize].1 += sn.length();
+        }
+    }
+    let face_of: Vec<u32> = (0..p.len())
+        .map(|v| t.iter().position(|tri| tri.contains(&(v as u32))).unwrap() as u32)
+        .collect();
+    let points: Vec<GatherPoint> = (0..p.len())
+        .map(|v| GatherPoint {
+            surface: 0,
+            face: face_of[v],
+            position: p[v].as_dvec3(),
+            normal: DVec3::Z,
+        })
+        .collect();
+    let (gathered, rays) = solver.final_gather(&points, 4, &SquareBlocker);
+    assert!(rays > 0);
+    let (mut err_avg, mut err_fg, mut total) = (0.0, 0.0, 0.0);
+    for v in 0..p.len() {
+        let y = p[v].as_dvec3();
+        let d = light_at - y;
+        let exact = if hrsolver::transfer::Visibility::visible(&SquareBlocker, y, light_at) {
+            0.5 * d.z / d.length().powi(3)
+        } else {
+            0.0
+        };
+        err_avg += (sum[v].0 / sum[v].1 - exact).abs();
+        err_fg += (gathered[v].x - exact).abs();
+        total += exact;
+    }
+    let (err_avg, err_fg) = (err_avg / total, err_fg / total);
+    eprintln!("mean vertex error: face average {err_avg:.4}, final gather {err_fg:.2e}");
+    assert!(err_fg < 0.01, "final gather: mean error {err_fg}");
+    assert!(
+        err_fg < 0.25 * err_avg,
+        "final gather {err_fg} against face average {err_avg}"
+    );
+}
+
+#[test]
+fn final_gather_keeps_the_furnace_uniform_up_to_the_corners() {
+    // Every vertex of the closed box, corners included, must still give
+    // B = E / (1 − ρ) when its light is gathered afresh at the vertex.
+    let (p, t, m) = box_mesh(3);
+    let fc = FaceClusters::build(&p, &t, Some(&m), &ClusterParams::default()).unwrap();
+    let mesh = MeshInput {
+        positions: &p,
+        triangles: &t,
+        clusters: &fc,
+    };
+    let surfs = surfaces(&fc, |_| (DVec3::splat(0.5), DVec3::ONE));
+    let settings = SolverSettings {
+        epsilon: 1e-5,
+        ..Default::default()
+    };
+    let mut solver = Solver::new(vec![mesh], surfs, Vec::new(), 2.0, settings, &NoOcclusion);
+    solver.solve(&NoOcclusion, |_| true);
+    let mut points = Vec::new();
+    for (s, surf) in fc.surfaces.iter().enumerate() {
+        for &f in fc.faces(surf.root) {
+            let [a, b, c] = t[f as usize].map(|v| p[v as usize].as_dvec3());
+            let normal = (b - a).cross(c - a).normalize();
+            for v in t[f as usize] {
+                points.push(GatherPoint {
+                    surface: s as u32,
+                    face: f,
+                    position: p[v as usize].as_dvec3(),
+                    normal,
+                });
+            }
+        }
+    }
+    let (b, _) = solver.final_gather(&points, 16, &NoOcclusion);
+    let worst = b.iter().map(|b| (b.x - 2.0).abs() / 2.0).fold(0.0, f64::max);
+    eprintln!("furnace final gather: worst vertex off by {worst:.2e}");
+    assert!(worst < 0.01, "worst vertex off by {worst}");
 }

@@ -9,6 +9,7 @@
 //! | `solver_epsilon` | float > 0 | 1e-4 | final refinement threshold, as a fraction of the power the scene receives |
 //! | `solver_schedule` | `"interleaved"` or `"scheduled"` | interleaved | refine every iteration while lowering ε, or converge fully at each ε before lowering it |
 //! | `solver_volume_clusters` | bool | true | start from the volume-cluster root's self-link (false: one initial link per pair of surfaces, quadratic; for comparison) |
+//! | `solver_final_gather_samples` | integer | 0 | rays per link for a final gather at every output vertex after the solve (0: off; 4 is a good start, costs vertices × links reaching them × samples rays) |
 //! | `ray_chunk_triangles` | integer ≥ 1 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
 //!
 //! Unknown keys are errors that name the key.
@@ -35,6 +36,8 @@ pub struct BakeSettings {
     pub solver_schedule: SolverSchedule,
     /// Volume clusters as link end points above the surfaces.
     pub solver_volume_clusters: bool,
+    /// Rays per link of the final gather at the vertices; 0 turns it off.
+    pub solver_final_gather_samples: usize,
 }
 
 /// The solver's schedule (see `hrsolver::hierarchical::Schedule`).
@@ -59,6 +62,7 @@ impl Default for BakeSettings {
             solver_epsilon: 1e-4,
             solver_schedule: SolverSchedule::Interleaved,
             solver_volume_clusters: true,
+            solver_final_gather_samples: 0,
         }
     }
 }
