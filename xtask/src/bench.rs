@@ -19,6 +19,8 @@ pub enum Which {
     Preprocess,
     /// Closest-hit and any-hit rays per second, one core and all cores.
     Rays,
+    /// The solve: first iterations, convergence, links, rays and memory.
+    Solve,
 }
 
 /// One row of results.
@@ -36,6 +38,16 @@ fn default_scenes(which: Which) -> Vec<String> {
     match which {
         Which::Preprocess => vec![sponza, "cad:250k".into(), "cad:1M".into(), "cad:4M".into()],
         Which::Rays => vec![sponza],
+        Which::Solve => {
+            let f = |p: &str| crate::workspace_root().join(p).display().to_string();
+            let mut v = vec![
+                f("fixtures/cornell-box/scene.toml"),
+                sponza,
+                f("fixtures/sponza/all-pairs.toml"),
+            ];
+            v.extend(["cad:16k:1:40", "cad:64k:1:40", "cad:256k:1:40", "cad:1M:1:40"].map(String::from));
+            v
+        }
     }
 }
 
@@ -49,6 +61,7 @@ pub fn run(which: Which, scenes: &[String], chunk: Option<usize>) -> Result<Vec<
     match which {
         Which::Preprocess => preprocess(&scenes, chunk),
         Which::Rays => rays(&scenes, chunk),
+        Which::Solve => solve(&scenes),
     }
 }
 
@@ -98,6 +111,70 @@ fn preprocess(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
         rows.push(Row {
             scene: s.clone(),
             values: report,
+        });
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    Ok(rows)
+}
+
+/// Runs `cargo xtask bake SCENE` (whole pipeline) in a fresh process and
+/// returns its report.
+fn bake_report(exe: &std::path::Path, scene: &str, until: &str, out: &std::path::Path) -> Result<serde_json::Value> {
+    let status = std::process::Command::new(exe)
+        .args(["bake", scene, "--until", until, "--quiet", "--out"])
+        .arg(out)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .with_context(|| format!("running bake on {scene}"))?;
+    if !status.success() {
+        bail!("bake of {scene} failed");
+    }
+    Ok(serde_json::from_slice(&std::fs::read(out.join("report.json"))?)?)
+}
+
+fn stage_peak(report: &serde_json::Value, stage: &str) -> f64 {
+    report["stage_peak_bytes"]
+        .as_array()
+        .and_then(|a| a.iter().find(|e| e[0] == stage))
+        .and_then(|e| e[1].as_f64())
+        .unwrap_or(0.0)
+}
+
+fn solve(scenes: &[String]) -> Result<Vec<Row>> {
+    let exe = std::env::current_exe()?;
+    let tmp = std::env::temp_dir().join(format!("xtask-bench-solve-{}", std::process::id()));
+    let mut rows = Vec::new();
+    outln!(
+        "machine: {} threads; each run is `cargo xtask bake SCENE` in a fresh process\n",
+        rayon::current_num_threads()
+    );
+    outln!("| scene | triangles | surfaces | iteration 1 s | iteration 2 s | converged s | iterations | links | elements | rays | whole bake s | solver MiB | process peak MiB |");
+    outln!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for s in scenes {
+        let out = tmp.join(rows.len().to_string());
+        let r = bake_report(&exe, s, "output", &out)?;
+        let sv = &r["solve"];
+        let it = |i: usize| sv["convergence"][i]["seconds"].as_f64().unwrap_or(f64::NAN);
+        let peak = stage_peak(&r, "solve");
+        outln!(
+            "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {} | {:.2} | {:.1} | {:.0} |",
+            s,
+            r["load"]["instanced_triangles"],
+            sv["surfaces"],
+            it(0),
+            it(1),
+            sv["seconds"].as_f64().unwrap_or(0.0),
+            sv["iterations"],
+            sv["links"],
+            sv["elements"],
+            sv["rays"],
+            r["total_seconds"].as_f64().unwrap_or(0.0),
+            sv["solver_bytes"].as_f64().unwrap_or(0.0) / 1048576.0,
+            peak / 1048576.0,
+        );
+        rows.push(Row {
+            scene: s.clone(),
+            values: r,
         });
     }
     let _ = std::fs::remove_dir_all(&tmp);

@@ -7,6 +7,7 @@
 //! | `cargo xtask bench preprocess` | load + both hierarchies on Sponza and generated CAD scenes: time and peak memory |
 //! | `cargo xtask compare A.glb B.glb` | area-weighted difference of A's radiosity from reference B's (same scene) |
 //! | `cargo xtask bench rays` | ray casting throughput on Sponza, one core and all cores |
+//! | `cargo xtask bench solve` | the solve on the Cornell box, Sponza (volume clusters and all pairs) and the CAD tessellation ladder |
 //!
 //! SCENE is a `.gltf`, `.glb`, `.obj`, `.obj.gz` or `.toml` scene file, or
 //! `cad:TRIANGLES[:SEED]` (e.g. `cad:250k`) for a generated CAD-like scene.

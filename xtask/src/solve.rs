@@ -71,6 +71,8 @@ pub struct SolveStats {
     pub budget_hit: bool,
     /// Refined links proven fully visible by a shaft test (their children cast no rays).
     pub shafts_proven: u64,
+    /// Bytes the solver held at the end (elements, links, sampling tables).
+    pub solver_bytes: usize,
     /// Rays cast by the final gather (0 when it is off).
     pub final_gather_rays: u64,
     /// Seconds of the final gather.
@@ -343,6 +345,7 @@ pub fn solve(
         final_residual: st.iterations.last().map_or(0.0, |i| i.change),
         budget_hit: st.budget_hit,
         shafts_proven: st.shafts_proven,
+        solver_bytes: solver.memory_bytes(),
         final_gather_rays: fg_rays,
         final_gather_seconds: fg_seconds,
         convergence: st

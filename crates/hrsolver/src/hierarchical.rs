@@ -330,14 +330,26 @@ pub struct SolveStats {
     pub shafts_proven: u64,
 }
 
+/// What an element stands for. Each kind knows its children: a face
+/// cluster's are made from its face-cluster hierarchy when refinement first
+/// reaches it, a volume cluster's exist from the start (patches below the
+/// input triangles will be a third kind).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Kind {
+    /// A face-cluster node, or an input triangle, of a placed surface.
+    Face {
+        /// Index into the solver's surfaces.
+        surface: u32,
+        /// The node in that surface's mesh hierarchy.
+        node: NodeRef,
+    },
+    /// A volume-tree node over whole surfaces.
+    Volume(u32),
+}
+
 #[derive(Clone, Debug)]
 struct Element {
-    /// The surface, or `NONE` for a volume cluster.
-    surface: u32,
-    /// The face-cluster node (unused for a volume cluster).
-    node: NodeRef,
-    /// The volume-tree node of a volume cluster, `NONE` for surface elements.
-    volume: u32,
+    kind: Kind,
     /// Largest reflectance of any channel below (for error estimates).
     rho: f64,
     /// The parent element (`NONE` at the top).
@@ -484,6 +496,20 @@ pub struct Solver<'a> {
 }
 
 /// Sampling view of one element in world space.
+impl Element {
+    fn is_volume(&self) -> bool {
+        matches!(self.kind, Kind::Volume(_))
+    }
+
+    /// The surface and node of a face-cluster element.
+    fn face(&self) -> Option<(u32, NodeRef)> {
+        match self.kind {
+            Kind::Face { surface, node } => Some((surface, node)),
+            Kind::Volume(_) => None,
+        }
+    }
+}
+
 struct ElementSampler<'s, 'a> {
     solver: &'s Solver<'a>,
     e: u32,
@@ -581,11 +607,11 @@ fn exact_transfer(
 /// Number of input faces under element `e`.
 fn mesh_faces(solver: &Solver, e: u32) -> usize {
     let el = &solver.elements[e as usize];
-    if el.volume != NONE {
+    let Some((surface, node)) = el.face() else {
         return usize::MAX;
-    }
-    let surf = &solver.surfaces[el.surface as usize];
-    solver.meshes[surf.mesh as usize].clusters.face_range(el.node).len()
+    };
+    let surf = &solver.surfaces[surface as usize];
+    solver.meshes[surf.mesh as usize].clusters.face_range(node).len()
 }
 
 fn cofactor(m: &DMat4) -> DMat3 {
@@ -798,9 +824,7 @@ impl<'a> Solver<'a> {
             let area = a.area + b.area;
             let centre = (bounds.min + bounds.max) * 0.5;
             let element = Element {
-                surface: NONE,
-                node: NodeRef::Cluster(NONE),
-                volume: v,
+                kind: Kind::Volume(v),
                 parent: NONE,
                 rho: a.rho.max(b.rho),
                 children,
@@ -834,7 +858,7 @@ impl<'a> Solver<'a> {
     /// of randomly oriented surfaces), `(S · dir)⁺ + (A − |S|) / 4`.
     fn projected_area(&self, e: u32, dir: DVec3) -> f64 {
         let el = &self.elements[e as usize];
-        if el.volume == NONE {
+        if !el.is_volume() {
             el.sum_normal.dot(dir)
         } else {
             el.sum_normal.dot(dir).max(0.0) + (el.area - el.sum_normal.length()).max(0.0) * 0.25
@@ -845,19 +869,21 @@ impl<'a> Solver<'a> {
     /// volume cluster (whose surfaces may face each other).
     fn is_curved(&self, e: u32) -> bool {
         let el = &self.elements[e as usize];
-        if el.volume != NONE {
-            return el.sum_normal.length() < el.area * (1.0 - 1e-9);
+        match el.kind {
+            Kind::Volume(_) => el.sum_normal.length() < el.area * (1.0 - 1e-9),
+            Kind::Face { node, .. } => {
+                matches!(node, NodeRef::Cluster(_)) && el.sum_normal.length() < el.area * (1.0 - 1e-9)
+            }
         }
-        matches!(el.node, NodeRef::Cluster(_)) && el.sum_normal.length() < el.area * (1.0 - 1e-9)
     }
 
     /// World-space box of an element (its oriented box's corners).
     fn element_box(&self, e: u32) -> Box3 {
         let el = &self.elements[e as usize];
-        if el.volume != NONE {
-            return self.vol_boxes[el.volume as usize];
+        match el.kind {
+            Kind::Volume(v) => self.vol_boxes[v as usize],
+            Kind::Face { surface, node } => self.node_box(surface, node),
         }
-        self.node_box(el.surface, el.node)
     }
 
     fn node_box(&self, surface: u32, node: NodeRef) -> Box3 {
@@ -879,7 +905,7 @@ impl<'a> Solver<'a> {
 
     fn is_planar(&self, e: u32) -> bool {
         let el = &self.elements[e as usize];
-        el.volume == NONE && el.sum_normal.length() >= el.area * (1.0 - 1e-6) && el.sum_normal.length() > 0.0
+        !el.is_volume() && el.sum_normal.length() >= el.area * (1.0 - 1e-6) && el.sum_normal.length() > 0.0
     }
 
     /// True when no geometry but the two elements can lie in the shaft
@@ -906,10 +932,13 @@ impl<'a> Solver<'a> {
         };
         let shaft = Shaft::new(ba, bb, &[cap(ea, eb), cap(eb, ea)]);
         let range_of = |e: &Element| {
-            let surf = &self.surfaces[e.surface as usize];
-            (e.surface, self.meshes[surf.mesh as usize].clusters.face_range(e.node))
+            let (surface, node) = e.face()?;
+            let surf = &self.surfaces[surface as usize];
+            Some((surface, self.meshes[surf.mesh as usize].clusters.face_range(node)))
         };
-        let (ra, rb) = (range_of(ea), range_of(eb));
+        let (Some(ra), Some(rb)) = (range_of(ea), range_of(eb)) else {
+            return false;
+        };
         let inside = |surface: u32, r: &std::ops::Range<u32>| {
             [&ra, &rb]
                 .iter()
@@ -1007,9 +1036,7 @@ impl<'a> Solver<'a> {
         let centre = corners.iter().copied().sum::<DVec3>() / 8.0;
         let radius = corners.iter().map(|c| (*c - centre).length()).fold(0.0, f64::max);
         self.elements.push(Element {
-            surface,
-            node,
-            volume: NONE,
+            kind: Kind::Face { surface, node },
             parent: NONE,
             rho: surf.reflectance.max_element(),
             children: [NONE; 2],
@@ -1029,21 +1056,25 @@ impl<'a> Solver<'a> {
     /// Samples a point uniformly by (object-space) area over an element's faces.
     fn sample_point(&self, e: u32, s: f64, t: f64) -> DVec3 {
         let el = &self.elements[e as usize];
-        if el.volume != NONE {
-            // Pick a surface by area, then a point on it.
-            let (lo_i, hi_i) = self.vol_range[el.volume as usize];
-            let at = |i: u32| if i == 0 { 0.0 } else { self.vol_cdf[i as usize - 1] };
-            let (lo, hi) = (at(lo_i), at(hi_i));
-            let target = lo + s * (hi - lo);
-            let slice = &self.vol_cdf[lo_i as usize..hi_i as usize];
-            let k = lo_i + slice.partition_point(|&c| c < target).min(slice.len() - 1) as u32;
-            let within = ((target - at(k)) / (self.vol_cdf[k as usize] - at(k)).max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
-            let surface = self.vol_order[k as usize];
-            return self.sample_point(self.roots[surface as usize], within, t);
-        }
-        let surf = &self.surfaces[el.surface as usize];
+        let (surface, node) = match el.kind {
+            Kind::Face { surface, node } => (surface, node),
+            Kind::Volume(v) => {
+                // Pick a surface by area, then a point on it.
+                let (lo_i, hi_i) = self.vol_range[v as usize];
+                let at = |i: u32| if i == 0 { 0.0 } else { self.vol_cdf[i as usize - 1] };
+                let (lo, hi) = (at(lo_i), at(hi_i));
+                let target = lo + s * (hi - lo);
+                let slice = &self.vol_cdf[lo_i as usize..hi_i as usize];
+                let k = lo_i + slice.partition_point(|&c| c < target).min(slice.len() - 1) as u32;
+                let within =
+                    ((target - at(k)) / (self.vol_cdf[k as usize] - at(k)).max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+                let surface = self.vol_order[k as usize];
+                return self.sample_point(self.roots[surface as usize], within, t);
+            }
+        };
+        let surf = &self.surfaces[surface as usize];
         let mesh = &self.meshes[surf.mesh as usize];
-        let range = mesh.clusters.face_range(el.node);
+        let range = mesh.clusters.face_range(node);
         let cdf = &self.cdf[surf.mesh as usize];
         let lo = if range.start == 0 {
             0.0
@@ -1075,12 +1106,10 @@ impl<'a> Solver<'a> {
 
     fn source_faces(&self, e: u32) -> Option<Vec<Polygon>> {
         let el = &self.elements[e as usize];
-        if el.volume != NONE {
-            return None;
-        }
-        let surf = &self.surfaces[el.surface as usize];
+        let (surface, node) = el.face()?;
+        let surf = &self.surfaces[surface as usize];
         let mesh = &self.meshes[surf.mesh as usize];
-        let faces = mesh.clusters.faces(el.node);
+        let faces = mesh.clusters.faces(node);
         if faces.len() > Self::EXACT_SOURCE_FACES {
             return None;
         }
@@ -1379,9 +1408,11 @@ impl<'a> Solver<'a> {
         if el.children[0] != NONE {
             return Some(el.children);
         }
-        let surf = self.surfaces[el.surface as usize];
-        let kids = self.meshes[surf.mesh as usize].clusters.children(el.node)?;
-        let surface = el.surface;
+        // Volume clusters have their children from the start; a face
+        // cluster makes its own from its hierarchy now.
+        let (surface, node) = el.face()?;
+        let surf = self.surfaces[surface as usize];
+        let kids = self.meshes[surf.mesh as usize].clusters.children(node)?;
         let a = self.make_element(surface, kids[0]);
         let b = self.make_element(surface, kids[1]);
         let parent_b = self.elements[e as usize].radiosity;
@@ -1407,7 +1438,7 @@ impl<'a> Solver<'a> {
         // have an exact estimator: a volume cluster near the other end is
         // always opened.
         let rho = r.rho.max(0.05);
-        let volume_end = s.volume != NONE || r.volume != NONE;
+        let volume_end = s.is_volume() || r.is_volume();
         if volume_end && (s.centre - r.centre).length() < CLOSE * (s.radius + r.radius) {
             // Bounded by what could pass at all: no more than S sends, no
             // more than R can take (F ≤ 1). Zero while S is dark, so dark
@@ -1424,7 +1455,7 @@ impl<'a> Solver<'a> {
         };
         // A volume source's isotropic share (`projected_area`) may be off by
         // up to 4× where all its surfaces face the receiver.
-        let source_weight = if s.volume == NONE { 1.0 } else { 4.0 };
+        let source_weight = if s.is_volume() { 4.0 } else { 1.0 };
         r.area * m1 * s.radiosity.max_element() * rho * curvature_weight(r) * source_weight
     }
 
@@ -1451,7 +1482,7 @@ impl<'a> Solver<'a> {
                     // A volume cluster's self-link always opens (into
                     // links between its children, which then carry an
                     // estimate however small): kept, it would drop that light.
-                    if self.elements[l.src as usize].volume == NONE && self.self_error(l.src) <= eps {
+                    if !self.elements[l.src as usize].is_volume() && self.self_error(l.src) <= eps {
                         kept.push(l);
                         continue;
                     }
@@ -1487,7 +1518,7 @@ impl<'a> Solver<'a> {
                 let proj_s = self.projected_area(l.src, dir).abs().max(s.area * 1e-3);
                 let proj_r = self.projected_area(l.rcv, -dir).abs().max(r.area * 1e-3);
                 // A volume cluster opposite a surface is opened first.
-                let first_is_src = match (s.volume != NONE, r.volume != NONE) {
+                let first_is_src = match (s.is_volume(), r.is_volume()) {
                     (true, false) => true,
                     (false, true) => false,
                     _ => proj_s >= proj_r,
@@ -1571,7 +1602,7 @@ impl<'a> Solver<'a> {
     /// and for volume clusters, the mean radiosity b.
     fn source_radiosity(&self, src: u32, rcv: u32) -> DVec3 {
         let s = &self.elements[src as usize];
-        if s.volume != NONE || s.children[0] == NONE {
+        if s.is_volume() || s.children[0] == NONE {
             return s.radiosity;
         }
         let d = (self.elements[rcv as usize].centre - s.centre).normalize_or_zero();
@@ -1601,13 +1632,17 @@ impl<'a> Solver<'a> {
         for c in 0..3 {
             // δ: light arriving from behind this element is dropped. A
             // volume cluster passes everything on: its surfaces face every way.
-            if el.volume != NONE || s.dot(from_parent[c]) > 0.0 {
+            if el.is_volume() || s.dot(from_parent[c]) > 0.0 {
                 irr[c] += from_parent[c];
             }
         }
         let children = el.children;
-        let (b, power, b_max) = if children[0] == NONE {
-            let surf = self.surfaces[el.surface as usize];
+        let leaf_surface = match el.kind {
+            Kind::Face { surface, .. } if children[0] == NONE => Some(surface),
+            _ => None,
+        };
+        let (b, power, b_max) = if let Some(surface) = leaf_surface {
+            let surf = self.surfaces[surface as usize];
             let a = el.area.max(f64::MIN_POSITIVE);
             let h = DVec3::new(s.dot(irr[0]).max(0.0), s.dot(irr[1]).max(0.0), s.dot(irr[2]).max(0.0)) / a;
             let b = surf.emission + surf.reflectance * h;
@@ -1756,7 +1791,8 @@ impl<'a> Solver<'a> {
                 stack.extend(el.children);
                 continue;
             }
-            for &f in mesh.clusters.faces(el.node) {
+            let Some((_, node)) = el.face() else { continue };
+            for &f in mesh.clusters.faces(node) {
                 let [a, b, c] = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
                 let sn = cof * ((b - a).cross(c - a) * 0.5);
                 let area = sn.length().max(f64::MIN_POSITIVE);
@@ -1840,7 +1876,11 @@ impl<'a> Solver<'a> {
                     let kids = self.elements[e as usize].children;
                     e = kids
                         .into_iter()
-                        .find(|&c| mesh.clusters.face_range(self.elements[c as usize].node).contains(&at))
+                        .find(|&c| {
+                            self.elements[c as usize]
+                                .face()
+                                .is_some_and(|(_, node)| mesh.clusters.face_range(node).contains(&at))
+                        })
                         .unwrap_or(kids[0]);
                 }
                 let n = p.normal.normalize_or_zero();
@@ -1959,6 +1999,20 @@ impl<'a> Solver<'a> {
     /// Number of links (between elements, and from lights).
     pub fn link_count(&self) -> usize {
         self.links.len() + self.light_links.len()
+    }
+
+    /// Bytes the solver holds: elements, links, light links, the per-face
+    /// area tables used for sampling, and the volume tables.
+    pub fn memory_bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.elements.capacity() * size_of::<Element>()
+            + self.links.capacity() * size_of::<Link>()
+            + self.light_links.capacity() * size_of::<LightLink>()
+            + self.cdf.iter().map(|c| c.capacity() * 8).sum::<usize>()
+            + self.occluders.capacity() * size_of::<OccluderNode>()
+            + self.vol_boxes.capacity() * size_of::<Box3>()
+            + (self.vol_range.capacity() + self.vol_order.capacity() + self.vol_cdf.capacity()) * 8
+            + self.roots.capacity() * 4
     }
 
     /// Number of elements created.
