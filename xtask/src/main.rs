@@ -289,7 +289,7 @@ fn print_report(r: &pipeline::Report) {
             sv.iterations,
             sv.final_residual,
             if sv.budget_hit {
-                " (link budget reached: refinement stopped early)"
+                " (memory or link budget reached: refinement stopped early; raise solver_memory_budget_mib)"
             } else {
                 ""
             }

@@ -277,6 +277,7 @@ pub fn solve(
             scene::SolverSchedule::Scheduled => hrsolver::hierarchical::Schedule::Scheduled,
         },
         volume_clusters: scene.settings.solver_volume_clusters,
+        max_bytes: scene.settings.solver_memory_budget_mib.max(1).saturating_mul(1 << 20),
         ..Default::default()
     };
     let vis = RayVisibility(rays);

@@ -253,7 +253,8 @@ pub enum Schedule {
 /// | `epsilon_factor` | 0.25 | ε is multiplied by this after each iteration until it reaches `epsilon` |
 /// | `max_iterations` | 10,000 | iterations of refine (while it changes anything) + gather + push-pull |
 /// | `tolerance` | 1e-4 | stop at the final ε when the relative change in total power, times ρ/(1 − ρ) for the largest ρ (the light still to come), falls below this |
-/// | `max_links` | 20,000,000 | memory budget: refinement stops, with a note in the stats, beyond this |
+/// | `max_links` | 20,000,000 | link budget: refinement stops, with a note in the stats, beyond this |
+/// | `max_bytes` | 16 GiB | memory budget: refinement stops, with a note in the stats, once elements and links would take more |
 /// | `schedule` | interleaved | [`Schedule`]: interleaved or scheduled refinement |
 /// | `volume_clusters` | true | start from one self-link on the volume-cluster root (off: one link per pair of surfaces, quadratic) |
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -272,6 +273,8 @@ pub struct SolverSettings {
     pub tolerance: f64,
     /// Link budget.
     pub max_links: usize,
+    /// Memory budget in bytes (elements and links, see [`Solver::memory_bytes`]).
+    pub max_bytes: usize,
     /// Interleaved or scheduled.
     pub schedule: Schedule,
     /// Volume clusters as link end points above the surfaces.
@@ -288,6 +291,7 @@ impl Default for SolverSettings {
             max_iterations: 10_000,
             tolerance: 1e-4,
             max_links: 20_000_000,
+            max_bytes: 16 << 30,
             schedule: Schedule::Interleaved,
             volume_clusters: true,
         }
@@ -489,6 +493,8 @@ pub struct Solver<'a> {
     /// Surfaces in the volume tree's leaf order, and their cumulative areas.
     vol_order: Vec<u32>,
     vol_cdf: Vec<f64>,
+    /// Bytes of the tables that do not grow while solving.
+    fixed_bytes: usize,
     settings: SolverSettings,
     total_emitted: f64,
     /// Statistics so far.
@@ -717,6 +723,7 @@ impl<'a> Solver<'a> {
             vol_range: Vec::new(),
             vol_order: Vec::new(),
             vol_cdf: Vec::new(),
+            fixed_bytes: 0,
             settings,
             total_emitted: 0.0,
             stats: SolveStats::default(),
@@ -734,6 +741,7 @@ impl<'a> Solver<'a> {
         if settings.volume_clusters {
             solver.make_volume_elements(&tree, &boxes);
         }
+        solver.fixed_bytes = solver.tables_bytes();
         let light_pending: Vec<(u32, u32, bool)> = (0..solver.lights.len() as u32)
             .flat_map(|l| solver.roots.iter().map(move |&r| (l, r, false)))
             .collect();
@@ -1363,13 +1371,16 @@ impl<'a> Solver<'a> {
         // Breadth-first rounds: decide sequentially, estimate in parallel.
         while !frontier.is_empty() {
             let mut pending = Vec::new();
-            for l in frontier.drain(..) {
+            let n_front = frontier.len();
+            for (i, l) in frontier.drain(..).enumerate() {
+                let later = n_front - i - 1;
                 let err = self.light_error(&l);
                 if err <= eps {
                     kept.push(l);
                     continue;
                 }
-                if kept.len() + pending.len() + self.links.len() >= self.settings.max_links {
+                let links = kept.len() + pending.len() + self.links.len() + later + 2;
+                if links > self.settings.max_links || self.over_memory(links) {
                     self.stats.budget_hit = true;
                     max_unrefined = max_unrefined.max(err);
                     kept.push(l);
@@ -1477,12 +1488,22 @@ impl<'a> Solver<'a> {
         while !frontier.is_empty() {
             let mut pending: Vec<(u32, u32, bool)> = Vec::new();
             let mut next_self: Vec<Link> = Vec::new();
-            for l in frontier.drain(..) {
+            let n_front = frontier.len();
+            for (i, l) in frontier.drain(..).enumerate() {
+                // Links that exist or will: the budget counts them all.
+                let later = n_front - i - 1;
                 if l.is_self {
                     // A volume cluster's self-link always opens (into
                     // links between its children, which then carry an
                     // estimate however small): kept, it would drop that light.
                     if !self.elements[l.src as usize].is_volume() && self.self_error(l.src) <= eps {
+                        kept.push(l);
+                        continue;
+                    }
+                    let links = kept.len() + pending.len() + next_self.len() + self.light_links.len() + later;
+                    if links + 4 > self.settings.max_links || self.over_memory(links + 4) {
+                        self.stats.budget_hit = true;
+                        max_unrefined = max_unrefined.max(self.self_error(l.src));
                         kept.push(l);
                         continue;
                     }
@@ -1503,7 +1524,8 @@ impl<'a> Solver<'a> {
                     continue;
                 }
                 let err = self.link_error(&l);
-                let over_budget = kept.len() + pending.len() >= self.settings.max_links;
+                let links = kept.len() + pending.len() + next_self.len() + self.light_links.len() + later + 1;
+                let over_budget = links >= self.settings.max_links || self.over_memory(links);
                 if err <= eps || over_budget {
                     if over_budget && err > eps {
                         self.stats.budget_hit = true;
@@ -2001,6 +2023,16 @@ impl<'a> Solver<'a> {
         self.links.len() + self.light_links.len()
     }
 
+    /// Whether elements plus `links` links (of either kind) would exceed
+    /// the memory budget (a refinement opens at most two elements).
+    fn over_memory(&self, links: usize) -> bool {
+        use std::mem::size_of;
+        let need = self.fixed_bytes
+            + (self.elements.len() + 2) * size_of::<Element>()
+            + links * size_of::<Link>().max(size_of::<LightLink>());
+        need > self.settings.max_bytes
+    }
+
     /// Bytes the solver holds: elements, links, light links, the per-face
     /// area tables used for sampling, and the volume tables.
     pub fn memory_bytes(&self) -> usize {
@@ -2008,7 +2040,13 @@ impl<'a> Solver<'a> {
         self.elements.capacity() * size_of::<Element>()
             + self.links.capacity() * size_of::<Link>()
             + self.light_links.capacity() * size_of::<LightLink>()
-            + self.cdf.iter().map(|c| c.capacity() * 8).sum::<usize>()
+            + self.fixed_bytes
+    }
+
+    /// The tables that do not grow while solving.
+    fn tables_bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.cdf.iter().map(|c| c.capacity() * 8).sum::<usize>()
             + self.occluders.capacity() * size_of::<OccluderNode>()
             + self.vol_boxes.capacity() * size_of::<Box3>()
             + (self.vol_range.capacity() + self.vol_order.capacity() + self.vol_cdf.capacity()) * 8

@@ -528,3 +528,57 @@ fn final_gather_keeps_the_furnace_uniform_up_to_the_corners() {
     eprintln!("furnace final gather: worst vertex off by {worst:.2e}");
     assert!(worst < 0.01, "worst vertex off by {worst}");
 }
+
+#[test]
+fn budgets_stop_refinement_gracefully_and_say_so() {
+    // The coloured box refined to ε = 1e-5 needs thousands of links; with
+    // a budget of a few hundred links, or of a few hundred kilobytes,
+    // refinement stops there, the stats say so, and the solution is still
+    // a finite, energy-bounded answer.
+    let (p, t, m) = box_mesh(8);
+    let fc = FaceClusters::build(&p, &t, Some(&m), &ClusterParams::default()).unwrap();
+    let run = |settings: SolverSettings| {
+        let mesh = MeshInput {
+            positions: &p,
+            triangles: &t,
+            clusters: &fc,
+        };
+        let surfs = surfaces(&fc, |mat| {
+            if mat == 1 {
+                (DVec3::splat(0.5), DVec3::splat(10.0))
+            } else {
+                (DVec3::splat(0.5), DVec3::ZERO)
+            }
+        });
+        let mut solver = Solver::new(vec![mesh], surfs, Vec::new(), 2.0, settings, &NoOcclusion);
+        solver.solve(&NoOcclusion, |_| true);
+        let power: f64 = (0..fc.surfaces.len()).map(|s| solver.surface_radiosity(s).x).sum();
+        (
+            solver.stats.budget_hit,
+            solver.link_count(),
+            solver.memory_bytes(),
+            power,
+        )
+    };
+    let fine = SolverSettings {
+        epsilon: 1e-5,
+        ..Default::default()
+    };
+    let (hit, links, bytes, power) = run(fine);
+    assert!(!hit);
+    assert!(links > 2000, "{links}");
+    let (hit, few, _, p_links) = run(SolverSettings { max_links: 300, ..fine });
+    assert!(hit && few <= 300 + 16, "{few} links");
+    let budget = bytes / 4;
+    let (hit, _, small, p_bytes) = run(SolverSettings {
+        max_bytes: budget,
+        ..fine
+    });
+    assert!(hit && small <= budget * 2, "{small} bytes against a budget of {budget}");
+    for p in [p_links, p_bytes] {
+        assert!(
+            p.is_finite() && p > 0.3 * power && p < 1.5 * power,
+            "{p} against {power}"
+        );
+    }
+}

@@ -10,6 +10,7 @@
 //! | `solver_schedule` | `"interleaved"` or `"scheduled"` | interleaved | refine every iteration while lowering ε, or converge fully at each ε before lowering it |
 //! | `solver_volume_clusters` | bool | true | start from the volume-cluster root's self-link (false: one initial link per pair of surfaces, quadratic; for comparison) |
 //! | `solver_final_gather_samples` | integer | 0 | rays per link for a final gather at every output vertex after the solve (0: off; 4 is a good start, costs vertices × links reaching them × samples rays) |
+//! | `solver_memory_budget_mib` | integer ≥ 1 | 16384 | refinement stops (and the report says so) once the solver's elements and links would take more |
 //! | `ray_chunk_triangles` | integer ≥ 1 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
 //!
 //! Unknown keys are errors that name the key.
@@ -38,6 +39,8 @@ pub struct BakeSettings {
     pub solver_volume_clusters: bool,
     /// Rays per link of the final gather at the vertices; 0 turns it off.
     pub solver_final_gather_samples: usize,
+    /// The solver's memory budget, MiB.
+    pub solver_memory_budget_mib: usize,
 }
 
 /// The solver's schedule (see `hrsolver::hierarchical::Schedule`).
@@ -63,6 +66,7 @@ impl Default for BakeSettings {
             solver_schedule: SolverSchedule::Interleaved,
             solver_volume_clusters: true,
             solver_final_gather_samples: 0,
+            solver_memory_budget_mib: 16 << 10,
         }
     }
 }
