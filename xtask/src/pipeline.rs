@@ -517,7 +517,7 @@ pub fn bake(
         report.stage_peak_bytes.push((Stage::Solve, peak_memory().unwrap_or(0)));
         report.solve = Some(stats);
         if until >= Stage::Output {
-            let stats = crate::solve::write_output(&baked.scene, &solution, &out.join("baked.glb"))?;
+            let stats = crate::solve::write_output(&baked.scene, &baked.clusters, &solution, &out.join("baked.glb"))?;
             report.stages.push(Stage::Output);
             report.output = Some(stats);
         }

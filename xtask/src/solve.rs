@@ -381,15 +381,21 @@ pub fn solve(
 /// the same surface: with one reflectance and emission per surface this is
 /// the interpolated irradiance at the vertex),
 /// Reinhard tone mapping over all vertices, and `baked.glb`.
-pub fn write_output(scene: &Scene, sol: &Solution, path: &std::path::Path) -> Result<OutputStats> {
+pub fn write_output(
+    scene: &Scene,
+    clusters: &[FaceClusters],
+    sol: &Solution,
+    path: &std::path::Path,
+) -> Result<OutputStats> {
     let t = Instant::now();
-    let meshes = build_meshes(scene, sol);
+    let baked = build_scene(scene, sol, clusters);
+    let meshes = &baked.meshes;
     let vertices = meshes.iter().map(|m| m.positions.len()).sum();
     let triangles = meshes.iter().map(|m| m.indices.len() / 3).sum();
-    let glb = lightbake::write_glb(&meshes)?;
+    let glb = lightbake::write_scene_glb(&baked)?;
     crate::pipeline::write_atomic(path, &glb)?;
     let dir = path.parent().unwrap_or(std::path::Path::new(".")).join("preview");
-    write_preview(scene, &meshes, &dir.join("final.png"))?;
+    write_preview(scene, meshes, &dir.join("final.png"))?;
     Ok(OutputStats {
         vertices,
         triangles,
@@ -408,6 +414,23 @@ pub fn write_preview(scene: &Scene, meshes: &[lightbake::BakedMesh], path: &std:
 
 /// The output meshes: one per placed instance, vertices split per surface.
 pub fn build_meshes(scene: &Scene, sol: &Solution) -> Vec<lightbake::BakedMesh> {
+    build_scene(scene, sol, &[]).meshes
+}
+
+/// The baked scene: meshes with one primitive per material run, the
+/// scene's materials (Ks/Ns for render-time specular), lights and cameras,
+/// and the tone mapping used for `COLOR_0`. `clusters` gives each placed
+/// surface's material; without it (previews) every run uses material 0.
+pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> lightbake::BakedScene {
+    let surface_materials: Vec<u32> = sol
+        .placed
+        .iter()
+        .map(|&(inst, surf)| {
+            clusters
+                .get(scene.instances[inst].mesh as usize)
+                .map_or(0, |fc| fc.surfaces[surf].material)
+        })
+        .collect();
     struct Acc {
         sum_b: DVec3,
         area: f64,
@@ -417,11 +440,20 @@ pub fn build_meshes(scene: &Scene, sol: &Solution) -> Vec<lightbake::BakedMesh> 
     /// lookup, their accumulators, and the output indices.
     type InstanceOut = (Vec<(usize, u32)>, HashMap<(usize, u32), u32>, Vec<Acc>, Vec<u32>);
     let mut per_instance: HashMap<usize, InstanceOut> = HashMap::new();
+    let mut runs: HashMap<usize, Vec<lightbake::BakedPrimitive>> = HashMap::new();
     for (si, &(inst, surf)) in sol.placed.iter().enumerate() {
         let mesh = &scene.meshes[scene.instances[inst].mesh as usize];
         let entry = per_instance
             .entry(inst)
             .or_insert_with(|| (Vec::new(), HashMap::new(), Vec::new(), Vec::new()));
+        let material = surface_materials[si];
+        let first = entry.3.len() as u32;
+        let count = sol.faces[si].len() as u32 * 3;
+        let r = runs.entry(inst).or_default();
+        match r.last_mut() {
+            Some(last) if last.material == material && last.first + last.count == first => last.count += count,
+            _ => r.push(lightbake::BakedPrimitive { material, first, count }),
+        }
         for &(f, sn, b) in &sol.faces[si] {
             let area = sn.length();
             for &v in &mesh.triangles[f as usize] {
@@ -461,7 +493,11 @@ pub fn build_meshes(scene: &Scene, sol: &Solution) -> Vec<lightbake::BakedMesh> 
             all_w.push(acc.area / 3.0);
         }
     }
-    let mapped = Reinhard::default().map(&all_b, Some(&all_w));
+    let fitted = Reinhard::default().fit(&all_b, Some(&all_w));
+    let mapped: Vec<DVec3> = all_b
+        .iter()
+        .map(|&b| fitted.map_or(DVec3::ZERO, |f| f.apply(b)))
+        .collect();
     let mut k = 0;
     let mut meshes = Vec::new();
     for i in &order {
@@ -469,6 +505,10 @@ pub fn build_meshes(scene: &Scene, sol: &Solution) -> Vec<lightbake::BakedMesh> 
         let inst = &scene.instances[*i];
         let mesh = &scene.meshes[inst.mesh as usize];
         let n = keys.len();
+        // The accumulated face normals are world-space (S transforms by the
+        // cofactor); back to object space: n_obj ∝ sign(det) Mᵀ n_world.
+        let m3 = glam::DMat3::from_mat4(inst.world_from_object.as_dmat4());
+        let to_object = m3.transpose() * m3.determinant().signum();
         let positions = keys
             .iter()
             .map(|&(_, v)| mesh.positions[v as usize].to_array())
@@ -480,7 +520,7 @@ pub fn build_meshes(scene: &Scene, sol: &Solution) -> Vec<lightbake::BakedMesh> 
                 let own = mesh.normals.as_ref().map(|nrm| nrm[v as usize].normalize_or_zero());
                 let n = own
                     .filter(|n| *n != glam::Vec3::ZERO)
-                    .unwrap_or_else(|| a.normal.normalize_or(DVec3::Z).as_vec3());
+                    .unwrap_or_else(|| (to_object * a.normal).normalize_or(DVec3::Z).as_vec3());
                 n.to_array()
             })
             .collect();
@@ -500,7 +540,70 @@ pub fn build_meshes(scene: &Scene, sol: &Solution) -> Vec<lightbake::BakedMesh> 
             colors,
             radiosity,
             indices: indices.clone(),
+            primitives: runs.remove(i).unwrap_or_default(),
         });
     }
-    meshes
+    let v3 = |v: glam::Vec3| v.to_array();
+    let materials = scene
+        .materials
+        .iter()
+        .map(|m| lightbake::BakedMaterial {
+            name: m.name.clone(),
+            specular: v3(m.specular),
+            shininess: m.shininess.max(1.0),
+        })
+        .collect();
+    let lights = scene
+        .lights
+        .iter()
+        .map(|l| match *l {
+            scene::Light::Point {
+                position, intensity, ..
+            } => lightbake::BakedLight::Point {
+                position: v3(position),
+                intensity: v3(intensity),
+            },
+            scene::Light::Spot {
+                position,
+                direction,
+                intensity,
+                inner_cone,
+                outer_cone,
+                ..
+            } => lightbake::BakedLight::Spot {
+                position: v3(position),
+                direction: v3(direction),
+                intensity: v3(intensity),
+                inner_cone,
+                outer_cone,
+            },
+            scene::Light::Directional {
+                direction, irradiance, ..
+            } => lightbake::BakedLight::Directional {
+                direction: v3(direction),
+                irradiance: v3(irradiance),
+            },
+        })
+        .collect();
+    let cameras = scene
+        .cameras
+        .iter()
+        .map(|c| lightbake::BakedCamera {
+            name: c.name.clone(),
+            position: v3(c.position),
+            target: v3(c.target),
+            up: v3(c.up),
+            fov_y: c.fov_y_deg.to_radians(),
+        })
+        .collect();
+    lightbake::BakedScene {
+        meshes,
+        materials: if clusters.is_empty() { Vec::new() } else { materials },
+        lights,
+        cameras,
+        tone_mapping: fitted.map(|f| lightbake::ToneMapping {
+            scale: f.scale as f32,
+            white: f.white as f32,
+        }),
+    }
 }

@@ -29,6 +29,29 @@ impl Default for Reinhard {
     }
 }
 
+/// A Reinhard operator fitted to a scene: maps any linear colour.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Fitted {
+    /// `a / L̄w`: world luminance to scaled luminance.
+    pub scale: f64,
+    /// White point in scaled luminance.
+    pub white: f64,
+}
+
+impl Fitted {
+    /// Display-linear colour in [0, 1] of linear colour `c`.
+    pub fn apply(&self, c: DVec3) -> DVec3 {
+        let lw = luminance(c);
+        if !(lw > 0.0) || !lw.is_finite() {
+            return DVec3::ZERO;
+        }
+        let w2 = (self.white * self.white).max(f64::MIN_POSITIVE);
+        let l = lw * self.scale;
+        let ld = l * (1.0 + l / w2) / (1.0 + l);
+        (c * (ld / lw)).clamp(DVec3::ZERO, DVec3::ONE)
+    }
+}
+
 /// Rec. 709 luminance of linear RGB.
 pub fn luminance(c: DVec3) -> f64 {
     0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
@@ -45,10 +68,9 @@ pub fn linear_to_srgb(x: f64) -> f64 {
 }
 
 impl Reinhard {
-    /// Tone maps linear colours (for example radiosities, or radiances) to
-    /// display-linear values in [0, 1]. The log-average is taken over
-    /// `colours` weighted by `weights` (areas), or uniformly without them.
-    pub fn map(&self, colours: &[DVec3], weights: Option<&[f64]>) -> Vec<DVec3> {
+    /// The operator fitted to `colours` (weighted by `weights`): its scale
+    /// `a / L̄w` and white point; `None` when nothing is lit.
+    pub fn fit(&self, colours: &[DVec3], weights: Option<&[f64]>) -> Option<Fitted> {
         // δ keeps log(0) finite. It is relative to the brightest value, so
         // the result does not change when the whole scene is scaled (emission
         // in any unit gives the same picture).
@@ -69,7 +91,7 @@ impl Reinhard {
             }
         }
         if wsum == 0.0 {
-            return vec![DVec3::ZERO; colours.len()];
+            return None;
         }
         let log_avg = (lsum / wsum).exp();
         let scale = self.key / log_avg;
@@ -80,19 +102,17 @@ impl Reinhard {
                 .filter(|l| l.is_finite())
                 .fold(0.0, f64::max)
         });
-        let w2 = (white * white).max(f64::MIN_POSITIVE);
-        colours
-            .iter()
-            .map(|c| {
-                let lw = luminance(*c);
-                if !(lw > 0.0) || !lw.is_finite() {
-                    return DVec3::ZERO;
-                }
-                let l = lw * scale;
-                let ld = l * (1.0 + l / w2) / (1.0 + l);
-                (*c * (ld / lw)).clamp(DVec3::ZERO, DVec3::ONE)
-            })
-            .collect()
+        Some(Fitted { scale, white })
+    }
+
+    /// Tone maps linear colours (for example radiosities, or radiances) to
+    /// display-linear values in [0, 1]. The log-average is taken over
+    /// `colours` weighted by `weights` (areas), or uniformly without them.
+    pub fn map(&self, colours: &[DVec3], weights: Option<&[f64]>) -> Vec<DVec3> {
+        match self.fit(colours, weights) {
+            Some(f) => colours.iter().map(|&c| f.apply(c)).collect(),
+            None => vec![DVec3::ZERO; colours.len()],
+        }
     }
 
     /// Tone maps and encodes to 8-bit sRGB.

@@ -10,8 +10,11 @@
 //!   their own emission plus what they reflect.
 //! - `POSITION`, `NORMAL` and `TEXCOORD_0` (when present), and u32 indices.
 //!
-//! Each [`BakedMesh`] becomes one mesh and one node with its transform.
-//! The crate knows nothing of the solver: it takes arrays.
+//! Each [`BakedMesh`] becomes one mesh and one node with its transform, one
+//! primitive per material run. [`write_scene_glb`] also writes materials
+//! (Ks/Ns for the renderer's specular term), lights, cameras and the tone
+//! mapping; [`read_scene_glb`] reads all of it back. The crate knows nothing
+//! of the solver: it takes arrays.
 //!
 //! ```
 //! use lightbake::{write_glb, BakedMesh};
@@ -24,6 +27,7 @@
 //!     colors: vec![[0.5, 0.5, 0.5]; 4],
 //!     radiosity: vec![[1.0, 1.0, 1.0]; 4],
 //!     indices: vec![0, 1, 2, 0, 2, 3],
+//!     primitives: Vec::new(),
 //! };
 //! let glb = write_glb(&[mesh]).unwrap();
 //! assert_eq!(&glb[0..4], b"glTF");
@@ -51,6 +55,107 @@ pub struct BakedMesh {
     pub radiosity: Vec<[f32; 3]>,
     /// Triangles, three indices each.
     pub indices: Vec<u32>,
+    /// Runs of triangles per material; empty: one run, material 0.
+    pub primitives: Vec<BakedPrimitive>,
+}
+
+/// A run of a mesh's triangles with one material.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BakedPrimitive {
+    /// Index into [`BakedScene::materials`].
+    pub material: u32,
+    /// First index (a multiple of 3) into [`BakedMesh::indices`].
+    pub first: u32,
+    /// Number of indices (a multiple of 3).
+    pub count: u32,
+}
+
+/// What the renderer needs of a material beyond the baked light: the
+/// fixed-function specular term (Blinn-Phong), `Ks` and `Ns`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BakedMaterial {
+    /// Name.
+    pub name: String,
+    /// Specular colour Ks, linear.
+    pub specular: [f32; 3],
+    /// Blinn-Phong exponent Ns.
+    pub shininess: f32,
+}
+
+/// A light that the renderer's specular term uses (the sky is in the
+/// baked light only). Strengths in the scene's radiometric units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum BakedLight {
+    /// Point light: radiant intensity per channel.
+    Point {
+        /// World position.
+        position: [f32; 3],
+        /// Radiant intensity.
+        intensity: [f32; 3],
+    },
+    /// Spot light: a point light with a cone.
+    Spot {
+        /// World position.
+        position: [f32; 3],
+        /// Unit direction it points along.
+        direction: [f32; 3],
+        /// Radiant intensity on the axis.
+        intensity: [f32; 3],
+        /// Inner cone half-angle, radians.
+        inner_cone: f32,
+        /// Outer cone half-angle, radians.
+        outer_cone: f32,
+    },
+    /// Distant light.
+    Directional {
+        /// Unit travel direction.
+        direction: [f32; 3],
+        /// Irradiance on a surface facing it.
+        irradiance: [f32; 3],
+    },
+}
+
+/// A perspective camera.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BakedCamera {
+    /// Name.
+    pub name: String,
+    /// World position.
+    pub position: [f32; 3],
+    /// A point it looks at.
+    pub target: [f32; 3],
+    /// Up vector.
+    pub up: [f32; 3],
+    /// Vertical field of view, radians.
+    pub fov_y: f32,
+}
+
+/// The global tone mapping the bake used for `COLOR_0` (Reinhard 2002):
+/// display = `L (1 + L / white²) / (1 + L)` of the scaled luminance
+/// `L = scale · luminance`, applied to each channel by ratio.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ToneMapping {
+    /// Key over log-average luminance.
+    pub scale: f32,
+    /// White point, scaled luminance.
+    pub white: f32,
+}
+
+/// Everything a bake writes: meshes, their materials, lights, cameras and
+/// the tone mapping.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BakedScene {
+    /// Meshes (one node each).
+    pub meshes: Vec<BakedMesh>,
+    /// Materials; a mesh without primitives uses material 0 (a default
+    /// non-specular one is written when this is empty).
+    pub materials: Vec<BakedMaterial>,
+    /// Lights.
+    pub lights: Vec<BakedLight>,
+    /// Cameras.
+    pub cameras: Vec<BakedCamera>,
+    /// The tone mapping of `COLOR_0`.
+    pub tone_mapping: Option<ToneMapping>,
 }
 
 /// Why a mesh could not be written.
@@ -88,6 +193,18 @@ fn check(m: &BakedMesh) -> Result<(), BakeOutputError> {
     }
     if let Some(&i) = m.indices.iter().find(|&&i| i as usize >= n) {
         return Err(bad(format!("index {i} out of range for {n} vertices")));
+    }
+    for p in &m.primitives {
+        if !p.first.is_multiple_of(3)
+            || !p.count.is_multiple_of(3)
+            || p.first as usize + p.count as usize > m.indices.len()
+        {
+            return Err(bad(format!(
+                "primitive {}..{} is not a run of whole triangles",
+                p.first,
+                p.first + p.count
+            )));
+        }
     }
     let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
     if !m.positions.iter().all(|p| finite(p))
@@ -146,17 +263,53 @@ impl Builder {
     }
 }
 
-/// Writes the meshes as a binary glTF (`.glb`) file's bytes.
+/// Writes the meshes as a binary glTF (`.glb`) file's bytes, with one
+/// default material and no lights or cameras.
 pub fn write_glb(meshes: &[BakedMesh]) -> Result<Vec<u8>, BakeOutputError> {
+    write_scene_glb(&BakedScene {
+        meshes: meshes.to_vec(),
+        ..Default::default()
+    })
+}
+
+/// A rotation taking −Z (glTF's forward for lights and cameras) to `dir`.
+fn rotation_to(dir: glam::Vec3) -> glam::Quat {
+    glam::Quat::from_rotation_arc(glam::Vec3::NEG_Z, dir.normalize_or(glam::Vec3::NEG_Z))
+}
+
+/// The strength per channel as glTF's colour (largest channel 1) and intensity.
+fn color_intensity(v: [f32; 3]) -> (Vec<f32>, f32) {
+    let m = v[0].max(v[1]).max(v[2]);
+    if m > 0.0 && m.is_finite() {
+        (v.iter().map(|x| x / m).collect(), m)
+    } else {
+        (vec![1.0, 1.0, 1.0], 0.0)
+    }
+}
+
+/// Writes a whole baked scene as a binary glTF (`.glb`) file's bytes:
+/// meshes with one primitive per material run, materials (unlit for glTF
+/// viewers; the specular Ks/Ns in `extras.gl11`), lights as
+/// `KHR_lights_punctual` (intensities in the scene's radiometric units:
+/// W/sr, or W/m² for directional lights), cameras, and the tone mapping in
+/// the asset's `extras.tone_mapping`.
+pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
     let mut b = Builder {
         bin: Vec::new(),
         views: Vec::new(),
         accessors: Vec::new(),
     };
+    let n_materials = scene.materials.len().max(1);
     let mut gl_meshes = Vec::new();
     let mut nodes = Vec::new();
-    for m in meshes {
+    for m in &scene.meshes {
         check(m)?;
+        if let Some(p) = m.primitives.iter().find(|p| p.material as usize >= n_materials) {
+            return Err(BakeOutputError::InvalidMesh {
+                mesh: m.name.clone(),
+                problem: format!("material {} out of range ({n_materials} materials)", p.material),
+            });
+        }
         if m.indices.is_empty() {
             continue;
         }
@@ -167,14 +320,27 @@ pub fn write_glb(meshes: &[BakedMesh]) -> Result<Vec<u8>, BakeOutputError> {
         let uv = m.uvs.as_ref().map(|u| b.vec_accessor(u, false));
         let ibytes: Vec<u8> = m.indices.iter().flat_map(|i| i.to_le_bytes()).collect();
         let iview = b.push_view(&ibytes, 34963);
-        b.accessors
-            .push(json!({"bufferView": iview, "componentType": 5125, "count": m.indices.len(), "type": "SCALAR"}));
-        let idx = b.accessors.len() - 1;
         let mut attributes = json!({"POSITION": pos, "NORMAL": nrm, "COLOR_0": col, "_RADIOSITY": rad});
         if let Some(uv) = uv {
             attributes["TEXCOORD_0"] = json!(uv);
         }
-        gl_meshes.push(json!({"name": m.name, "primitives": [{"attributes": attributes, "indices": idx, "material": 0, "mode": 4}]}));
+        let runs = if m.primitives.is_empty() {
+            vec![BakedPrimitive {
+                material: 0,
+                first: 0,
+                count: m.indices.len() as u32,
+            }]
+        } else {
+            m.primitives.iter().copied().filter(|p| p.count > 0).collect()
+        };
+        let prims: Vec<Value> = runs
+            .iter()
+            .map(|p| {
+                b.accessors.push(json!({"bufferView": iview, "byteOffset": p.first * 4, "componentType": 5125, "count": p.count, "type": "SCALAR"}));
+                json!({"attributes": attributes, "indices": b.accessors.len() - 1, "material": p.material, "mode": 4})
+            })
+            .collect();
+        gl_meshes.push(json!({"name": m.name, "primitives": prims}));
         let matrix: Vec<f32> = m.world_from_object.to_cols_array().to_vec();
         let mut node = json!({"name": m.name, "mesh": gl_meshes.len() - 1});
         if m.world_from_object != glam::Mat4::IDENTITY {
@@ -182,38 +348,130 @@ pub fn write_glb(meshes: &[BakedMesh]) -> Result<Vec<u8>, BakeOutputError> {
         }
         nodes.push(node);
     }
+    let mut gl_lights = Vec::new();
+    for l in &scene.lights {
+        let (light, position, direction) = match *l {
+            BakedLight::Point { position, intensity } => {
+                let (c, i) = color_intensity(intensity);
+                (json!({"type": "point", "color": c, "intensity": i}), position, None)
+            }
+            BakedLight::Spot {
+                position,
+                direction,
+                intensity,
+                inner_cone,
+                outer_cone,
+            } => {
+                let (c, i) = color_intensity(intensity);
+                let outer = outer_cone.clamp(1e-4, std::f32::consts::FRAC_PI_2);
+                let inner = inner_cone.clamp(0.0, outer * 0.9999);
+                (
+                    json!({"type": "spot", "color": c, "intensity": i, "spot": {"innerConeAngle": inner, "outerConeAngle": outer}}),
+                    position,
+                    Some(direction),
+                )
+            }
+            BakedLight::Directional { direction, irradiance } => {
+                let (c, i) = color_intensity(irradiance);
+                (
+                    json!({"type": "directional", "color": c, "intensity": i}),
+                    [0.0; 3],
+                    Some(direction),
+                )
+            }
+        };
+        gl_lights.push(light);
+        let mut node = json!({"name": format!("light {}", gl_lights.len() - 1), "extensions": {"KHR_lights_punctual": {"light": gl_lights.len() - 1}}});
+        if position != [0.0; 3] {
+            node["translation"] = json!(position);
+        }
+        if let Some(d) = direction {
+            let q = rotation_to(glam::Vec3::from(d));
+            node["rotation"] = json!([q.x, q.y, q.z, q.w]);
+        }
+        nodes.push(node);
+    }
+    let mut gl_cameras = Vec::new();
+    for c in &scene.cameras {
+        let (p, t) = (glam::Vec3::from(c.position), glam::Vec3::from(c.target));
+        let fov = if c.fov_y.is_finite() && c.fov_y > 0.0 && c.fov_y < std::f32::consts::PI {
+            c.fov_y
+        } else {
+            std::f32::consts::FRAC_PI_3
+        };
+        gl_cameras.push(json!({"name": c.name, "type": "perspective", "perspective": {"yfov": fov, "znear": 1e-3}}));
+        let dir = (t - p).normalize_or(glam::Vec3::NEG_Z);
+        let up = glam::Vec3::from(c.up).normalize_or(glam::Vec3::Y);
+        let up = if up.cross(dir).length_squared() < 1e-12 {
+            dir.any_orthonormal_vector()
+        } else {
+            up
+        };
+        // Camera to world: its −Z looks along dir, its +Y is towards up.
+        let x = dir.cross(up).normalize();
+        let y = x.cross(dir);
+        let q = glam::Quat::from_mat3(&glam::Mat3::from_cols(x, y, -dir));
+        nodes.push(json!({"name": c.name, "camera": gl_cameras.len() - 1, "translation": c.position, "rotation": [q.x, q.y, q.z, q.w], "extras": {"target": c.target}}));
+    }
     while !b.bin.len().is_multiple_of(4) {
         b.bin.push(0);
     }
+    let materials: Vec<Value> = if scene.materials.is_empty() {
+        vec![BakedMaterial {
+            name: "baked".into(),
+            specular: [0.0; 3],
+            shininess: 1.0,
+        }]
+    } else {
+        scene.materials.clone()
+    }
+    .iter()
+    .map(|m| {
+        json!({
+            "name": m.name,
+            "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0},
+            "extensions": {"KHR_materials_unlit": {}},
+            "extras": {"gl11": {"specular": m.specular, "shininess": m.shininess}}
+        })
+    })
+    .collect();
     let node_ids: Vec<usize> = (0..nodes.len()).collect();
+    let mut asset = json!({"version": "2.0", "generator": "radiosity light baker (lightbake)"});
+    if let Some(t) = scene.tone_mapping {
+        asset["extras"] = json!({"tone_mapping": {"operator": "reinhard2002", "scale": t.scale, "white": t.white}});
+    }
+    let mut used = vec!["KHR_materials_unlit"];
+    if !gl_lights.is_empty() {
+        used.push("KHR_lights_punctual");
+    }
     let mut doc = json!({
-        "asset": {"version": "2.0", "generator": "radiosity light baker (lightbake)"},
-        "extensionsUsed": ["KHR_materials_unlit"],
+        "asset": asset,
+        "extensionsUsed": used,
         "scene": 0,
         "scenes": [{"nodes": node_ids}],
         "nodes": nodes,
         "meshes": gl_meshes,
-        "materials": [{
-            "name": "baked",
-            "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0},
-            "extensions": {"KHR_materials_unlit": {}}
-        }],
+        "materials": materials,
         "accessors": b.accessors,
         "bufferViews": b.views,
         "buffers": [{"byteLength": b.bin.len()}],
     });
-    if gl_meshes_is_empty(&doc) {
-        // A valid, empty scene.
-        let obj = doc.as_object_mut().expect("object");
-        for key in [
-            "meshes",
-            "accessors",
-            "bufferViews",
-            "buffers",
-            "materials",
-            "extensionsUsed",
-        ] {
+    if !gl_lights.is_empty() {
+        doc["extensions"] = json!({"KHR_lights_punctual": {"lights": gl_lights}});
+    }
+    if !gl_cameras.is_empty() {
+        doc["cameras"] = json!(gl_cameras);
+    }
+    let obj = doc.as_object_mut().expect("object");
+    if gl_meshes_is_empty(&Value::Object(obj.clone())) {
+        // A valid scene without geometry.
+        for key in ["meshes", "accessors", "bufferViews", "buffers", "materials"] {
             obj.remove(key);
+        }
+        if gl_lights.is_empty() {
+            obj.remove("extensionsUsed");
+        } else {
+            obj.insert("extensionsUsed".into(), json!(["KHR_lights_punctual"]));
         }
     }
     let mut json_bytes = serde_json::to_vec(&doc).expect("serialisable");
@@ -245,6 +503,11 @@ fn gl_meshes_is_empty(doc: &Value) -> bool {
 /// bakes and for tests). Other glTF files are refused with a reason: this
 /// is not a general glTF reader.
 pub fn read_glb(bytes: &[u8]) -> Result<Vec<BakedMesh>, BakeOutputError> {
+    Ok(read_scene_glb(bytes)?.meshes)
+}
+
+/// Reads a GLB written by [`write_scene_glb`] back into the scene.
+pub fn read_scene_glb(bytes: &[u8]) -> Result<BakedScene, BakeOutputError> {
     let bad = |why: &str| BakeOutputError::InvalidFile(why.to_string());
     let u32_at = |o: usize| -> Result<u32, BakeOutputError> {
         bytes
@@ -260,31 +523,45 @@ pub fn read_glb(bytes: &[u8]) -> Result<Vec<BakedMesh>, BakeOutputError> {
         return Err(bad("first chunk is not JSON"));
     }
     let json_bytes = bytes
-        .get(20..20 + json_len)
+        .get(20..20usize.saturating_add(json_len))
         .ok_or_else(|| bad("truncated JSON chunk"))?;
     let doc: Value = serde_json::from_slice(json_bytes).map_err(|e| bad(&format!("JSON: {e}")))?;
     let bin_at = 20 + json_len;
     let bin: &[u8] = if bytes.len() > bin_at {
         let n = u32_at(bin_at)? as usize;
         bytes
-            .get(bin_at + 8..bin_at + 8 + n)
+            .get(bin_at + 8..(bin_at + 8).saturating_add(n))
             .ok_or_else(|| bad("truncated BIN chunk"))?
     } else {
         &[]
     };
-    let floats = |acc: &Value, comps: usize| -> Result<Vec<f32>, BakeOutputError> {
-        let i = acc.as_u64().ok_or_else(|| bad("accessor index"))? as usize;
+    let index = |v: &Value, what: &str| -> Result<usize, BakeOutputError> {
+        v.as_u64().map(|x| x as usize).ok_or_else(|| bad(what))
+    };
+    let f32s = |v: &Value| -> Vec<f32> {
+        v.as_array()
+            .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(0.0) as f32).collect())
+            .unwrap_or_default()
+    };
+    let vec3_of = |v: &Value| -> [f32; 3] {
+        let a = f32s(v);
+        [0, 1, 2].map(|i| a.get(i).copied().unwrap_or(0.0))
+    };
+    // Raw bytes of an accessor after checking its type.
+    let accessor = |i: usize, component: u64, comps: usize| -> Result<&[u8], BakeOutputError> {
         let a = &doc["accessors"][i];
-        if a["componentType"].as_u64() != Some(5126) {
-            return Err(bad("attribute is not float"));
+        if a["componentType"].as_u64() != Some(component) {
+            return Err(bad("unexpected component type"));
         }
-        let count = a["count"].as_u64().ok_or_else(|| bad("accessor count"))? as usize;
-        let v = &doc["bufferViews"][a["bufferView"].as_u64().ok_or_else(|| bad("buffer view"))? as usize];
+        let count = index(&a["count"], "accessor count")?;
+        let v = &doc["bufferViews"][index(&a["bufferView"], "buffer view")?];
         let off = v["byteOffset"].as_u64().unwrap_or(0) as usize + a["byteOffset"].as_u64().unwrap_or(0) as usize;
-        let data = bin
-            .get(off..off + count * comps * 4)
-            .ok_or_else(|| bad("accessor out of the buffer"))?;
-        Ok(data
+        let len = count.checked_mul(comps * 4).ok_or_else(|| bad("accessor size"))?;
+        bin.get(off..off.saturating_add(len))
+            .ok_or_else(|| bad("accessor out of the buffer"))
+    };
+    let floats = |acc: &Value, comps: usize| -> Result<Vec<f32>, BakeOutputError> {
+        Ok(accessor(index(acc, "accessor index")?, 5126, comps)?
             .chunks_exact(4)
             .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect())
@@ -292,30 +569,105 @@ pub fn read_glb(bytes: &[u8]) -> Result<Vec<BakedMesh>, BakeOutputError> {
     let vec3 = |acc: &Value| -> Result<Vec<[f32; 3]>, BakeOutputError> {
         Ok(floats(acc, 3)?.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
     };
-    let mut out = Vec::new();
+    let mut scene = BakedScene::default();
+    for m in doc["materials"].as_array().map(Vec::as_slice).unwrap_or(&[]) {
+        let g = &m["extras"]["gl11"];
+        scene.materials.push(BakedMaterial {
+            name: m["name"].as_str().unwrap_or("").to_string(),
+            specular: vec3_of(&g["specular"]),
+            shininess: g["shininess"].as_f64().unwrap_or(1.0) as f32,
+        });
+    }
+    let t = &doc["asset"]["extras"]["tone_mapping"];
+    if let (Some(scale), Some(white)) = (t["scale"].as_f64(), t["white"].as_f64()) {
+        scene.tone_mapping = Some(ToneMapping {
+            scale: scale as f32,
+            white: white as f32,
+        });
+    }
+    let lights = doc["extensions"]["KHR_lights_punctual"]["lights"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    let quat = |n: &Value| -> glam::Quat {
+        let r = f32s(&n["rotation"]);
+        if r.len() == 4 {
+            glam::Quat::from_xyzw(r[0], r[1], r[2], r[3])
+        } else {
+            glam::Quat::IDENTITY
+        }
+    };
     for node in doc["nodes"].as_array().map(Vec::as_slice).unwrap_or(&[]) {
+        if let Some(li) = node["extensions"]["KHR_lights_punctual"]["light"].as_u64() {
+            let l = lights.get(li as usize).ok_or_else(|| bad("light index"))?;
+            let c = vec3_of(&l["color"]);
+            let i = l["intensity"].as_f64().unwrap_or(1.0) as f32;
+            let strength = c.map(|x| x * i);
+            let position = vec3_of(&node["translation"]);
+            let direction = (quat(node) * glam::Vec3::NEG_Z).to_array();
+            scene.lights.push(match l["type"].as_str() {
+                Some("point") => BakedLight::Point {
+                    position,
+                    intensity: strength,
+                },
+                Some("spot") => BakedLight::Spot {
+                    position,
+                    direction,
+                    intensity: strength,
+                    inner_cone: l["spot"]["innerConeAngle"].as_f64().unwrap_or(0.0) as f32,
+                    outer_cone: l["spot"]["outerConeAngle"]
+                        .as_f64()
+                        .unwrap_or(std::f64::consts::FRAC_PI_4) as f32,
+                },
+                Some("directional") => BakedLight::Directional {
+                    direction,
+                    irradiance: strength,
+                },
+                _ => return Err(bad("unknown light type")),
+            });
+            continue;
+        }
+        if let Some(ci) = node["camera"].as_u64() {
+            let c = &doc["cameras"][ci as usize];
+            let position = vec3_of(&node["translation"]);
+            let target = match node["extras"]["target"].as_array() {
+                Some(_) => vec3_of(&node["extras"]["target"]),
+                None => (glam::Vec3::from(position) + quat(node) * glam::Vec3::NEG_Z).to_array(),
+            };
+            scene.cameras.push(BakedCamera {
+                name: c["name"].as_str().unwrap_or("").to_string(),
+                position,
+                target,
+                up: (quat(node) * glam::Vec3::Y).to_array(),
+                fov_y: c["perspective"]["yfov"].as_f64().unwrap_or(1.0) as f32,
+            });
+            continue;
+        }
         let Some(mi) = node["mesh"].as_u64() else { continue };
         let mesh = &doc["meshes"][mi as usize];
-        let prim = &mesh["primitives"][0];
-        let attrs = &prim["attributes"];
-        let ia = &doc["accessors"][prim["indices"].as_u64().ok_or_else(|| bad("no indices"))? as usize];
-        if ia["componentType"].as_u64() != Some(5125) {
-            return Err(bad("indices are not u32"));
-        }
-        let count = ia["count"].as_u64().ok_or_else(|| bad("index count"))? as usize;
-        let v = &doc["bufferViews"][ia["bufferView"].as_u64().ok_or_else(|| bad("index view"))? as usize];
-        let off = v["byteOffset"].as_u64().unwrap_or(0) as usize;
-        let indices = bin
-            .get(off..off + count * 4)
-            .ok_or_else(|| bad("indices out of the buffer"))?
-            .chunks_exact(4)
-            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
-        let matrix = match node["matrix"].as_array() {
-            Some(m) if m.len() == 16 => {
-                let a: Vec<f32> = m.iter().map(|x| x.as_f64().unwrap_or(0.0) as f32).collect();
-                glam::Mat4::from_cols_slice(&a)
+        let prims = mesh["primitives"].as_array().map(Vec::as_slice).unwrap_or(&[]);
+        let first = prims.first().ok_or_else(|| bad("mesh without primitives"))?;
+        let attrs = &first["attributes"];
+        let mut indices = Vec::new();
+        let mut primitives = Vec::new();
+        for p in prims {
+            if p["attributes"] != *attrs {
+                return Err(bad("primitives of one mesh with different vertices"));
             }
+            let ids = accessor(index(&p["indices"], "no indices")?, 5125, 1)?;
+            let start = indices.len() as u32;
+            indices.extend(
+                ids.chunks_exact(4)
+                    .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])),
+            );
+            primitives.push(BakedPrimitive {
+                material: p["material"].as_u64().unwrap_or(0) as u32,
+                first: start,
+                count: indices.len() as u32 - start,
+            });
+        }
+        let matrix = match node["matrix"].as_array() {
+            Some(m) if m.len() == 16 => glam::Mat4::from_cols_slice(&f32s(&node["matrix"])),
             Some(_) => return Err(bad("node matrix")),
             None => glam::Mat4::IDENTITY,
         };
@@ -332,9 +684,10 @@ pub fn read_glb(bytes: &[u8]) -> Result<Vec<BakedMesh>, BakeOutputError> {
             colors: vec3(&attrs["COLOR_0"])?,
             radiosity: vec3(&attrs["_RADIOSITY"])?,
             indices,
+            primitives,
         };
         check(&m).map_err(|e| bad(&e.to_string()))?;
-        out.push(m);
+        scene.meshes.push(m);
     }
-    Ok(out)
+    Ok(scene)
 }

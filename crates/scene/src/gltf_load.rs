@@ -616,17 +616,40 @@ fn convert_material(m: &gltf::Material, ctx: &mut Ctx, scene: &mut Scene) -> Res
             value: format!("emissiveFactor × strength = {emission}"),
         });
     }
+    let (specular, shininess) = blinn_phong_from_pbr(factor, pbr.metallic_factor(), pbr.roughness_factor());
     Ok(Material {
         name,
         diffuse,
         base_color_factor: factor,
         base_color_texture: base_tex,
         emission,
-        specular: Vec3::ZERO,
-        shininess: 0.0,
+        specular,
+        shininess,
         metallic: pbr.metallic_factor(),
         roughness: pbr.roughness_factor(),
     })
+}
+
+/// The render-time Blinn-Phong terms of a metallic-roughness material:
+/// `Ks` is the Fresnel reflectance at normal incidence, 0.04 for
+/// dielectrics blending to the base colour for metals; `Ns = 2 / α² − 2`
+/// with `α = roughness²`, the exponent whose Blinn-Phong lobe matches a
+/// Beckmann lobe of that roughness (Walter et al. 2007), kept in [1, 2048].
+pub fn blinn_phong_from_pbr(base: Vec3, metallic: f32, roughness: f32) -> (Vec3, f32) {
+    let metallic = if metallic.is_finite() {
+        metallic.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let roughness = if roughness.is_finite() {
+        roughness.clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    let ks = Vec3::splat(0.04).lerp(base.clamp(Vec3::ZERO, Vec3::ONE), metallic);
+    let alpha = (roughness * roughness).max(1e-3);
+    let ns = (2.0 / (alpha * alpha) - 2.0).clamp(1.0, 2048.0);
+    (ks, ns)
 }
 
 #[cfg(test)]

@@ -40,6 +40,7 @@ use std::io::Read;
 use std::path::Path;
 
 pub use error::SceneError;
+pub use gltf_load::blinn_phong_from_pbr;
 pub use model::{
     Camera, Instance, Light, Material, Mesh, ObjectOverrides, Scene, Sky, Texture, DEFAULT_ALBEDO, MAX_REFLECTANCE,
 };

@@ -102,9 +102,10 @@ pub struct Material {
     pub base_color_texture: Option<u32>,
     /// Emitted radiance per channel (W·sr⁻¹·m⁻²), ≥ 0.
     pub emission: Vec3,
-    /// Specular colour for render-time Blinn-Phong (OBJ `Ks`).
+    /// Specular colour for render-time Blinn-Phong (OBJ `Ks`; for glTF derived
+    /// from metallic and roughness, see [`crate::blinn_phong_from_pbr`]).
     pub specular: Vec3,
-    /// Blinn-Phong exponent (OBJ `Ns`).
+    /// Blinn-Phong exponent (OBJ `Ns`; derived for glTF).
     pub shininess: f32,
     /// glTF metallic factor (0 for OBJ).
     pub metallic: f32,
