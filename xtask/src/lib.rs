@@ -11,8 +11,10 @@ macro_rules! outln {
 
 pub mod bench;
 pub mod compare;
+pub mod goldens;
 pub mod pipeline;
 pub mod preview;
+pub mod render;
 pub mod solve;
 
 use std::path::PathBuf;

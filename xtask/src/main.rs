@@ -5,6 +5,8 @@
 //! | `cargo xtask bake [SCENE] [--out DIR] [--until STAGE]` | runs the pipeline; with no SCENE, the bundled Cornell box |
 //! | `cargo xtask gen cad:20k --out cad.obj` | writes a generated CAD-like scene as OBJ + MTL |
 //! | `cargo xtask bench preprocess` | load + both hierarchies on Sponza and generated CAD scenes: time and peak memory |
+//! | `cargo xtask render SCENE_OR_BAKE --out DIR` | renders a bake (or bakes a scene first) to PNG, and linear EXR with `--exr` |
+//! | `cargo xtask bless` | re-renders the golden images in `tests/goldens/` (after checking a change is intended) |
 //! | `cargo xtask compare A.glb B.glb` | area-weighted difference of A's radiosity from reference B's (same scene) |
 //! | `cargo xtask bench rays` | ray casting throughput on Sponza, one core and all cores |
 //! | `cargo xtask bench solve` | the solve on the Cornell box, Sponza (volume clusters and all pairs) and the CAD tessellation ladder |
@@ -61,6 +63,34 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Render a bake headless: DIR/render-CAMERA.png (and .exr).
+    Render {
+        /// A `baked.glb`, or a scene (file or `cad:…`) to bake into DIR first.
+        scene: String,
+        /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Width in pixels.
+        #[arg(long, default_value_t = 960)]
+        width: u32,
+        /// Height in pixels.
+        #[arg(long, default_value_t = 720)]
+        height: u32,
+        /// Only this camera (default: every camera of the bake, or a view fitted to it).
+        #[arg(long)]
+        camera: Option<String>,
+        /// Specular term.
+        #[arg(long, value_enum, default_value = "pixel")]
+        specular: xtask::render::Specular,
+        /// Exposure of the PNG.
+        #[arg(long, value_enum, default_value = "baked")]
+        exposure: xtask::render::Exposure,
+        /// Also write linear radiance (W·sr⁻¹·m⁻² per channel) as OpenEXR.
+        #[arg(long)]
+        exr: bool,
+    },
+    /// Re-render the golden images (`tests/goldens/`) that the tests compare against.
+    Bless,
     /// Compare two bakes of the same scene: A's radiosity against reference B's.
     Compare {
         /// The bake to measure (`baked.glb`).
@@ -121,6 +151,50 @@ fn run() -> Result<()> {
                 "results: {}\n",
                 std::fs::canonicalize(&out).unwrap_or(out).display()
             ));
+            Ok(())
+        }
+        Command::Render {
+            scene,
+            out,
+            width,
+            height,
+            camera,
+            specular,
+            exposure,
+            exr,
+        } => {
+            let path = PathBuf::from(&scene);
+            let is_glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
+            let bake = if is_glb && xtask::render::read_bake(&path).is_ok() {
+                xtask::render::read_bake(&path)?
+            } else {
+                let src = SceneSource::parse(&scene)?;
+                let (_, report) = pipeline::bake(&src, Stage::Output, true, None, &out)?;
+                pipeline::write_atomic(&out.join("report.json"), &serde_json::to_vec_pretty(&report)?)?;
+                xtask::render::read_bake(&out.join("baked.glb"))?
+            };
+            let opts = xtask::render::RenderOptions {
+                width,
+                height,
+                camera,
+                specular,
+                exposure,
+                exr,
+            };
+            let written = xtask::render::render_bake(&bake, &out, &opts)?;
+            let r = xtask::render::renderer().map_err(|e| anyhow::anyhow!("{e}"))?;
+            outln!("adapter: {}", r.adapter_name());
+            for w in written {
+                outln!("wrote {}", w.display());
+            }
+            Ok(())
+        }
+        Command::Bless => {
+            for p in xtask::goldens::bless()? {
+                outln!("blessed {}", p.display());
+            }
+            let r = xtask::render::renderer().map_err(|e| anyhow::anyhow!("{e}"))?;
+            outln!("adapter: {}", r.adapter_name());
             Ok(())
         }
         Command::Compare { a, b } => {

@@ -317,7 +317,7 @@ pub fn solve(
                     gathered: None,
                 };
                 let name = format!("iter-{:03}.png", solver.stats.iterations.len());
-                write_preview(scene, &build_meshes(scene, &partial), &dir.join(name))?;
+                write_preview(scene, &build_scene(scene, &partial, clusters), &dir.join(name))?;
                 last_preview = Some(Instant::now());
             }
         }
@@ -395,7 +395,7 @@ pub fn write_output(
     let glb = lightbake::write_scene_glb(&baked)?;
     crate::pipeline::write_atomic(path, &glb)?;
     let dir = path.parent().unwrap_or(std::path::Path::new(".")).join("preview");
-    write_preview(scene, meshes, &dir.join("final.png"))?;
+    write_preview(scene, &baked, &dir.join("final.png"))?;
     Ok(OutputStats {
         vertices,
         triangles,
@@ -405,8 +405,26 @@ pub fn write_output(
 }
 
 /// Renders the CPU preview of `meshes` to a PNG at `path`.
-pub fn write_preview(scene: &Scene, meshes: &[lightbake::BakedMesh], path: &std::path::Path) -> Result<()> {
-    let img = crate::preview::render(meshes, scene.cameras.first(), 640, 480);
+pub fn write_preview(scene: &Scene, baked: &lightbake::BakedScene, path: &std::path::Path) -> Result<()> {
+    // Through the renderer where there is an adapter, exposed over the
+    // pixels in view; the CPU preview otherwise.
+    if let Ok(r) = crate::render::renderer() {
+        let gpu = r.upload(baked)?;
+        let camera = baked
+            .cameras
+            .first()
+            .cloned()
+            .unwrap_or_else(|| render_gl11::default_camera(baked));
+        let opts = crate::render::RenderOptions {
+            width: 640,
+            height: 480,
+            exposure: crate::render::Exposure::Auto,
+            ..Default::default()
+        };
+        crate::render::render_to(&gpu, &camera, &opts, &path.with_extension(""))?;
+        return Ok(());
+    }
+    let img = crate::preview::render(&baked.meshes, scene.cameras.first(), 640, 480);
     let mut png = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
     crate::pipeline::write_atomic(path, &png)

@@ -1,0 +1,166 @@
+// The thesis's OpenGL 1.1 lighting combination (§6.5), in one pipeline:
+//   diffuse and ambient material black, so lighting adds only specular;
+//   emission = the per-vertex radiosity colour (COLOR_0, tone mapped);
+//   + light map (texture environment ADD; a black 1×1 map on vertex-lit
+//     surfaces, black vertex colours on light-mapped ones);
+//   × base texture (MODULATE; white 1×1 when there is none);
+//   then the environment map as DECAL (sphere-mapped; a transparent 1×1
+//   map when there is none).
+// Specular is Blinn-Phong from the scene's point, spot and directional
+// lights, per vertex as in GL 1.1 or per pixel.
+
+struct Light {
+    // xyz position (point, spot); w kind: 0 point, 1 spot, 2 directional.
+    position: vec4<f32>,
+    // xyz: spot axis or travel direction (unit); w: cos of the outer cone.
+    direction: vec4<f32>,
+    // rgb: radiant intensity (W/sr) or irradiance (W/m²); w: cos of the inner cone.
+    strength: vec4<f32>,
+};
+
+struct Globals {
+    view_proj: mat4x4<f32>,
+    eye: vec4<f32>,
+    // x: tone-map scale, y: white point, z: output (0 display, 1 radiance),
+    // w: specular (0 off, 1 per vertex, 2 per pixel).
+    tone: vec4<f32>,
+    // x: number of lights.
+    counts: vec4<u32>,
+};
+
+struct Material {
+    // rgb: Ks; w: Ns.
+    specular: vec4<f32>,
+};
+
+@group(0) @binding(0) var<uniform> g: Globals;
+@group(0) @binding(1) var<storage, read> lights: array<Light>;
+@group(1) @binding(0) var<uniform> material: Material;
+@group(1) @binding(1) var base_texture: texture_2d<f32>;
+@group(1) @binding(2) var light_map: texture_2d<f32>;
+@group(1) @binding(3) var environment: texture_2d<f32>;
+@group(1) @binding(4) var linear_sampler: sampler;
+
+struct VertexIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) color: vec3<f32>,
+    @location(3) radiosity: vec3<f32>,
+    @location(4) uv: vec2<f32>,
+    @location(5) light_map_uv: vec2<f32>,
+};
+
+struct VertexOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) color: vec3<f32>,
+    @location(3) radiosity: vec3<f32>,
+    @location(4) uv: vec2<f32>,
+    @location(5) light_map_uv: vec2<f32>,
+    @location(6) specular: vec3<f32>,
+};
+
+const PI: f32 = 3.14159265358979;
+
+// Reflected radiance of the specular lobe: the energy-normalised
+// Blinn-Phong BRDF Ks (Ns + 8) / (8π) (n·h)^Ns times the irradiance
+// E⊥ (n·l) each light gives. No shadows, as in fixed-function GL.
+fn blinn_phong(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+    let ks = material.specular.rgb;
+    let ns = material.specular.w;
+    if (max(ks.r, max(ks.g, ks.b)) <= 0.0) {
+        return vec3<f32>(0.0);
+    }
+    let v = normalize(g.eye.xyz - p);
+    var sum = vec3<f32>(0.0);
+    for (var i = 0u; i < g.counts.x; i = i + 1u) {
+        let light = lights[i];
+        let kind = u32(light.position.w);
+        var l: vec3<f32>;
+        var e: vec3<f32>;
+        if (kind == 2u) {
+            l = -light.direction.xyz;
+            e = light.strength.rgb;
+        } else {
+            let d = light.position.xyz - p;
+            let r2 = max(dot(d, d), 1e-12);
+            l = d * inverseSqrt(r2);
+            e = light.strength.rgb / r2;
+            if (kind == 1u) {
+                let c = dot(light.direction.xyz, -l);
+                let co = light.direction.w;
+                let ci = light.strength.w;
+                var t = 0.0;
+                if (ci > co) {
+                    t = clamp((c - co) / (ci - co), 0.0, 1.0);
+                } else if (c >= co) {
+                    t = 1.0;
+                }
+                e = e * t * t;
+            }
+        }
+        let nl = dot(n, l);
+        if (nl > 0.0) {
+            let h = normalize(l + v);
+            let nh = max(dot(n, h), 0.0);
+            sum = sum + e * nl * pow(nh, ns);
+        }
+    }
+    return ks * sum * ((ns + 8.0) / (8.0 * PI));
+}
+
+// The bake's global Reinhard operator (lightbake::ToneMapping), so that
+// render-time light lands in the same display range as COLOR_0.
+fn tone_map(c: vec3<f32>) -> vec3<f32> {
+    let lw = dot(c, vec3<f32>(0.2126, 0.7152, 0.0722));
+    if (lw <= 0.0) {
+        return vec3<f32>(0.0);
+    }
+    let w2 = max(g.tone.y * g.tone.y, 1e-30);
+    let l = lw * g.tone.x;
+    let ld = l * (1.0 + l / w2) / (1.0 + l);
+    return clamp(c * (ld / lw), vec3<f32>(0.0), vec3<f32>(1.0));
+}
+
+@vertex
+fn vs_main(in: VertexIn) -> VertexOut {
+    var out: VertexOut;
+    out.clip = g.view_proj * vec4<f32>(in.position, 1.0);
+    out.world = in.position;
+    out.normal = in.normal;
+    out.color = in.color;
+    out.radiosity = in.radiosity;
+    out.uv = in.uv;
+    out.light_map_uv = in.light_map_uv;
+    out.specular = vec3<f32>(0.0);
+    if (u32(g.tone.w) == 1u) {
+        out.specular = blinn_phong(in.position, normalize(in.normal));
+    }
+    return out;
+}
+
+@fragment
+fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
+    let n = normalize(in.normal);
+    var specular = in.specular;
+    if (u32(g.tone.w) == 2u) {
+        specular = blinn_phong(in.world, n);
+    }
+    let base = textureSample(base_texture, linear_sampler, in.uv).rgb;
+    let light_mapped = textureSample(light_map, linear_sampler, in.light_map_uv).rgb;
+    // Sphere map of the reflected view vector (GL_SPHERE_MAP), world axes.
+    let v = normalize(g.eye.xyz - in.world);
+    let r = reflect(-v, n);
+    let m = 2.0 * sqrt(r.x * r.x + r.y * r.y + (r.z + 1.0) * (r.z + 1.0));
+    let env = textureSample(environment, linear_sampler, r.xy / max(m, 1e-6) + vec2<f32>(0.5));
+    if (u32(g.tone.z) == 1u) {
+        // Linear radiance for comparison with reference renderers: the baked
+        // radiosity over π plus the specular radiance (light maps and the
+        // environment are display-space and are left out).
+        return vec4<f32>((in.radiosity / PI + specular) * base, 1.0);
+    }
+    let lit = in.color + tone_map(specular) + light_mapped;
+    let modulated = lit * base;
+    return vec4<f32>(mix(modulated, env.rgb, env.a), 1.0);
+}

@@ -1,0 +1,824 @@
+//! Stage 5: renders what a bake wrote (`baked.glb`), with the thesis's
+//! OpenGL 1.1 lighting combination (§6.5) in WGSL on wgpu.
+//!
+//! The combination, in one pipeline state for every surface
+//! (`src/gl11.wgsl`):
+//! - diffuse and ambient are black, so lighting adds only specular;
+//! - emission is the per-vertex radiosity colour (`COLOR_0`);
+//! - light-mapped surfaces add their light map (texture environment ADD);
+//!   vertex-lit surfaces get a black 1×1 light map and light-mapped ones
+//!   black vertex colours, so one state serves both;
+//! - specular is Blinn-Phong from the scene's point, spot and directional
+//!   lights with the material's Ks/Ns ([`SpecularMode::PerVertex`] as in GL
+//!   1.1, or [`SpecularMode::PerPixel`]), energy-normalised
+//!   (`Ks (Ns + 8) / 8π (n·h)^Ns E⊥ (n·l)`) and tone mapped with the bake's
+//!   operator, so that it lands in the same display range as `COLOR_0`;
+//! - the base texture modulates the sum, and an environment map is applied
+//!   as decal (sphere-mapped), as in the thesis's fig. 6.4 (white and
+//!   transparent 1×1 textures where a bake has none).
+//!
+//! [`Output::Radiance`] instead writes linear radiance (`_RADIOSITY / π`
+//! plus specular radiance) for comparison with reference renderers, to be
+//! saved as EXR.
+//!
+//! Main types: [`Renderer`] (a device, headless), [`GpuScene`] (a baked
+//! scene uploaded), [`View`] and [`Frame`]. The crate reads only the baked
+//! output (`lightbake`'s scene types); it never sees the solver.
+//!
+//! ```no_run
+//! use render_gl11::{Renderer, View, Output, SpecularMode, default_camera};
+//! let bytes = std::fs::read("out/baked.glb").unwrap();
+//! let scene = lightbake::read_scene_glb(&bytes).unwrap();
+//! let renderer = Renderer::new().unwrap(); // Err(NoAdapter) without a GPU or lavapipe
+//! let gpu = renderer.upload(&scene).unwrap();
+//! let camera = scene.cameras.first().cloned().unwrap_or_else(|| default_camera(&scene));
+//! let view = View { camera, width: 640, height: 480, specular: SpecularMode::PerPixel, output: Output::Display };
+//! let frame = renderer.render(&gpu, &view).unwrap();
+//! frame.save_png(std::path::Path::new("out/render.png")).unwrap();
+//! ```
+#![deny(missing_docs)]
+
+use std::path::Path;
+
+use bytemuck::{Pod, Zeroable};
+use glam::{Mat3, Mat4, Vec3};
+use lightbake::{BakedCamera, BakedLight, BakedScene};
+use wgpu::util::DeviceExt;
+
+/// The WGSL source of the renderer's one pipeline.
+pub const SHADER: &str = include_str!("gl11.wgsl");
+
+/// Why rendering failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RenderError {
+    /// No GPU and no software adapter (install `mesa-vulkan-drivers` for lavapipe).
+    #[error("no graphics adapter: {0} (install mesa-vulkan-drivers for a software one)")]
+    NoAdapter(String),
+    /// The adapter refused a device.
+    #[error("the adapter refused a device: {0}")]
+    Device(String),
+    /// A frame size of zero or beyond the adapter's limit.
+    #[error("frame size {width}×{height} is not renderable (limit {limit})")]
+    Size {
+        /// Width asked for.
+        width: u32,
+        /// Height asked for.
+        height: u32,
+        /// Largest texture side.
+        limit: u32,
+    },
+    /// Reading the frame back failed.
+    #[error("reading the frame back: {0}")]
+    Readback(String),
+    /// Writing an image failed.
+    #[error("writing {path}: {cause}")]
+    Write {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        cause: String,
+    },
+}
+
+/// How specular light is evaluated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum SpecularMode {
+    /// No specular term: the baked diffuse light only.
+    Off,
+    /// Per vertex and interpolated, as fixed-function OpenGL 1.1 does.
+    PerVertex,
+    /// Per pixel.
+    #[default]
+    PerPixel,
+}
+
+/// What a frame holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Output {
+    /// Display colours, 8-bit sRGB.
+    #[default]
+    Display,
+    /// Linear radiance, 32-bit float per channel (for EXR).
+    Radiance,
+}
+
+/// One frame to render.
+#[derive(Clone, Debug, PartialEq)]
+pub struct View {
+    /// The camera.
+    pub camera: BakedCamera,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Specular evaluation.
+    pub specular: SpecularMode,
+    /// Display colours or linear radiance.
+    pub output: Output,
+}
+
+/// A rendered frame, rows top to bottom.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `Display`: RGBA8 sRGB, 4 bytes a pixel.
+    pub rgba8: Vec<u8>,
+    /// `Radiance`: linear RGBA, 4 floats a pixel.
+    pub radiance: Vec<f32>,
+}
+
+impl Frame {
+    /// Writes the display colours as PNG (atomically: a temporary file,
+    /// then a rename).
+    pub fn save_png(&self, path: &Path) -> Result<(), RenderError> {
+        let img = image::RgbaImage::from_raw(self.width, self.height, self.rgba8.clone()).ok_or_else(|| {
+            RenderError::Write {
+                path: path.display().to_string(),
+                cause: "this frame holds no display colours".into(),
+            }
+        })?;
+        save_atomic(path, |tmp| img.save_with_format(tmp, image::ImageFormat::Png))
+    }
+
+    /// Writes the linear radiance as OpenEXR (32-bit float RGBA).
+    pub fn save_exr(&self, path: &Path) -> Result<(), RenderError> {
+        let img = image::Rgba32FImage::from_raw(self.width, self.height, self.radiance.clone()).ok_or_else(|| {
+            RenderError::Write {
+                path: path.display().to_string(),
+                cause: "this frame holds no radiance".into(),
+            }
+        })?;
+        save_atomic(path, |tmp| img.save_with_format(tmp, image::ImageFormat::OpenExr))
+    }
+}
+
+fn save_atomic(path: &Path, write: impl FnOnce(&Path) -> image::ImageResult<()>) -> Result<(), RenderError> {
+    let err = |cause: String| RenderError::Write {
+        path: path.display().to_string(),
+        cause,
+    };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
+    }
+    let tmp = path.with_extension(format!(
+        "tmp{}.{}",
+        std::process::id(),
+        path.extension().and_then(|e| e.to_str()).unwrap_or("img")
+    ));
+    write(&tmp).map_err(|e| err(e.to_string()))?;
+    std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
+}
+
+/// A camera that frames the whole scene: looking at the centre of its
+/// bounds from the front (+z), a little above and to the right, far
+/// enough that the bounding sphere fits a 45° vertical view.
+pub fn default_camera(scene: &BakedScene) -> BakedCamera {
+    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    for m in &scene.meshes {
+        for p in &m.positions {
+            let w = m.world_from_object.transform_point3(Vec3::from(*p));
+            lo = lo.min(w);
+            hi = hi.max(w);
+        }
+    }
+    if !lo.is_finite() || !hi.is_finite() {
+        (lo, hi) = (Vec3::splat(-1.0), Vec3::splat(1.0));
+    }
+    let centre = (lo + hi) * 0.5;
+    let radius = ((hi - lo).length() * 0.5).max(1e-6);
+    let fov = 45f32.to_radians();
+    let dir = Vec3::new(0.35, 0.3, 1.0).normalize();
+    BakedCamera {
+        name: "default".into(),
+        position: (centre + dir * (radius / (fov * 0.5).sin())).to_array(),
+        target: centre.to_array(),
+        up: [0.0, 1.0, 0.0],
+        fov_y: fov,
+    }
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct Vertex {
+    position: [f32; 3],
+    normal: [f32; 3],
+    color: [f32; 3],
+    radiosity: [f32; 3],
+    uv: [f32; 2],
+    light_map_uv: [f32; 2],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct Globals {
+    view_proj: [[f32; 4]; 4],
+    eye: [f32; 4],
+    tone: [f32; 4],
+    counts: [u32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct GpuLight {
+    position: [f32; 4],
+    direction: [f32; 4],
+    strength: [f32; 4],
+}
+
+/// A baked scene on the device: one vertex buffer (world space), one
+/// index buffer, one draw per material run.
+pub struct GpuScene {
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    /// (material bind group index, first index, index count)
+    draws: Vec<(usize, u32, u32)>,
+    materials: Vec<wgpu::BindGroup>,
+    lights: wgpu::Buffer,
+    light_count: u32,
+    tone: [f32; 2],
+    triangles: u64,
+}
+
+impl GpuScene {
+    /// Triangles drawn per frame.
+    pub fn triangle_count(&self) -> u64 {
+        self.triangles
+    }
+}
+
+/// A wgpu device with the renderer's pipelines, headless.
+pub struct Renderer {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    adapter: String,
+    globals_layout: wgpu::BindGroupLayout,
+    material_layout: wgpu::BindGroupLayout,
+    display: wgpu::RenderPipeline,
+    radiance: wgpu::RenderPipeline,
+    white: wgpu::TextureView,
+    black: wgpu::TextureView,
+    clear: wgpu::TextureView,
+    sampler: wgpu::Sampler,
+}
+
+const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+const DISPLAY: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const RADIANCE: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+
+impl Renderer {
+    /// Opens the first adapter wgpu offers (`WGPU_BACKEND=vulkan|gl`
+    /// chooses the backend; lavapipe or llvmpipe serve without a GPU).
+    pub fn new() -> Result<Self, RenderError> {
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            apply_limit_buckets: false,
+        }))
+        .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
+        Self::with_adapter(&adapter)
+    }
+
+    /// Sets the renderer up on a given adapter (a viewer passes the one
+    /// that serves its window).
+    pub fn with_adapter(adapter: &wgpu::Adapter) -> Result<Self, RenderError> {
+        let info = adapter.get_info();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("render-gl11"),
+            required_features: wgpu::Features::empty(),
+            required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
+            ..Default::default()
+        }))
+        .map_err(|e| RenderError::Device(e.to_string()))?;
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("gl11.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        });
+        let globals_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("globals"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: true },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+            ],
+        });
+        let texture_entry = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::FRAGMENT,
+            ty: wgpu::BindingType::Texture {
+                sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                view_dimension: wgpu::TextureViewDimension::D2,
+                multisampled: false,
+            },
+            count: None,
+        };
+        let material_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("material"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+                texture_entry(1),
+                texture_entry(2),
+                texture_entry(3),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 4,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("gl11"),
+            bind_group_layouts: &[Some(&globals_layout), Some(&material_layout)],
+            immediate_size: 0,
+        });
+        let attributes = wgpu::vertex_attr_array![
+            0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Float32x3, 4 => Float32x2, 5 => Float32x2
+        ];
+        let pipeline = |format: wgpu::TextureFormat| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("gl11"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<Vertex>() as u64,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &attributes,
+                    })],
+                },
+                // No culling: baked surfaces are seen from both sides, as
+                // with GL 1.1's defaults.
+                primitive: wgpu::PrimitiveState {
+                    topology: wgpu::PrimitiveTopology::TriangleList,
+                    cull_mode: None,
+                    ..Default::default()
+                },
+                // Reversed depth (1 near, 0 at infinity): no far plane, and
+                // precision for scenes of any scale.
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Greater),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some("fs_main"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format,
+                        blend: None,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let display = pipeline(DISPLAY);
+        let radiance = pipeline(RADIANCE);
+        let solid = |rgba: [u8; 4]| {
+            device
+                .create_texture_with_data(
+                    &queue,
+                    &wgpu::TextureDescriptor {
+                        label: Some("1×1"),
+                        size: wgpu::Extent3d {
+                            width: 1,
+                            height: 1,
+                            depth_or_array_layers: 1,
+                        },
+                        mip_level_count: 1,
+                        sample_count: 1,
+                        dimension: wgpu::TextureDimension::D2,
+                        format: wgpu::TextureFormat::Rgba8Unorm,
+                        usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                        view_formats: &[],
+                    },
+                    wgpu::util::TextureDataOrder::LayerMajor,
+                    &rgba,
+                )
+                .create_view(&Default::default())
+        };
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("linear"),
+            address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::Repeat,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
+        Ok(Renderer {
+            adapter: format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type),
+            white: solid([255; 4]),
+            black: solid([0, 0, 0, 255]),
+            clear: solid([0; 4]),
+            device,
+            queue,
+            globals_layout,
+            material_layout,
+            display,
+            radiance,
+            sampler,
+        })
+    }
+
+    /// The adapter's name, backend and kind.
+    pub fn adapter_name(&self) -> &str {
+        &self.adapter
+    }
+
+    /// The device, for callers that draw more (a viewer's overlays).
+    pub fn device(&self) -> &wgpu::Device {
+        &self.device
+    }
+
+    /// Uploads a baked scene: vertices to world space, one draw per
+    /// material run, the lights, the tone mapping.
+    pub fn upload(&self, scene: &BakedScene) -> Result<GpuScene, RenderError> {
+        let mut vertices = Vec::new();
+        let mut indices = Vec::new();
+        let mut draws = Vec::new();
+        for m in &scene.meshes {
+            let base = vertices.len() as u32;
+            let xf = m.world_from_object;
+            let nxf = Mat3::from_mat4(xf).inverse().transpose();
+            for i in 0..m.positions.len() {
+                vertices.push(Vertex {
+                    position: xf.transform_point3(Vec3::from(m.positions[i])).to_array(),
+                    normal: (nxf * Vec3::from(m.normals[i])).normalize_or_zero().to_array(),
+                    color: m.colors[i],
+                    radiosity: m.radiosity[i],
+                    uv: m.uvs.as_ref().map_or([0.0; 2], |u| u[i]),
+                    light_map_uv: [0.0; 2],
+                });
+            }
+            let first = indices.len() as u32;
+            indices.extend(m.indices.iter().map(|&i| i + base));
+            if m.primitives.is_empty() {
+                draws.push((0, first, m.indices.len() as u32));
+            } else {
+                for p in &m.primitives {
+                    draws.push((p.material as usize, first + p.first, p.count));
+                }
+            }
+        }
+        let n_materials = scene.materials.len().max(1);
+        let materials = (0..n_materials)
+            .map(|i| {
+                let (ks, ns) = scene
+                    .materials
+                    .get(i)
+                    .map_or(([0.0; 3], 1.0), |m| (m.specular, m.shininess.max(1.0)));
+                let uniform = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("material"),
+                    contents: bytemuck::cast_slice(&[ks[0], ks[1], ks[2], ns]),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                });
+                self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("material"),
+                    layout: &self.material_layout,
+                    entries: &[
+                        wgpu::BindGroupEntry {
+                            binding: 0,
+                            resource: uniform.as_entire_binding(),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 1,
+                            resource: wgpu::BindingResource::TextureView(&self.white),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 2,
+                            resource: wgpu::BindingResource::TextureView(&self.black),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 3,
+                            resource: wgpu::BindingResource::TextureView(&self.clear),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 4,
+                            resource: wgpu::BindingResource::Sampler(&self.sampler),
+                        },
+                    ],
+                })
+            })
+            .collect();
+        let draws: Vec<(usize, u32, u32)> = draws
+            .into_iter()
+            .map(|(m, f, c)| (m.min(n_materials - 1), f, c))
+            .filter(|d| d.2 > 0)
+            .collect();
+        let mut lights: Vec<GpuLight> = scene.lights.iter().map(gpu_light).collect();
+        let light_count = lights.len() as u32;
+        if lights.is_empty() {
+            lights.push(GpuLight::zeroed()); // a storage buffer may not be empty
+        }
+        let tone = scene.tone_mapping.map_or([1.0, 1.0], |t| [t.scale, t.white]);
+        let triangles = indices.len() as u64 / 3;
+        if indices.is_empty() {
+            indices.extend([0, 0, 0]);
+            vertices.push(Vertex::zeroed());
+        }
+        Ok(GpuScene {
+            vertices: self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("vertices"),
+                contents: bytemuck::cast_slice(&vertices),
+                usage: wgpu::BufferUsages::VERTEX,
+            }),
+            indices: self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("indices"),
+                contents: bytemuck::cast_slice(&indices),
+                usage: wgpu::BufferUsages::INDEX,
+            }),
+            draws,
+            materials,
+            lights: self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("lights"),
+                contents: bytemuck::cast_slice(&lights),
+                usage: wgpu::BufferUsages::STORAGE,
+            }),
+            light_count,
+            tone,
+            triangles,
+        })
+    }
+
+    /// The camera's view-projection (reversed depth, no far plane).
+    pub fn view_projection(camera: &BakedCamera, aspect: f32, scene_radius: f32) -> Mat4 {
+        let eye = Vec3::from(camera.position);
+        let dir = (Vec3::from(camera.target) - eye).normalize_or(Vec3::NEG_Z);
+        let up = Vec3::from(camera.up).normalize_or(Vec3::Y);
+        let up = if up.cross(dir).length_squared() < 1e-12 {
+            dir.any_orthonormal_vector()
+        } else {
+            up
+        };
+        let fov = if camera.fov_y > 0.0 && camera.fov_y < std::f32::consts::PI {
+            camera.fov_y
+        } else {
+            std::f32::consts::FRAC_PI_3
+        };
+        let near = (scene_radius * 1e-4).max(f32::MIN_POSITIVE);
+        glam::camera::rh::proj::directx::perspective_infinite_reverse(fov, aspect.max(1e-6), near)
+            * glam::camera::rh::view::look_to_mat4(eye, dir, up)
+    }
+
+    /// Renders one frame and reads it back.
+    pub fn render(&self, scene: &GpuScene, view: &View) -> Result<Frame, RenderError> {
+        let limit = self.device.limits().max_texture_dimension_2d;
+        if view.width == 0 || view.height == 0 || view.width > limit || view.height > limit {
+            return Err(RenderError::Size {
+                width: view.width,
+                height: view.height,
+                limit,
+            });
+        }
+        let (format, pipeline, bytes_per_pixel) = match view.output {
+            Output::Display => (DISPLAY, &self.display, 4u32),
+            Output::Radiance => (RADIANCE, &self.radiance, 16u32),
+        };
+        let size = wgpu::Extent3d {
+            width: view.width,
+            height: view.height,
+            depth_or_array_layers: 1,
+        };
+        let target = |format, usage| {
+            self.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("target"),
+                size,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let color = target(
+            format,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        );
+        let depth = target(DEPTH, wgpu::TextureUsages::RENDER_ATTACHMENT);
+        let radius = scene_radius_of(&view.camera);
+        let vp = Self::view_projection(&view.camera, view.width as f32 / view.height as f32, radius);
+        let globals = Globals {
+            view_proj: vp.to_cols_array_2d(),
+            eye: [
+                view.camera.position[0],
+                view.camera.position[1],
+                view.camera.position[2],
+                1.0,
+            ],
+            tone: [
+                scene.tone[0],
+                scene.tone[1],
+                match view.output {
+                    Output::Display => 0.0,
+                    Output::Radiance => 1.0,
+                },
+                match view.specular {
+                    SpecularMode::Off => 0.0,
+                    SpecularMode::PerVertex => 1.0,
+                    SpecularMode::PerPixel => 2.0,
+                },
+            ],
+            counts: [scene.light_count, 0, 0, 0],
+        };
+        let globals_buffer = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("globals"),
+            contents: bytemuck::bytes_of(&globals),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let globals_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("globals"),
+            layout: &self.globals_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: globals_buffer.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: scene.lights.as_entire_binding(),
+                },
+            ],
+        });
+        let row = (view.width * bytes_per_pixel).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: row as u64 * view.height as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        let color_view = color.create_view(&Default::default());
+        let depth_view = depth.create_view(&Default::default());
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("gl11"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &color_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(0.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &globals_group, &[]);
+            pass.set_vertex_buffer(0, scene.vertices.slice(..));
+            pass.set_index_buffer(scene.indices.slice(..), wgpu::IndexFormat::Uint32);
+            for &(material, first, count) in &scene.draws {
+                pass.set_bind_group(1, &scene.materials[material], &[]);
+                pass.draw_indexed(first..first + count, 0, 0..1);
+            }
+        }
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &color,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row),
+                    rows_per_image: Some(view.height),
+                },
+            },
+            size,
+        );
+        self.queue.submit([encoder.finish()]);
+        let slice = readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| RenderError::Readback(e.to_string()))?
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let data = slice
+            .get_mapped_range()
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let used = (view.width * bytes_per_pixel) as usize;
+        let mut bytes = Vec::with_capacity(used * view.height as usize);
+        for r in 0..view.height as usize {
+            bytes.extend_from_slice(&data[r * row as usize..r * row as usize + used]);
+        }
+        drop(data);
+        readback.unmap();
+        let mut frame = Frame {
+            width: view.width,
+            height: view.height,
+            rgba8: Vec::new(),
+            radiance: Vec::new(),
+        };
+        match view.output {
+            Output::Display => frame.rgba8 = bytes,
+            Output::Radiance => frame.radiance = bytemuck::cast_slice(&bytes).to_vec(),
+        }
+        Ok(frame)
+    }
+}
+
+/// A length for the near plane: the camera's distance to its target.
+fn scene_radius_of(camera: &BakedCamera) -> f32 {
+    (Vec3::from(camera.target) - Vec3::from(camera.position))
+        .length()
+        .max(1e-6)
+}
+
+fn gpu_light(l: &BakedLight) -> GpuLight {
+    let v4 = |v: [f32; 3], w: f32| [v[0], v[1], v[2], w];
+    let unit = |d: [f32; 3]| Vec3::from(d).normalize_or(Vec3::NEG_Y).to_array();
+    match *l {
+        BakedLight::Point { position, intensity } => GpuLight {
+            position: v4(position, 0.0),
+            direction: [0.0; 4],
+            strength: v4(intensity, 0.0),
+        },
+        BakedLight::Spot {
+            position,
+            direction,
+            intensity,
+            inner_cone,
+            outer_cone,
+        } => GpuLight {
+            position: v4(position, 1.0),
+            direction: v4(unit(direction), outer_cone.cos()),
+            strength: v4(intensity, inner_cone.cos()),
+        },
+        BakedLight::Directional { direction, irradiance } => GpuLight {
+            position: [0.0, 0.0, 0.0, 2.0],
+            direction: v4(unit(direction), 0.0),
+            strength: v4(irradiance, 0.0),
+        },
+    }
+}
+
+/// Parses and validates the shader with naga (all validation flags, all
+/// capabilities), as the tests do; returns naga's message on failure.
+pub fn validate_shader() -> Result<(), String> {
+    let module = naga::front::wgsl::parse_str(SHADER).map_err(|e| e.emit_to_string(SHADER))?;
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
+        .validate(&module)
+        .map(|_| ())
+        .map_err(|e| e.emit_to_string(SHADER))
+}

@@ -1,0 +1,151 @@
+//! The renderer against what it must reproduce: the shader validates, the
+//! baked colours come through unchanged, specular adds light where the
+//! Blinn-Phong lobe says, radiance is the radiosity over π.
+
+use lightbake::{BakedCamera, BakedLight, BakedMaterial, BakedMesh, BakedPrimitive, BakedScene, ToneMapping};
+use render_gl11::{Output, RenderError, Renderer, SpecularMode, View};
+
+/// A renderer, or `None` (with the reason printed) where no adapter exists
+/// at all; under CI that is a failure.
+pub fn renderer() -> Option<Renderer> {
+    match Renderer::new() {
+        Ok(r) => Some(r),
+        Err(RenderError::NoAdapter(why)) if std::env::var_os("CI").is_none() => {
+            eprintln!("skipping: no graphics adapter ({why}); install mesa-vulkan-drivers");
+            None
+        }
+        Err(e) => panic!("no renderer: {e}"),
+    }
+}
+
+/// A unit quad at z = 0 facing +z, colour `c` (display) and radiosity `b`.
+fn quad(c: [f32; 3], b: [f32; 3], material: u32) -> BakedMesh {
+    BakedMesh {
+        name: "quad".into(),
+        world_from_object: glam::Mat4::IDENTITY,
+        positions: vec![[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0]],
+        normals: vec![[0.0, 0.0, 1.0]; 4],
+        uvs: None,
+        colors: vec![c; 4],
+        radiosity: vec![b; 4],
+        indices: vec![0, 1, 2, 0, 2, 3],
+        primitives: vec![BakedPrimitive {
+            material,
+            first: 0,
+            count: 6,
+        }],
+    }
+}
+
+fn scene(ks: f32) -> BakedScene {
+    BakedScene {
+        meshes: vec![quad([0.25, 0.5, 0.75], [1.0, 2.0, 3.0], 0)],
+        materials: vec![BakedMaterial {
+            name: "m".into(),
+            specular: [ks; 3],
+            shininess: 50.0,
+        }],
+        lights: vec![BakedLight::Point {
+            position: [0.0, 0.0, 2.0],
+            intensity: [4.0; 3],
+        }],
+        cameras: vec![],
+        tone_mapping: Some(ToneMapping { scale: 1.0, white: 4.0 }),
+    }
+}
+
+fn view(specular: SpecularMode, output: Output) -> View {
+    View {
+        camera: BakedCamera {
+            name: "front".into(),
+            position: [0.0, 0.0, 3.0],
+            target: [0.0, 0.0, 0.0],
+            up: [0.0, 1.0, 0.0],
+            fov_y: 0.9,
+        },
+        width: 64,
+        height: 48,
+        specular,
+        output,
+    }
+}
+
+fn srgb(x: f32) -> u8 {
+    let e = if x <= 0.0031308 {
+        12.92 * x
+    } else {
+        1.055 * x.powf(1.0 / 2.4) - 0.055
+    };
+    (e * 255.0).round() as u8
+}
+
+fn pixel(f: &render_gl11::Frame, x: u32, y: u32) -> [u8; 4] {
+    let i = ((y * f.width + x) * 4) as usize;
+    [f.rgba8[i], f.rgba8[i + 1], f.rgba8[i + 2], f.rgba8[i + 3]]
+}
+
+#[test]
+fn the_shader_validates_with_naga() {
+    render_gl11::validate_shader().unwrap();
+}
+
+#[test]
+fn without_specular_the_baked_colour_is_the_pixel() {
+    let Some(r) = renderer() else { return };
+    let gpu = r.upload(&scene(0.5)).unwrap();
+    let f = r.render(&gpu, &view(SpecularMode::Off, Output::Display)).unwrap();
+    let want = [srgb(0.25), srgb(0.5), srgb(0.75), 255];
+    let got = pixel(&f, 32, 24);
+    assert!(
+        got.iter().zip(want).all(|(a, b)| (*a as i32 - b as i32).abs() <= 1),
+        "{got:?} against {want:?} on {}",
+        r.adapter_name()
+    );
+    // Outside the quad: the black clear colour.
+    assert_eq!(pixel(&f, 0, 0), [0, 0, 0, 255]);
+}
+
+#[test]
+fn specular_adds_a_highlight_under_the_light_per_pixel_and_per_vertex() {
+    let Some(r) = renderer() else { return };
+    let gpu = r.upload(&scene(0.5)).unwrap();
+    let off = r.render(&gpu, &view(SpecularMode::Off, Output::Display)).unwrap();
+    let pix = r.render(&gpu, &view(SpecularMode::PerPixel, Output::Display)).unwrap();
+    let vtx = r.render(&gpu, &view(SpecularMode::PerVertex, Output::Display)).unwrap();
+    let sum = |p: [u8; 4]| p[0] as u32 + p[1] as u32 + p[2] as u32;
+    // The light and the eye are on the quad's axis: the highlight is at the centre.
+    assert!(sum(pix.rgba8_at(32, 24)) > sum(off.rgba8_at(32, 24)) + 30);
+    // Per pixel it falls off towards the edge of the quad.
+    assert!(sum(pix.rgba8_at(32, 24)) > sum(pix.rgba8_at(50, 24)) + 30);
+    // Per vertex only the corners are lit (they are far off the lobe): the
+    // centre stays near the plain colour, as in GL 1.1.
+    assert!(sum(vtx.rgba8_at(32, 24)) < sum(pix.rgba8_at(32, 24)));
+    // No specular colour, no change.
+    let matte = r.upload(&scene(0.0)).unwrap();
+    let m = r
+        .render(&matte, &view(SpecularMode::PerPixel, Output::Display))
+        .unwrap();
+    assert_eq!(m.rgba8, off.rgba8);
+}
+
+#[test]
+fn radiance_output_is_radiosity_over_pi() {
+    let Some(r) = renderer() else { return };
+    let gpu = r.upload(&scene(0.0)).unwrap();
+    let f = r.render(&gpu, &view(SpecularMode::Off, Output::Radiance)).unwrap();
+    let i = ((24 * f.width + 32) * 4) as usize;
+    let got = &f.radiance[i..i + 3];
+    for (g, b) in got.iter().zip([1.0f32, 2.0, 3.0]) {
+        assert!((g - b / std::f32::consts::PI).abs() < 1e-5, "{got:?}");
+    }
+}
+
+trait At {
+    fn rgba8_at(&self, x: u32, y: u32) -> [u8; 4];
+}
+
+impl At for render_gl11::Frame {
+    fn rgba8_at(&self, x: u32, y: u32) -> [u8; 4] {
+        pixel(self, x, y)
+    }
+}

@@ -1,0 +1,86 @@
+//! Golden images: bakes of small scenes rendered headless through
+//! `render-gl11`. The `goldens` test compares fresh renders against
+//! `tests/goldens/NAME.png` with FLIP; `cargo xtask bless` rewrites them.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+
+use crate::render::{Exposure, RenderOptions, Specular};
+
+/// One golden image.
+#[derive(Clone, Copy, Debug)]
+pub struct Golden {
+    /// File stem under `tests/goldens/`.
+    pub name: &'static str,
+    /// Scene file, relative to the workspace root.
+    pub scene: &'static str,
+    /// The specular term.
+    pub specular: Specular,
+}
+
+/// Every golden the tests keep.
+pub const GOLDENS: &[Golden] = &[
+    Golden {
+        name: "cornell-vertex-lit",
+        scene: "fixtures/cornell-box/scene.toml",
+        specular: Specular::Off,
+    },
+    Golden {
+        name: "cornell-specular",
+        scene: "fixtures/cornell-box/specular.toml",
+        specular: Specular::Pixel,
+    },
+    Golden {
+        name: "cornell-specular-per-vertex",
+        scene: "fixtures/cornell-box/specular.toml",
+        specular: Specular::Vertex,
+    },
+];
+
+/// Side of every golden image, in pixels.
+pub const SIZE: u32 = 256;
+
+/// Where a golden lives.
+pub fn golden_path(g: &Golden) -> PathBuf {
+    crate::workspace_root()
+        .join("tests/goldens")
+        .join(format!("{}.png", g.name))
+}
+
+/// Bakes the golden's scene into `work` and renders it (the bake's first
+/// camera, the bake's own exposure).
+pub fn render_golden(g: &Golden, work: &Path) -> Result<image::RgbaImage> {
+    let src = crate::pipeline::SceneSource::File(crate::workspace_root().join(g.scene));
+    let out = work.join(g.name);
+    crate::pipeline::bake(&src, crate::pipeline::Stage::Output, true, None, &out)
+        .with_context(|| format!("baking {}", g.scene))?;
+    let bake = crate::render::read_bake(&out.join("baked.glb"))?;
+    let opts = RenderOptions {
+        width: SIZE,
+        height: SIZE,
+        camera: None,
+        specular: g.specular,
+        exposure: Exposure::Baked,
+        exr: false,
+    };
+    let written = crate::render::render_bake(&bake, &out, &opts)?;
+    let png = written.first().context("nothing rendered")?;
+    Ok(image::open(png)?.into_rgba8())
+}
+
+/// Re-renders every golden into `tests/goldens/`.
+pub fn bless() -> Result<Vec<PathBuf>> {
+    let work = std::env::temp_dir().join(format!("xtask-bless-{}", std::process::id()));
+    let mut written = Vec::new();
+    for g in GOLDENS {
+        let img = render_golden(g, &work)?;
+        let path = golden_path(g);
+        let mut bytes = Vec::new();
+        img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;
+        crate::pipeline::write_atomic(&path, &bytes)?;
+        written.push(path);
+    }
+    let _ = std::fs::remove_dir_all(&work);
+    Ok(written)
+}
