@@ -136,6 +136,7 @@ fn cornell_hierarchical_solution_matches_the_matrix_reference() {
         baked.volumes.as_ref().map(|v| &v.0),
         true,
         None,
+        None,
     )
     .unwrap();
     // Reference over the same triangles, with the same ray-cast visibility.

@@ -21,6 +21,9 @@ pub enum Which {
     Rays,
     /// The solve: first iterations, convergence, links, rays and memory.
     Solve,
+    /// Frames per second of a bake against plain local lighting, and the
+    /// output's triangle count against the input's.
+    Render,
 }
 
 /// One row of results.
@@ -38,6 +41,7 @@ fn default_scenes(which: Which) -> Vec<String> {
     match which {
         Which::Preprocess => vec![sponza, "cad:250k".into(), "cad:1M".into(), "cad:4M".into()],
         Which::Rays => vec![sponza],
+        Which::Render => vec![sponza],
         Which::Solve => {
             let f = |p: &str| crate::workspace_root().join(p).display().to_string();
             let mut v = vec![
@@ -62,6 +66,7 @@ pub fn run(which: Which, scenes: &[String], chunk: Option<usize>) -> Result<Vec<
         Which::Preprocess => preprocess(&scenes, chunk),
         Which::Rays => rays(&scenes, chunk),
         Which::Solve => solve(&scenes),
+        Which::Render => render(&scenes),
     }
 }
 
@@ -176,6 +181,66 @@ fn solve(scenes: &[String]) -> Result<Vec<Row>> {
             scene: s.clone(),
             values: r,
         });
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    Ok(rows)
+}
+
+fn render(scenes: &[String]) -> Result<Vec<Row>> {
+    use render_gl11::{Lighting, Output, SpecularMode, View};
+    let r = crate::render::renderer().map_err(|e| anyhow::anyhow!("{e}"))?;
+    outln!(
+        "adapter: {}; 1280×720, 60 frames after one warm-up, no readback\n",
+        r.adapter_name()
+    );
+    outln!("| scene | input triangles | output triangles | output vertices | lighting | specular | frames/s | vs baked, no specular |");
+    outln!("|---|---|---|---|---|---|---|---|");
+    let tmp = std::env::temp_dir().join(format!("xtask-bench-render-{}", std::process::id()));
+    let mut rows = Vec::new();
+    for s in scenes {
+        let src = SceneSource::parse(s)?;
+        let out = tmp.join(rows.len().to_string());
+        let (baked, _) = pipeline::bake(&src, pipeline::Stage::Output, true, None, &out)?;
+        let input = baked.scene.instanced_triangle_count();
+        let bake = crate::render::read_bake(&out.join("baked.glb"))?;
+        let vertices: usize = bake.meshes.iter().map(|m| m.positions.len()).sum();
+        let gpu = r.upload(&bake)?;
+        let camera = bake
+            .cameras
+            .first()
+            .cloned()
+            .unwrap_or_else(|| render_gl11::default_camera(&bake));
+        let cases = [
+            (Lighting::Baked, SpecularMode::Off, "baked", "off"),
+            (Lighting::Baked, SpecularMode::PerVertex, "baked", "per vertex"),
+            (Lighting::Baked, SpecularMode::PerPixel, "baked", "per pixel"),
+            (Lighting::Local, SpecularMode::PerPixel, "local (no bake)", "per pixel"),
+        ];
+        let mut base = None;
+        for (lighting, specular, lname, sname) in cases {
+            let view = View {
+                camera: camera.clone(),
+                width: 1280,
+                height: 720,
+                specular,
+                output: Output::Display,
+                lighting,
+                wireframe: false,
+            };
+            let frames = 60;
+            let secs = r.time_frames(&gpu, &view, frames)?;
+            let fps = frames as f64 / secs;
+            let b = *base.get_or_insert(fps);
+            outln!(
+                "| {s} | {input} | {} | {vertices} | {lname} | {sname} | {fps:.1} | {:.2}× |",
+                gpu.triangle_count(),
+                fps / b
+            );
+            rows.push(Row {
+                scene: s.clone(),
+                values: serde_json::json!({"lighting": lname, "specular": sname, "fps": fps, "input_triangles": input, "output_triangles": gpu.triangle_count(), "output_vertices": vertices, "adapter": r.adapter_name()}),
+            });
+        }
     }
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(rows)

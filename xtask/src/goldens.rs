@@ -63,6 +63,7 @@ pub fn render_golden(g: &Golden, work: &Path) -> Result<image::RgbaImage> {
         specular: g.specular,
         exposure: Exposure::Baked,
         exr: false,
+        lighting: crate::render::LightingChoice::Baked,
     };
     let written = crate::render::render_bake(&bake, &out, &opts)?;
     let png = written.first().context("nothing rendered")?;

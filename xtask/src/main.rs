@@ -6,9 +6,11 @@
 //! | `cargo xtask gen cad:20k --out cad.obj` | writes a generated CAD-like scene as OBJ + MTL |
 //! | `cargo xtask bench preprocess` | load + both hierarchies on Sponza and generated CAD scenes: time and peak memory |
 //! | `cargo xtask render SCENE_OR_BAKE --out DIR` | renders a bake (or bakes a scene first) to PNG, and linear EXR with `--exr` |
+//! | `cargo xtask view [SCENE]` | a window showing the bake live as it solves (keys in `xtask::view`) |
 //! | `cargo xtask bless` | re-renders the golden images in `tests/goldens/` (after checking a change is intended) |
 //! | `cargo xtask compare A.glb B.glb` | area-weighted difference of A's radiosity from reference B's (same scene) |
 //! | `cargo xtask bench rays` | ray casting throughput on Sponza, one core and all cores |
+//! | `cargo xtask bench render` | frames per second of baked Sponza against plain local lighting; output against input triangles |
 //! | `cargo xtask bench solve` | the solve on the Cornell box, Sponza (volume clusters and all pairs) and the CAD tessellation ladder |
 //!
 //! SCENE is a `.gltf`, `.glb`, `.obj`, `.obj.gz` or `.toml` scene file, or
@@ -88,6 +90,26 @@ enum Command {
         /// Also write linear radiance (W·sr⁻¹·m⁻² per channel) as OpenEXR.
         #[arg(long)]
         exr: bool,
+        /// The baked light, or plain local lighting from the scene's lights for comparison.
+        #[arg(long, value_enum, default_value = "baked")]
+        lighting: xtask::render::LightingChoice,
+    },
+    /// Open a window that shows the scene while it bakes, then the result.
+    View {
+        /// Scene file or `cad:…`; default: the bundled Cornell box.
+        scene: Option<String>,
+        /// Where the bake writes.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Window width.
+        #[arg(long, default_value_t = 1280)]
+        width: u32,
+        /// Window height.
+        #[arg(long, default_value_t = 720)]
+        height: u32,
+        /// Save the window's image here once the bake is done, then close.
+        #[arg(long)]
+        screenshot: Option<PathBuf>,
     },
     /// Re-render the golden images (`tests/goldens/`) that the tests compare against.
     Bless,
@@ -162,6 +184,7 @@ fn run() -> Result<()> {
             specular,
             exposure,
             exr,
+            lighting,
         } => {
             let path = PathBuf::from(&scene);
             let is_glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
@@ -180,12 +203,43 @@ fn run() -> Result<()> {
                 specular,
                 exposure,
                 exr,
+                lighting,
             };
             let written = xtask::render::render_bake(&bake, &out, &opts)?;
             let r = xtask::render::renderer().map_err(|e| anyhow::anyhow!("{e}"))?;
             outln!("adapter: {}", r.adapter_name());
             for w in written {
                 outln!("wrote {}", w.display());
+            }
+            Ok(())
+        }
+        Command::View {
+            scene,
+            out,
+            width,
+            height,
+            screenshot,
+        } => {
+            let src = match scene {
+                Some(s) => SceneSource::parse(&s)?,
+                None => SceneSource::File(workspace_root().join("fixtures/cornell-box/scene.toml")),
+            };
+            let report = xtask::view::run(xtask::view::ViewOptions {
+                scene: src,
+                out,
+                width,
+                height,
+                screenshot: screenshot.clone(),
+            })?;
+            if let Some(t) = report.first_picture {
+                outln!("first picture of the solution after {t:.2} s");
+            }
+            if let Some(s) = screenshot {
+                let how = match report.screenshot_from_window {
+                    Some(true) => "the window's image",
+                    _ => "an off-screen render of the window's view",
+                };
+                outln!("wrote {} ({how})", s.display());
             }
             Ok(())
         }

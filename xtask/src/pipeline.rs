@@ -463,6 +463,42 @@ pub fn bake(
     ray_chunk: Option<usize>,
     out: &Path,
 ) -> Result<(Baked, Report)> {
+    bake_observed(src, until, quiet, ray_chunk, out, None)
+}
+
+/// What a running bake tells an observer (the live viewer).
+pub enum Update {
+    /// A stage finished.
+    Stage(Stage),
+    /// The solution after a solver iteration, as a baked scene.
+    Solution {
+        /// The partial bake.
+        scene: Box<lightbake::BakedScene>,
+        /// Iterations so far.
+        iteration: usize,
+        /// Links so far.
+        links: usize,
+    },
+}
+
+/// Receives a running bake's updates.
+pub type Observer = dyn Fn(Update) + Sync;
+
+/// [`bake`], telling `observer` about every finished stage and every solver
+/// iteration's solution.
+pub fn bake_observed(
+    src: &SceneSource,
+    until: Stage,
+    quiet: bool,
+    ray_chunk: Option<usize>,
+    out: &Path,
+    observer: Option<&Observer>,
+) -> Result<(Baked, Report)> {
+    let tell = |u: Update| {
+        if let Some(o) = observer {
+            o(u)
+        }
+    };
     let t = Instant::now();
     let mut report = Report {
         threads: rayon::current_num_threads(),
@@ -474,6 +510,7 @@ pub fn bake(
         scene.settings.ray_chunk_triangles = c;
     }
     report.stages.push(Stage::Load);
+    tell(Update::Stage(Stage::Load));
     report.stage_peak_bytes.push((Stage::Load, peak_memory().unwrap_or(0)));
     report.load = Some(load_stats);
     let mut baked = Baked {
@@ -487,6 +524,7 @@ pub fn bake(
         let (rays, stats) = rays(&baked.scene, quiet);
         baked.rays = Some(rays);
         report.stages.push(Stage::Rays);
+        tell(Update::Stage(Stage::Rays));
         report.stage_peak_bytes.push((Stage::Rays, peak_memory().unwrap_or(0)));
         report.rays = Some(stats);
     }
@@ -494,6 +532,7 @@ pub fn bake(
         let (clusters, stats) = cluster(&baked.scene, quiet)?;
         baked.clusters = clusters;
         report.stages.push(Stage::Cluster);
+        tell(Update::Stage(Stage::Cluster));
         report
             .stage_peak_bytes
             .push((Stage::Cluster, peak_memory().unwrap_or(0)));
@@ -504,6 +543,7 @@ pub fn bake(
         baked.volumes = Some(volumes);
         baked.lights = Some(lights);
         report.stages.push(Stage::Bvh);
+        tell(Update::Stage(Stage::Bvh));
         report.stage_peak_bytes.push((Stage::Bvh, peak_memory().unwrap_or(0)));
         report.bvh = Some(stats);
     }
@@ -511,14 +551,23 @@ pub fn bake(
         let rays = baked.rays.as_ref().expect("the ray stage ran");
         let previews = (until >= Stage::Output).then(|| out.join("preview"));
         let volumes = baked.volumes.as_ref().map(|v| &v.0);
-        let (solution, stats) =
-            crate::solve::solve(&baked.scene, &baked.clusters, rays, volumes, quiet, previews.as_deref())?;
+        let (solution, stats) = crate::solve::solve(
+            &baked.scene,
+            &baked.clusters,
+            rays,
+            volumes,
+            quiet,
+            previews.as_deref(),
+            observer,
+        )?;
         report.stages.push(Stage::Solve);
+        tell(Update::Stage(Stage::Solve));
         report.stage_peak_bytes.push((Stage::Solve, peak_memory().unwrap_or(0)));
         report.solve = Some(stats);
         if until >= Stage::Output {
             let stats = crate::solve::write_output(&baked.scene, &baked.clusters, &solution, &out.join("baked.glb"))?;
             report.stages.push(Stage::Output);
+            tell(Update::Stage(Stage::Output));
             report.output = Some(stats);
         }
     }

@@ -43,6 +43,16 @@ impl From<Specular> for SpecularMode {
     }
 }
 
+/// The light shown, as a command-line choice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum LightingChoice {
+    /// The bake (the GL 1.1 combination).
+    #[default]
+    Baked,
+    /// Plain local lighting from the scene's lights, for comparison.
+    Local,
+}
+
 /// What to render.
 #[derive(Clone, Debug)]
 pub struct RenderOptions {
@@ -58,6 +68,8 @@ pub struct RenderOptions {
     pub exposure: Exposure,
     /// Also write linear radiance as EXR.
     pub exr: bool,
+    /// The baked light or plain local lighting.
+    pub lighting: LightingChoice,
 }
 
 impl Default for RenderOptions {
@@ -69,6 +81,7 @@ impl Default for RenderOptions {
             specular: Specular::Pixel,
             exposure: Exposure::Baked,
             exr: false,
+            lighting: LightingChoice::Baked,
         }
     }
 }
@@ -125,6 +138,11 @@ pub fn render_to(
         height: opts.height,
         specular: opts.specular.into(),
         output,
+        lighting: match opts.lighting {
+            LightingChoice::Baked => render_gl11::Lighting::Baked,
+            LightingChoice::Local => render_gl11::Lighting::Local,
+        },
+        wireframe: false,
     };
     let mut written = Vec::new();
     let png = stem.with_extension("png");

@@ -234,6 +234,7 @@ pub fn solve(
     volumes: Option<&volbvh::VolumeHierarchy>,
     quiet: bool,
     preview_dir: Option<&std::path::Path>,
+    observer: Option<&crate::pipeline::Observer>,
 ) -> Result<(Solution, SolveStats)> {
     let t = Instant::now();
     let placed = placed_surfaces(scene, clusters);
@@ -309,6 +310,18 @@ pub fn solve(
         }
         pb.inc(1);
         pb.set_message(format!("{} links, change {:.1e}", it.links, it.change));
+        if let Some(o) = observer {
+            let partial = Solution {
+                placed: placed.clone(),
+                faces: (0..placed.len()).map(|s| solver.face_radiosity(s)).collect(),
+                gathered: None,
+            };
+            o(crate::pipeline::Update::Solution {
+                scene: Box::new(build_scene(scene, &partial, clusters)),
+                iteration: solver.stats.iterations.len(),
+                links: it.links,
+            });
+        }
         if let Some(dir) = preview_dir {
             if last_preview.is_none_or(|t| t.elapsed().as_secs_f64() >= 2.0) {
                 let partial = Solution {
@@ -569,6 +582,7 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
             name: m.name.clone(),
             specular: v3(m.specular),
             shininess: m.shininess.max(1.0),
+            diffuse: v3(m.diffuse),
         })
         .collect();
     let lights = scene

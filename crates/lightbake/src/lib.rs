@@ -80,6 +80,9 @@ pub struct BakedMaterial {
     pub specular: [f32; 3],
     /// Blinn-Phong exponent Ns.
     pub shininess: f32,
+    /// Diffuse reflectance Kd (what the solver used), for the renderer's
+    /// plain local lighting comparison.
+    pub diffuse: [f32; 3],
 }
 
 /// A light that the renderer's specular term uses (the sky is in the
@@ -421,6 +424,7 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
             name: "baked".into(),
             specular: [0.0; 3],
             shininess: 1.0,
+            diffuse: [0.5; 3],
         }]
     } else {
         scene.materials.clone()
@@ -431,7 +435,7 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
             "name": m.name,
             "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0},
             "extensions": {"KHR_materials_unlit": {}},
-            "extras": {"gl11": {"specular": m.specular, "shininess": m.shininess}}
+            "extras": {"gl11": {"specular": m.specular, "shininess": m.shininess, "diffuse": m.diffuse}}
         })
     })
     .collect();
@@ -576,6 +580,7 @@ pub fn read_scene_glb(bytes: &[u8]) -> Result<BakedScene, BakeOutputError> {
             name: m["name"].as_str().unwrap_or("").to_string(),
             specular: vec3_of(&g["specular"]),
             shininess: g["shininess"].as_f64().unwrap_or(1.0) as f32,
+            diffuse: vec3_of(&g["diffuse"]),
         });
     }
     let t = &doc["asset"]["extras"]["tone_mapping"];

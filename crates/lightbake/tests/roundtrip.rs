@@ -101,11 +101,13 @@ fn scene() -> BakedScene {
                 name: "matte".into(),
                 specular: [0.0; 3],
                 shininess: 1.0,
+                diffuse: [0.5; 3],
             },
             BakedMaterial {
                 name: "glossy".into(),
                 specular: [0.5, 0.4, 0.3],
                 shininess: 64.0,
+                diffuse: [0.2, 0.3, 0.4],
             },
         ],
         lights: vec![

@@ -24,13 +24,16 @@ struct Globals {
     // x: tone-map scale, y: white point, z: output (0 display, 1 radiance),
     // w: specular (0 off, 1 per vertex, 2 per pixel).
     tone: vec4<f32>,
-    // x: number of lights.
+    // x: number of lights; y: lighting (0 the baked GL 1.1 combination,
+    // 1 plain local lighting: Kd / π Σ E⊥ (n·l) + specular, for comparison).
     counts: vec4<u32>,
 };
 
 struct Material {
     // rgb: Ks; w: Ns.
     specular: vec4<f32>,
+    // rgb: Kd (plain local lighting only).
+    diffuse: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> g: Globals;
@@ -63,14 +66,25 @@ struct VertexOut {
 
 const PI: f32 = 3.14159265358979;
 
-// Reflected radiance of the specular lobe: the energy-normalised
-// Blinn-Phong BRDF Ks (Ns + 8) / (8π) (n·h)^Ns times the irradiance
-// E⊥ (n·l) each light gives. No shadows, as in fixed-function GL.
-fn blinn_phong(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+struct Lit {
+    // Σ E⊥ (n·l): irradiance from the lights.
+    irradiance: vec3<f32>,
+    // Reflected radiance of the specular lobe.
+    specular: vec3<f32>,
+};
+
+// The lights at p: the energy-normalised Blinn-Phong lobe
+// Ks (Ns + 8) / (8π) (n·h)^Ns times the irradiance E⊥ (n·l) each light
+// gives, and that irradiance summed. No shadows, as in fixed-function GL.
+fn shade(p: vec3<f32>, n: vec3<f32>, want_irradiance: bool) -> Lit {
+    var out: Lit;
+    out.irradiance = vec3<f32>(0.0);
+    out.specular = vec3<f32>(0.0);
     let ks = material.specular.rgb;
     let ns = material.specular.w;
-    if (max(ks.r, max(ks.g, ks.b)) <= 0.0) {
-        return vec3<f32>(0.0);
+    let has_specular = max(ks.r, max(ks.g, ks.b)) > 0.0;
+    if (!has_specular && !want_irradiance) {
+        return out;
     }
     let v = normalize(g.eye.xyz - p);
     var sum = vec3<f32>(0.0);
@@ -102,12 +116,21 @@ fn blinn_phong(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
         }
         let nl = dot(n, l);
         if (nl > 0.0) {
-            let h = normalize(l + v);
-            let nh = max(dot(n, h), 0.0);
-            sum = sum + e * nl * pow(nh, ns);
+            out.irradiance = out.irradiance + e * nl;
+            if (has_specular) {
+                let h = normalize(l + v);
+                let nh = max(dot(n, h), 0.0);
+                sum = sum + e * nl * pow(nh, ns);
+            }
         }
     }
-    return ks * sum * ((ns + 8.0) / (8.0 * PI));
+    out.specular = ks * sum * ((ns + 8.0) / (8.0 * PI));
+    return out;
+}
+
+// Plain local lighting's radiance, or 0 in the baked combination.
+fn local_diffuse(lit: Lit) -> vec3<f32> {
+    return material.diffuse.rgb / PI * lit.irradiance;
 }
 
 // The bake's global Reinhard operator (lightbake::ToneMapping), so that
@@ -135,7 +158,9 @@ fn vs_main(in: VertexIn) -> VertexOut {
     out.light_map_uv = in.light_map_uv;
     out.specular = vec3<f32>(0.0);
     if (u32(g.tone.w) == 1u) {
-        out.specular = blinn_phong(in.position, normalize(in.normal));
+        // GL 1.1: lighting per vertex, interpolated.
+        let lit = shade(in.position, normalize(in.normal), g.counts.y == 1u);
+        out.specular = lit.specular + local_diffuse(lit) * f32(g.counts.y);
     }
     return out;
 }
@@ -145,8 +170,13 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
     let n = normalize(in.normal);
     var specular = in.specular;
     if (u32(g.tone.w) == 2u) {
-        specular = blinn_phong(in.world, n);
+        let lit = shade(in.world, n, g.counts.y == 1u);
+        specular = lit.specular + local_diffuse(lit) * f32(g.counts.y);
+    } else if (u32(g.tone.w) == 0u && g.counts.y == 1u) {
+        specular = local_diffuse(shade(in.world, n, true));
     }
+    // Plain local lighting: the baked light is left out.
+    let baked = f32(1u - min(g.counts.y, 1u));
     let base = textureSample(base_texture, linear_sampler, in.uv).rgb;
     let light_mapped = textureSample(light_map, linear_sampler, in.light_map_uv).rgb;
     // Sphere map of the reflected view vector (GL_SPHERE_MAP), world axes.
@@ -158,9 +188,9 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
         // Linear radiance for comparison with reference renderers: the baked
         // radiosity over π plus the specular radiance (light maps and the
         // environment are display-space and are left out).
-        return vec4<f32>((in.radiosity / PI + specular) * base, 1.0);
+        return vec4<f32>((in.radiosity / PI * baked + specular) * base, 1.0);
     }
-    let lit = in.color + tone_map(specular) + light_mapped;
+    let lit = in.color * baked + tone_map(specular) + light_mapped * baked;
     let modulated = lit * base;
     return vec4<f32>(mix(modulated, env.rgb, env.a), 1.0);
 }

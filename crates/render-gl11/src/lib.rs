@@ -32,7 +32,15 @@
 //! let renderer = Renderer::new().unwrap(); // Err(NoAdapter) without a GPU or lavapipe
 //! let gpu = renderer.upload(&scene).unwrap();
 //! let camera = scene.cameras.first().cloned().unwrap_or_else(|| default_camera(&scene));
-//! let view = View { camera, width: 640, height: 480, specular: SpecularMode::PerPixel, output: Output::Display };
+//! let view = View {
+//!     camera,
+//!     width: 640,
+//!     height: 480,
+//!     specular: SpecularMode::PerPixel,
+//!     output: Output::Display,
+//!     lighting: Default::default(),
+//!     wireframe: false,
+//! };
 //! let frame = renderer.render(&gpu, &view).unwrap();
 //! frame.save_png(std::path::Path::new("out/render.png")).unwrap();
 //! ```
@@ -103,6 +111,19 @@ pub enum Output {
     Radiance,
 }
 
+/// Which light a frame shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Lighting {
+    /// The bake: the GL 1.1 combination.
+    #[default]
+    Baked,
+    /// Plain local lighting from the scene's lights only (`Kd / π Σ E⊥
+    /// (n·l)` plus specular, no shadows, no interreflection), tone mapped
+    /// with the bake's operator: what the model looks like without the
+    /// bake, and the baseline for render speed.
+    Local,
+}
+
 /// One frame to render.
 #[derive(Clone, Debug, PartialEq)]
 pub struct View {
@@ -116,6 +137,11 @@ pub struct View {
     pub specular: SpecularMode,
     /// Display colours or linear radiance.
     pub output: Output,
+    /// The baked light, or plain local lighting.
+    pub lighting: Lighting,
+    /// Triangle edges only (where the adapter can draw lines; see
+    /// [`Renderer::supports_wireframe`]).
+    pub wireframe: bool,
 }
 
 /// A rendered frame, rows top to bottom.
@@ -257,8 +283,10 @@ pub struct Renderer {
     adapter: String,
     globals_layout: wgpu::BindGroupLayout,
     material_layout: wgpu::BindGroupLayout,
-    display: wgpu::RenderPipeline,
-    radiance: wgpu::RenderPipeline,
+    module: wgpu::ShaderModule,
+    layout: wgpu::PipelineLayout,
+    /// Pipelines per colour format and fill.
+    pipelines: std::sync::Mutex<Vec<((wgpu::TextureFormat, bool), wgpu::RenderPipeline)>>,
     white: wgpu::TextureView,
     black: wgpu::TextureView,
     clear: wgpu::TextureView,
@@ -290,7 +318,7 @@ impl Renderer {
         let info = adapter.get_info();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("render-gl11"),
-            required_features: wgpu::Features::empty(),
+            required_features: adapter.features() & wgpu::Features::POLYGON_MODE_LINE,
             required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
             ..Default::default()
         }))
@@ -363,56 +391,16 @@ impl Renderer {
             bind_group_layouts: &[Some(&globals_layout), Some(&material_layout)],
             immediate_size: 0,
         });
-        let attributes = wgpu::vertex_attr_array![
-            0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Float32x3, 4 => Float32x2, 5 => Float32x2
-        ];
-        let pipeline = |format: wgpu::TextureFormat| {
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("gl11"),
-                layout: Some(&layout),
-                vertex: wgpu::VertexState {
-                    module: &module,
-                    entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
-                    buffers: &[Some(wgpu::VertexBufferLayout {
-                        array_stride: std::mem::size_of::<Vertex>() as u64,
-                        step_mode: wgpu::VertexStepMode::Vertex,
-                        attributes: &attributes,
-                    })],
-                },
-                // No culling: baked surfaces are seen from both sides, as
-                // with GL 1.1's defaults.
-                primitive: wgpu::PrimitiveState {
-                    topology: wgpu::PrimitiveTopology::TriangleList,
-                    cull_mode: None,
-                    ..Default::default()
-                },
-                // Reversed depth (1 near, 0 at infinity): no far plane, and
-                // precision for scenes of any scale.
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Greater),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: wgpu::MultisampleState::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some("fs_main"),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format,
-                        blend: None,
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
-        };
-        let display = pipeline(DISPLAY);
-        let radiance = pipeline(RADIANCE);
+        let pipelines = std::sync::Mutex::new(vec![
+            (
+                (DISPLAY, false),
+                make_pipeline(&device, &module, &layout, DISPLAY, false),
+            ),
+            (
+                (RADIANCE, false),
+                make_pipeline(&device, &module, &layout, RADIANCE, false),
+            ),
+        ]);
         let solid = |rgba: [u8; 4]| {
             device
                 .create_texture_with_data(
@@ -453,8 +441,9 @@ impl Renderer {
             queue,
             globals_layout,
             material_layout,
-            display,
-            radiance,
+            module,
+            layout,
+            pipelines,
             sampler,
         })
     }
@@ -502,13 +491,12 @@ impl Renderer {
         let n_materials = scene.materials.len().max(1);
         let materials = (0..n_materials)
             .map(|i| {
-                let (ks, ns) = scene
-                    .materials
-                    .get(i)
-                    .map_or(([0.0; 3], 1.0), |m| (m.specular, m.shininess.max(1.0)));
+                let (ks, ns, kd) = scene.materials.get(i).map_or(([0.0; 3], 1.0, [0.5; 3]), |m| {
+                    (m.specular, m.shininess.max(1.0), m.diffuse)
+                });
                 let uniform = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                     label: Some("material"),
-                    contents: bytemuck::cast_slice(&[ks[0], ks[1], ks[2], ns]),
+                    contents: bytemuck::cast_slice(&[ks[0], ks[1], ks[2], ns, kd[0], kd[1], kd[2], 0.0]),
                     usage: wgpu::BufferUsages::UNIFORM,
                 });
                 self.device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -599,44 +587,32 @@ impl Renderer {
             * glam::camera::rh::view::look_to_mat4(eye, dir, up)
     }
 
-    /// Renders one frame and reads it back.
-    pub fn render(&self, scene: &GpuScene, view: &View) -> Result<Frame, RenderError> {
-        let limit = self.device.limits().max_texture_dimension_2d;
-        if view.width == 0 || view.height == 0 || view.width > limit || view.height > limit {
-            return Err(RenderError::Size {
-                width: view.width,
-                height: view.height,
-                limit,
-            });
+    /// A render pipeline for colour target `format` (the display and
+    /// radiance ones are made up front; a window's format on first use).
+    fn pipeline_for(&self, format: wgpu::TextureFormat, wireframe: bool) -> wgpu::RenderPipeline {
+        let wireframe = wireframe && self.supports_wireframe();
+        let mut cache = self.pipelines.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, p)) = cache.iter().find(|(k, _)| *k == (format, wireframe)) {
+            return p.clone();
         }
-        let (format, pipeline, bytes_per_pixel) = match view.output {
-            Output::Display => (DISPLAY, &self.display, 4u32),
-            Output::Radiance => (RADIANCE, &self.radiance, 16u32),
-        };
-        let size = wgpu::Extent3d {
-            width: view.width,
-            height: view.height,
-            depth_or_array_layers: 1,
-        };
-        let target = |format, usage| {
-            self.device.create_texture(&wgpu::TextureDescriptor {
-                label: Some("target"),
-                size,
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-        };
-        let color = target(
-            format,
-            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-        );
-        let depth = target(DEPTH, wgpu::TextureUsages::RENDER_ATTACHMENT);
+        let p = make_pipeline(&self.device, &self.module, &self.layout, format, wireframe);
+        cache.push(((format, wireframe), p.clone()));
+        p
+    }
+
+    /// Whether [`View::wireframe`] draws edges here (else it is ignored).
+    pub fn supports_wireframe(&self) -> bool {
+        self.device.features().contains(wgpu::Features::POLYGON_MODE_LINE)
+    }
+
+    /// The queue, for callers that submit their own work (a viewer).
+    pub fn queue(&self) -> &wgpu::Queue {
+        &self.queue
+    }
+
+    fn globals_group(&self, scene: &GpuScene, view: &View) -> wgpu::BindGroup {
         let radius = scene_radius_of(&view.camera);
-        let vp = Self::view_projection(&view.camera, view.width as f32 / view.height as f32, radius);
+        let vp = Self::view_projection(&view.camera, view.width as f32 / view.height.max(1) as f32, radius);
         let globals = Globals {
             view_proj: vp.to_cols_array_2d(),
             eye: [
@@ -658,14 +634,22 @@ impl Renderer {
                     SpecularMode::PerPixel => 2.0,
                 },
             ],
-            counts: [scene.light_count, 0, 0, 0],
+            counts: [
+                scene.light_count,
+                match view.lighting {
+                    Lighting::Baked => 0,
+                    Lighting::Local => 1,
+                },
+                0,
+                0,
+            ],
         };
         let globals_buffer = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("globals"),
             contents: bytemuck::bytes_of(&globals),
             usage: wgpu::BufferUsages::UNIFORM,
         });
-        let globals_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+        self.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("globals"),
             layout: &self.globals_layout,
             entries: &[
@@ -678,7 +662,132 @@ impl Renderer {
                     resource: scene.lights.as_entire_binding(),
                 },
             ],
+        })
+    }
+
+    /// Records one frame of `scene` into `target` (of `format`, the size
+    /// of the view) with depth buffer `depth` (`Depth32Float`, same size):
+    /// for windows, and for timing without reading back.
+    pub fn draw(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        scene: &GpuScene,
+        view: &View,
+        target: &wgpu::TextureView,
+        format: wgpu::TextureFormat,
+        depth: &wgpu::TextureView,
+    ) {
+        let pipeline = self.pipeline_for(format, view.wireframe);
+        let globals_group = self.globals_group(scene, view);
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("gl11"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: target,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(0.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
         });
+        pass.set_pipeline(&pipeline);
+        pass.set_bind_group(0, &globals_group, &[]);
+        pass.set_vertex_buffer(0, scene.vertices.slice(..));
+        pass.set_index_buffer(scene.indices.slice(..), wgpu::IndexFormat::Uint32);
+        for &(material, first, count) in &scene.draws {
+            pass.set_bind_group(1, &scene.materials[material], &[]);
+            pass.draw_indexed(first..first + count, 0, 0..1);
+        }
+    }
+
+    /// A colour target and a depth buffer of the view's size.
+    fn targets(&self, view: &View, format: wgpu::TextureFormat) -> Result<(wgpu::Texture, wgpu::Texture), RenderError> {
+        let limit = self.device.limits().max_texture_dimension_2d;
+        if view.width == 0 || view.height == 0 || view.width > limit || view.height > limit {
+            return Err(RenderError::Size {
+                width: view.width,
+                height: view.height,
+                limit,
+            });
+        }
+        let size = wgpu::Extent3d {
+            width: view.width,
+            height: view.height,
+            depth_or_array_layers: 1,
+        };
+        let target = |format, usage| {
+            self.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("target"),
+                size,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        Ok((
+            target(
+                format,
+                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            ),
+            target(DEPTH, wgpu::TextureUsages::RENDER_ATTACHMENT),
+        ))
+    }
+
+    /// Renders `frames` frames of the view without reading them back and
+    /// returns the seconds they took, from the first submission until the
+    /// device is idle (for frames-per-second measurements).
+    pub fn time_frames(&self, scene: &GpuScene, view: &View, frames: u32) -> Result<f64, RenderError> {
+        let format = match view.output {
+            Output::Display => DISPLAY,
+            Output::Radiance => RADIANCE,
+        };
+        let (color, depth) = self.targets(view, format)?;
+        let (cv, dv) = (
+            color.create_view(&Default::default()),
+            depth.create_view(&Default::default()),
+        );
+        // One warm-up frame, outside the timing.
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        self.draw(&mut encoder, scene, view, &cv, format, &dv);
+        self.queue.submit([encoder.finish()]);
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let t = std::time::Instant::now();
+        for _ in 0..frames {
+            let mut encoder = self.device.create_command_encoder(&Default::default());
+            self.draw(&mut encoder, scene, view, &cv, format, &dv);
+            self.queue.submit([encoder.finish()]);
+        }
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        Ok(t.elapsed().as_secs_f64())
+    }
+
+    /// Renders one frame and reads it back.
+    pub fn render(&self, scene: &GpuScene, view: &View) -> Result<Frame, RenderError> {
+        let (format, bytes_per_pixel) = match view.output {
+            Output::Display => (DISPLAY, 4u32),
+            Output::Radiance => (RADIANCE, 16u32),
+        };
+        let (color, depth) = self.targets(view, format)?;
+        let size = color.size();
         let row = (view.width * bytes_per_pixel).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
             * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
@@ -692,39 +801,7 @@ impl Renderer {
         let mut encoder = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
-        {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("gl11"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &color_view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(0.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, &globals_group, &[]);
-            pass.set_vertex_buffer(0, scene.vertices.slice(..));
-            pass.set_index_buffer(scene.indices.slice(..), wgpu::IndexFormat::Uint32);
-            for &(material, first, count) in &scene.draws {
-                pass.set_bind_group(1, &scene.materials[material], &[]);
-                pass.draw_indexed(first..first + count, 0, 0..1);
-            }
-        }
+        self.draw(&mut encoder, scene, view, &color_view, format, &depth_view);
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
                 texture: &color,
@@ -776,6 +853,66 @@ impl Renderer {
         }
         Ok(frame)
     }
+}
+
+fn make_pipeline(
+    device: &wgpu::Device,
+    module: &wgpu::ShaderModule,
+    layout: &wgpu::PipelineLayout,
+    format: wgpu::TextureFormat,
+    wireframe: bool,
+) -> wgpu::RenderPipeline {
+    let attributes = wgpu::vertex_attr_array![
+        0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Float32x3, 4 => Float32x2, 5 => Float32x2
+    ];
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("gl11"),
+        layout: Some(layout),
+        vertex: wgpu::VertexState {
+            module,
+            entry_point: Some("vs_main"),
+            compilation_options: Default::default(),
+            buffers: &[Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<Vertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &attributes,
+            })],
+        },
+        // No culling: baked surfaces are seen from both sides, as with
+        // GL 1.1's defaults.
+        primitive: wgpu::PrimitiveState {
+            topology: wgpu::PrimitiveTopology::TriangleList,
+            cull_mode: None,
+            polygon_mode: if wireframe {
+                wgpu::PolygonMode::Line
+            } else {
+                wgpu::PolygonMode::Fill
+            },
+            ..Default::default()
+        },
+        // Reversed depth (1 near, 0 at infinity): no far plane, and
+        // precision for scenes of any scale.
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Greater),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: wgpu::MultisampleState::default(),
+        fragment: Some(wgpu::FragmentState {
+            module,
+            entry_point: Some("fs_main"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
 }
 
 /// A length for the near plane: the camera's distance to its target.

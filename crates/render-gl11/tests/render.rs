@@ -3,7 +3,7 @@
 //! Blinn-Phong lobe says, radiance is the radiosity over π.
 
 use lightbake::{BakedCamera, BakedLight, BakedMaterial, BakedMesh, BakedPrimitive, BakedScene, ToneMapping};
-use render_gl11::{Output, RenderError, Renderer, SpecularMode, View};
+use render_gl11::{Lighting, Output, RenderError, Renderer, SpecularMode, View};
 
 /// A renderer, or `None` (with the reason printed) where no adapter exists
 /// at all; under CI that is a failure.
@@ -44,6 +44,7 @@ fn scene(ks: f32) -> BakedScene {
             name: "m".into(),
             specular: [ks; 3],
             shininess: 50.0,
+            diffuse: [0.5; 3],
         }],
         lights: vec![BakedLight::Point {
             position: [0.0, 0.0, 2.0],
@@ -67,6 +68,8 @@ fn view(specular: SpecularMode, output: Output) -> View {
         height: 48,
         specular,
         output,
+        lighting: Lighting::Baked,
+        wireframe: false,
     }
 }
 
@@ -147,5 +150,21 @@ trait At {
 impl At for render_gl11::Frame {
     fn rgba8_at(&self, x: u32, y: u32) -> [u8; 4] {
         pixel(self, x, y)
+    }
+}
+
+#[test]
+fn plain_local_lighting_shows_the_lights_alone() {
+    // A matte quad lit by a point light 2 above its centre: the radiance at
+    // the centre is Kd / π · I / r², and the baked light is left out.
+    let Some(r) = renderer() else { return };
+    let gpu = r.upload(&scene(0.0)).unwrap();
+    let mut v = view(SpecularMode::PerPixel, Output::Radiance);
+    v.lighting = Lighting::Local;
+    let f = r.render(&gpu, &v).unwrap();
+    let i = ((24 * f.width + 32) * 4) as usize;
+    let want = 0.5 / std::f32::consts::PI * 4.0 / 4.0;
+    for g in &f.radiance[i..i + 3] {
+        assert!((g - want).abs() < 2e-3 * want + 1e-4, "{g} against {want}");
     }
 }
