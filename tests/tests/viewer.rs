@@ -45,6 +45,8 @@ fn the_viewer_shows_the_bake_in_a_window() {
         width: 320,
         height: 240,
         screenshot: Some(shot.clone()),
+        // The bake's own exposure, so that the off-screen render below can match it.
+        auto_exposure: false,
     });
     let _ = xvfb.kill();
     let _ = xvfb.wait();
@@ -68,6 +70,7 @@ fn the_viewer_shows_the_bake_in_a_window() {
         output: render_gl11::Output::Display,
         lighting: render_gl11::Lighting::Baked,
         wireframe: false,
+        exposure: None,
     };
     let f = r.render(&gpu, &view).unwrap();
     let offscreen = image::DynamicImage::ImageRgba8(image::RgbaImage::from_raw(320, 240, f.rgba8).unwrap()).into_rgb8();

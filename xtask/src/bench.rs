@@ -226,6 +226,7 @@ fn render(scenes: &[String]) -> Result<Vec<Row>> {
                 output: Output::Display,
                 lighting,
                 wireframe: false,
+                exposure: None,
             };
             let frames = 60;
             let secs = r.time_frames(&gpu, &view, frames)?;

@@ -110,6 +110,9 @@ enum Command {
         /// Save the window's image here once the bake is done, then close.
         #[arg(long)]
         screenshot: Option<PathBuf>,
+        /// Start with the bake's own exposure instead of one fitted to the view.
+        #[arg(long)]
+        baked_exposure: bool,
     },
     /// Re-render the golden images (`tests/goldens/`) that the tests compare against.
     Bless,
@@ -219,6 +222,7 @@ fn run() -> Result<()> {
             width,
             height,
             screenshot,
+            baked_exposure,
         } => {
             let src = match scene {
                 Some(s) => SceneSource::parse(&s)?,
@@ -230,6 +234,7 @@ fn run() -> Result<()> {
                 width,
                 height,
                 screenshot: screenshot.clone(),
+                auto_exposure: !baked_exposure,
             })?;
             if let Some(t) = report.first_picture {
                 outln!("first picture of the solution after {t:.2} s");

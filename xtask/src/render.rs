@@ -107,23 +107,6 @@ pub fn cameras(scene: &BakedScene, only: Option<&str>) -> Result<Vec<BakedCamera
     }
 }
 
-/// Display image exposed over the pixels in view: Reinhard on the linear
-/// radiance frame (log-average over lit pixels), sRGB-encoded.
-fn auto_exposed(frame: &render_gl11::Frame) -> image::RgbaImage {
-    use glam::DVec3;
-    let px: Vec<DVec3> = frame
-        .radiance
-        .chunks_exact(4)
-        .map(|c| DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64))
-        .collect();
-    let mapped = hrsolver::tonemap::Reinhard::default().map_srgb8(&px, None);
-    let mut out = image::RgbaImage::new(frame.width, frame.height);
-    for (p, m) in out.pixels_mut().zip(mapped) {
-        *p = image::Rgba([m[0], m[1], m[2], 255]);
-    }
-    out
-}
-
 /// Renders `scene` from `camera` and writes `stem.png` (and `stem.exr`).
 pub fn render_to(
     scene_gpu: &render_gl11::GpuScene,
@@ -143,6 +126,7 @@ pub fn render_to(
             LightingChoice::Local => render_gl11::Lighting::Local,
         },
         wireframe: false,
+        exposure: None,
     };
     let mut written = Vec::new();
     let png = stem.with_extension("png");
@@ -151,14 +135,11 @@ pub fn render_to(
     } else {
         None
     };
-    match (opts.exposure, &radiance) {
-        (Exposure::Auto, Some(f)) => {
-            let mut bytes = Vec::new();
-            auto_exposed(f).write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;
-            crate::pipeline::write_atomic(&png, &bytes)?;
-        }
-        _ => r.render(scene_gpu, &view(Output::Display))?.save_png(&png)?,
+    let mut display = view(Output::Display);
+    if opts.exposure == Exposure::Auto {
+        display.exposure = radiance.as_ref().and_then(|f| render_gl11::auto_exposure(&f.radiance));
     }
+    r.render(scene_gpu, &display)?.save_png(&png)?;
     written.push(png);
     if opts.exr {
         let exr = stem.with_extension("exr");

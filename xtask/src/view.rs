@@ -7,8 +7,9 @@
 //! right-drag to pan; fly: drag to look, W A S D to move, Q E down / up,
 //! Shift faster. `P` cycles specular (off, per vertex, per pixel), `L`
 //! baked light / plain local lighting, `M` vertex colours / light maps
-//! (light maps arrive with the atlas), `F` wireframe, `C` the next scene
-//! camera, `Esc` quits. The title bar shows the bake's progress and the
+//! (light maps arrive with the atlas), `F` wireframe, `X` exposure fitted
+//! to the view (default) / the bake's own, `+` `-` exposure in half
+//! stops, `C` the next scene camera, `Esc` quits. The title bar shows the bake's progress and the
 //! toggles.
 
 use std::path::PathBuf;
@@ -42,6 +43,8 @@ pub struct ViewOptions {
     /// Save the window's last frame here once the bake has finished, then
     /// close (for tests and documentation).
     pub screenshot: Option<PathBuf>,
+    /// Start with the exposure fitted to the view (else the bake's own).
+    pub auto_exposure: bool,
 }
 
 enum Msg {
@@ -140,6 +143,13 @@ struct App {
     lighting: Lighting,
     light_maps: bool,
     wireframe: bool,
+    /// Exposure fitted to the view (None: the bake's own, `COLOR_0`).
+    exposure: Option<lightbake::ToneMapping>,
+    auto_exposure: bool,
+    /// Exposure correction in stops (`+` / `-`).
+    stops: f32,
+    frames: u64,
+    uploads: u64,
     held: std::collections::HashSet<String>,
     shift: bool,
     dragging: Option<MouseButton>,
@@ -262,8 +272,13 @@ impl App {
         } else {
             "vertex colours"
         };
+        let exposure = if self.auto_exposure {
+            format!("auto exposure {:+.1} EV", self.stops)
+        } else {
+            "the bake's exposure".to_string()
+        };
         format!(
-            "light baker — {} | light: {light} | specular: {spec} | {output} | {cam}{}",
+            "light baker — {} | light: {light} | specular: {spec} | {output} | {exposure} | {cam}{}",
             self.status,
             if self.wireframe { " | wireframe" } else { "" }
         )
@@ -314,6 +329,7 @@ impl App {
                     self.first_picture = Some(self.started.elapsed().as_secs_f64());
                 }
                 self.scene = Some((scene, g));
+                self.uploads += 1;
             }
             Err(e) => self.status = format!("upload failed: {e}"),
         }
@@ -328,6 +344,10 @@ impl App {
             output: Output::Display,
             lighting: self.lighting,
             wireframe: self.wireframe,
+            exposure: self.exposure.map(|t| lightbake::ToneMapping {
+                scale: t.scale * 2f32.powf(self.stops),
+                white: t.white,
+            }),
         })
     }
 
@@ -357,9 +377,33 @@ impl App {
         c.position += m * speed;
     }
 
+    /// Fits the exposure to a small radiance frame of the current view.
+    fn fit_exposure(&mut self) {
+        if !self.auto_exposure {
+            self.exposure = None;
+            return;
+        }
+        let (Some(gpu), Some((_, scene))) = (&self.gpu, &self.scene) else {
+            return;
+        };
+        if let Some(mut v) = self.view(192, 108) {
+            v.output = Output::Radiance;
+            v.exposure = None;
+            if let Ok(f) = gpu.renderer.render(scene, &v) {
+                self.exposure = render_gl11::auto_exposure(&f.radiance);
+            }
+        }
+    }
+
     fn redraw(&mut self) -> Result<()> {
+        let had = self.uploads;
         self.receive();
         self.step_camera();
+        self.frames += 1;
+        let updated = self.uploads != had || self.frames % 30 == 1;
+        if updated || (self.auto_exposure && self.exposure.is_none()) {
+            self.fit_exposure();
+        }
         let title = self.title();
         let Some(gpu) = &mut self.gpu else { return Ok(()) };
         gpu.window.set_title(&title);
@@ -473,6 +517,12 @@ impl App {
                 }
             }
             "m" => self.light_maps = !self.light_maps,
+            "x" => {
+                self.auto_exposure = !self.auto_exposure;
+                self.fit_exposure();
+            }
+            "+" | "=" => self.stops += 0.5,
+            "-" => self.stops -= 0.5,
             "f" => {
                 let supported = self.gpu.as_ref().is_some_and(|g| g.renderer.supports_wireframe());
                 self.wireframe = !self.wireframe && supported;
@@ -676,6 +726,7 @@ pub fn run(opts: ViewOptions) -> Result<ViewReport> {
     let event_loop = builder.build().context("opening the window system (is DISPLAY set?)")?;
     event_loop.set_control_flow(ControlFlow::Poll);
     let (tx, rx) = mpsc::channel();
+    let auto_exposure = opts.auto_exposure;
     let src = opts.scene.clone();
     let out = opts.out.clone();
     let worker = std::thread::spawn(move || {
@@ -712,6 +763,11 @@ pub fn run(opts: ViewOptions) -> Result<ViewReport> {
         frames_after_finish: 0,
         error: None,
         shot_from_window: None,
+        exposure: None,
+        auto_exposure,
+        stops: 0.0,
+        frames: 0,
+        uploads: 0,
     };
     event_loop.run_app(&mut app).context("running the window")?;
     if let Some(e) = app.error.take() {

@@ -25,7 +25,9 @@ struct Globals {
     // w: specular (0 off, 1 per vertex, 2 per pixel).
     tone: vec4<f32>,
     // x: number of lights; y: lighting (0 the baked GL 1.1 combination,
-    // 1 plain local lighting: Kd / π Σ E⊥ (n·l) + specular, for comparison).
+    // 1 plain local lighting: Kd / π Σ E⊥ (n·l) + specular, for comparison);
+    // z: 1 tone maps the linear radiosity afresh with tone.xy (an exposure
+    // other than the bake's) instead of using COLOR_0.
     counts: vec4<u32>,
 };
 
@@ -190,7 +192,13 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
         // environment are display-space and are left out).
         return vec4<f32>((in.radiosity / PI * baked + specular) * base, 1.0);
     }
-    let lit = in.color * baked + tone_map(specular) + light_mapped * baked;
+    // Tone mapping acts on exitance (π × radiance), the unit the bake fitted it on.
+    var lit: vec3<f32>;
+    if (g.counts.z == 1u) {
+        lit = tone_map(in.radiosity * baked + PI * specular) + light_mapped * baked;
+    } else {
+        lit = in.color * baked + tone_map(PI * specular) + light_mapped * baked;
+    }
     let modulated = lit * base;
     return vec4<f32>(mix(modulated, env.rgb, env.a), 1.0);
 }

@@ -40,6 +40,7 @@
 //!     output: Output::Display,
 //!     lighting: Default::default(),
 //!     wireframe: false,
+//!     exposure: None,
 //! };
 //! let frame = renderer.render(&gpu, &view).unwrap();
 //! frame.save_png(std::path::Path::new("out/render.png")).unwrap();
@@ -142,6 +143,10 @@ pub struct View {
     /// Triangle edges only (where the adapter can draw lines; see
     /// [`Renderer::supports_wireframe`]).
     pub wireframe: bool,
+    /// `None`: the bake's own exposure (`COLOR_0`, GL 1.1 as is). Some:
+    /// tone map the linear radiosity per pixel with this operator instead
+    /// (see [`auto_exposure`]).
+    pub exposure: Option<lightbake::ToneMapping>,
 }
 
 /// A rendered frame, rows top to bottom.
@@ -622,8 +627,8 @@ impl Renderer {
                 1.0,
             ],
             tone: [
-                scene.tone[0],
-                scene.tone[1],
+                view.exposure.map_or(scene.tone[0], |t| t.scale),
+                view.exposure.map_or(scene.tone[1], |t| t.white),
                 match view.output {
                     Output::Display => 0.0,
                     Output::Radiance => 1.0,
@@ -640,7 +645,7 @@ impl Renderer {
                     Lighting::Baked => 0,
                     Lighting::Local => 1,
                 },
-                0,
+                u32::from(view.exposure.is_some()),
                 0,
             ],
         };
@@ -948,6 +953,29 @@ fn gpu_light(l: &BakedLight) -> GpuLight {
             strength: v4(irradiance, 0.0),
         },
     }
+}
+
+/// Reinhard fitted to what a radiance frame shows: the key 0.18 over the
+/// log-average exitance (π × radiance) of the lit pixels, the white point
+/// at the 99.5th percentile (so a few highlights do not set it). `None`
+/// when nothing is lit.
+pub fn auto_exposure(radiance: &[f32]) -> Option<lightbake::ToneMapping> {
+    let mut lum: Vec<f32> = radiance
+        .chunks_exact(4)
+        .map(|c| std::f32::consts::PI * (0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]))
+        .filter(|l| l.is_finite() && *l > 0.0)
+        .collect();
+    if lum.is_empty() {
+        return None;
+    }
+    let log_avg = (lum.iter().map(|l| (*l as f64).ln()).sum::<f64>() / lum.len() as f64).exp();
+    let scale = (0.18 / log_avg) as f32;
+    lum.sort_by(f32::total_cmp);
+    let white = lum[((lum.len() - 1) as f64 * 0.995) as usize] * scale;
+    Some(lightbake::ToneMapping {
+        scale,
+        white: white.max(1e-6),
+    })
 }
 
 /// Parses and validates the shader with naga (all validation flags, all

@@ -70,6 +70,7 @@ fn view(specular: SpecularMode, output: Output) -> View {
         output,
         lighting: Lighting::Baked,
         wireframe: false,
+        exposure: None,
     }
 }
 
@@ -167,4 +168,20 @@ fn plain_local_lighting_shows_the_lights_alone() {
     for g in &f.radiance[i..i + 3] {
         assert!((g - want).abs() < 2e-3 * want + 1e-4, "{g} against {want}");
     }
+}
+
+#[test]
+fn auto_exposure_puts_the_log_average_at_middle_grey() {
+    // Half the pixels at exitance 1, half at 4 (radiance over π), some
+    // unlit: the log-average over the lit ones is 2, so the scale is 0.09.
+    let mut px = Vec::new();
+    for i in 0..100 {
+        let l = if i % 2 == 0 { 1.0 } else { 4.0 } / std::f32::consts::PI;
+        px.extend([l, l, l, 1.0]);
+    }
+    px.extend([0.0; 40]);
+    let t = render_gl11::auto_exposure(&px).unwrap();
+    assert!((t.scale - 0.09).abs() < 1e-4, "{t:?}");
+    assert!((t.white - 4.0 * 0.09).abs() < 1e-3, "{t:?}");
+    assert!(render_gl11::auto_exposure(&[0.0; 8]).is_none());
 }
