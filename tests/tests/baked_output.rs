@@ -80,6 +80,12 @@ fn cornell_bake_writes_a_plausible_baked_gltf() {
 fn baked_gltf_passes_the_khronos_validator() {
     let dir = out_dir("validator");
     bake(&cornell(), Stage::Output, true, None, &dir).unwrap();
+    validate(&dir.join("baked.glb"));
+}
+
+/// Runs the Khronos glTF Validator on `glb` and fails on any error (skips,
+/// saying why, where it is not installed; never under CI).
+fn validate(glb: &Path) {
     let node_path = std::env::var("GLTF_VALIDATOR_NODE_PATH")
         .map(PathBuf::from)
         .unwrap_or_else(|_| common::root().join("target/node/node_modules"));
@@ -95,7 +101,7 @@ fn baked_gltf_passes_the_khronos_validator() {
     }
     let out = std::process::Command::new("node")
         .arg(common::root().join("tests/validate_gltf.js"))
-        .arg(dir.join("baked.glb"))
+        .arg(glb)
         .env("NODE_PATH", &node_path)
         .output()
         .unwrap();
@@ -182,4 +188,72 @@ fn cornell_hierarchical_solution_matches_the_matrix_reference() {
     let rms = (num / den).sqrt();
     println!("area-weighted relative RMS against the matrix solution: {rms:.4}");
     assert!(rms < 0.05, "relative RMS {rms}");
+}
+
+#[test]
+fn a_textured_bake_carries_its_base_texture_and_the_renderer_shows_it() {
+    // A floor quad with a 2×2 checker (red and blue) as its map_Kd, under the
+    // default sky.
+    let dir = out_dir("textured");
+    std::fs::create_dir_all(&dir).unwrap();
+    let checker = image::RgbaImage::from_fn(2, 2, |x, y| {
+        if (x + y) % 2 == 0 {
+            image::Rgba([220, 40, 40, 255])
+        } else {
+            image::Rgba([40, 40, 220, 255])
+        }
+    });
+    checker.save(dir.join("checker.png")).unwrap();
+    std::fs::write(dir.join("floor.mtl"), "newmtl checker\nKd 1 1 1\nmap_Kd checker.png\n").unwrap();
+    std::fs::write(
+        dir.join("floor.obj"),
+        "mtllib floor.mtl\nv -1 0 -1\nv 1 0 -1\nv 1 0 1\nv -1 0 1\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 1 0\nusemtl checker\nf 1/1/1 4/4/1 3/3/1\nf 1/1/1 3/3/1 2/2/1\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    bake(
+        &SceneSource::File(dir.join("floor.obj")),
+        Stage::Output,
+        true,
+        None,
+        &out,
+    )
+    .unwrap();
+    let glb = out.join("baked.glb");
+    let baked = lightbake::read_scene_glb(&std::fs::read(&glb).unwrap()).unwrap();
+    assert_eq!(baked.textures.len(), 1);
+    assert_eq!((baked.textures[0].width, baked.textures[0].height), (2, 2));
+    let m = &baked.materials[baked.meshes[0].primitives[0].material as usize];
+    assert_eq!(m.base_texture, Some(0));
+    assert!(m.base_mean.iter().all(|&c| c > 0.0 && c < 1.0), "{:?}", m.base_mean);
+    validate(&glb);
+    // Rendered from above, the quad shows both checker colours.
+    let Ok(r) = xtask::render::renderer() else {
+        assert!(std::env::var_os("CI").is_none(), "CI must have a graphics adapter");
+        return;
+    };
+    let gpu = r.upload(&baked).unwrap();
+    let view = render_gl11::View {
+        camera: lightbake::BakedCamera {
+            name: "top".into(),
+            position: [0.0, 3.0, 0.0],
+            target: [0.0, 0.0, 0.0],
+            up: [0.0, 0.0, -1.0],
+            fov_y: 0.7,
+        },
+        width: 64,
+        height: 64,
+        specular: render_gl11::SpecularMode::Off,
+        output: render_gl11::Output::Display,
+        lighting: render_gl11::Lighting::Baked,
+        wireframe: false,
+        exposure: None,
+    };
+    let f = r.render(&gpu, &view).unwrap();
+    let px = |x: usize, y: usize| {
+        let i = (y * 64 + x) * 4;
+        [f.rgba8[i], f.rgba8[i + 1], f.rgba8[i + 2]]
+    };
+    let (a, b) = (px(24, 24), px(40, 24));
+    assert!(a[0] > a[2] + 40 && b[2] > b[0] + 40, "checker not shown: {a:?} {b:?}");
 }

@@ -575,14 +575,34 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
         });
     }
     let v3 = |v: glam::Vec3| v.to_array();
+    // The base textures the materials use, in first-use order.
+    let mut textures: Vec<lightbake::BakedTexture> = Vec::new();
+    let mut texture_index: HashMap<u32, u32> = HashMap::new();
     let materials = scene
         .materials
         .iter()
-        .map(|m| lightbake::BakedMaterial {
-            name: m.name.clone(),
-            specular: v3(m.specular),
-            shininess: m.shininess.max(1.0),
-            diffuse: v3(m.diffuse),
+        .map(|m| {
+            let base = m.base_color_texture.and_then(|t| {
+                let tex = scene.textures.get(t as usize)?;
+                let i = *texture_index.entry(t).or_insert_with(|| {
+                    textures.push(lightbake::BakedTexture {
+                        name: tex.source.clone(),
+                        width: tex.width,
+                        height: tex.height,
+                        rgba8: tex.rgba8.clone(),
+                    });
+                    textures.len() as u32 - 1
+                });
+                Some((i, v3(tex.mean_linear.max(glam::Vec3::splat(1e-4)))))
+            });
+            lightbake::BakedMaterial {
+                name: m.name.clone(),
+                specular: v3(m.specular),
+                shininess: m.shininess.max(1.0),
+                diffuse: v3(m.diffuse),
+                base_texture: base.map(|b| b.0),
+                base_mean: base.map_or([1.0; 3], |b| b.1),
+            }
         })
         .collect();
     let lights = scene
@@ -637,5 +657,6 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
             scale: f.scale as f32,
             white: f.white as f32,
         }),
+        textures: if clusters.is_empty() { Vec::new() } else { textures },
     }
 }

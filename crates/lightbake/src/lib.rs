@@ -83,6 +83,26 @@ pub struct BakedMaterial {
     /// Diffuse reflectance Kd (what the solver used), for the renderer's
     /// plain local lighting comparison.
     pub diffuse: [f32; 3],
+    /// Base colour texture (index into [`BakedScene::textures`]). The baked
+    /// light already holds the material's mean reflectance, so a renderer
+    /// modulates with the texture over its linear mean `base_mean`: the
+    /// texture's detail, not its reflectance a second time.
+    pub base_texture: Option<u32>,
+    /// Linear mean colour of the base texture (1 without one).
+    pub base_mean: [f32; 3],
+}
+
+/// An RGBA8 image, sRGB-encoded colour, rows top to bottom.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BakedTexture {
+    /// Name (its source).
+    pub name: String,
+    /// Width in texels.
+    pub width: u32,
+    /// Height in texels.
+    pub height: u32,
+    /// Texels, 4 bytes each.
+    pub rgba8: Vec<u8>,
 }
 
 /// A light that the renderer's specular term uses (the sky is in the
@@ -159,6 +179,8 @@ pub struct BakedScene {
     pub cameras: Vec<BakedCamera>,
     /// The tone mapping of `COLOR_0`.
     pub tone_mapping: Option<ToneMapping>,
+    /// Base colour textures of the materials.
+    pub textures: Vec<BakedTexture>,
 }
 
 /// Why a mesh could not be written.
@@ -416,6 +438,44 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
         let q = glam::Quat::from_mat3(&glam::Mat3::from_cols(x, y, -dir));
         nodes.push(json!({"name": c.name, "camera": gl_cameras.len() - 1, "translation": c.position, "rotation": [q.x, q.y, q.z, q.w], "extras": {"target": c.target}}));
     }
+    // Base textures, embedded as PNG. They are for this project's renderer
+    // (materials name them in extras.gl11): glTF viewers would multiply
+    // COLOR_0, which already holds the mean reflectance, by them again.
+    let mut images = Vec::new();
+    for (i, t) in scene.textures.iter().enumerate() {
+        if t.rgba8.len() != t.width as usize * t.height as usize * 4 || t.width == 0 || t.height == 0 {
+            return Err(BakeOutputError::InvalidMesh {
+                mesh: format!("texture {i} ({})", t.name),
+                problem: format!("{} bytes for {}×{} texels", t.rgba8.len(), t.width, t.height),
+            });
+        }
+        let mut png = Vec::new();
+        image::RgbaImage::from_raw(t.width, t.height, t.rgba8.clone())
+            .expect("size checked")
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .map_err(|e| BakeOutputError::InvalidMesh {
+                mesh: format!("texture {i} ({})", t.name),
+                problem: e.to_string(),
+            })?;
+        while !b.bin.len().is_multiple_of(4) {
+            b.bin.push(0);
+        }
+        let offset = b.bin.len();
+        b.bin.extend_from_slice(&png);
+        b.views
+            .push(json!({"buffer": 0, "byteOffset": offset, "byteLength": png.len()}));
+        images.push(json!({"name": t.name, "bufferView": b.views.len() - 1, "mimeType": "image/png"}));
+    }
+    if let Some(m) = scene
+        .materials
+        .iter()
+        .find(|m| m.base_texture.is_some_and(|t| t as usize >= scene.textures.len()))
+    {
+        return Err(BakeOutputError::InvalidMesh {
+            mesh: format!("material {}", m.name),
+            problem: format!("texture {:?} out of range", m.base_texture),
+        });
+    }
     while !b.bin.len().is_multiple_of(4) {
         b.bin.push(0);
     }
@@ -425,6 +485,8 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
             specular: [0.0; 3],
             shininess: 1.0,
             diffuse: [0.5; 3],
+            base_texture: None,
+            base_mean: [1.0; 3],
         }]
     } else {
         scene.materials.clone()
@@ -435,7 +497,7 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
             "name": m.name,
             "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0},
             "extensions": {"KHR_materials_unlit": {}},
-            "extras": {"gl11": {"specular": m.specular, "shininess": m.shininess, "diffuse": m.diffuse}}
+            "extras": {"gl11": {"specular": m.specular, "shininess": m.shininess, "diffuse": m.diffuse, "base_texture": m.base_texture, "base_mean": m.base_mean}}
         })
     })
     .collect();
@@ -465,6 +527,9 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
     }
     if !gl_cameras.is_empty() {
         doc["cameras"] = json!(gl_cameras);
+    }
+    if !images.is_empty() {
+        doc["images"] = json!(images);
     }
     let obj = doc.as_object_mut().expect("object");
     if gl_meshes_is_empty(&Value::Object(obj.clone())) {
@@ -581,6 +646,29 @@ pub fn read_scene_glb(bytes: &[u8]) -> Result<BakedScene, BakeOutputError> {
             specular: vec3_of(&g["specular"]),
             shininess: g["shininess"].as_f64().unwrap_or(1.0) as f32,
             diffuse: vec3_of(&g["diffuse"]),
+            base_texture: g["base_texture"].as_u64().map(|t| t as u32),
+            base_mean: if g["base_mean"].is_array() {
+                vec3_of(&g["base_mean"])
+            } else {
+                [1.0; 3]
+            },
+        });
+    }
+    for img in doc["images"].as_array().map(Vec::as_slice).unwrap_or(&[]) {
+        let v = &doc["bufferViews"][index(&img["bufferView"], "image view")?];
+        let off = v["byteOffset"].as_u64().unwrap_or(0) as usize;
+        let len = index(&v["byteLength"], "image length")?;
+        let png = bin
+            .get(off..off.saturating_add(len))
+            .ok_or_else(|| bad("image out of the buffer"))?;
+        let decoded = image::load_from_memory(png)
+            .map_err(|e| bad(&format!("image: {e}")))?
+            .into_rgba8();
+        scene.textures.push(BakedTexture {
+            name: img["name"].as_str().unwrap_or("").to_string(),
+            width: decoded.width(),
+            height: decoded.height(),
+            rgba8: decoded.into_raw(),
         });
     }
     let t = &doc["asset"]["extras"]["tone_mapping"];

@@ -102,12 +102,16 @@ fn scene() -> BakedScene {
                 specular: [0.0; 3],
                 shininess: 1.0,
                 diffuse: [0.5; 3],
+                base_texture: None,
+                base_mean: [1.0; 3],
             },
             BakedMaterial {
                 name: "glossy".into(),
                 specular: [0.5, 0.4, 0.3],
                 shininess: 64.0,
                 diffuse: [0.2, 0.3, 0.4],
+                base_texture: None,
+                base_mean: [1.0; 3],
             },
         ],
         lights: vec![
@@ -138,6 +142,7 @@ fn scene() -> BakedScene {
             scale: 0.25,
             white: 3.0,
         }),
+        textures: vec![],
     }
 }
 

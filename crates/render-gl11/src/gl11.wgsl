@@ -36,6 +36,9 @@ struct Material {
     specular: vec4<f32>,
     // rgb: Kd (plain local lighting only).
     diffuse: vec4<f32>,
+    // rgb: the base texture's linear mean; the baked light already holds
+    // the mean reflectance, so the texture modulates by texel / mean.
+    base_mean: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> g: Globals;
@@ -179,7 +182,7 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
     }
     // Plain local lighting: the baked light is left out.
     let baked = f32(1u - min(g.counts.y, 1u));
-    let base = textureSample(base_texture, linear_sampler, in.uv).rgb;
+    let base = textureSample(base_texture, linear_sampler, in.uv).rgb / max(material.base_mean.rgb, vec3<f32>(1e-4));
     let light_mapped = textureSample(light_map, linear_sampler, in.light_map_uv).rgb;
     // Sphere map of the reflected view vector (GL_SPHERE_MAP), world axes.
     let v = normalize(g.eye.xyz - in.world);

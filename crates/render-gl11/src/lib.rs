@@ -494,14 +494,64 @@ impl Renderer {
             }
         }
         let n_materials = scene.materials.len().max(1);
+        let textures: Vec<wgpu::TextureView> = scene
+            .textures
+            .iter()
+            .map(|t| {
+                let ok = t.width > 0 && t.height > 0 && t.rgba8.len() == t.width as usize * t.height as usize * 4;
+                let (w, h, data): (u32, u32, &[u8]) = if ok {
+                    (t.width, t.height, &t.rgba8)
+                } else {
+                    (1, 1, &[255, 255, 255, 255])
+                };
+                let limit = self.device.limits().max_texture_dimension_2d;
+                let (w, h, data) = if w > limit || h > limit {
+                    (1, 1, &[255u8, 255, 255, 255][..])
+                } else {
+                    (w, h, data)
+                };
+                self.device
+                    .create_texture_with_data(
+                        &self.queue,
+                        &wgpu::TextureDescriptor {
+                            label: Some("base"),
+                            size: wgpu::Extent3d {
+                                width: w,
+                                height: h,
+                                depth_or_array_layers: 1,
+                            },
+                            mip_level_count: 1,
+                            sample_count: 1,
+                            dimension: wgpu::TextureDimension::D2,
+                            format: wgpu::TextureFormat::Rgba8UnormSrgb,
+                            usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                            view_formats: &[],
+                        },
+                        wgpu::util::TextureDataOrder::LayerMajor,
+                        data,
+                    )
+                    .create_view(&Default::default())
+            })
+            .collect();
         let materials = (0..n_materials)
             .map(|i| {
+                let m = scene.materials.get(i);
+                let base = m
+                    .and_then(|m| m.base_texture)
+                    .and_then(|t| textures.get(t as usize))
+                    .unwrap_or(&self.white);
+                let mean = match m {
+                    Some(m) if m.base_texture.is_some_and(|t| (t as usize) < textures.len()) => m.base_mean,
+                    _ => [1.0; 3],
+                };
                 let (ks, ns, kd) = scene.materials.get(i).map_or(([0.0; 3], 1.0, [0.5; 3]), |m| {
                     (m.specular, m.shininess.max(1.0), m.diffuse)
                 });
                 let uniform = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                     label: Some("material"),
-                    contents: bytemuck::cast_slice(&[ks[0], ks[1], ks[2], ns, kd[0], kd[1], kd[2], 0.0]),
+                    contents: bytemuck::cast_slice(&[
+                        ks[0], ks[1], ks[2], ns, kd[0], kd[1], kd[2], 0.0, mean[0], mean[1], mean[2], 1.0,
+                    ]),
                     usage: wgpu::BufferUsages::UNIFORM,
                 });
                 self.device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -514,7 +564,7 @@ impl Renderer {
                         },
                         wgpu::BindGroupEntry {
                             binding: 1,
-                            resource: wgpu::BindingResource::TextureView(&self.white),
+                            resource: wgpu::BindingResource::TextureView(base),
                         },
                         wgpu::BindGroupEntry {
                             binding: 2,

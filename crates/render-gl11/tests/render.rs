@@ -45,6 +45,8 @@ fn scene(ks: f32) -> BakedScene {
             specular: [ks; 3],
             shininess: 50.0,
             diffuse: [0.5; 3],
+            base_texture: None,
+            base_mean: [1.0; 3],
         }],
         lights: vec![BakedLight::Point {
             position: [0.0, 0.0, 2.0],
@@ -52,6 +54,7 @@ fn scene(ks: f32) -> BakedScene {
         }],
         cameras: vec![],
         tone_mapping: Some(ToneMapping { scale: 1.0, white: 4.0 }),
+        textures: vec![],
     }
 }
 

@@ -20,7 +20,9 @@ pub struct Mesh {
     pub positions: Vec<Vec3>,
     /// Optional per-vertex normals, same length as `positions`.
     pub normals: Option<Vec<Vec3>>,
-    /// Optional `TEXCOORD_0`, same length as `positions`.
+    /// Optional `TEXCOORD_0`, same length as `positions`, in glTF's
+    /// convention: (0, 0) is the image's top-left texel (OBJ's v is flipped
+    /// on loading).
     pub uvs: Option<Vec<Vec2>>,
     /// Optional linear `COLOR_0`, same length as `positions`.
     pub colors: Option<Vec<Vec4>>,

@@ -128,8 +128,12 @@ pub(crate) fn load_obj(
             .collect();
         let normals = (m.normals.len() == n * 3 && n > 0)
             .then(|| m.normals.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect());
-        let uvs = (m.texcoords.len() == n * 2 && n > 0)
-            .then(|| m.texcoords.chunks_exact(2).map(|c| Vec2::new(c[0], c[1])).collect());
+        let uvs = (m.texcoords.len() == n * 2 && n > 0).then(|| {
+            m.texcoords
+                .chunks_exact(2)
+                .map(|c| Vec2::new(c[0], 1.0 - c[1]))
+                .collect()
+        });
         let colors = (m.vertex_color.len() == n * 3 && n > 0).then(|| {
             m.vertex_color
                 .chunks_exact(3)
