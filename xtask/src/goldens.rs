@@ -64,6 +64,7 @@ pub fn render_golden(g: &Golden, work: &Path) -> Result<image::RgbaImage> {
         exposure: Exposure::Baked,
         exr: false,
         lighting: crate::render::LightingChoice::Baked,
+        environment: None,
     };
     let written = crate::render::render_bake(&bake, &out, &opts)?;
     let png = written.first().context("nothing rendered")?;

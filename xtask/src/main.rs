@@ -93,6 +93,9 @@ enum Command {
         /// The baked light, or plain local lighting from the scene's lights for comparison.
         #[arg(long, value_enum, default_value = "baked")]
         lighting: xtask::render::LightingChoice,
+        /// A sphere-map image (mirror ball) applied as decal; its alpha is the coverage.
+        #[arg(long)]
+        environment: Option<PathBuf>,
     },
     /// Open a window that shows the scene while it bakes, then the result.
     View {
@@ -188,6 +191,7 @@ fn run() -> Result<()> {
             exposure,
             exr,
             lighting,
+            environment,
         } => {
             let path = PathBuf::from(&scene);
             let is_glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
@@ -207,6 +211,7 @@ fn run() -> Result<()> {
                 exposure,
                 exr,
                 lighting,
+                environment,
             };
             let written = xtask::render::render_bake(&bake, &out, &opts)?;
             let r = xtask::render::renderer().map_err(|e| anyhow::anyhow!("{e}"))?;

@@ -70,6 +70,8 @@ pub struct RenderOptions {
     pub exr: bool,
     /// The baked light or plain local lighting.
     pub lighting: LightingChoice,
+    /// A sphere-map image applied as decal (its alpha is the coverage).
+    pub environment: Option<PathBuf>,
 }
 
 impl Default for RenderOptions {
@@ -82,6 +84,7 @@ impl Default for RenderOptions {
             exposure: Exposure::Baked,
             exr: false,
             lighting: LightingChoice::Baked,
+            environment: None,
         }
     }
 }
@@ -153,7 +156,8 @@ pub fn render_to(
 /// as `render-CAMERA.png` (and `.exr`).
 pub fn render_bake(bake: &BakedScene, out: &Path, opts: &RenderOptions) -> Result<Vec<PathBuf>> {
     let r = renderer().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let gpu = r.upload(bake)?;
+    let env = opts.environment.as_deref().map(load_environment).transpose()?;
+    let gpu = r.upload_with_environment(bake, env.as_ref())?;
     let mut written = Vec::new();
     for c in cameras(bake, opts.camera.as_deref())? {
         let safe: String = c
@@ -174,6 +178,19 @@ pub fn render_bake(bake: &BakedScene, out: &Path, opts: &RenderOptions) -> Resul
         written.extend(render_to(&gpu, &c, opts, &stem)?);
     }
     Ok(written)
+}
+
+/// Loads an environment map (any image the `image` crate reads).
+pub fn load_environment(path: &Path) -> Result<lightbake::BakedTexture> {
+    let img = image::open(path)
+        .with_context(|| format!("reading the environment map {}", path.display()))?
+        .into_rgba8();
+    Ok(lightbake::BakedTexture {
+        name: path.display().to_string(),
+        width: img.width(),
+        height: img.height(),
+        rgba8: img.into_raw(),
+    })
 }
 
 /// Reads a baked GLB.

@@ -453,6 +453,43 @@ impl Renderer {
         })
     }
 
+    /// An sRGB texture of `t` (white 1×1 where its size is wrong or beyond
+    /// the adapter's limit).
+    fn texture_view(&self, t: &lightbake::BakedTexture) -> wgpu::TextureView {
+        let limit = self.device.limits().max_texture_dimension_2d;
+        let ok = t.width > 0
+            && t.height > 0
+            && t.width <= limit
+            && t.height <= limit
+            && t.rgba8.len() == t.width as usize * t.height as usize * 4;
+        let (w, h, data): (u32, u32, &[u8]) = if ok {
+            (t.width, t.height, &t.rgba8)
+        } else {
+            (1, 1, &[255, 255, 255, 255])
+        };
+        self.device
+            .create_texture_with_data(
+                &self.queue,
+                &wgpu::TextureDescriptor {
+                    label: Some("texture"),
+                    size: wgpu::Extent3d {
+                        width: w,
+                        height: h,
+                        depth_or_array_layers: 1,
+                    },
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: wgpu::TextureFormat::Rgba8UnormSrgb,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                    view_formats: &[],
+                },
+                wgpu::util::TextureDataOrder::LayerMajor,
+                data,
+            )
+            .create_view(&Default::default())
+    }
+
     /// The adapter's name, backend and kind.
     pub fn adapter_name(&self) -> &str {
         &self.adapter
@@ -466,6 +503,19 @@ impl Renderer {
     /// Uploads a baked scene: vertices to world space, one draw per
     /// material run, the lights, the tone mapping.
     pub fn upload(&self, scene: &BakedScene) -> Result<GpuScene, RenderError> {
+        self.upload_with_environment(scene, None)
+    }
+
+    /// [`Renderer::upload`] with an environment map applied as decal to
+    /// every surface (sphere-mapped: the texture is the mirror-ball image
+    /// of the surroundings, its alpha how much it covers the surface).
+    pub fn upload_with_environment(
+        &self,
+        scene: &BakedScene,
+        environment: Option<&lightbake::BakedTexture>,
+    ) -> Result<GpuScene, RenderError> {
+        let env_view = environment.map(|t| self.texture_view(t));
+        let env = env_view.as_ref().unwrap_or(&self.clear);
         let mut vertices = Vec::new();
         let mut indices = Vec::new();
         let mut draws = Vec::new();
@@ -494,45 +544,7 @@ impl Renderer {
             }
         }
         let n_materials = scene.materials.len().max(1);
-        let textures: Vec<wgpu::TextureView> = scene
-            .textures
-            .iter()
-            .map(|t| {
-                let ok = t.width > 0 && t.height > 0 && t.rgba8.len() == t.width as usize * t.height as usize * 4;
-                let (w, h, data): (u32, u32, &[u8]) = if ok {
-                    (t.width, t.height, &t.rgba8)
-                } else {
-                    (1, 1, &[255, 255, 255, 255])
-                };
-                let limit = self.device.limits().max_texture_dimension_2d;
-                let (w, h, data) = if w > limit || h > limit {
-                    (1, 1, &[255u8, 255, 255, 255][..])
-                } else {
-                    (w, h, data)
-                };
-                self.device
-                    .create_texture_with_data(
-                        &self.queue,
-                        &wgpu::TextureDescriptor {
-                            label: Some("base"),
-                            size: wgpu::Extent3d {
-                                width: w,
-                                height: h,
-                                depth_or_array_layers: 1,
-                            },
-                            mip_level_count: 1,
-                            sample_count: 1,
-                            dimension: wgpu::TextureDimension::D2,
-                            format: wgpu::TextureFormat::Rgba8UnormSrgb,
-                            usage: wgpu::TextureUsages::TEXTURE_BINDING,
-                            view_formats: &[],
-                        },
-                        wgpu::util::TextureDataOrder::LayerMajor,
-                        data,
-                    )
-                    .create_view(&Default::default())
-            })
-            .collect();
+        let textures: Vec<wgpu::TextureView> = scene.textures.iter().map(|t| self.texture_view(t)).collect();
         let materials = (0..n_materials)
             .map(|i| {
                 let m = scene.materials.get(i);
@@ -572,7 +584,7 @@ impl Renderer {
                         },
                         wgpu::BindGroupEntry {
                             binding: 3,
-                            resource: wgpu::BindingResource::TextureView(&self.clear),
+                            resource: wgpu::BindingResource::TextureView(env),
                         },
                         wgpu::BindGroupEntry {
                             binding: 4,

@@ -188,3 +188,24 @@ fn auto_exposure_puts_the_log_average_at_middle_grey() {
     assert!((t.white - 4.0 * 0.09).abs() < 1e-3, "{t:?}");
     assert!(render_gl11::auto_exposure(&[0.0; 8]).is_none());
 }
+
+#[test]
+fn an_environment_map_is_a_decal_over_the_lit_colour() {
+    // A uniform environment, half covering (alpha 0.5): each pixel is the
+    // mean of the lit colour and the environment's.
+    let Some(r) = renderer() else { return };
+    let env = lightbake::BakedTexture {
+        name: "env".into(),
+        width: 1,
+        height: 1,
+        rgba8: vec![255, 255, 255, 128],
+    };
+    let gpu = r.upload_with_environment(&scene(0.0), Some(&env)).unwrap();
+    let f = r.render(&gpu, &view(SpecularMode::Off, Output::Display)).unwrap();
+    let a = 128.0 / 255.0;
+    let want = [0.25f32, 0.5, 0.75].map(|c| srgb(c * (1.0 - a) + a));
+    let got = pixel(&f, 32, 24);
+    for (g, w) in got.iter().zip(want) {
+        assert!((*g as i32 - w as i32).abs() <= 2, "{got:?} against {want:?}");
+    }
+}
