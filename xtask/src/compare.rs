@@ -33,16 +33,14 @@ fn read(path: &Path) -> Result<Vec<lightbake::BakedMesh>> {
 /// with the same vertices (bakes of one scene with different settings).
 pub fn compare(a: &Path, b: &Path) -> Result<Comparison> {
     let (ma, mb) = (read(a)?, read(b)?);
-    anyhow::ensure!(
-        ma.len() == mb.len(),
-        "{} has {} meshes, {} has {}",
-        a.display(),
-        ma.len(),
-        b.display(),
-        mb.len()
-    );
+    compare_meshes(&ma, &mb).with_context(|| format!("{} against {}", a.display(), b.display()))
+}
+
+/// [`compare`] on meshes in memory.
+pub fn compare_meshes(ma: &[lightbake::BakedMesh], mb: &[lightbake::BakedMesh]) -> Result<Comparison> {
+    anyhow::ensure!(ma.len() == mb.len(), "{} meshes against {}", ma.len(), mb.len());
     let (mut w_sum, mut sa, mut sb, mut sq, mut sabs, mut n) = (0.0f64, 0.0, 0.0, 0.0, 0.0, 0usize);
-    for (x, y) in ma.iter().zip(&mb) {
+    for (x, y) in ma.iter().zip(mb) {
         anyhow::ensure!(
             x.positions.len() == y.positions.len() && x.indices == y.indices,
             "mesh '{}' differs in its vertices or triangles between the two bakes",

@@ -16,6 +16,7 @@ pub mod pipeline;
 pub mod preview;
 pub mod render;
 pub mod solve;
+pub mod trade;
 pub mod view;
 
 use std::path::PathBuf;

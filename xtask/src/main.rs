@@ -7,6 +7,7 @@
 //! | `cargo xtask bench preprocess` | load + both hierarchies on Sponza and generated CAD scenes: time and peak memory |
 //! | `cargo xtask render SCENE_OR_BAKE --out DIR` | renders a bake (or bakes a scene first) to PNG, and linear EXR with `--exr` |
 //! | `cargo xtask view [SCENE]` | a window showing the bake live as it solves (keys in `xtask::view`) |
+//! | `cargo xtask trade SCENE --out DIR` | the speed/accuracy sweep (ε, samples, final gather) against a fine reference: table, JSON, SVG plots |
 //! | `cargo xtask bless` | re-renders the golden images in `tests/goldens/` (after checking a change is intended) |
 //! | `cargo xtask compare A.glb B.glb` | area-weighted difference of A's radiosity from reference B's (same scene) |
 //! | `cargo xtask bench rays` | ray casting throughput on Sponza, one core and all cores |
@@ -116,6 +117,24 @@ enum Command {
         /// Start with the bake's own exposure instead of one fitted to the view.
         #[arg(long)]
         baked_exposure: bool,
+    },
+    /// Sweep the accuracy settings against a fine reference solve: a table,
+    /// DIR/trade.json and DIR/{error,memory}-vs-time.svg.
+    Trade {
+        /// Scene file or `cad:…`.
+        scene: String,
+        /// Output folder.
+        #[arg(long, default_value = "out/trade")]
+        out: PathBuf,
+        /// ε of the reference solve.
+        #[arg(long, default_value_t = 1e-5)]
+        reference_epsilon: f64,
+        /// Rays per link of the reference's final gather at the vertices (0: none).
+        #[arg(long, default_value_t = 0)]
+        reference_final_gather: usize,
+        /// Leave out the sweep points with a final gather (slow on large meshes).
+        #[arg(long)]
+        no_final_gather: bool,
     },
     /// Re-render the golden images (`tests/goldens/`) that the tests compare against.
     Bless,
@@ -251,6 +270,22 @@ fn run() -> Result<()> {
                 };
                 outln!("wrote {} ({how})", s.display());
             }
+            Ok(())
+        }
+        Command::Trade {
+            scene,
+            out,
+            reference_epsilon,
+            reference_final_gather,
+            no_final_gather,
+        } => {
+            xtask::trade::run(
+                &scene,
+                reference_epsilon,
+                reference_final_gather,
+                !no_final_gather,
+                &out,
+            )?;
             Ok(())
         }
         Command::Bless => {
