@@ -257,3 +257,25 @@ fn a_textured_bake_carries_its_base_texture_and_the_renderer_shows_it() {
     let (a, b) = (px(24, 24), px(40, 24));
     assert!(a[0] > a[2] + 40 && b[2] > b[0] + 40, "checker not shown: {a:?} {b:?}");
 }
+
+#[test]
+fn the_trade_sweep_measures_error_falling_with_epsilon() {
+    let dir = out_dir("trade");
+    let scene = common::root().join("fixtures/cornell-box/scene.toml");
+    let t = xtask::trade::run(scene.to_str().unwrap(), 1e-5, 0, true, &dir).unwrap();
+    let series: Vec<f64> = t
+        .points
+        .iter()
+        .filter(|p| p.samples == 16 && p.final_gather == 0)
+        .map(|p| p.relative_rms)
+        .collect();
+    assert_eq!(series.len(), 6);
+    // Against the reference at ε = 1e-5: 1e-2 is far off, 3e-5 nearly on it.
+    assert!(series[0] > 0.02 && series[5] < 0.002, "{series:?}");
+    for w in series.windows(2) {
+        assert!(w[1] <= w[0] * 1.05 + 1e-4, "error grew as ε fell: {series:?}");
+    }
+    for f in ["trade.json", "error-vs-time.svg", "memory-vs-time.svg"] {
+        assert!(dir.join(f).metadata().unwrap().len() > 500, "{f}");
+    }
+}
