@@ -20,6 +20,25 @@ pub mod trade;
 pub mod view;
 
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+/// Asks a running solve to stop after its current iteration; the bake then
+/// writes the best solution so far (Ctrl-C does this in `cargo xtask bake`).
+pub fn request_stop() {
+    STOP.store(true, Ordering::SeqCst);
+}
+
+/// Whether a stop was asked for.
+pub fn stop_requested() -> bool {
+    STOP.load(Ordering::SeqCst)
+}
+
+/// Forgets a stop request (before the next bake in the same process).
+pub fn clear_stop() {
+    STOP.store(false, Ordering::SeqCst);
+}
 
 /// The workspace root, so `cargo xtask` works from any folder.
 pub fn workspace_root() -> PathBuf {

@@ -171,6 +171,16 @@ fn main() {
 
 fn run() -> Result<()> {
     let cli = Cli::parse();
+    // Ctrl-C: the solve stops after its current iteration and the bake
+    // writes the best solution so far; a second Ctrl-C quits at once.
+    let _ = ctrlc::set_handler(|| {
+        if xtask::stop_requested() {
+            eprintln!("\ninterrupted again: quitting without writing");
+            std::process::exit(130);
+        }
+        eprintln!("\ninterrupted: finishing this iteration, then writing the solution so far (Ctrl-C again to quit)");
+        xtask::request_stop();
+    });
     match cli.command {
         Command::Bake {
             scene,
@@ -467,6 +477,12 @@ fn print_report(r: &pipeline::Report) {
                 ""
             }
         );
+        if sv.interrupted {
+            outln!(
+                "  interrupted: the output holds the solution after {} iterations",
+                sv.iterations
+            );
+        }
     }
     if let Some(x) = &r.output {
         let _ = writeln!(o, "stage 5 output    {:8.3} s", x.seconds);

@@ -73,6 +73,8 @@ pub struct SolveStats {
     pub shafts_proven: u64,
     /// Bytes the solver held at the end (elements, links, sampling tables).
     pub solver_bytes: usize,
+    /// Stopped early on request (Ctrl-C): the solution is the best so far.
+    pub interrupted: bool,
     /// Rays cast by the final gather (0 when it is off).
     pub final_gather_rays: u64,
     /// Seconds of the final gather.
@@ -303,6 +305,7 @@ pub fn solve(
             .progress_chars("=> "),
     );
     let mut last_preview: Option<Instant> = None;
+    let mut interrupted = false;
     while let Some(it) = solver.step(&vis) {
         let it: IterationStats = it;
         if pb.position() + 1 >= pb.length().unwrap_or(0) {
@@ -334,6 +337,10 @@ pub fn solve(
                 last_preview = Some(Instant::now());
             }
         }
+        if crate::stop_requested() {
+            interrupted = true;
+            break;
+        }
     }
     pb.finish_and_clear();
     let faces: Vec<_> = (0..placed.len()).map(|s| solver.face_radiosity(s)).collect();
@@ -360,6 +367,7 @@ pub fn solve(
         budget_hit: st.budget_hit,
         shafts_proven: st.shafts_proven,
         solver_bytes: solver.memory_bytes(),
+        interrupted,
         final_gather_rays: fg_rays,
         final_gather_seconds: fg_seconds,
         convergence: st
