@@ -545,20 +545,7 @@ impl App {
 }
 
 fn scene_scale(scene: &BakedScene) -> f32 {
-    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-    for m in &scene.meshes {
-        for p in &m.positions {
-            let w = m.world_from_object.transform_point3(Vec3::from(*p));
-            lo = lo.min(w);
-            hi = hi.max(w);
-        }
-    }
-    let d = (hi - lo).length();
-    if d.is_finite() && d > 0.0 {
-        d
-    } else {
-        1.0
-    }
+    render_gl11::scene_bounds(scene).map_or(1.0, |(lo, hi)| (hi - lo).length().max(1e-6))
 }
 
 fn copy_out(gpu: &Gpu, encoder: &mut wgpu::CommandEncoder, texture: &wgpu::Texture) -> (wgpu::Buffer, u32) {

@@ -208,17 +208,7 @@ fn save_atomic(path: &Path, write: impl FnOnce(&Path) -> image::ImageResult<()>)
 /// bounds from the front (+z), a little above and to the right, far
 /// enough that the bounding sphere fits a 45° vertical view.
 pub fn default_camera(scene: &BakedScene) -> BakedCamera {
-    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-    for m in &scene.meshes {
-        for p in &m.positions {
-            let w = m.world_from_object.transform_point3(Vec3::from(*p));
-            lo = lo.min(w);
-            hi = hi.max(w);
-        }
-    }
-    if !lo.is_finite() || !hi.is_finite() {
-        (lo, hi) = (Vec3::splat(-1.0), Vec3::splat(1.0));
-    }
+    let (lo, hi) = scene_bounds(scene).unwrap_or((Vec3::splat(-1.0), Vec3::splat(1.0)));
     let centre = (lo + hi) * 0.5;
     let radius = ((hi - lo).length() * 0.5).max(1e-6);
     let fov = 45f32.to_radians();
@@ -230,6 +220,20 @@ pub fn default_camera(scene: &BakedScene) -> BakedCamera {
         up: [0.0, 1.0, 0.0],
         fov_y: fov,
     }
+}
+
+/// World-space bounds of every mesh vertex; `None` without any (or with
+/// non-finite positions).
+pub fn scene_bounds(scene: &BakedScene) -> Option<(Vec3, Vec3)> {
+    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    for m in &scene.meshes {
+        for p in &m.positions {
+            let w = m.world_from_object.transform_point3(Vec3::from(*p));
+            lo = lo.min(w);
+            hi = hi.max(w);
+        }
+    }
+    (lo.is_finite() && hi.is_finite()).then_some((lo, hi))
 }
 
 #[repr(C)]
@@ -332,29 +336,21 @@ impl Renderer {
             label: Some("gl11.wgsl"),
             source: wgpu::ShaderSource::Wgsl(SHADER.into()),
         });
+        let buffer_entry = |binding, ty| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+            ty: wgpu::BindingType::Buffer {
+                ty,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
         let globals_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("globals"),
             entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Storage { read_only: true },
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
+                buffer_entry(0, wgpu::BufferBindingType::Uniform),
+                buffer_entry(1, wgpu::BufferBindingType::Storage { read_only: true }),
             ],
         });
         let texture_entry = |binding| wgpu::BindGroupLayoutEntry {
@@ -370,16 +366,7 @@ impl Renderer {
         let material_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("material"),
             entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
+                buffer_entry(0, wgpu::BufferBindingType::Uniform),
                 texture_entry(1),
                 texture_entry(2),
                 texture_entry(3),
