@@ -224,13 +224,29 @@ fn run() -> Result<()> {
         } => {
             let path = PathBuf::from(&scene);
             let is_glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
-            let bake = if is_glb && xtask::render::read_bake(&path).is_ok() {
-                xtask::render::read_bake(&path)?
+            // A .glb is read as a bake first; anything else (or a .glb that
+            // is not a bake) is baked into `out` first.
+            let as_bake = if is_glb {
+                Some(xtask::render::read_bake(&path))
             } else {
-                let src = SceneSource::parse(&scene)?;
-                let (_, report) = pipeline::bake(&src, Stage::Output, true, None, &out)?;
-                pipeline::write_atomic(&out.join("report.json"), &serde_json::to_vec_pretty(&report)?)?;
-                xtask::render::read_bake(&out.join("baked.glb"))?
+                None
+            };
+            let bake = match as_bake {
+                Some(Ok(b)) => b,
+                not_a_bake => {
+                    let baked = SceneSource::parse(&scene).and_then(|src| {
+                        let (_, report) = pipeline::bake(&src, Stage::Output, true, None, &out)?;
+                        pipeline::write_atomic(&out.join("report.json"), &serde_json::to_vec_pretty(&report)?)?;
+                        xtask::render::read_bake(&out.join("baked.glb"))
+                    });
+                    match (baked, not_a_bake) {
+                        (Ok(b), _) => b,
+                        (Err(scene_err), Some(Err(bake_err))) => anyhow::bail!(
+                            "{scene}: neither a readable bake ({bake_err:#}) nor a scene that bakes ({scene_err:#})"
+                        ),
+                        (Err(e), _) => return Err(e),
+                    }
+                }
             };
             let opts = xtask::render::RenderOptions {
                 width,

@@ -196,5 +196,5 @@ pub fn load_environment(path: &Path) -> Result<lightbake::BakedTexture> {
 /// Reads a baked GLB.
 pub fn read_bake(path: &Path) -> Result<BakedScene> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    lightbake::read_scene_glb(&bytes).with_context(|| format!("{} is not a baked GLB", path.display()))
+    lightbake::read_scene_glb(&bytes).with_context(|| path.display().to_string())
 }

@@ -510,6 +510,7 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
     if !gl_lights.is_empty() {
         used.push("KHR_lights_punctual");
     }
+    let no_meshes = gl_meshes.is_empty();
     let mut doc = json!({
         "asset": asset,
         "extensionsUsed": used,
@@ -532,7 +533,7 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
         doc["images"] = json!(images);
     }
     let obj = doc.as_object_mut().expect("object");
-    if gl_meshes_is_empty(&Value::Object(obj.clone())) {
+    if no_meshes {
         // A valid scene without geometry.
         for key in ["meshes", "accessors", "bufferViews", "buffers", "materials"] {
             obj.remove(key);
@@ -562,10 +563,6 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
         out.extend_from_slice(&b.bin);
     }
     Ok(out)
-}
-
-fn gl_meshes_is_empty(doc: &Value) -> bool {
-    doc["meshes"].as_array().is_none_or(|m| m.is_empty())
 }
 
 /// Reads a GLB written by [`write_glb`] back into meshes (for comparing
