@@ -162,6 +162,14 @@ enum Command {
     },
 }
 
+/// The scene named on the command line, or the bundled Cornell box.
+fn scene_or_default(scene: Option<String>) -> Result<SceneSource> {
+    Ok(match scene {
+        Some(s) => SceneSource::parse(&s)?,
+        None => SceneSource::File(workspace_root().join("fixtures/cornell-box/scene.toml")),
+    })
+}
+
 fn main() {
     if let Err(e) = run() {
         eprintln!("error: {e:#}");
@@ -190,10 +198,7 @@ fn run() -> Result<()> {
             check,
             ray_chunk,
         } => {
-            let src = match scene {
-                Some(s) => SceneSource::parse(&s)?,
-                None => SceneSource::File(workspace_root().join("fixtures/cornell-box/scene.toml")),
-            };
+            let src = scene_or_default(scene)?;
             let (baked, report) = pipeline::bake(&src, until, quiet, ray_chunk, &out)?;
             print_report(&report);
             if check {
@@ -274,10 +279,7 @@ fn run() -> Result<()> {
             screenshot,
             baked_exposure,
         } => {
-            let src = match scene {
-                Some(s) => SceneSource::parse(&s)?,
-                None => SceneSource::File(workspace_root().join("fixtures/cornell-box/scene.toml")),
-            };
+            let src = scene_or_default(scene)?;
             let report = xtask::view::run(xtask::view::ViewOptions {
                 scene: src,
                 out,

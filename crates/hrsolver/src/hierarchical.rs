@@ -1177,17 +1177,27 @@ impl<'a> Solver<'a> {
         (link, t.rays as u64)
     }
 
-    /// Estimates many links in parallel; the result is in input order, so
-    /// it does not depend on the thread count.
-    fn new_links(&mut self, pending: &[(u32, u32, bool)], defer: bool, vis: &impl Visibility) -> Vec<Link> {
+    /// Estimates many links (or light links) in parallel with `estimate`,
+    /// which returns each link and the rays it cast; the result is in input
+    /// order, so it does not depend on the thread count.
+    fn estimate_all<T: Send>(
+        &mut self,
+        pending: &[(u32, u32, bool)],
+        estimate: impl Fn(&Self, u32, u32, bool) -> (T, u64) + Sync,
+    ) -> Vec<T> {
         use rayon::prelude::*;
-        let made: Vec<(Link, u64)> = pending
+        let this = &*self;
+        let made: Vec<(T, u64)> = pending
             .par_iter()
             .with_min_len(64)
-            .map(|&(s, r, proven)| self.new_link(s, r, proven, defer, vis))
+            .map(|&(a, b, proven)| estimate(this, a, b, proven))
             .collect();
         self.stats.rays += made.iter().map(|m| m.1).sum::<u64>();
         made.into_iter().map(|m| m.0).collect()
+    }
+
+    fn new_links(&mut self, pending: &[(u32, u32, bool)], defer: bool, vis: &impl Visibility) -> Vec<Link> {
+        self.estimate_all(pending, |s, src, rcv, proven| s.new_link(src, rcv, proven, defer, vis))
     }
 
     /// One sample of a light seen from `y`: (strength per channel, unit
@@ -1341,14 +1351,9 @@ impl<'a> Solver<'a> {
     }
 
     fn new_light_links(&mut self, pending: &[(u32, u32, bool)], defer: bool, vis: &impl Visibility) -> Vec<LightLink> {
-        use rayon::prelude::*;
-        let made: Vec<(LightLink, u64)> = pending
-            .par_iter()
-            .with_min_len(64)
-            .map(|&(l, r, proven)| self.new_light_link(l, r, proven, defer, vis))
-            .collect();
-        self.stats.rays += made.iter().map(|m| m.1).sum::<u64>();
-        made.into_iter().map(|m| m.0).collect()
+        self.estimate_all(pending, |s, light, rcv, proven| {
+            s.new_light_link(light, rcv, proven, defer, vis)
+        })
     }
 
     fn light_error(&self, l: &LightLink) -> f64 {
