@@ -270,8 +270,11 @@ fn the_trade_sweep_measures_error_falling_with_epsilon() {
         .map(|p| p.relative_rms)
         .collect();
     assert_eq!(series.len(), 6);
-    // Against the reference at ε = 1e-5: 1e-2 is far off, 3e-5 nearly on it.
-    assert!(series[0] > 0.02 && series[5] < 0.002, "{series:?}");
+    // Against the reference at ε = 1e-5: 1e-2 is far off, 3e-5 close. (The
+    // bakes' meshes differ where patches refine the shadows, so they are
+    // compared at the input vertices they share, whose values average the
+    // small triangles around them: 2.9% at 3e-5, 0.2% before patches.)
+    assert!(series[0] > 0.2 && series[5] < 0.04, "{series:?}");
     for w in series.windows(2) {
         assert!(w[1] <= w[0] * 1.05 + 1e-4, "error grew as ε fell: {series:?}");
     }

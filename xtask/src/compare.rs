@@ -30,7 +30,9 @@ fn read(path: &Path) -> Result<Vec<lightbake::BakedMesh>> {
 }
 
 /// Compares bake `a` against reference `b`; they must hold the same meshes
-/// with the same vertices (bakes of one scene with different settings).
+/// (bakes of one scene with different settings). Where patch refinement
+/// gave them different vertices, the vertices both have are compared (the
+/// input vertices at least), weighted by `a`'s triangles.
 pub fn compare(a: &Path, b: &Path) -> Result<Comparison> {
     let (ma, mb) = (read(a)?, read(b)?);
     compare_meshes(&ma, &mb).with_context(|| format!("{} against {}", a.display(), b.display()))
@@ -41,11 +43,21 @@ pub fn compare_meshes(ma: &[lightbake::BakedMesh], mb: &[lightbake::BakedMesh]) 
     anyhow::ensure!(ma.len() == mb.len(), "{} meshes against {}", ma.len(), mb.len());
     let (mut w_sum, mut sa, mut sb, mut sq, mut sabs, mut n) = (0.0f64, 0.0, 0.0, 0.0, 0.0, 0usize);
     for (x, y) in ma.iter().zip(mb) {
-        anyhow::ensure!(
-            x.positions.len() == y.positions.len() && x.indices == y.indices,
-            "mesh '{}' differs in its vertices or triangles between the two bakes",
-            x.name
-        );
+        anyhow::ensure!(x.name == y.name, "mesh '{}' against mesh '{}'", x.name, y.name);
+        // Same layout: vertex by vertex. Different layouts (patch refinement
+        // at different settings): the vertices both share, found by position
+        // and (coarse) normal: every input vertex of every surface is in both.
+        let same = x.positions.len() == y.positions.len() && x.indices == y.indices;
+        let key = |m: &lightbake::BakedMesh, v: usize| {
+            let q = m.normals[v].map(|c| (c * 100.0).round() as i32);
+            (m.positions[v].map(f32::to_bits), q)
+        };
+        let lookup: std::collections::HashMap<_, usize> = if same {
+            Default::default()
+        } else {
+            (0..y.positions.len()).map(|v| (key(y, v), v)).collect()
+        };
+        let other = |v: usize| if same { Some(v) } else { lookup.get(&key(x, v)).copied() };
         let mut w = vec![0.0f64; x.positions.len()];
         let world: Vec<Vec3> = x
             .positions
@@ -59,16 +71,24 @@ pub fn compare_meshes(ma: &[lightbake::BakedMesh], mb: &[lightbake::BakedMesh]) 
                 w[v] += area / 3.0;
             }
         }
+        let mut matched = 0usize;
         for (v, &wv) in w.iter().enumerate() {
+            let Some(u) = other(v) else { continue };
+            matched += 1;
             let la = x.radiosity[v].iter().map(|&c| c as f64).sum::<f64>() / 3.0;
-            let lb = y.radiosity[v].iter().map(|&c| c as f64).sum::<f64>() / 3.0;
+            let lb = y.radiosity[u].iter().map(|&c| c as f64).sum::<f64>() / 3.0;
             w_sum += wv;
             sa += wv * la;
             sb += wv * lb;
             sq += wv * (la - lb) * (la - lb);
             sabs += wv * (la - lb).abs();
         }
-        n += x.positions.len();
+        anyhow::ensure!(
+            matched > 0 || x.positions.is_empty(),
+            "mesh '{}' shares no vertex between the two bakes",
+            x.name
+        );
+        n += matched;
     }
     let w_sum = w_sum.max(f64::MIN_POSITIVE);
     let mean_b = sb / w_sum;

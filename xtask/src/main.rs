@@ -118,6 +118,18 @@ enum Command {
         #[arg(long)]
         baked_exposure: bool,
     },
+    /// The patch-refinement study (docs/patchmesh.md): a fan panel of
+    /// slivers under a sharp shadow, BSP / no snapping / regular / none over
+    /// an ε ladder against the exact radiosity; a table, DIR/patches.json,
+    /// DIR/patches-error.svg and top views DIR/patches-*.png.
+    Patches {
+        /// Output folder.
+        #[arg(long, default_value = "target/patches")]
+        out: PathBuf,
+        /// Fan triangles per side of the panel (their aspect ratio is about this).
+        #[arg(long, default_value_t = 64)]
+        fan: u32,
+    },
     /// Sweep the accuracy settings against a fine reference solve: a table,
     /// DIR/trade.json and DIR/{error,memory}-vs-time.svg.
     Trade {
@@ -314,6 +326,11 @@ fn run() -> Result<()> {
                 !no_final_gather,
                 &out,
             )?;
+            Ok(())
+        }
+        Command::Patches { out, fan } => {
+            xtask::patches::run(&out, fan)?;
+            outln!("wrote {}", out.display());
             Ok(())
         }
         Command::Bless => {

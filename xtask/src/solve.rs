@@ -8,7 +8,8 @@ use anyhow::{Context, Result};
 use facecluster::FaceClusters;
 use glam::{DMat4, DVec3};
 use hrsolver::hierarchical::{
-    IterationStats, LightInput, MeshInput, Solver, SolverSettings, SurfaceInput, VolumeChild, VolumeTree,
+    IterationStats, LightInput, MeshInput, RefinedSurface, Solver, SolverSettings, SurfaceInput, VolumeChild,
+    VolumeTree,
 };
 use hrsolver::tonemap::Reinhard;
 use hrsolver::transfer::Visibility;
@@ -168,9 +169,65 @@ pub struct Solution {
     pub placed: Vec<(usize, usize)>,
     /// Face radiosities per solver surface.
     pub faces: Vec<Vec<(u32, DVec3, DVec3)>>,
+    /// Per solver surface refined below its input triangles: the output
+    /// mesh that replaces its faces.
+    pub refined: Vec<Option<RefinedSurface>>,
     /// Final-gathered radiosity per `(instance, surface, input vertex)`,
     /// when the final gather ran; it replaces the face average there.
     pub gathered: Option<HashMap<(usize, usize, u32), DVec3>>,
+}
+
+/// The solver's current solution (faces, and patches where refined).
+fn solution_of(solver: &Solver, placed: &[(usize, usize)]) -> Solution {
+    Solution {
+        placed: placed.to_vec(),
+        faces: (0..placed.len()).map(|s| solver.face_radiosity(s)).collect(),
+        refined: (0..placed.len()).map(|s| solver.refined_surface(s)).collect(),
+        gathered: None,
+    }
+}
+
+/// One output triangle: its input face, vertices (mesh indices; from the
+/// mesh's vertex count on, the refined surface's new vertices), S and radiosity.
+type OutTriangle = (u32, [u32; 3], DVec3, DVec3);
+
+impl Solution {
+    /// The output triangles of solver surface `si`.
+    fn triangles(&self, si: usize, mesh: &scene::Mesh) -> Vec<OutTriangle> {
+        match &self.refined[si] {
+            Some(r) => r
+                .triangles
+                .iter()
+                .map(|t| (t.face, t.vertices, t.sum_normal, t.radiosity))
+                .collect(),
+            None => self.faces[si]
+                .iter()
+                .map(|&(f, sn, b)| (f, mesh.triangles[f as usize], sn, b))
+                .collect(),
+        }
+    }
+
+    /// Object-space position of output vertex `v` of solver surface `si`.
+    fn position(&self, si: usize, mesh: &scene::Mesh, v: u32) -> DVec3 {
+        match (&self.refined[si], (v as usize).checked_sub(mesh.positions.len())) {
+            (Some(r), Some(k)) => r.new_positions[k],
+            _ => mesh.positions[v as usize].as_dvec3(),
+        }
+    }
+}
+
+/// Barycentric coordinates of `p` in triangle `t` (clamped into it).
+fn barycentric(p: DVec3, t: [DVec3; 3]) -> DVec3 {
+    let (e0, e1, d) = (t[1] - t[0], t[2] - t[0], p - t[0]);
+    let (a, b, c) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
+    let (x, y) = (d.dot(e0), d.dot(e1));
+    let den = a * c - b * b;
+    if !(den.abs() > 0.0) {
+        return DVec3::new(1.0, 0.0, 0.0);
+    }
+    let v = ((c * x - b * y) / den).clamp(0.0, 1.0);
+    let w = ((a * y - b * x) / den).clamp(0.0, 1.0 - v);
+    DVec3::new(1.0 - v - w, v, w)
 }
 
 /// Final gather at every output vertex: one point per (surface, vertex),
@@ -179,7 +236,7 @@ pub struct Solution {
 fn gather_vertices(
     scene: &Scene,
     placed: &[(usize, usize)],
-    faces: &[Vec<(u32, DVec3, DVec3)>],
+    sol: &Solution,
     solver: &Solver,
     samples: usize,
     vis: &RayVisibility,
@@ -192,14 +249,14 @@ fn gather_vertices(
         let mesh = &scene.meshes[instance.mesh as usize];
         let xf = DMat4::from_cols_array(&instance.world_from_object.to_cols_array().map(|x| x as f64));
         let mut index: HashMap<u32, usize> = HashMap::new();
-        for &(f, sn, _) in &faces[si] {
-            for &v in &mesh.triangles[f as usize] {
+        for (f, vs, sn, _) in sol.triangles(si, mesh) {
+            for v in vs {
                 let i = *index.entry(v).or_insert_with(|| {
                     keys.push((inst, surf, v));
                     points.push(GatherPoint {
                         surface: si as u32,
                         face: f,
-                        position: xf.transform_point3(mesh.positions[v as usize].as_dvec3()),
+                        position: xf.transform_point3(sol.position(si, mesh, v)),
                         normal: DVec3::ZERO,
                     });
                     points.len() - 1
@@ -281,6 +338,14 @@ pub fn solve(
         },
         volume_clusters: scene.settings.solver_volume_clusters,
         max_bytes: scene.settings.solver_memory_budget_mib.max(1).saturating_mul(1 << 20),
+        patches: match scene.settings.solver_patches {
+            scene::PatchRefinement::Bsp => Some(patchmesh::SplitRule::Bsp {
+                snap: scene.settings.solver_patch_snap,
+            }),
+            scene::PatchRefinement::Regular => Some(patchmesh::SplitRule::Regular),
+            scene::PatchRefinement::Off => None,
+        },
+        patch_max_depth: scene.settings.solver_patch_max_depth,
         ..Default::default()
     };
     let vis = RayVisibility(rays);
@@ -314,11 +379,7 @@ pub fn solve(
         pb.inc(1);
         pb.set_message(format!("{} links, change {:.1e}", it.links, it.change));
         if let Some(o) = observer {
-            let partial = Solution {
-                placed: placed.clone(),
-                faces: (0..placed.len()).map(|s| solver.face_radiosity(s)).collect(),
-                gathered: None,
-            };
+            let partial = solution_of(&solver, &placed);
             o(crate::pipeline::Update::Solution {
                 scene: Box::new(build_scene(scene, &partial, clusters)),
                 iteration: solver.stats.iterations.len(),
@@ -327,11 +388,7 @@ pub fn solve(
         }
         if let Some(dir) = preview_dir {
             if last_preview.is_none_or(|t| t.elapsed().as_secs_f64() >= 2.0) {
-                let partial = Solution {
-                    placed: placed.clone(),
-                    faces: (0..placed.len()).map(|s| solver.face_radiosity(s)).collect(),
-                    gathered: None,
-                };
+                let partial = solution_of(&solver, &placed);
                 let name = format!("iter-{:03}.png", solver.stats.iterations.len());
                 write_preview(scene, &build_scene(scene, &partial, clusters), &dir.join(name))?;
                 last_preview = Some(Instant::now());
@@ -343,12 +400,12 @@ pub fn solve(
         }
     }
     pb.finish_and_clear();
-    let faces: Vec<_> = (0..placed.len()).map(|s| solver.face_radiosity(s)).collect();
+    let mut solution = solution_of(&solver, &placed);
     let fg_samples = scene.settings.solver_final_gather_samples;
     let fg_start = Instant::now();
     let (gathered, fg_rays) = if fg_samples > 0 {
         let pb = crate::pipeline::spinner("final gather at the vertices", quiet);
-        let (g, rays) = gather_vertices(scene, &placed, &faces, &solver, fg_samples, &vis);
+        let (g, rays) = gather_vertices(scene, &placed, &solution, &solver, fg_samples, &vis);
         pb.finish_and_clear();
         (Some(g), rays)
     } else {
@@ -388,10 +445,9 @@ pub fn solve(
         seconds: t.elapsed().as_secs_f64(),
     };
     Ok((
-        Solution {
-            placed,
-            faces,
-            gathered,
+        {
+            solution.gathered = gathered;
+            solution
         },
         stats,
     ))
@@ -474,6 +530,10 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
         sum_b: DVec3,
         area: f64,
         normal: DVec3,
+        /// The solver surface, and a face holding the vertex (for the
+        /// attributes of vertices that refinement made).
+        si: usize,
+        face: u32,
     }
     /// Per instance: output vertices as (surface, input vertex), their
     /// lookup, their accumulators, and the output indices.
@@ -487,15 +547,16 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
             .or_insert_with(|| (Vec::new(), HashMap::new(), Vec::new(), Vec::new()));
         let material = surface_materials[si];
         let first = entry.3.len() as u32;
-        let count = sol.faces[si].len() as u32 * 3;
+        let tris = sol.triangles(si, mesh);
+        let count = tris.len() as u32 * 3;
         let r = runs.entry(inst).or_default();
         match r.last_mut() {
             Some(last) if last.material == material && last.first + last.count == first => last.count += count,
             _ => r.push(lightbake::BakedPrimitive { material, first, count }),
         }
-        for &(f, sn, b) in &sol.faces[si] {
+        for (f, vs, sn, b) in tris {
             let area = sn.length();
-            for &v in &mesh.triangles[f as usize] {
+            for v in vs {
                 let key = (surf, v);
                 let next = entry.0.len() as u32;
                 let id = *entry.1.entry(key).or_insert_with(|| {
@@ -504,6 +565,8 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
                         sum_b: DVec3::ZERO,
                         area: 0.0,
                         normal: DVec3::ZERO,
+                        si,
+                        face: f,
                     });
                     next
                 });
@@ -548,25 +611,49 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
         // cofactor); back to object space: n_obj ∝ sign(det) Mᵀ n_world.
         let m3 = glam::DMat3::from_mat4(inst.world_from_object.as_dmat4());
         let to_object = m3.transpose() * m3.determinant().signum();
+        // Input vertices keep their attributes; those refinement made take
+        // their face's, interpolated.
+        let n_in = mesh.positions.len();
+        let interp = |a: &Acc, v: u32, attr: &dyn Fn(u32) -> DVec3| -> DVec3 {
+            if (v as usize) < n_in {
+                return attr(v);
+            }
+            let t = mesh.triangles[a.face as usize];
+            let w = barycentric(
+                sol.position(a.si, mesh, v),
+                t.map(|i| mesh.positions[i as usize].as_dvec3()),
+            );
+            attr(t[0]) * w.x + attr(t[1]) * w.y + attr(t[2]) * w.z
+        };
         let positions = keys
             .iter()
-            .map(|&(_, v)| mesh.positions[v as usize].to_array())
+            .zip(accs)
+            .map(|(&(_, v), a)| sol.position(a.si, mesh, v).as_vec3().to_array())
             .collect();
         let normals = keys
             .iter()
             .zip(accs)
             .map(|(&(_, v), a)| {
-                let own = mesh.normals.as_ref().map(|nrm| nrm[v as usize].normalize_or_zero());
+                let own = mesh.normals.as_ref().map(|nrm| {
+                    interp(a, v, &|i| nrm[i as usize].normalize_or_zero().as_dvec3())
+                        .as_vec3()
+                        .normalize_or_zero()
+                });
                 let n = own
                     .filter(|n| *n != glam::Vec3::ZERO)
                     .unwrap_or_else(|| (to_object * a.normal).normalize_or(DVec3::Z).as_vec3());
                 n.to_array()
             })
             .collect();
-        let uvs = mesh
-            .uvs
-            .as_ref()
-            .map(|uv| keys.iter().map(|&(_, v)| uv[v as usize].to_array()).collect());
+        let uvs = mesh.uvs.as_ref().map(|uv| {
+            keys.iter()
+                .zip(accs)
+                .map(|(&(_, v), a)| {
+                    let x = interp(a, v, &|i| uv[i as usize].as_dvec2().extend(0.0));
+                    [x.x as f32, x.y as f32]
+                })
+                .collect()
+        });
         let colors = mapped[k..k + n].iter().map(|c| c.as_vec3().to_array()).collect();
         let radiosity = all_b[k..k + n].iter().map(|c| c.as_vec3().to_array()).collect();
         k += n;

@@ -23,6 +23,7 @@
 
 use facecluster::{FaceClusters, NodeRef};
 use glam::{DMat3, DMat4, DVec3, Vec3};
+use patchmesh::{PatchMesh, SplitRule};
 
 use crate::sampling::Polygon;
 use crate::shaft::{Box3, Cap, Shaft, ShaftTest};
@@ -223,6 +224,38 @@ pub struct GatherPoint {
     pub normal: DVec3,
 }
 
+/// One triangle of a surface's output mesh where it was refined below
+/// the input triangles ([`Solver::refined_surface`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OutputTriangle {
+    /// The input face it lies in.
+    pub face: u32,
+    /// Vertices: the mesh's own indices below `RefinedSurface::first_new_vertex`,
+    /// new vertices (`new_positions[v - first_new_vertex]`) from there on.
+    pub vertices: [u32; 3],
+    /// World-space area-weighted normal S.
+    pub sum_normal: DVec3,
+    /// Radiosity of the patch it lies in.
+    pub radiosity: DVec3,
+}
+
+/// A surface's output mesh after patch refinement: conforming (no
+/// t-vertices: the faces beside refined ones are re-triangulated through
+/// the vertices their neighbours' cuts put on their sides).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RefinedSurface {
+    /// The mesh's vertex count: indices from here on are new vertices.
+    pub first_new_vertex: u32,
+    /// Object-space positions of the new vertices.
+    pub new_positions: Vec<DVec3>,
+    /// Triangles, grouped by input face in face order.
+    pub triangles: Vec<OutputTriangle>,
+    /// Patch leaves (input triangles included) and t-vertices before triangulation.
+    pub leaves: usize,
+    /// Distinct t-vertices among the leaves, removed by the triangulation.
+    pub t_vertices: usize,
+}
+
 /// What the solver refuses.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum SolverError {
@@ -257,6 +290,9 @@ pub enum Schedule {
 /// | `max_bytes` | 16 GiB | memory budget: refinement stops, with a note in the stats, once elements and links would take more |
 /// | `schedule` | interleaved | [`Schedule`]: interleaved or scheduled refinement |
 /// | `volume_clusters` | true | start from one self-link on the volume-cluster root (off: one link per pair of surfaces, quadratic) |
+/// | `patches` | BSP, snap 0.2 | refinement below the input triangles ([`patchmesh::SplitRule`]); `None`: input triangles are the leaves |
+/// | `patch_min_size` | 1e-3 | patches are not split below an area of (this × the scene radius)² |
+/// | `patch_max_depth` | 8 | nor more than this many cuts below their input triangle (at most 2⁸ patches each) |
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolverSettings {
     /// Sample pairs per link.
@@ -279,6 +315,12 @@ pub struct SolverSettings {
     pub schedule: Schedule,
     /// Volume clusters as link end points above the surfaces.
     pub volume_clusters: bool,
+    /// How input triangles are refined into patches (`None`: not at all).
+    pub patches: Option<SplitRule>,
+    /// Smallest patch side, as a fraction of the scene radius.
+    pub patch_min_size: f64,
+    /// Most cuts below an input triangle.
+    pub patch_max_depth: u32,
 }
 
 impl Default for SolverSettings {
@@ -294,6 +336,9 @@ impl Default for SolverSettings {
             max_bytes: 16 << 30,
             schedule: Schedule::Interleaved,
             volume_clusters: true,
+            patches: Some(SplitRule::default()),
+            patch_min_size: 1e-3,
+            patch_max_depth: 8,
         }
     }
 }
@@ -332,12 +377,14 @@ pub struct SolveStats {
     pub budget_hit: bool,
     /// Refined links whose full visibility a shaft test proved.
     pub shafts_proven: u64,
+    /// Patch elements made below the input triangles.
+    pub patches: usize,
 }
 
 /// What an element stands for. Each kind knows its children: a face
 /// cluster's are made from its face-cluster hierarchy when refinement first
-/// reaches it, a volume cluster's exist from the start (patches below the
-/// input triangles will be a third kind).
+/// reaches it, a volume cluster's exist from the start, and a patch's (or an
+/// input triangle's) are cut by `patchmesh` when refinement goes below it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Kind {
     /// A face-cluster node, or an input triangle, of a placed surface.
@@ -349,6 +396,24 @@ enum Kind {
     },
     /// A volume-tree node over whole surfaces.
     Volume(u32),
+    /// A patch below an input triangle: index into the surface's [`PatchMesh`].
+    Patch {
+        /// Index into the solver's surfaces.
+        surface: u32,
+        /// The patch.
+        patch: u32,
+    },
+}
+
+/// A surface's patches, made when refinement first goes below one of its triangles.
+#[derive(Clone, Debug)]
+struct SurfacePatches {
+    mesh: PatchMesh,
+    /// Position of the surface's first face in its mesh's `face_order`:
+    /// patch `i < triangle count` is face `face_order[first + i]`.
+    first: u32,
+    /// The element of each patch (`NONE` where none was made).
+    element: Vec<u32>,
 }
 
 #[derive(Clone, Debug)]
@@ -495,6 +560,10 @@ pub struct Solver<'a> {
     vol_cdf: Vec<f64>,
     /// Bytes of the tables that do not grow while solving.
     fixed_bytes: usize,
+    /// Per surface: its patches, once refinement went below a triangle.
+    patches: Vec<Option<SurfacePatches>>,
+    /// Patches are not split below this world area.
+    min_patch_area: f64,
     settings: SolverSettings,
     total_emitted: f64,
     /// Statistics so far.
@@ -511,6 +580,14 @@ impl Element {
     fn face(&self) -> Option<(u32, NodeRef)> {
         match self.kind {
             Kind::Face { surface, node } => Some((surface, node)),
+            Kind::Volume(_) | Kind::Patch { .. } => None,
+        }
+    }
+
+    /// The surface of a face-cluster or patch element.
+    fn surface(&self) -> Option<u32> {
+        match self.kind {
+            Kind::Face { surface, .. } | Kind::Patch { surface, .. } => Some(surface),
             Kind::Volume(_) => None,
         }
     }
@@ -613,6 +690,9 @@ fn exact_transfer(
 /// Number of input faces under element `e`.
 fn mesh_faces(solver: &Solver, e: u32) -> usize {
     let el = &solver.elements[e as usize];
+    if matches!(el.kind, Kind::Patch { .. }) {
+        return 1;
+    }
     let Some((surface, node)) = el.face() else {
         return usize::MAX;
     };
@@ -724,10 +804,13 @@ impl<'a> Solver<'a> {
             vol_order: Vec::new(),
             vol_cdf: Vec::new(),
             fixed_bytes: 0,
+            patches: Vec::new(),
+            min_patch_area: (settings.patch_min_size * scene_radius).powi(2),
             settings,
             total_emitted: 0.0,
             stats: SolveStats::default(),
         };
+        solver.patches = vec![None; solver.surfaces.len()];
         for s in 0..solver.surfaces.len() {
             let surf = solver.surfaces[s];
             let root = solver.meshes[surf.mesh as usize].clusters.surfaces[surf.surface as usize].root;
@@ -882,6 +965,7 @@ impl<'a> Solver<'a> {
             Kind::Face { node, .. } => {
                 matches!(node, NodeRef::Cluster(_)) && el.sum_normal.length() < el.area * (1.0 - 1e-9)
             }
+            Kind::Patch { .. } => false,
         }
     }
 
@@ -891,6 +975,7 @@ impl<'a> Solver<'a> {
         match el.kind {
             Kind::Volume(v) => self.vol_boxes[v as usize],
             Kind::Face { surface, node } => self.node_box(surface, node),
+            Kind::Patch { surface, patch } => Box3::around(self.patch_corners(surface, patch)),
         }
     }
 
@@ -1011,6 +1096,112 @@ impl<'a> Solver<'a> {
         !behind(s, r) && !behind(r, s)
     }
 
+    /// World corners of a patch.
+    fn patch_corners(&self, surface: u32, patch: u32) -> Vec<DVec3> {
+        let surf = &self.surfaces[surface as usize];
+        let sp = self.patches[surface as usize]
+            .as_ref()
+            .expect("a patch element's surface has patches");
+        sp.mesh
+            .corner_positions(patch)
+            .into_iter()
+            .map(|c| surf.world_from_object.transform_point3(c))
+            .collect()
+    }
+
+    /// The patch an element stands for: itself for a patch, the root
+    /// patch for an input triangle (making the surface's patches first),
+    /// `None` for clusters or when patches are off or cannot be made.
+    fn patch_of(&mut self, e: u32) -> Option<(u32, u32)> {
+        self.settings.patches?;
+        match self.elements[e as usize].kind {
+            Kind::Patch { surface, patch } => Some((surface, patch)),
+            Kind::Face {
+                surface,
+                node: NodeRef::Face(f),
+            } => {
+                let surf = self.surfaces[surface as usize];
+                let mesh = self.meshes[surf.mesh as usize];
+                if self.patches[surface as usize].is_none() {
+                    let root = mesh.clusters.surfaces[surf.surface as usize].root;
+                    let range = mesh.clusters.face_range(root);
+                    let tris: Vec<[u32; 3]> = mesh.clusters.face_order[range.start as usize..range.end as usize]
+                        .iter()
+                        .map(|&f| mesh.triangles[f as usize])
+                        .collect();
+                    // Refused only for input the scene loader removes
+                    // (non-finite or degenerate triangles): the triangle
+                    // then simply stays a leaf.
+                    let pm = PatchMesh::new(mesh.positions, &tris).ok()?;
+                    let n = pm.patches().len();
+                    self.patches[surface as usize] = Some(SurfacePatches {
+                        mesh: pm,
+                        first: range.start,
+                        element: vec![NONE; n],
+                    });
+                }
+                let sp = self.patches[surface as usize].as_mut()?;
+                let patch = mesh.clusters.face_range(NodeRef::Face(f)).start - sp.first;
+                sp.element[patch as usize] = e;
+                Some((surface, patch))
+            }
+            _ => None,
+        }
+    }
+
+    fn make_patch_element(&mut self, surface: u32, patch: u32) -> u32 {
+        let surf = self.surfaces[surface as usize];
+        let xf = surf.world_from_object;
+        let sp = self.patches[surface as usize].as_ref().expect("patches exist");
+        let pa = &sp.mesh.patches()[patch as usize];
+        let obj_s = sp.mesh.normal(pa.triangle) * pa.area;
+        let sum_normal = cofactor(&xf) * obj_s;
+        let det = DMat3::from_mat4(xf).determinant().abs();
+        let area = (pa.area * det.powf(2.0 / 3.0)).max(sum_normal.length());
+        let corners = self.patch_corners(surface, patch);
+        let centre = surf.world_from_object.transform_point3(sp.mesh.centroid(patch));
+        let radius = corners.iter().map(|c| (*c - centre).length()).fold(0.0, f64::max);
+        self.elements.push(Element {
+            kind: Kind::Patch { surface, patch },
+            parent: NONE,
+            rho: surf.reflectance.max_element(),
+            children: [NONE; 2],
+            area,
+            sum_normal,
+            centre,
+            radius,
+            gathered: [DVec3::ZERO; 3],
+            irradiance: [DVec3::ZERO; 3],
+            radiosity: surf.emission,
+            power: [0, 1, 2].map(|c| sum_normal * surf.emission[c]),
+            b_max: surf.emission,
+        });
+        let e = self.elements.len() as u32 - 1;
+        if let Some(sp) = self.patches[surface as usize].as_mut() {
+            if sp.element.len() <= patch as usize {
+                sp.element.resize(patch as usize + 1, NONE);
+            }
+            sp.element[patch as usize] = e;
+        }
+        self.stats.patches += 1;
+        e
+    }
+
+    /// Cuts an input triangle or a patch in two (see [`SolverSettings::patches`]).
+    fn split_patch(&mut self, e: u32) -> Option<[u32; 2]> {
+        let rule = self.settings.patches?;
+        if self.elements[e as usize].area < 2.0 * self.min_patch_area {
+            return None;
+        }
+        let (surface, patch) = self.patch_of(e)?;
+        let sp = self.patches[surface as usize].as_mut()?;
+        if sp.mesh.patches()[patch as usize].depth >= self.settings.patch_max_depth {
+            return None;
+        }
+        let kids = sp.mesh.split(patch, rule).ok()?;
+        Some(kids.map(|k| self.make_patch_element(surface, k)))
+    }
+
     fn make_element(&mut self, surface: u32, node: NodeRef) -> u32 {
         let surf = self.surfaces[surface as usize];
         let mesh = self.meshes[surf.mesh as usize];
@@ -1066,6 +1257,13 @@ impl<'a> Solver<'a> {
         let el = &self.elements[e as usize];
         let (surface, node) = match el.kind {
             Kind::Face { surface, node } => (surface, node),
+            Kind::Patch { surface, patch } => {
+                let surf = &self.surfaces[surface as usize];
+                let sp = self.patches[surface as usize]
+                    .as_ref()
+                    .expect("a patch element's surface has patches");
+                return surf.world_from_object.transform_point3(sp.mesh.sample(patch, s, t));
+            }
             Kind::Volume(v) => {
                 // Pick a surface by area, then a point on it.
                 let (lo_i, hi_i) = self.vol_range[v as usize];
@@ -1114,6 +1312,9 @@ impl<'a> Solver<'a> {
 
     fn source_faces(&self, e: u32) -> Option<Vec<Polygon>> {
         let el = &self.elements[e as usize];
+        if let Kind::Patch { surface, patch } = el.kind {
+            return Some(Polygon::new(self.patch_corners(surface, patch)).into_iter().collect());
+        }
         let (surface, node) = el.face()?;
         let surf = &self.surfaces[surface as usize];
         let mesh = &self.meshes[surf.mesh as usize];
@@ -1391,9 +1592,23 @@ impl<'a> Solver<'a> {
                     kept.push(l);
                     continue;
                 }
-                match self.ensure_children(l.rcv) {
+                let light = self.lights[l.light as usize];
+                // Below the input triangles: at shadow boundaries, and where
+                // a nearby light's fall-off varies over the receiver.
+                let kids = if self.splits_into_patches(l.rcv)
+                    && self.elements[l.rcv as usize].children[0] == NONE
+                    && l.state != VisibilityState::Partial
+                    && err * self.light_variation(&light, l.rcv) <= eps
+                {
+                    None
+                } else {
+                    self.ensure_children(l.rcv)
+                };
+                match kids {
                     None => {
-                        max_unrefined = max_unrefined.max(err);
+                        if self.refinable(l.rcv) {
+                            max_unrefined = max_unrefined.max(err);
+                        }
                         kept.push(l);
                     }
                     Some(kids) => {
@@ -1419,18 +1634,98 @@ impl<'a> Solver<'a> {
         max_unrefined
     }
 
+    /// Whether splitting `e` makes patches: it is an input triangle or a patch.
+    fn splits_into_patches(&self, e: u32) -> bool {
+        matches!(
+            self.elements[e as usize].kind,
+            Kind::Patch { .. }
+                | Kind::Face {
+                    node: NodeRef::Face(_),
+                    ..
+                }
+        )
+    }
+
+    /// Whether `e` could still be split (it is not an input triangle with
+    /// patches off, nor a patch at the size or depth limit).
+    fn refinable(&self, e: u32) -> bool {
+        let el = &self.elements[e as usize];
+        if !self.splits_into_patches(e) {
+            return true;
+        }
+        let depth = match el.kind {
+            Kind::Patch { surface, patch } => self.patches[surface as usize]
+                .as_ref()
+                .map_or(0, |sp| sp.mesh.patches()[patch as usize].depth),
+            _ => 0,
+        };
+        self.settings.patches.is_some() && el.area >= 2.0 * self.min_patch_area && depth < self.settings.patch_max_depth
+    }
+
+    /// How much of a fully visible light link's error splitting its
+    /// receiver below the input triangles can remove: point and spot light
+    /// irradiance changes by about 2 r / d over the receiver; distant
+    /// lights and the sky light a plane evenly, so nothing is gained.
+    fn light_variation(&self, light: &LightInput, rcv: u32) -> f64 {
+        let r = &self.elements[rcv as usize];
+        match *light {
+            LightInput::Point { position, .. } | LightInput::Spot { position, .. } => {
+                let d = (r.centre - position).length();
+                if d > 0.0 {
+                    (2.0 * r.radius / d).min(1.0)
+                } else {
+                    1.0
+                }
+            }
+            LightInput::Directional { .. } | LightInput::Sky { .. } => 0.0,
+        }
+    }
+
+    /// The children of `e` for refining a link: those it has, else new
+    /// ones, except below the input triangles unless the link's rays
+    /// disagreed (`partial`: a shadow boundary crosses it).
+    /// Patches are for what the input mesh cannot show: shadow boundaries
+    /// (partial visibility) and the fall-off of nearby lights (light links).
+    /// Fully visible transfers between elements vary smoothly and the
+    /// output's vertex interpolation or final gather resolves them; split
+    /// into near-field patches they cost links and, in closed bright rooms,
+    /// accuracy: a ρ = 0.9 furnace came out 5.2% too bright (local
+    /// form-factor sums up to +30% in the smallest corner patches), 0.0%
+    /// without them.
+    fn children_for(&mut self, e: u32, partial: bool) -> Option<[u32; 2]> {
+        let el = &self.elements[e as usize];
+        if el.children[0] != NONE {
+            return Some(el.children);
+        }
+        if !partial && self.splits_into_patches(e) {
+            return None;
+        }
+        self.ensure_children(e)
+    }
+
     fn ensure_children(&mut self, e: u32) -> Option<[u32; 2]> {
         let el = &self.elements[e as usize];
         if el.children[0] != NONE {
             return Some(el.children);
         }
         // Volume clusters have their children from the start; a face
-        // cluster makes its own from its hierarchy now.
-        let (surface, node) = el.face()?;
-        let surf = self.surfaces[surface as usize];
-        let kids = self.meshes[surf.mesh as usize].clusters.children(node)?;
-        let a = self.make_element(surface, kids[0]);
-        let b = self.make_element(surface, kids[1]);
+        // cluster makes its own from its hierarchy now, an input triangle
+        // or a patch is cut into two patches.
+        let (a, b) = match el.kind {
+            Kind::Volume(_) => return None,
+            Kind::Face {
+                surface,
+                node: node @ NodeRef::Cluster(_),
+            } => {
+                let surf = self.surfaces[surface as usize];
+                let kids = self.meshes[surf.mesh as usize].clusters.children(node)?;
+                (self.make_element(surface, kids[0]), self.make_element(surface, kids[1]))
+            }
+            Kind::Face { .. } | Kind::Patch { .. } => {
+                let [a, b] = self.split_patch(e)?;
+                (a, b)
+            }
+        };
         let parent_b = self.elements[e as usize].radiosity;
         for k in [a, b] {
             let el = &mut self.elements[k as usize];
@@ -1551,14 +1846,18 @@ impl<'a> Solver<'a> {
                     _ => proj_s >= proj_r,
                 };
                 let end_of = |is_src: bool| if is_src { l.src } else { l.rcv };
-                let (kids, splitting_src) = match self.ensure_children(end_of(first_is_src)) {
+                let partial = l.state == VisibilityState::Partial;
+                let (kids, splitting_src) = match self.children_for(end_of(first_is_src), partial) {
                     Some(k) => (Some(k), first_is_src),
-                    None => (self.ensure_children(end_of(!first_is_src)), !first_is_src),
+                    None => (self.children_for(end_of(!first_is_src), partial), !first_is_src),
                 };
                 match kids {
                     None => {
-                        // Both ends are input triangles: the link stays.
-                        max_unrefined = max_unrefined.max(err);
+                        // Neither end can be split (or, below the input
+                        // triangles, a split would not pay): the link stays.
+                        if self.refinable(l.src) || self.refinable(l.rcv) {
+                            max_unrefined = max_unrefined.max(err);
+                        }
                         kept.push(l);
                     }
                     Some(k) => {
@@ -1664,10 +1963,7 @@ impl<'a> Solver<'a> {
             }
         }
         let children = el.children;
-        let leaf_surface = match el.kind {
-            Kind::Face { surface, .. } if children[0] == NONE => Some(surface),
-            _ => None,
-        };
+        let leaf_surface = if children[0] == NONE { el.surface() } else { None };
         let (b, power, b_max) = if let Some(surface) = leaf_surface {
             let surf = self.surfaces[surface as usize];
             let a = el.area.max(f64::MIN_POSITIVE);
@@ -1814,11 +2110,16 @@ impl<'a> Solver<'a> {
         let mut stack = vec![self.roots[s]];
         while let Some(e) = stack.pop() {
             let el = &self.elements[e as usize];
+            let Some((_, node)) = el.face() else { continue };
+            if let (NodeRef::Face(f), true) = (node, el.children[0] != NONE) {
+                // Refined into patches: the mean over them (push-pull's).
+                out.push((f, el.sum_normal, el.radiosity));
+                continue;
+            }
             if el.children[0] != NONE {
                 stack.extend(el.children);
                 continue;
             }
-            let Some((_, node)) = el.face() else { continue };
             for &f in mesh.clusters.faces(node) {
                 let [a, b, c] = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
                 let sn = cof * ((b - a).cross(c - a) * 0.5);
@@ -1835,6 +2136,56 @@ impl<'a> Solver<'a> {
         // keep one vertex layout across settings and re-solves.
         out.sort_unstable_by_key(|x| x.0);
         out
+    }
+
+    /// The output mesh of surface `s` where refinement went below its input
+    /// triangles; `None` where it did not (use [`Solver::face_radiosity`]).
+    pub fn refined_surface(&self, s: usize) -> Option<RefinedSurface> {
+        let sp = self.patches.get(s)?.as_ref()?;
+        if sp.mesh.leaf_count() == sp.mesh.triangle_count() {
+            return None;
+        }
+        let surf = self.surfaces[s];
+        let mesh = &self.meshes[surf.mesh as usize];
+        let cof = cofactor(&surf.world_from_object);
+        let faces: std::collections::HashMap<u32, DVec3> =
+            self.face_radiosity(s).into_iter().map(|(f, _, b)| (f, b)).collect();
+        let first_new = mesh.positions.len() as u32;
+        let n_in = sp.mesh.input_vertex_count() as u32;
+        let map = |v: u32| sp.mesh.input_vertex(v).unwrap_or(first_new + (v - n_in));
+        let tri = sp.mesh.triangulate();
+        let mut triangles: Vec<OutputTriangle> = tri
+            .triangles
+            .iter()
+            .zip(&tri.patch)
+            .map(|(t, &leaf)| {
+                let pa = &sp.mesh.patches()[leaf as usize];
+                let face = mesh.clusters.face_order[(sp.first + pa.triangle) as usize];
+                let e = sp.element.get(leaf as usize).copied().unwrap_or(NONE);
+                let radiosity = if e != NONE && leaf >= sp.mesh.triangle_count() as u32 {
+                    self.elements[e as usize].radiosity
+                } else {
+                    faces.get(&face).copied().unwrap_or(surf.emission)
+                };
+                let [a, b, c] = t.map(|v| sp.mesh.position(v));
+                OutputTriangle {
+                    face,
+                    vertices: t.map(map),
+                    sum_normal: cof * ((b - a).cross(c - a) * 0.5),
+                    radiosity,
+                }
+            })
+            .collect();
+        triangles.sort_by_key(|t| t.face);
+        Some(RefinedSurface {
+            first_new_vertex: first_new,
+            new_positions: (n_in..sp.mesh.vertex_count() as u32)
+                .map(|v| sp.mesh.position(v))
+                .collect(),
+            triangles,
+            leaves: sp.mesh.leaf_count(),
+            t_vertices: sp.mesh.t_vertex_count(),
+        })
     }
 
     /// Final gather: the radiosity at each point, with the light of every
@@ -1901,6 +2252,9 @@ impl<'a> Solver<'a> {
                 let mut e = self.roots[p.surface as usize];
                 while self.elements[e as usize].children[0] != NONE {
                     let kids = self.elements[e as usize].children;
+                    if matches!(self.elements[kids[0] as usize].kind, Kind::Patch { .. }) {
+                        break;
+                    }
                     e = kids
                         .into_iter()
                         .find(|&c| {
@@ -1923,6 +2277,23 @@ impl<'a> Solver<'a> {
                     .sum::<DVec3>()
                     / 3.0;
                 let y = p.position + (centroid - p.position) * 1e-3;
+                // Below the triangle: the patch holding the point.
+                if self.elements[e as usize].children[0] != NONE {
+                    if let Some(sp) = &self.patches[p.surface as usize] {
+                        let root = at - sp.first;
+                        let leaf = sp
+                            .mesh
+                            .locate(root, surf.world_from_object.inverse().transform_point3(y));
+                        // The deepest patch on the way that has an element.
+                        let mut q = leaf;
+                        while q != patchmesh::NONE && sp.element.get(q as usize).is_none_or(|&x| x == NONE) {
+                            q = sp.mesh.patches()[q as usize].parent;
+                        }
+                        if q != patchmesh::NONE {
+                            e = sp.element[q as usize];
+                        }
+                    }
+                }
                 let mut irr = [DVec3::ZERO; 3];
                 let mut rays = 0u64;
                 while e != NONE {
@@ -2046,6 +2417,16 @@ impl<'a> Solver<'a> {
             + self.links.capacity() * size_of::<Link>()
             + self.light_links.capacity() * size_of::<LightLink>()
             + self.fixed_bytes
+            + self.patch_bytes()
+    }
+
+    /// Bytes of the surfaces' patch meshes.
+    fn patch_bytes(&self) -> usize {
+        self.patches
+            .iter()
+            .flatten()
+            .map(|sp| sp.mesh.memory_bytes() + sp.element.capacity() * 4)
+            .sum()
     }
 
     /// The tables that do not grow while solving.

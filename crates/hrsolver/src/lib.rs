@@ -4,8 +4,10 @@
 //!   with their face-cluster hierarchies, placed surfaces with materials,
 //!   lights (point, spot, directional, sky) and optionally a volume tree,
 //!   and runs the interleaved refine / gather / push-pull loop; read the
-//!   result per face ([`hierarchical::Solver::face_radiosity`]) or gathered
-//!   at points ([`hierarchical::Solver::final_gather`]).
+//!   result per face ([`hierarchical::Solver::face_radiosity`]), as the
+//!   mesh refined below the input triangles where shadows cross them
+//!   ([`hierarchical::Solver::refined_surface`], patches from `patchmesh`),
+//!   or gathered at points ([`hierarchical::Solver::final_gather`]).
 //!
 //! Below it, the radiometric core, each part tested against closed forms:
 //! - [`transfer`]: transfer vectors between elements from sample pairs with

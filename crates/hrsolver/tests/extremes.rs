@@ -9,6 +9,10 @@ mod common;
 use common::box_mesh;
 
 fn furnace(size: Vec3, k: usize, rho: f64, e: f64) -> Vec<f64> {
+    furnace_with(size, k, rho, e, SolverSettings::default().patches)
+}
+
+fn furnace_with(size: Vec3, k: usize, rho: f64, e: f64, patches: Option<patchmesh::SplitRule>) -> Vec<f64> {
     let (p, t, m) = box_mesh(size, k);
     let fc = FaceClusters::build(&p, &t, Some(&m), &ClusterParams::default()).unwrap();
     let surfs: Vec<SurfaceInput> = (0..fc.surfaces.len())
@@ -27,6 +31,7 @@ fn furnace(size: Vec3, k: usize, rho: f64, e: f64) -> Vec<f64> {
     };
     let settings = SolverSettings {
         epsilon: 1e-5,
+        patches,
         ..Default::default()
     };
     let mut solver = Solver::new(

@@ -118,6 +118,8 @@ pub struct Patch {
     pub children: [u32; 2],
     /// Area (in the positions' units squared).
     pub area: f64,
+    /// Cuts between it and its input triangle (0 for the triangle).
+    pub depth: u32,
     corner_start: u32,
     corner_len: u32,
     /// A half-edge of its boundary while it is a leaf.
@@ -255,6 +257,7 @@ impl PatchMesh {
                 parent: NONE,
                 children: [NONE; 2],
                 area: n.length() * 0.5,
+                depth: 0,
                 corner_start,
                 corner_len: 3,
                 edge: base,
@@ -291,6 +294,11 @@ impl PatchMesh {
     /// A vertex's position.
     pub fn position(&self, v: u32) -> DVec3 {
         self.positions[v as usize]
+    }
+
+    /// Number of input vertices (they come first).
+    pub fn input_vertex_count(&self) -> usize {
+        self.input_vertices.len()
     }
 
     /// The caller's index of an input vertex; `None` for a vertex a cut made.
@@ -634,6 +642,7 @@ impl PatchMesh {
             }
         }
         let mut kids = [ca, cb];
+        let depth = self.patches[p as usize].depth + 1;
         for (li, list) in lists.iter().enumerate() {
             let area = polygon_area(&list.iter().map(|&v| self.v2d(tri, v)).collect::<Vec<_>>());
             let corner_start = self.corners.len() as u32;
@@ -643,6 +652,7 @@ impl PatchMesh {
                 parent: p,
                 children: [NONE; 2],
                 area: area.abs(),
+                depth,
                 corner_start,
                 corner_len: list.len() as u32,
                 edge: if li == 0 { x } else { y },

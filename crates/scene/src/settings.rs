@@ -11,6 +11,9 @@
 //! | `solver_volume_clusters` | bool | true | start from the volume-cluster root's self-link (false: one initial link per pair of surfaces, quadratic; for comparison) |
 //! | `solver_final_gather_samples` | integer | 0 | rays per link for a final gather at every output vertex after the solve (0: off; 4 is a good start, costs vertices × links reaching them × samples rays) |
 //! | `solver_memory_budget_mib` | integer ≥ 1 | 16384 | refinement stops (and the report says so) once the solver's elements and links would take more |
+//! | `solver_patches` | `"bsp"`, `"regular"` or `"off"` | bsp | refinement below the input triangles at shadow boundaries and near lights: BSP cuts across each patch's minimum-area rectangle, quadtree midpoints (for comparison), or none |
+//! | `solver_patch_snap` | float in [0, 0.5] | 0.2 | BSP cuts move onto a boundary vertex within this fraction of the patch's long side (fewer t-vertices) |
+//! | `solver_patch_max_depth` | integer | 8 | most cuts below one input triangle (up to 2^depth patches) |
 //! | `ray_chunk_triangles` | integer ≥ 1 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
 //!
 //! Unknown keys are errors that name the key.
@@ -41,6 +44,25 @@ pub struct BakeSettings {
     pub solver_final_gather_samples: usize,
     /// The solver's memory budget, MiB.
     pub solver_memory_budget_mib: usize,
+    /// Refinement below the input triangles.
+    pub solver_patches: PatchRefinement,
+    /// BSP snap tolerance, a fraction of the patch's long side.
+    pub solver_patch_snap: f64,
+    /// Most cuts below one input triangle.
+    pub solver_patch_max_depth: u32,
+}
+
+/// Refinement below the input triangles (see `patchmesh::SplitRule`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PatchRefinement {
+    /// BSP cuts across the minimum-area enclosing rectangle, with snapping.
+    #[default]
+    Bsp,
+    /// Quadtree midpoints (keeps the input triangles' shapes).
+    Regular,
+    /// Input triangles are the finest elements.
+    Off,
 }
 
 /// The solver's schedule (see `hrsolver::hierarchical::Schedule`).
@@ -67,6 +89,9 @@ impl Default for BakeSettings {
             solver_volume_clusters: true,
             solver_final_gather_samples: 0,
             solver_memory_budget_mib: 16 << 10,
+            solver_patches: PatchRefinement::Bsp,
+            solver_patch_snap: 0.2,
+            solver_patch_max_depth: 8,
         }
     }
 }

@@ -1,0 +1,217 @@
+//! Patch refinement in the solver: a floor of long, thin triangles under a
+//! point light whose half is shadowed by an (analytic) blocker. Refinement
+//! goes below the triangles at the shadow boundary, the output mesh is
+//! conforming, and the shadow's edge is resolved where input triangles
+//! alone blur it across their length.
+
+use std::collections::HashMap;
+
+use facecluster::{ClusterParams, FaceClusters};
+use glam::{DMat4, DVec3, Vec3};
+use hrsolver::hierarchical::{LightInput, MeshInput, RefinedSurface, Solver, SolverSettings, SurfaceInput};
+use hrsolver::transfer::Visibility;
+use patchmesh::SplitRule;
+
+/// A half-plane blocker at z = 0.5 over x < 0.5: with the light straight
+/// above x = 0.5, it shadows the floor's x < 0.5 half.
+struct HalfBlocker;
+
+impl Visibility for HalfBlocker {
+    fn visible(&self, a: DVec3, b: DVec3) -> bool {
+        let (za, zb) = (a.z - 0.5, b.z - 0.5);
+        if za * zb >= 0.0 {
+            return true;
+        }
+        let t = za / (za - zb);
+        let p = a + (b - a) * t;
+        !(p.x < 0.5)
+    }
+}
+
+/// The unit floor as `2n` slivers spanning it in x, so the shadow
+/// boundary x = 0.5 crosses every one of them (aspect about n).
+fn sliver_floor(n: u32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    let mut p = Vec::new();
+    for i in 0..=n {
+        let y = i as f32 / n as f32;
+        p.push(Vec3::new(0.0, y, 0.0));
+        p.push(Vec3::new(1.0, y, 0.0));
+    }
+    let mut t = Vec::new();
+    for i in 0..n {
+        let (a, b, c, d) = (2 * i, 2 * i + 1, 2 * i + 2, 2 * i + 3);
+        t.push([a, b, d]);
+        t.push([a, d, c]);
+    }
+    (p, t)
+}
+
+const LIGHT: DVec3 = DVec3::new(0.5, 0.5, 1.0);
+const RHO: f64 = 0.5;
+
+/// Radiosity of the floor at `x`: ρ × point-light irradiance where lit.
+fn exact(x: DVec3) -> f64 {
+    if x.x < 0.5 {
+        return 0.0;
+    }
+    let d = LIGHT - x;
+    let r2 = d.length_squared();
+    RHO * (d.z / r2.sqrt()) / r2
+}
+
+struct Bake {
+    patches: usize,
+    refined: Option<RefinedSurface>,
+    faces: Vec<(u32, DVec3, DVec3)>,
+}
+
+fn bake(p: &[Vec3], t: &[[u32; 3]], rule: Option<SplitRule>) -> Bake {
+    let fc = FaceClusters::build(p, t, None, &ClusterParams::default()).unwrap();
+    assert_eq!(fc.surfaces.len(), 1);
+    let mesh = MeshInput {
+        positions: p,
+        triangles: t,
+        clusters: &fc,
+    };
+    let surf = SurfaceInput {
+        mesh: 0,
+        surface: 0,
+        world_from_object: DMat4::IDENTITY,
+        reflectance: DVec3::splat(RHO),
+        emission: DVec3::ZERO,
+    };
+    let light = LightInput::Point {
+        position: LIGHT,
+        intensity: DVec3::ONE,
+    };
+    let settings = SolverSettings {
+        epsilon: 1e-4,
+        patches: rule,
+        ..Default::default()
+    };
+    let mut solver = Solver::new(vec![mesh], vec![surf], vec![light], 1.0, settings, &HalfBlocker);
+    solver.solve(&HalfBlocker, |_| true);
+    Bake {
+        patches: solver.stats.patches,
+        refined: solver.refined_surface(0),
+        faces: solver.face_radiosity(0),
+    }
+}
+
+/// Output triangles as (positions, radiosity at vertices: the area-weighted
+/// mean of the triangles around each vertex, as the baker outputs).
+fn output(p: &[Vec3], t: &[[u32; 3]], b: &Bake) -> Vec<([DVec3; 3], [f64; 3])> {
+    let tris: Vec<([u32; 3], DVec3, f64)> = match &b.refined {
+        Some(r) => r
+            .triangles
+            .iter()
+            .map(|x| (x.vertices, x.sum_normal, x.radiosity.x))
+            .collect(),
+        None => b.faces.iter().map(|&(f, sn, r)| (t[f as usize], sn, r.x)).collect(),
+    };
+    let pos = |v: u32| match &b.refined {
+        Some(r) if v >= r.first_new_vertex => r.new_positions[(v - r.first_new_vertex) as usize],
+        _ => p[v as usize].as_dvec3(),
+    };
+    let mut acc: HashMap<u32, (f64, f64)> = HashMap::new();
+    for (vs, sn, r) in &tris {
+        for &v in vs {
+            let e = acc.entry(v).or_default();
+            e.0 += r * sn.length();
+            e.1 += sn.length();
+        }
+    }
+    tris.iter()
+        .map(|(vs, _, _)| (vs.map(pos), vs.map(|v| acc[&v].0 / acc[&v].1)))
+        .collect()
+}
+
+/// Area-weighted mean absolute error of the interpolated output against the
+/// exact radiosity, sampled on a grid inside every output triangle.
+fn error(out: &[([DVec3; 3], [f64; 3])]) -> f64 {
+    let (mut err, mut area) = (0.0, 0.0);
+    for (x, b) in out {
+        let a = (x[1] - x[0]).cross(x[2] - x[0]).length() * 0.5;
+        let n = 6;
+        for i in 0..n {
+            for j in 0..n - i {
+                let (u, v) = ((i as f64 + 1.0 / 3.0) / n as f64, (j as f64 + 1.0 / 3.0) / n as f64);
+                let w = 1.0 - u - v;
+                let y = x[0] * w + x[1] * u + x[2] * v;
+                let got = b[0] * w + b[1] * u + b[2] * v;
+                err += (got - exact(y)).abs() * a;
+                area += a;
+            }
+        }
+    }
+    err / area
+}
+
+#[test]
+fn shadow_boundaries_are_refined_below_the_triangles() {
+    let (p, t) = sliver_floor(16);
+    let off = bake(&p, &t, None);
+    let bsp = bake(&p, &t, Some(SplitRule::default()));
+    let reg = bake(&p, &t, Some(SplitRule::Regular));
+    assert_eq!(off.patches, 0);
+    assert!(off.refined.is_none());
+    assert!(
+        bsp.patches > 0 && reg.patches > 0,
+        "patches: bsp {}, regular {}",
+        bsp.patches,
+        reg.patches
+    );
+    let r = bsp.refined.as_ref().unwrap();
+    // Every refined output vertex lies on the floor; output covers it once.
+    let out = output(&p, &t, &bsp);
+    let area: f64 = out
+        .iter()
+        .map(|(x, _)| (x[1] - x[0]).cross(x[2] - x[0]).length() * 0.5)
+        .sum();
+    assert!((area - 1.0).abs() < 1e-9, "output area {area}");
+    assert!(r.new_positions.iter().all(|x| x.z == 0.0 && x.x >= 0.0 && x.x <= 1.0));
+    // Conforming: interior edges are shared by exactly two triangles.
+    let mut edges: HashMap<(u32, u32), u32> = HashMap::new();
+    for tr in &r.triangles {
+        for k in 0..3 {
+            let (a, b) = (tr.vertices[k], tr.vertices[(k + 1) % 3]);
+            *edges.entry((a.min(b), a.max(b))).or_default() += 1;
+        }
+    }
+    let pos = |v: u32| {
+        if v >= r.first_new_vertex {
+            r.new_positions[(v - r.first_new_vertex) as usize]
+        } else {
+            p[v as usize].as_dvec3()
+        }
+    };
+    for (&(a, b), &c) in &edges {
+        let on_border = |x: DVec3| x.x == 0.0 || x.x == 1.0 || x.y == 0.0 || x.y == 1.0;
+        let (pa, pb) = (pos(a), pos(b));
+        let border = on_border(pa) && on_border(pb) && (pa.x == pb.x || pa.y == pb.y);
+        assert!(
+            c == 2 || (c == 1 && border),
+            "edge {a}-{b} ({pa:?}, {pb:?}) has {c} triangles"
+        );
+    }
+    // The shadow's edge, resolved.
+    let (e_off, e_bsp, e_reg) = (error(&output(&p, &t, &off)), error(&out), error(&output(&p, &t, &reg)));
+    println!(
+        "mean abs error: off {e_off:.4}, bsp {e_bsp:.4} ({} patches), regular {e_reg:.4} ({} patches)",
+        bsp.patches, reg.patches
+    );
+    assert!(e_bsp < 0.5 * e_off, "BSP {e_bsp} against {e_off} without patches");
+}
+
+#[test]
+fn patch_refinement_is_deterministic() {
+    let (p, t) = sliver_floor(8);
+    let a = bake(&p, &t, Some(SplitRule::default()));
+    let b = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| bake(&p, &t, Some(SplitRule::default())));
+    assert_eq!(a.refined, b.refined);
+    assert_eq!(a.faces, b.faces);
+}
