@@ -572,6 +572,26 @@ pub struct Solver<'a> {
 
 /// Sampling view of one element in world space.
 impl Element {
+    /// A new face-cluster or patch element of `surf`, glowing with its
+    /// emission until the first push-pull.
+    fn on_surface(kind: Kind, surf: &SurfaceInput, area: f64, sum_normal: DVec3, centre: DVec3, radius: f64) -> Self {
+        Element {
+            kind,
+            parent: NONE,
+            rho: surf.reflectance.max_element(),
+            children: [NONE; 2],
+            area,
+            sum_normal,
+            centre,
+            radius,
+            gathered: [DVec3::ZERO; 3],
+            irradiance: [DVec3::ZERO; 3],
+            radiosity: surf.emission,
+            power: [0, 1, 2].map(|c| sum_normal * surf.emission[c]),
+            b_max: surf.emission,
+        }
+    }
+
     fn is_volume(&self) -> bool {
         matches!(self.kind, Kind::Volume(_))
     }
@@ -1161,21 +1181,14 @@ impl<'a> Solver<'a> {
         let corners = self.patch_corners(surface, patch);
         let centre = surf.world_from_object.transform_point3(sp.mesh.centroid(patch));
         let radius = corners.iter().map(|c| (*c - centre).length()).fold(0.0, f64::max);
-        self.elements.push(Element {
-            kind: Kind::Patch { surface, patch },
-            parent: NONE,
-            rho: surf.reflectance.max_element(),
-            children: [NONE; 2],
+        self.elements.push(Element::on_surface(
+            Kind::Patch { surface, patch },
+            &surf,
             area,
             sum_normal,
             centre,
             radius,
-            gathered: [DVec3::ZERO; 3],
-            irradiance: [DVec3::ZERO; 3],
-            radiosity: surf.emission,
-            power: [0, 1, 2].map(|c| sum_normal * surf.emission[c]),
-            b_max: surf.emission,
-        });
+        ));
         let e = self.elements.len() as u32 - 1;
         if let Some(sp) = self.patches[surface as usize].as_mut() {
             if sp.element.len() <= patch as usize {
@@ -1234,21 +1247,14 @@ impl<'a> Solver<'a> {
         let corners = obb.corners().map(|c| xf.transform_point3(c.as_dvec3()));
         let centre = corners.iter().copied().sum::<DVec3>() / 8.0;
         let radius = corners.iter().map(|c| (*c - centre).length()).fold(0.0, f64::max);
-        self.elements.push(Element {
-            kind: Kind::Face { surface, node },
-            parent: NONE,
-            rho: surf.reflectance.max_element(),
-            children: [NONE; 2],
+        self.elements.push(Element::on_surface(
+            Kind::Face { surface, node },
+            &surf,
             area,
             sum_normal,
             centre,
             radius,
-            gathered: [DVec3::ZERO; 3],
-            irradiance: [DVec3::ZERO; 3],
-            radiosity: surf.emission,
-            power: [0, 1, 2].map(|c| sum_normal * surf.emission[c]),
-            b_max: surf.emission,
-        });
+        ));
         self.elements.len() as u32 - 1
     }
 
