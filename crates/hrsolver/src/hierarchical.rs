@@ -292,7 +292,7 @@ pub enum Schedule {
 /// | `volume_clusters` | true | start from one self-link on the volume-cluster root (off: one link per pair of surfaces, quadratic) |
 /// | `patches` | BSP, snap 0.2 | refinement below the input triangles ([`patchmesh::SplitRule`]); `None`: input triangles are the leaves |
 /// | `patch_min_size` | 1e-3 | patches are not split below an area of (this × the scene radius)² |
-/// | `patch_max_depth` | 8 | nor more than this many cuts below their input triangle (at most 2⁸ patches each) |
+/// | `patch_max_depth` | 12 | nor more than this many cuts below their input triangle (at most 2¹² patches each) |
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolverSettings {
     /// Sample pairs per link.
@@ -338,7 +338,7 @@ impl Default for SolverSettings {
             volume_clusters: true,
             patches: Some(SplitRule::default()),
             patch_min_size: 1e-3,
-            patch_max_depth: 8,
+            patch_max_depth: 12,
         }
     }
 }

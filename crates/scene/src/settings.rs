@@ -13,7 +13,7 @@
 //! | `solver_memory_budget_mib` | integer ≥ 1 | 16384 | refinement stops (and the report says so) once the solver's elements and links would take more |
 //! | `solver_patches` | `"bsp"`, `"regular"` or `"off"` | bsp | refinement below the input triangles at shadow boundaries and near lights: BSP cuts across each patch's minimum-area rectangle, quadtree midpoints (for comparison), or none |
 //! | `solver_patch_snap` | float in [0, 0.5] | 0.2 | BSP cuts move onto a boundary vertex within this fraction of the patch's long side (fewer t-vertices) |
-//! | `solver_patch_max_depth` | integer | 8 | most cuts below one input triangle (up to 2^depth patches) |
+//! | `solver_patch_max_depth` | integer | 12 | most cuts below one input triangle (up to 2^depth patches) |
 //! | `ray_chunk_triangles` | integer ≥ 1 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
 //!
 //! Unknown keys are errors that name the key.
@@ -91,7 +91,7 @@ impl Default for BakeSettings {
             solver_memory_budget_mib: 16 << 10,
             solver_patches: PatchRefinement::Bsp,
             solver_patch_snap: 0.2,
-            solver_patch_max_depth: 8,
+            solver_patch_max_depth: 12,
         }
     }
 }
