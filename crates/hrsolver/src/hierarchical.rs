@@ -564,6 +564,9 @@ pub struct Solver<'a> {
     patches: Vec<Option<SurfacePatches>>,
     /// Patches are not split below this world area.
     min_patch_area: f64,
+    /// Bytes the patch meshes hold (kept up to date at every split, for the
+    /// memory budget).
+    patch_bytes: usize,
     settings: SolverSettings,
     total_emitted: f64,
     /// Statistics so far.
@@ -825,6 +828,7 @@ impl<'a> Solver<'a> {
             vol_cdf: Vec::new(),
             fixed_bytes: 0,
             patches: Vec::new(),
+            patch_bytes: 0,
             min_patch_area: (settings.patch_min_size * scene_radius).powi(2),
             settings,
             total_emitted: 0.0,
@@ -1154,6 +1158,7 @@ impl<'a> Solver<'a> {
                     // then simply stays a leaf.
                     let pm = PatchMesh::new(mesh.positions, &tris).ok()?;
                     let n = pm.patches().len();
+                    self.patch_bytes += pm.memory_bytes() + n * 4;
                     self.patches[surface as usize] = Some(SurfacePatches {
                         mesh: pm,
                         first: range.start,
@@ -1211,7 +1216,12 @@ impl<'a> Solver<'a> {
         if sp.mesh.patches()[patch as usize].depth >= self.settings.patch_max_depth {
             return None;
         }
+        let before = sp.mesh.memory_bytes() + sp.element.capacity() * 4;
         let kids = sp.mesh.split(patch, rule).ok()?;
+        // The element table grows in `make_patch_element`; count it at its
+        // final size now, with the mesh's growth.
+        let after = sp.mesh.memory_bytes() + sp.mesh.patches().len().max(sp.element.capacity()) * 4;
+        self.patch_bytes += after.saturating_sub(before);
         Some(kids.map(|k| self.make_patch_element(surface, k)))
     }
 
@@ -2410,6 +2420,7 @@ impl<'a> Solver<'a> {
     fn over_memory(&self, links: usize) -> bool {
         use std::mem::size_of;
         let need = self.fixed_bytes
+            + self.patch_bytes
             + (self.elements.len() + 2) * size_of::<Element>()
             + links * size_of::<Link>().max(size_of::<LightLink>());
         need > self.settings.max_bytes
@@ -2423,16 +2434,7 @@ impl<'a> Solver<'a> {
             + self.links.capacity() * size_of::<Link>()
             + self.light_links.capacity() * size_of::<LightLink>()
             + self.fixed_bytes
-            + self.patch_bytes()
-    }
-
-    /// Bytes of the surfaces' patch meshes.
-    fn patch_bytes(&self) -> usize {
-        self.patches
-            .iter()
-            .flatten()
-            .map(|sp| sp.mesh.memory_bytes() + sp.element.capacity() * 4)
-            .sum()
+            + self.patch_bytes
     }
 
     /// The tables that do not grow while solving.

@@ -61,11 +61,17 @@ fn exact(x: DVec3) -> f64 {
 
 struct Bake {
     patches: usize,
+    budget_hit: bool,
+    bytes: usize,
     refined: Option<RefinedSurface>,
     faces: Vec<(u32, DVec3, DVec3)>,
 }
 
 fn bake(p: &[Vec3], t: &[[u32; 3]], rule: Option<SplitRule>) -> Bake {
+    bake_within(p, t, rule, SolverSettings::default().max_bytes)
+}
+
+fn bake_within(p: &[Vec3], t: &[[u32; 3]], rule: Option<SplitRule>, max_bytes: usize) -> Bake {
     let fc = FaceClusters::build(p, t, None, &ClusterParams::default()).unwrap();
     assert_eq!(fc.surfaces.len(), 1);
     let mesh = MeshInput {
@@ -87,12 +93,15 @@ fn bake(p: &[Vec3], t: &[[u32; 3]], rule: Option<SplitRule>) -> Bake {
     let settings = SolverSettings {
         epsilon: 1e-4,
         patches: rule,
+        max_bytes,
         ..Default::default()
     };
     let mut solver = Solver::new(vec![mesh], vec![surf], vec![light], 1.0, settings, &HalfBlocker);
     solver.solve(&HalfBlocker, |_| true);
     Bake {
         patches: solver.stats.patches,
+        budget_hit: solver.stats.budget_hit,
+        bytes: solver.memory_bytes(),
         refined: solver.refined_surface(0),
         faces: solver.face_radiosity(0),
     }
@@ -214,4 +223,25 @@ fn patch_refinement_is_deterministic() {
         .install(|| bake(&p, &t, Some(SplitRule::default())));
     assert_eq!(a.refined, b.refined);
     assert_eq!(a.faces, b.faces);
+}
+
+#[test]
+fn the_memory_budget_counts_the_patch_meshes() {
+    let (p, t) = sliver_floor(16);
+    let free = bake(&p, &t, Some(SplitRule::default()));
+    assert!(!free.budget_hit);
+    let budget = free.bytes / 2;
+    let tight = bake_within(&p, &t, Some(SplitRule::default()), budget);
+    assert!(
+        tight.budget_hit,
+        "a budget of half the free solve's {} bytes stops refinement",
+        free.bytes
+    );
+    assert!(tight.patches < free.patches);
+    // Within the budget up to the vectors' spare capacity.
+    assert!(
+        tight.bytes < budget * 2,
+        "{} bytes against a budget of {budget}",
+        tight.bytes
+    );
 }
