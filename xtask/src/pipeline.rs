@@ -455,6 +455,21 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
+/// Removes the temporary files a killed bake left in `out` (and its
+/// `preview/`): [`write_atomic`]'s `.NAME.PID.tmp`, never renamed into place.
+/// The outputs themselves are whole files from a finished write, or absent.
+pub fn remove_stale_temporaries(out: &Path) {
+    for dir in [out.to_path_buf(), out.join("preview")] {
+        let Ok(entries) = std::fs::read_dir(&dir) else { continue };
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with('.') && name.ends_with(".tmp") && e.path().is_file() {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
 /// Runs the stages up to `until` and returns what they built plus the report.
 pub fn bake(
     src: &SceneSource,
@@ -504,6 +519,7 @@ pub fn bake_observed(
         threads: rayon::current_num_threads(),
         ..Default::default()
     };
+    remove_stale_temporaries(out);
     let (mut scene, load_stats) = load(src, quiet)?;
     if let Some(c) = ray_chunk {
         anyhow::ensure!(c >= 1, "--ray-chunk must be at least 1");
