@@ -193,7 +193,7 @@ fn solve(p: &[Vec3], t: &[[u32; 3]], mode: &str, epsilon: f64) -> Output {
         .map(|x| x.0.map(|v| acc[&v].0 / acc[&v].1.max(1e-300)))
         .collect();
     // Error on a fine grid inside every output triangle.
-    let (mut err, mut ex, mut area) = (0.0, 0.0, 0.0);
+    let (mut err, mut ex) = (0.0, 0.0);
     for (x, b) in out_tris.iter().zip(&out_b) {
         let a = (x[1] - x[0]).cross(x[2] - x[0]).length() * 0.5;
         let n = 8;
@@ -206,11 +206,9 @@ fn solve(p: &[Vec3], t: &[[u32; 3]], mode: &str, epsilon: f64) -> Output {
                 let want = exact(y);
                 err += (b[0] * w + b[1] * u + b[2] * v - want).abs() * w_each;
                 ex += want * w_each;
-                area += w_each;
             }
         }
     }
-    let _ = area;
     let mut angles: Vec<f64> = out_tris
         .iter()
         .map(|x| {
@@ -322,10 +320,10 @@ pub fn run(out: &Path, fan: u32) -> Result<Vec<PatchRun>> {
                 o.run.seconds,
                 o.run.solver_bytes as f64 / 1048576.0
             );
+            runs.push(o.run.clone());
             if eps == 1e-4 {
-                pictures.push((mode.to_string(), solve(&p, &t, mode, eps)));
+                pictures.push((mode.to_string(), o));
             }
-            runs.push(o.run);
         }
     }
     let off = solve(&p, &t, "off", 1e-4);
