@@ -134,6 +134,13 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
         file: file.clone(),
         message: e.to_string().trim_end().to_string(),
     })?;
+    let snap = doc.settings.solver_patch_snap;
+    if !(0.0..=0.5).contains(&snap) {
+        return Err(SceneError::SceneFile {
+            file,
+            message: format!("[settings] solver_patch_snap = {snap}: must be between 0 and 0.5 (a fraction of the patch's long side)"),
+        });
+    }
     if doc.model.is_empty() {
         return Err(SceneError::SceneFile {
             file,
@@ -328,5 +335,22 @@ mod tests {
             .err()
             .unwrap();
         assert!(err.to_string().contains("radius"), "{err}");
+    }
+
+    #[test]
+    fn a_patch_snap_outside_its_range_is_an_error_naming_the_key() {
+        let dir = std::env::temp_dir().join(format!("snap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for bad in ["-3.0", "0.9", "nan"] {
+            let path = dir.join("s.toml");
+            std::fs::write(
+                &path,
+                format!("[[model]]\npath = \"x.obj\"\n[settings]\nsolver_patch_snap = {bad}\n"),
+            )
+            .unwrap();
+            let err = load_scene_file(&path).unwrap_err().to_string();
+            assert!(err.contains("solver_patch_snap") && err.contains("s.toml"), "{err}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
