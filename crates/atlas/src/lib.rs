@@ -1,0 +1,775 @@
+//! Stage 5 of the light baker: the texture atlas that light maps live in.
+//!
+//! - **Segmentation** ([`segment`]): each surface's face-cluster root is
+//!   parameterized; where the result is invalid its two children are tried
+//!   instead, down to single triangles (thesis §5.2.3). A chart must be a
+//!   topological disc (checked on its Euler characteristic before solving)
+//!   and its map must pass [`ChartLimits`].
+//! - **Parameterization** ([`Chart::parameterize`]): least-squares conformal
+//!   maps (Lévy et al. 2002) with two distant vertices pinned, solved by
+//!   faer's sparse Cholesky on the normal equations; UVs are scaled so that
+//!   a chart's UV area equals its surface area (world units).
+//! - **Validity**, exact (Shewchuk's `orient2d`): no flipped or collapsed
+//!   triangle, no two triangles of a chart overlapping, L2 stretch and mean
+//!   angle distortion under the limits ([`validate`]).
+//! - **Packing** ([`pack`]): charts turned to their minimum-area rectangle,
+//!   rasterized conservatively into texel masks grown by half the gutter and
+//!   dropped onto each page's horizon at the lowest place, both quarter turns
+//!   tried ([`Packing::Shapes`]; [`Packing::Rectangles`] packs bounding
+//!   rectangles, for comparison); a new page when one would exceed
+//!   [`AtlasSettings::max_page_size`].
+//! - **Checks** ([`Atlas::check`]): every UV inside its page, no two
+//!   triangles of a page overlapping (exactly, on the final `f32` UVs), and
+//!   at least `gutter` empty texels between any two charts' texels.
+//!
+//! Main types: [`Chart`], [`Atlas`], [`AtlasSettings`], [`AtlasStats`]. The
+//! crate takes plain slices and a [`facecluster::FaceClusters`] hierarchy
+//! (or plain face groups through [`Chart::parameterize`]).
+//!
+//! ```
+//! use atlas::{segment, pack, AtlasSettings, ChartLimits};
+//! use glam::Vec3;
+//! // A 4 × 4 grid of quads on z = 0, 1 m square.
+//! let n = 5;
+//! let positions: Vec<Vec3> = (0..n * n)
+//!     .map(|i| Vec3::new((i % n) as f32 / 4.0, (i / n) as f32 / 4.0, 0.0))
+//!     .collect();
+//! let mut triangles = Vec::new();
+//! for y in 0..4u32 {
+//!     for x in 0..4u32 {
+//!         let v = y * 5 + x;
+//!         triangles.push([v, v + 1, v + 6]);
+//!         triangles.push([v, v + 6, v + 5]);
+//!     }
+//! }
+//! let clusters = facecluster::FaceClusters::build(&positions, &triangles, None, &Default::default()).unwrap();
+//! let charts = segment(&positions, &triangles, &clusters, &ChartLimits::default());
+//! assert_eq!(charts.len(), 1); // flat: one chart
+//! let settings = AtlasSettings { texels_per_unit: 64.0, ..Default::default() };
+//! let atlas = pack(charts, &settings).unwrap();
+//! atlas.check(&settings).unwrap();
+//! assert_eq!(atlas.pages.len(), 1);
+//! ```
+#![deny(missing_docs)]
+
+mod lscm;
+mod pack;
+pub mod validate;
+
+use facecluster::{FaceClusters, NodeRef};
+use glam::{DVec2, DVec3, Vec3};
+use rayon::prelude::*;
+
+pub use validate::Distortion;
+
+/// Why an atlas could not be made.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum AtlasError {
+    /// Settings out of range.
+    #[error("atlas settings: {0}")]
+    Settings(String),
+    /// A check failed.
+    #[error("atlas check failed: {0}")]
+    Check(String),
+}
+
+/// When a chart's map is good enough to keep.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ChartLimits {
+    /// Largest L2 stretch (1 is isometric).
+    pub max_stretch: f64,
+    /// Largest area-weighted mean of Γ/γ (1 keeps angles).
+    pub max_angle: f64,
+    /// Largest L∞ stretch.
+    pub max_stretch_inf: f64,
+    /// Largest chart side in world units (0: no limit); the packer needs
+    /// every chart to fit a page.
+    pub max_extent: f64,
+}
+
+impl Default for ChartLimits {
+    fn default() -> Self {
+        ChartLimits {
+            max_stretch: 1.2,
+            max_angle: 1.3,
+            max_stretch_inf: 6.0,
+            max_extent: 0.0,
+        }
+    }
+}
+
+/// A parameterized chart: faces and one UV per face corner, in world units
+/// with the chart's UV area equal to its surface area.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Chart {
+    /// Triangle indices.
+    pub faces: Vec<u32>,
+    /// Per face, its three corners' UVs.
+    pub uvs: Vec<[DVec2; 3]>,
+    /// Its distortion.
+    pub distortion: Distortion,
+}
+
+/// Why a face group was not made a chart.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ChartRejected {
+    /// Not a topological disc (closed, with handles, several pieces or
+    /// non-manifold edges).
+    Topology,
+    /// The sparse factorization failed.
+    Solve,
+    /// A triangle flipped or collapsed.
+    Flipped,
+    /// Two triangles overlap.
+    Overlap,
+    /// Stretch or angle distortion over the limits.
+    Distorted,
+    /// Larger than a page.
+    TooLarge,
+}
+
+impl Chart {
+    /// Parameterizes a face group with LSCM and checks it against `limits`.
+    /// Vertices at bit-identical positions are one vertex, so meshes split
+    /// at normal or UV seams stay connected.
+    pub fn parameterize(
+        positions: &[Vec3],
+        triangles: &[[u32; 3]],
+        faces: &[u32],
+        limits: &ChartLimits,
+    ) -> Result<Chart, ChartRejected> {
+        let mut welded: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();
+        let mut local_positions = Vec::new();
+        let local: Vec<[u32; 3]> = faces
+            .iter()
+            .map(|&f| {
+                triangles[f as usize].map(|v| {
+                    let p = positions[v as usize];
+                    *welded.entry(p.to_array().map(f32::to_bits)).or_insert_with(|| {
+                        local_positions.push(p.as_dvec3());
+                        local_positions.len() as u32 - 1
+                    })
+                })
+            })
+            .collect();
+        let mesh = lscm::ChartMesh {
+            positions: local_positions,
+            triangles: local,
+        };
+        let uv = lscm::solve(&mesh).map_err(|r| match r {
+            lscm::Reject::Topology => ChartRejected::Topology,
+            lscm::Reject::Solve => ChartRejected::Solve,
+        })?;
+        let mut tris: Vec<[DVec2; 3]> = mesh.triangles.iter().map(|t| t.map(|v| uv[v as usize])).collect();
+        let surface: Vec<[DVec3; 3]> = mesh
+            .triangles
+            .iter()
+            .map(|t| t.map(|v| mesh.positions[v as usize]))
+            .collect();
+        let d = validate::distortion(&surface, &tris);
+        if !(d.area_uv > 0.0) {
+            return Err(ChartRejected::Flipped);
+        }
+        let scale = (d.area_3d / d.area_uv).sqrt();
+        for t in &mut tris {
+            for p in t.iter_mut() {
+                *p *= scale;
+            }
+        }
+        if !validate::flipped(&tris).is_empty() {
+            return Err(ChartRejected::Flipped);
+        }
+        if d.stretch_l2 > limits.max_stretch || d.angle > limits.max_angle || d.stretch_inf > limits.max_stretch_inf {
+            return Err(ChartRejected::Distorted);
+        }
+        if limits.max_extent > 0.0 && faces.len() > 1 {
+            let hull_pts: Vec<DVec2> = tris.iter().flatten().copied().collect();
+            let (w, h) = turned_extent(&hull_pts);
+            if w.max(h) > limits.max_extent {
+                return Err(ChartRejected::TooLarge);
+            }
+        }
+        if !validate::overlapping_pairs(&tris, 1).is_empty() {
+            return Err(ChartRejected::Overlap);
+        }
+        Ok(Chart {
+            faces: faces.to_vec(),
+            uvs: tris,
+            distortion: validate::Distortion {
+                area_uv: d.area_3d,
+                ..d
+            },
+        })
+    }
+
+    /// The chart with its UVs multiplied by `s` (an instance's scale).
+    pub fn scaled(&self, s: f64) -> Chart {
+        Chart {
+            faces: self.faces.clone(),
+            uvs: self.uvs.iter().map(|t| t.map(|p| p * s)).collect(),
+            distortion: Distortion {
+                area_3d: self.distortion.area_3d * s * s,
+                area_uv: self.distortion.area_uv * s * s,
+                ..self.distortion
+            },
+        }
+    }
+}
+
+/// Width and height of the minimum-area rectangle of points.
+fn turned_extent(pts: &[DVec2]) -> (f64, f64) {
+    let hull: Vec<DVec2> = facecluster::convex_hull(pts).into_iter().map(|i| pts[i]).collect();
+    let dir = facecluster::min_area_rect_direction(&hull);
+    let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+    for p in &hull {
+        let q = DVec2::new(p.dot(dir), p.perp_dot(dir));
+        lo = lo.min(q);
+        hi = hi.max(q);
+    }
+    let e = (hi - lo).max(DVec2::ZERO);
+    (e.x, e.y)
+}
+
+/// Segments every surface of a face-cluster hierarchy into charts: the
+/// root of each surface is parameterized; an invalid result recurses into
+/// its children (single triangles are always valid charts). Surfaces run in
+/// parallel; the result is in surface order, whatever the thread count.
+pub fn segment(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    clusters: &FaceClusters,
+    limits: &ChartLimits,
+) -> Vec<Chart> {
+    let roots: Vec<NodeRef> = clusters.surfaces.iter().map(|s| s.root).collect();
+    segment_nodes(positions, triangles, clusters, &roots, limits)
+}
+
+/// [`segment`] from given hierarchy nodes (for example one surface's root).
+pub fn segment_nodes(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    clusters: &FaceClusters,
+    roots: &[NodeRef],
+    limits: &ChartLimits,
+) -> Vec<Chart> {
+    fn recurse(
+        positions: &[Vec3],
+        triangles: &[[u32; 3]],
+        clusters: &FaceClusters,
+        node: NodeRef,
+        limits: &ChartLimits,
+        out: &mut Vec<Chart>,
+    ) {
+        let faces = clusters.faces(node);
+        let limits_here = if faces.len() == 1 {
+            ChartLimits {
+                max_stretch: f64::INFINITY,
+                max_angle: f64::INFINITY,
+                max_stretch_inf: f64::INFINITY,
+                max_extent: 0.0,
+            }
+        } else {
+            *limits
+        };
+        match Chart::parameterize(positions, triangles, faces, &limits_here) {
+            Ok(c) => out.push(c),
+            Err(_) => match clusters.children(node) {
+                Some([a, b]) => {
+                    let (mut left, mut right) = (Vec::new(), Vec::new());
+                    rayon::join(
+                        || recurse(positions, triangles, clusters, a, limits, &mut left),
+                        || recurse(positions, triangles, clusters, b, limits, &mut right),
+                    );
+                    out.extend(left);
+                    out.extend(right);
+                }
+                None => {
+                    // A triangle whose map collapsed (degenerate within f64):
+                    // its own frame, for the record.
+                    let f = faces[0];
+                    let p = triangles[f as usize].map(|v| positions[v as usize].as_dvec3());
+                    let x = (p[1] - p[0]).normalize_or(DVec3::X);
+                    let d2 = p[2] - p[0];
+                    let along = d2.dot(x);
+                    let uv = [
+                        DVec2::ZERO,
+                        DVec2::new((p[1] - p[0]).length(), 0.0),
+                        DVec2::new(along, (d2 - x * along).length()),
+                    ];
+                    let d = validate::distortion(&[p], &[uv]);
+                    out.push(Chart {
+                        faces: vec![f],
+                        uvs: vec![uv],
+                        distortion: d,
+                    });
+                }
+            },
+        }
+    }
+    let parts: Vec<Vec<Chart>> = roots
+        .par_iter()
+        .map(|&r| {
+            let mut out = Vec::new();
+            recurse(positions, triangles, clusters, r, limits, &mut out);
+            out
+        })
+        .collect();
+    parts.into_iter().flatten().collect()
+}
+
+/// How charts are packed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Packing {
+    /// Chart shapes dropped onto the page horizon (default).
+    Shapes,
+    /// Bounding rectangles (skyline), for comparison.
+    Rectangles,
+}
+
+/// Atlas settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AtlasSettings {
+    /// Texel density, texels per world unit.
+    pub texels_per_unit: f64,
+    /// Empty texels between any two charts.
+    pub gutter: u32,
+    /// Largest page side, texels.
+    pub max_page_size: u32,
+    /// Shapes or rectangles.
+    pub packing: Packing,
+}
+
+impl Default for AtlasSettings {
+    fn default() -> Self {
+        AtlasSettings {
+            texels_per_unit: 32.0,
+            gutter: 2,
+            max_page_size: 2048,
+            packing: Packing::Shapes,
+        }
+    }
+}
+
+/// A page's size in texels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Page {
+    /// Width.
+    pub width: u32,
+    /// Height.
+    pub height: u32,
+}
+
+/// A chart placed on a page.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlacedChart {
+    /// Page index.
+    pub page: u32,
+    /// Triangle indices (as in the chart given to [`pack`]).
+    pub faces: Vec<u32>,
+    /// Per face, its corners' UVs, normalized to the page: (0, 0) is the
+    /// first texel's corner, (1, 1) the far corner; v grows with rows.
+    pub uvs: Vec<[[f32; 2]; 3]>,
+    /// Whether it was given a quarter turn.
+    pub turned: bool,
+    /// Its distortion (as parameterized).
+    pub distortion: Distortion,
+}
+
+/// Charts packed into pages.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Atlas {
+    /// Page sizes.
+    pub pages: Vec<Page>,
+    /// The charts, in the order given.
+    pub charts: Vec<PlacedChart>,
+    /// The density used, texels per world unit.
+    pub texels_per_unit: f64,
+}
+
+/// Summary numbers of an atlas.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AtlasStats {
+    /// Charts.
+    pub charts: usize,
+    /// Charts of a single triangle.
+    pub single_triangle_charts: usize,
+    /// Pages.
+    pub pages: usize,
+    /// Texels of all pages.
+    pub texels: u64,
+    /// Share of the pages' texels that some chart's triangle touches.
+    pub utilization: f64,
+    /// Area-weighted L2 stretch over all charts.
+    pub stretch_l2: f64,
+    /// Largest L∞ stretch of any chart.
+    pub stretch_inf: f64,
+    /// Area-weighted mean angle distortion Γ/γ.
+    pub angle: f64,
+}
+
+/// Calls `f(x, y)` for every texel of a `width` × `height` grid whose square
+/// `[x, x+1] × [y, y+1]` touches the triangle (texel units), conservatively:
+/// a texel whose footprint meets the triangle, even at one point, is never
+/// missed (the test is widened by 1e-9 texel).
+pub fn conservative_texels(t: [DVec2; 3], width: u32, height: u32, mut f: impl FnMut(u32, u32)) {
+    if !t.iter().all(|p| p.is_finite()) || width == 0 || height == 0 {
+        return;
+    }
+    const WIDEN: f64 = 1e-9;
+    let lo = t[0].min(t[1]).min(t[2]);
+    let hi = t[0].max(t[1]).max(t[2]);
+    let x0 = ((lo.x - WIDEN).floor().max(0.0)) as u32;
+    let y0 = ((lo.y - WIDEN).floor().max(0.0)) as u32;
+    let x1 = ((hi.x + WIDEN).floor().min(width as f64 - 1.0)).max(0.0) as u32;
+    let y1 = ((hi.y + WIDEN).floor().min(height as f64 - 1.0)).max(0.0) as u32;
+    if lo.x - WIDEN > width as f64 || lo.y - WIDEN > height as f64 || hi.x + WIDEN < 0.0 || hi.y + WIDEN < 0.0 {
+        return;
+    }
+    let area2 = (t[1] - t[0]).perp_dot(t[2] - t[0]);
+    let sign = if area2 < 0.0 { -1.0 } else { 1.0 };
+    // Edge functions: inside is sign × perp_dot ≥ 0. A square meets a
+    // half-plane when its corner furthest inside does.
+    let edges: Vec<(DVec2, DVec2)> = (0..3)
+        .filter_map(|k| {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            let d = b - a;
+            let len = d.length();
+            (len > 0.0).then_some((a, d * (sign / len)))
+        })
+        .collect();
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let c = DVec2::new(x as f64, y as f64);
+            let ok = edges.iter().all(|&(a, d)| {
+                // Inside: d.perp_dot(p − a) ≥ 0; maximize over the square.
+                let best = DVec2::new(
+                    if -d.y > 0.0 { c.x + 1.0 } else { c.x },
+                    if d.x > 0.0 { c.y + 1.0 } else { c.y },
+                );
+                let v = d.perp_dot(best - a);
+                if area2 == 0.0 {
+                    // A segment: the square must reach both sides of its line.
+                    let worst = DVec2::new(
+                        if -d.y > 0.0 { c.x } else { c.x + 1.0 },
+                        if d.x > 0.0 { c.y } else { c.y + 1.0 },
+                    );
+                    v >= -WIDEN && d.perp_dot(worst - a) <= WIDEN
+                } else {
+                    v >= -WIDEN
+                }
+            });
+            if ok {
+                f(x, y);
+            }
+        }
+    }
+}
+
+/// Packs charts (world-unit UVs) at `settings.texels_per_unit`.
+pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, AtlasError> {
+    if !(settings.texels_per_unit > 0.0) || !settings.texels_per_unit.is_finite() {
+        return Err(AtlasError::Settings(format!(
+            "texels per unit must be positive and finite, got {}",
+            settings.texels_per_unit
+        )));
+    }
+    if settings.max_page_size < 16 || settings.max_page_size > 16384 {
+        return Err(AtlasError::Settings(format!(
+            "max page size must be within 16..=16384 texels, got {}",
+            settings.max_page_size
+        )));
+    }
+    if settings.gutter > 64 {
+        return Err(AtlasError::Settings(format!(
+            "gutter must be at most 64 texels, got {}",
+            settings.gutter
+        )));
+    }
+    let grow = settings.gutter.div_ceil(2);
+    let max = settings.max_page_size;
+    // Each chart, turned to its minimum-area rectangle, in texels, at both
+    // quarter turns; a chart larger than a page is scaled down to fit.
+    struct Prepared {
+        tris: [Vec<[DVec2; 3]>; 2],
+        masks: [pack::Mask; 2],
+    }
+    let prepared: Vec<Prepared> = charts
+        .par_iter()
+        .map(|c| {
+            let pts: Vec<DVec2> = c.uvs.iter().flatten().copied().collect();
+            let hull: Vec<DVec2> = facecluster::convex_hull(&pts).into_iter().map(|i| pts[i]).collect();
+            let dir = facecluster::min_area_rect_direction(&hull);
+            let mut s = settings.texels_per_unit;
+            let (w, h) = turned_extent(&pts);
+            let room = (max - 2 * grow - 2) as f64;
+            if w.max(h) * s > room {
+                s = room / w.max(h);
+            }
+            let turn = |p: DVec2, q: bool| {
+                let r = DVec2::new(p.dot(dir), -p.perp_dot(dir)) * s;
+                if q {
+                    DVec2::new(-r.y, r.x)
+                } else {
+                    r
+                }
+            };
+            let t0: Vec<[DVec2; 3]> = c.uvs.iter().map(|t| t.map(|p| turn(p, false))).collect();
+            let t1: Vec<[DVec2; 3]> = c.uvs.iter().map(|t| t.map(|p| turn(p, true))).collect();
+            let m0 = pack::mask(&t0, grow, settings.packing);
+            let m1 = pack::mask(&t1, grow, settings.packing);
+            Prepared {
+                tris: [t0, t1],
+                masks: [m0, m1],
+            }
+        })
+        .collect();
+    // Tallest first (then the original order, for determinism).
+    let mut order: Vec<usize> = (0..charts.len()).collect();
+    order.sort_by_key(|&i| {
+        let m = &prepared[i].masks[0];
+        (std::cmp::Reverse(m.width.min(m.height)), std::cmp::Reverse(m.texels), i)
+    });
+    let total: u64 = prepared.iter().map(|p| p.masks[0].texels).sum();
+    let widest = prepared
+        .iter()
+        .map(|p| p.masks[0].width.min(p.masks[1].width))
+        .max()
+        .unwrap_or(1);
+    let base = ((total as f64 / 0.85).sqrt().ceil() as u32).max(widest).min(max);
+    // A few page widths; keep the one with the fewest texels in all.
+    // (page, x, y, quarter turn) per chart.
+    type Places = Vec<(u32, u32, u32, usize)>;
+    let mut best: Option<(u64, Vec<Page>, Places)> = None;
+    for factor in [1.0, 0.8, 1.25] {
+        let width = (((base as f64 * factor).ceil() as u32).max(widest).min(max)).div_ceil(4) * 4;
+        let width = width.min(max);
+        let mut pages: Vec<pack::Horizon> = vec![pack::Horizon::new(width)];
+        let mut places = vec![(0u32, 0u32, 0u32, 0usize); charts.len()];
+        for &i in &order {
+            let p = &prepared[i];
+            let mut placed = false;
+            // The current (last) page first, then a fresh one.
+            for attempt in 0..2 {
+                let page = pages.len() - 1;
+                let mut choice: Option<(u32, u32, u32, usize)> = None;
+                for (q, m) in p.masks.iter().enumerate() {
+                    if let Some((x, y, top)) = pages[page].best(m, max) {
+                        if choice.is_none_or(|c| top < c.2) {
+                            choice = Some((x, y, top, q));
+                        }
+                    }
+                }
+                if let Some((x, y, _, q)) = choice {
+                    pages[page].place(&p.masks[q], x, y);
+                    places[i] = (page as u32, x, y, q);
+                    placed = true;
+                    break;
+                }
+                if attempt == 0 {
+                    pages.push(pack::Horizon::new(width));
+                }
+            }
+            if !placed {
+                return Err(AtlasError::Settings(format!(
+                    "a chart of {}×{} texels does not fit a {max}-texel page",
+                    p.masks[0].width, p.masks[0].height
+                )));
+            }
+        }
+        let sizes: Vec<Page> = pages
+            .iter()
+            .map(|h| Page {
+                width,
+                height: (h.height().div_ceil(4) * 4).clamp(4, max),
+            })
+            .collect();
+        let texels: u64 = sizes.iter().map(|p| p.width as u64 * p.height as u64).sum();
+        if best.as_ref().is_none_or(|b| texels < b.0) {
+            best = Some((texels, sizes, places));
+        }
+    }
+    let (_, pages, places) = best.expect("at least one width tried");
+    let placed = charts
+        .into_iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let (page, x, y, q) = places[i];
+            let p = &prepared[i];
+            let size = pages[page as usize];
+            let shift = p.masks[q].shift + DVec2::new(x as f64, y as f64);
+            let uvs = p.tris[q]
+                .iter()
+                .map(|t| {
+                    t.map(|v| {
+                        let w = v + shift;
+                        [(w.x / size.width as f64) as f32, (w.y / size.height as f64) as f32]
+                    })
+                })
+                .collect();
+            PlacedChart {
+                page,
+                faces: c.faces,
+                uvs,
+                turned: q == 1,
+                distortion: c.distortion,
+            }
+        })
+        .collect();
+    Ok(Atlas {
+        pages,
+        charts: placed,
+        texels_per_unit: settings.texels_per_unit,
+    })
+}
+
+impl Atlas {
+    /// Texel-space triangles of a chart on its page.
+    pub fn texel_triangles(&self, chart: usize) -> Vec<[DVec2; 3]> {
+        let c = &self.charts[chart];
+        let size = self.pages[c.page as usize];
+        let s = DVec2::new(size.width as f64, size.height as f64);
+        c.uvs
+            .iter()
+            .map(|t| t.map(|p| DVec2::new(p[0] as f64, p[1] as f64) * s))
+            .collect()
+    }
+
+    /// Per page, the chart owning each texel (conservative coverage), or
+    /// `u32::MAX`; a texel touched by two charts is an error.
+    pub fn owners(&self) -> Result<Vec<Vec<u32>>, AtlasError> {
+        let mut owners: Vec<Vec<u32>> = self
+            .pages
+            .iter()
+            .map(|p| vec![u32::MAX; p.width as usize * p.height as usize])
+            .collect();
+        for ci in 0..self.charts.len() {
+            let page = self.charts[ci].page as usize;
+            let size = self.pages[page];
+            let mut clash = None;
+            for t in self.texel_triangles(ci) {
+                conservative_texels(t, size.width, size.height, |x, y| {
+                    let o = &mut owners[page][(y * size.width + x) as usize];
+                    if *o != u32::MAX && *o != ci as u32 {
+                        clash = Some((x, y, *o));
+                    }
+                    *o = ci as u32;
+                });
+            }
+            if let Some((x, y, o)) = clash {
+                return Err(AtlasError::Check(format!(
+                    "charts {o} and {ci} both touch texel ({x}, {y}) of page {page}"
+                )));
+            }
+        }
+        Ok(owners)
+    }
+
+    /// The validators: every UV inside its page; no two triangles of a page
+    /// overlapping (exactly, on the stored `f32` UVs) and none flipped;
+    /// at least `settings.gutter` empty texels between two charts.
+    pub fn check(&self, settings: &AtlasSettings) -> Result<(), AtlasError> {
+        for (ci, c) in self.charts.iter().enumerate() {
+            if c.page as usize >= self.pages.len() {
+                return Err(AtlasError::Check(format!(
+                    "chart {ci} is on page {} of {}",
+                    c.page,
+                    self.pages.len()
+                )));
+            }
+            for t in &c.uvs {
+                for p in t {
+                    if !(p[0] >= 0.0 && p[0] <= 1.0 && p[1] >= 0.0 && p[1] <= 1.0) {
+                        return Err(AtlasError::Check(format!("chart {ci} has a UV {p:?} outside its page")));
+                    }
+                }
+            }
+        }
+        for page in 0..self.pages.len() {
+            let mut tris = Vec::new();
+            let mut which = Vec::new();
+            for (ci, c) in self.charts.iter().enumerate() {
+                if c.page as usize == page {
+                    for (k, t) in self.texel_triangles(ci).into_iter().enumerate() {
+                        if validate::orientation(t[0], t[1], t[2]) < 0.0 {
+                            return Err(AtlasError::Check(format!("chart {ci} face {} is flipped", c.faces[k])));
+                        }
+                        tris.push(t);
+                        which.push((ci, c.faces[k]));
+                    }
+                }
+            }
+            if let Some(&(a, b)) = validate::overlapping_pairs(&tris, 1).first() {
+                let (ca, fa) = which[a as usize];
+                let (cb, fb) = which[b as usize];
+                return Err(AtlasError::Check(format!(
+                    "page {page}: face {fa} (chart {ca}) and face {fb} (chart {cb}) overlap"
+                )));
+            }
+        }
+        let owners = self.owners()?;
+        let g = settings.gutter as i64;
+        for (page, own) in owners.iter().enumerate() {
+            let size = self.pages[page];
+            let (w, h) = (size.width as i64, size.height as i64);
+            for y in 0..h {
+                for x in 0..w {
+                    let o = own[(y * w + x) as usize];
+                    if o == u32::MAX {
+                        continue;
+                    }
+                    for yy in (y - g).max(0)..=(y + g).min(h - 1) {
+                        for xx in (x - g).max(0)..=(x + g).min(w - 1) {
+                            let p = own[(yy * w + xx) as usize];
+                            if p != u32::MAX && p != o {
+                                return Err(AtlasError::Check(format!(
+                                    "page {page}: charts {o} and {p} are closer than the {} texel gutter at ({x}, {y})",
+                                    settings.gutter
+                                )));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Charts, pages, utilization and distortion.
+    pub fn stats(&self) -> AtlasStats {
+        let texels: u64 = self.pages.iter().map(|p| p.width as u64 * p.height as u64).sum();
+        let covered: u64 = self
+            .owners()
+            .map(|o| o.iter().flatten().filter(|&&c| c != u32::MAX).count() as u64)
+            .unwrap_or(0);
+        let area: f64 = self.charts.iter().map(|c| c.distortion.area_3d).sum();
+        let (mut l2, mut angle, mut inf) = (0.0, 0.0, 0.0f64);
+        for c in &self.charts {
+            let d = c.distortion;
+            if d.area_3d > 0.0 {
+                l2 += d.area_3d * d.stretch_l2 * d.stretch_l2;
+                angle += d.area_3d * d.angle;
+            }
+            inf = inf.max(d.stretch_inf);
+        }
+        AtlasStats {
+            charts: self.charts.len(),
+            single_triangle_charts: self.charts.iter().filter(|c| c.faces.len() == 1).count(),
+            pages: self.pages.len(),
+            texels,
+            utilization: if texels > 0 {
+                covered as f64 / texels as f64
+            } else {
+                0.0
+            },
+            stretch_l2: if area > 0.0 { (l2 / area).sqrt() } else { 1.0 },
+            stretch_inf: inf,
+            angle: if area > 0.0 { angle / area } else { 1.0 },
+        }
+    }
+}
+
+/// The density that spreads a budget of `texels` evenly over `area` world
+/// units² at an expected utilization (§5.3).
+pub fn density_for_budget(area: f64, texels: u64, utilization: f64) -> f64 {
+    (texels as f64 * utilization.clamp(0.05, 1.0) / area.max(1e-30)).sqrt()
+}
