@@ -104,7 +104,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         r#"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {} {}" width="1024"><rect width="100%" height="100%" fill="white"/>"#,
         page.width, page.height
     );
-    for (ci, c) in atlas.charts.iter().enumerate().filter(|(_, c)| c.page == 0) {
+    for (ci, _) in atlas.charts.iter().enumerate().filter(|(_, c)| c.page == 0) {
         let hue = (ci * 137) % 360;
         let mut d = String::new();
         for t in atlas.texel_triangles(ci) {
