@@ -12,6 +12,7 @@ macro_rules! outln {
 pub mod bench;
 pub mod compare;
 pub mod goldens;
+pub mod lightmaps;
 pub mod patches;
 pub mod pipeline;
 pub mod preview;

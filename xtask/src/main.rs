@@ -35,6 +35,17 @@ struct Cli {
     command: Command,
 }
 
+/// `--representation`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum RepresentationArg {
+    /// Light maps where refinement added the most triangles.
+    Auto,
+    /// Vertex colours everywhere.
+    Vertex,
+    /// Light maps everywhere.
+    Lightmap,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Bake a scene: write DIR/baked.glb and DIR/report.json.
@@ -56,6 +67,10 @@ enum Command {
         /// Override the scene's `ray_chunk_triangles` setting.
         #[arg(long)]
         ray_chunk: Option<usize>,
+        /// Vertex colours or light maps for every object (default: the
+        /// scene's `representation`, per-object overrides, then auto).
+        #[arg(long, value_enum)]
+        representation: Option<RepresentationArg>,
     },
     /// Write a generated CAD-like scene as OBJ + MTL (for other tools, or the
     /// facecluster example).
@@ -209,9 +224,16 @@ fn run() -> Result<()> {
             quiet,
             check,
             ray_chunk,
+            representation,
         } => {
             let src = scene_or_default(scene)?;
-            let (baked, report) = pipeline::bake(&src, until, quiet, ray_chunk, &out)?;
+            let representation = representation.map(|r| match r {
+                RepresentationArg::Auto => scene::Representation::Auto,
+                RepresentationArg::Vertex => scene::Representation::Vertex,
+                RepresentationArg::Lightmap => scene::Representation::Lightmap,
+            });
+            let (baked, report) =
+                pipeline::bake_with_representation(&src, until, quiet, ray_chunk, &out, representation)?;
             print_report(&report);
             if check {
                 pipeline::check_well_formed(&baked)?;

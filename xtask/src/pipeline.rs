@@ -478,7 +478,19 @@ pub fn bake(
     ray_chunk: Option<usize>,
     out: &Path,
 ) -> Result<(Baked, Report)> {
-    bake_observed(src, until, quiet, ray_chunk, out, None)
+    bake_observed(src, until, quiet, ray_chunk, out, None, None)
+}
+
+/// [`bake`] with every object's representation forced (`--representation`).
+pub fn bake_with_representation(
+    src: &SceneSource,
+    until: Stage,
+    quiet: bool,
+    ray_chunk: Option<usize>,
+    out: &Path,
+    representation: Option<scene::Representation>,
+) -> Result<(Baked, Report)> {
+    bake_observed(src, until, quiet, ray_chunk, out, None, representation)
 }
 
 /// What a running bake tells an observer (the live viewer).
@@ -508,6 +520,7 @@ pub fn bake_observed(
     ray_chunk: Option<usize>,
     out: &Path,
     observer: Option<&Observer>,
+    representation: Option<scene::Representation>,
 ) -> Result<(Baked, Report)> {
     let tell = |u: Update| {
         if let Some(o) = observer {
@@ -581,7 +594,14 @@ pub fn bake_observed(
         report.stage_peak_bytes.push((Stage::Solve, peak_memory().unwrap_or(0)));
         report.solve = Some(stats);
         if until >= Stage::Output {
-            let stats = crate::solve::write_output(&baked.scene, &baked.clusters, &solution, &out.join("baked.glb"))?;
+            let mut plan = crate::lightmaps::plan(&baked.scene, &baked.clusters, &solution, representation)?;
+            let stats = crate::solve::write_output(
+                &baked.scene,
+                &baked.clusters,
+                &solution,
+                &out.join("baked.glb"),
+                plan.as_mut(),
+            )?;
             report.stages.push(Stage::Output);
             tell(Update::Stage(Stage::Output));
             report.output = Some(stats);

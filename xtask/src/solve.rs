@@ -97,6 +97,8 @@ pub struct OutputStats {
     pub bytes: usize,
     /// Wall time, seconds.
     pub seconds: f64,
+    /// The atlas and light maps, when some surfaces are light-mapped.
+    pub light_maps: Option<crate::lightmaps::LightMapStats>,
 }
 
 /// Placed surfaces in solver order: (instance, surface index in its mesh).
@@ -463,21 +465,40 @@ pub fn write_output(
     clusters: &[FaceClusters],
     sol: &Solution,
     path: &std::path::Path,
+    mut plan: Option<&mut crate::lightmaps::LightMapPlan>,
 ) -> Result<OutputStats> {
     let t = Instant::now();
-    let baked = build_scene(scene, sol, clusters);
+    let (baked, pages) = build_scene_with(scene, sol, clusters, plan.as_deref_mut());
     let meshes = &baked.meshes;
     let vertices = meshes.iter().map(|m| m.positions.len()).sum();
     let triangles = meshes.iter().map(|m| m.indices.len() / 3).sum();
+    let dir = path.parent().unwrap_or(std::path::Path::new("."));
+    // Light maps beside the GLB: linear EXR and the tone-mapped PNG the GLB
+    // embeds, and the atlas picture.
+    for (p, m) in pages.iter().enumerate() {
+        let exr = image::Rgb32FImage::from_raw(m.width, m.height, m.texels.iter().flatten().copied().collect())
+            .expect("sizes match");
+        let mut bytes = Vec::new();
+        exr.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::OpenExr)?;
+        crate::pipeline::write_atomic(&dir.join(format!("lightmap-{p}.exr")), &bytes)?;
+        let t = &baked.light_maps[p];
+        let png = image::RgbaImage::from_raw(t.width, t.height, t.rgba8.clone()).expect("sizes match");
+        let mut bytes = Vec::new();
+        png.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;
+        crate::pipeline::write_atomic(&dir.join(format!("lightmap-{p}.png")), &bytes)?;
+    }
+    if let Some(plan) = plan.as_deref() {
+        crate::lightmaps::write_atlas_picture(&plan.atlas, &pages, &dir.join("atlas.png"))?;
+    }
     let glb = lightbake::write_scene_glb(&baked)?;
     crate::pipeline::write_atomic(path, &glb)?;
-    let dir = path.parent().unwrap_or(std::path::Path::new(".")).join("preview");
-    write_preview(scene, &baked, &dir.join("final.png"))?;
+    write_preview(scene, &baked, &dir.join("preview").join("final.png"))?;
     Ok(OutputStats {
         vertices,
         triangles,
         bytes: glb.len(),
         seconds: t.elapsed().as_secs_f64(),
+        light_maps: plan.map(|p| p.stats.clone()),
     })
 }
 
@@ -517,6 +538,20 @@ pub fn build_meshes(scene: &Scene, sol: &Solution) -> Vec<lightbake::BakedMesh> 
 /// and the tone mapping used for `COLOR_0`. `clusters` gives each placed
 /// surface's material; without it (previews) every run uses material 0.
 pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> lightbake::BakedScene {
+    build_scene_with(scene, sol, clusters, None).0
+}
+
+/// [`build_scene`] with light maps for the surfaces `plan` chose: those
+/// surfaces are written over their input triangles, vertices split per
+/// chart, with `TEXCOORD_1`; their refined radiosity mesh is drawn into the
+/// atlas pages, borders extrapolated, the rest pull-pushed, seams stitched.
+/// Returns the linear pages too (for the EXR files).
+pub fn build_scene_with(
+    scene: &Scene,
+    sol: &Solution,
+    clusters: &[FaceClusters],
+    plan: Option<&mut crate::lightmaps::LightMapPlan>,
+) -> (lightbake::BakedScene, Vec<lightbake::lightmap::LightMap>) {
     let surface_materials: Vec<u32> = sol
         .placed
         .iter()
@@ -537,31 +572,47 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
     }
     /// Per instance: output vertices as (surface, input vertex), their
     /// lookup, their accumulators, and the output indices.
-    type InstanceOut = (Vec<(usize, u32)>, HashMap<(usize, u32), u32>, Vec<Acc>, Vec<u32>);
+    #[derive(Default)]
+    struct InstanceOut {
+        keys: Vec<(usize, u32)>,
+        lookup: HashMap<(usize, u32), u32>,
+        accs: Vec<Acc>,
+        indices: Vec<u32>,
+        /// Light-mapped surfaces' refined triangles: (surface, face, vertex ids).
+        mapped: Vec<(usize, u32, [u32; 3])>,
+    }
+    let chosen = |si: usize| plan.as_ref().is_some_and(|p| p.chosen[si]);
     let mut per_instance: HashMap<usize, InstanceOut> = HashMap::new();
     let mut runs: HashMap<usize, Vec<lightbake::BakedPrimitive>> = HashMap::new();
     for (si, &(inst, surf)) in sol.placed.iter().enumerate() {
         let mesh = &scene.meshes[scene.instances[inst].mesh as usize];
-        let entry = per_instance
-            .entry(inst)
-            .or_insert_with(|| (Vec::new(), HashMap::new(), Vec::new(), Vec::new()));
+        let entry = per_instance.entry(inst).or_default();
         let material = surface_materials[si];
-        let first = entry.3.len() as u32;
+        let first = entry.indices.len() as u32;
         let tris = sol.triangles(si, mesh);
-        let count = tris.len() as u32 * 3;
-        let r = runs.entry(inst).or_default();
-        match r.last_mut() {
-            Some(last) if last.material == material && last.first + last.count == first => last.count += count,
-            _ => r.push(lightbake::BakedPrimitive { material, first, count }),
+        let mapped = chosen(si);
+        if !mapped {
+            let count = tris.len() as u32 * 3;
+            let r = runs.entry(inst).or_default();
+            match r.last_mut() {
+                Some(last) if last.material == material && last.first + last.count == first => last.count += count,
+                _ => r.push(lightbake::BakedPrimitive {
+                    material,
+                    first,
+                    count,
+                    light_map: None,
+                }),
+            }
         }
         for (f, vs, sn, b) in tris {
             let area = sn.length();
-            for v in vs {
+            let mut ids = [0u32; 3];
+            for (k, v) in vs.into_iter().enumerate() {
                 let key = (surf, v);
-                let next = entry.0.len() as u32;
-                let id = *entry.1.entry(key).or_insert_with(|| {
-                    entry.0.push(key);
-                    entry.2.push(Acc {
+                let next = entry.keys.len() as u32;
+                let id = *entry.lookup.entry(key).or_insert_with(|| {
+                    entry.keys.push(key);
+                    entry.accs.push(Acc {
                         sum_b: DVec3::ZERO,
                         area: 0.0,
                         normal: DVec3::ZERO,
@@ -570,11 +621,17 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
                     });
                     next
                 });
-                let acc = &mut entry.2[id as usize];
+                let acc = &mut entry.accs[id as usize];
                 acc.sum_b += b * area;
                 acc.area += area;
                 acc.normal += sn;
-                entry.3.push(id);
+                ids[k] = id;
+                if !mapped {
+                    entry.indices.push(id);
+                }
+            }
+            if mapped {
+                entry.mapped.push((si, f, ids));
             }
         }
     }
@@ -584,8 +641,8 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
     let mut all_b = Vec::new();
     let mut all_w = Vec::new();
     for i in &order {
-        let (keys, _, accs, _) = &per_instance[i];
-        for (&(surf, v), acc) in keys.iter().zip(accs) {
+        let o = &per_instance[i];
+        for (&(surf, v), acc) in o.keys.iter().zip(&o.accs) {
             let gathered = sol.gathered.as_ref().and_then(|g| g.get(&(*i, surf, v)));
             all_b.push(match gathered {
                 Some(b) => *b,
@@ -602,8 +659,10 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
         .collect();
     let mut k = 0;
     let mut meshes = Vec::new();
+    let mut map_triangles: Vec<lightbake::lightmap::MapTriangle> = Vec::new();
     for i in &order {
-        let (keys, _, accs, indices) = &per_instance[i];
+        let o = &per_instance[i];
+        let (keys, accs, indices) = (&o.keys, &o.accs, &o.indices);
         let inst = &scene.instances[*i];
         let mesh = &scene.meshes[inst.mesh as usize];
         let n = keys.len();
@@ -625,49 +684,162 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
             );
             attr(t[0]) * w.x + attr(t[1]) * w.y + attr(t[2]) * w.z
         };
-        let positions = keys
+        let position_of = |id: usize| sol.position(accs[id].si, mesh, keys[id].1).as_vec3().to_array();
+        let normal_of = |id: usize| {
+            let (a, v) = (&accs[id], keys[id].1);
+            let own = mesh.normals.as_ref().map(|nrm| {
+                interp(a, v, &|i| nrm[i as usize].normalize_or_zero().as_dvec3())
+                    .as_vec3()
+                    .normalize_or_zero()
+            });
+            own.filter(|n| *n != glam::Vec3::ZERO)
+                .unwrap_or_else(|| (to_object * a.normal).normalize_or(DVec3::Z).as_vec3())
+                .to_array()
+        };
+        let uv_of = |id: usize| {
+            mesh.uvs.as_ref().map(|uv| {
+                let x = interp(&accs[id], keys[id].1, &|i| uv[i as usize].as_dvec2().extend(0.0));
+                [x.x as f32, x.y as f32]
+            })
+        };
+        // Vertex-lit part: the vertices its indices use, in first-use order.
+        let mut remap = vec![u32::MAX; n];
+        let mut used: Vec<usize> = Vec::new();
+        let local: Vec<u32> = indices
             .iter()
-            .zip(accs)
-            .map(|(&(_, v), a)| sol.position(a.si, mesh, v).as_vec3().to_array())
-            .collect();
-        let normals = keys
-            .iter()
-            .zip(accs)
-            .map(|(&(_, v), a)| {
-                let own = mesh.normals.as_ref().map(|nrm| {
-                    interp(a, v, &|i| nrm[i as usize].normalize_or_zero().as_dvec3())
-                        .as_vec3()
-                        .normalize_or_zero()
-                });
-                let n = own
-                    .filter(|n| *n != glam::Vec3::ZERO)
-                    .unwrap_or_else(|| (to_object * a.normal).normalize_or(DVec3::Z).as_vec3());
-                n.to_array()
+            .map(|&id| {
+                let r = &mut remap[id as usize];
+                if *r == u32::MAX {
+                    *r = used.len() as u32;
+                    used.push(id as usize);
+                }
+                *r
             })
             .collect();
-        let uvs = mesh.uvs.as_ref().map(|uv| {
-            keys.iter()
-                .zip(accs)
-                .map(|(&(_, v), a)| {
-                    let x = interp(a, v, &|i| uv[i as usize].as_dvec2().extend(0.0));
-                    [x.x as f32, x.y as f32]
-                })
-                .collect()
-        });
-        let colors = mapped[k..k + n].iter().map(|c| c.as_vec3().to_array()).collect();
-        let radiosity = all_b[k..k + n].iter().map(|c| c.as_vec3().to_array()).collect();
+        if !local.is_empty() || o.mapped.is_empty() {
+            meshes.push(lightbake::BakedMesh {
+                name: inst.name.clone(),
+                world_from_object: inst.world_from_object,
+                positions: used.iter().map(|&id| position_of(id)).collect(),
+                normals: used.iter().map(|&id| normal_of(id)).collect(),
+                uvs: mesh
+                    .uvs
+                    .as_ref()
+                    .map(|_| used.iter().map(|&id| uv_of(id).unwrap_or([0.0; 2])).collect()),
+                colors: used.iter().map(|&id| mapped[k + id].as_vec3().to_array()).collect(),
+                radiosity: used.iter().map(|&id| all_b[k + id].as_vec3().to_array()).collect(),
+                indices: local,
+                primitives: runs.remove(i).unwrap_or_default(),
+                light_map_uvs: None,
+            });
+        }
+        // Light-mapped part: the input faces, vertices split per chart, and
+        // the refined triangles drawn into the pages.
+        if let (Some(plan), false) = (plan.as_deref(), o.mapped.is_empty()) {
+            let mut faces: Vec<(u32, u32, usize, u32)> = Vec::new(); // (material, page, si, face)
+            let mut seen: std::collections::HashSet<(usize, u32)> = std::collections::HashSet::new();
+            for &(si, f, ids) in &o.mapped {
+                let Some(&(chart, uv)) = plan.face_uv[si].get(&f) else {
+                    continue;
+                };
+                if seen.insert((si, f)) {
+                    faces.push((surface_materials[si], plan.atlas.charts[chart as usize].page, si, f));
+                }
+                let t = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
+                let corner = |id: u32| {
+                    let w = barycentric(sol.position(si, mesh, keys[id as usize].1), t);
+                    let mut p = [0.0f32; 2];
+                    for c in 0..2 {
+                        p[c] = (uv[0][c] as f64 * w.x + uv[1][c] as f64 * w.y + uv[2][c] as f64 * w.z) as f32;
+                    }
+                    p
+                };
+                map_triangles.push(lightbake::lightmap::MapTriangle {
+                    page: plan.atlas.charts[chart as usize].page,
+                    uv: ids.map(corner),
+                    radiosity: ids.map(|id| all_b[k + id as usize].as_vec3().to_array()),
+                    chart,
+                });
+            }
+            faces.sort_unstable();
+            let mut split: HashMap<(usize, u32, u32), u32> = HashMap::new(); // (surf, vertex, chart)
+            let mut src: Vec<(usize, [f32; 2])> = Vec::new(); // (key id, uv1)
+            let mut idx = Vec::new();
+            let mut prims: Vec<lightbake::BakedPrimitive> = Vec::new();
+            for &(material, page, si, f) in &faces {
+                let (chart, uv) = plan.face_uv[si][&f];
+                let surf = sol.placed[si].1;
+                let first = idx.len() as u32;
+                for (c, &v) in mesh.triangles[f as usize].iter().enumerate() {
+                    let id = *o.lookup.get(&(surf, v)).expect("input vertices are output vertices");
+                    let next = src.len() as u32;
+                    let out = *split.entry((surf, v, chart)).or_insert_with(|| {
+                        src.push((id as usize, uv[c]));
+                        next
+                    });
+                    idx.push(out);
+                }
+                match prims.last_mut() {
+                    Some(p) if p.material == material && p.light_map == Some(page) && p.first + p.count == first => {
+                        p.count += 3
+                    }
+                    _ => prims.push(lightbake::BakedPrimitive {
+                        material,
+                        first,
+                        count: 3,
+                        light_map: Some(page),
+                    }),
+                }
+            }
+            meshes.push(lightbake::BakedMesh {
+                name: format!("{} (light-mapped)", inst.name),
+                world_from_object: inst.world_from_object,
+                positions: src.iter().map(|&(id, _)| position_of(id)).collect(),
+                normals: src.iter().map(|&(id, _)| normal_of(id)).collect(),
+                uvs: mesh
+                    .uvs
+                    .as_ref()
+                    .map(|_| src.iter().map(|&(id, _)| uv_of(id).unwrap_or([0.0; 2])).collect()),
+                colors: vec![[0.0; 3]; src.len()],
+                radiosity: src.iter().map(|&(id, _)| all_b[k + id].as_vec3().to_array()).collect(),
+                indices: idx,
+                primitives: prims,
+                light_map_uvs: Some(src.iter().map(|&(_, uv)| uv).collect()),
+            });
+        }
         k += n;
-        meshes.push(lightbake::BakedMesh {
-            name: inst.name.clone(),
-            world_from_object: inst.world_from_object,
-            positions,
-            normals,
-            uvs,
-            colors,
-            radiosity,
-            indices: indices.clone(),
-            primitives: runs.remove(i).unwrap_or_default(),
-        });
+    }
+    // The pages: drawn, grown, filled, stitched, tone mapped.
+    let mut pages_linear = Vec::new();
+    let mut light_maps = Vec::new();
+    if let Some(plan) = plan {
+        let t = Instant::now();
+        let sizes: Vec<(u32, u32)> = plan.atlas.pages.iter().map(|p| (p.width, p.height)).collect();
+        let mut maps = lightbake::lightmap::rasterize(&sizes, &map_triangles);
+        let rings = (scene.settings.lightmap_gutter / 2).max(1);
+        for m in &mut maps {
+            m.extrapolate(rings);
+            m.pull_push();
+        }
+        let seams = crate::lightmaps::seams(scene, sol, plan);
+        let before = lightbake::lightmap::seam_error(&maps, &seams);
+        let after = lightbake::lightmap::stitch_seams(&mut maps, &seams, 0.05, 100);
+        plan.stats.seam_before = (before.mean, before.max);
+        plan.stats.seam_after = (after.mean, after.max);
+        let tone = |c: [f32; 3]| {
+            let b = DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64);
+            fitted.map_or(DVec3::ZERO, |f| f.apply(b)).as_vec3().to_array()
+        };
+        for (p, m) in maps.iter().enumerate() {
+            light_maps.push(lightbake::BakedTexture {
+                name: format!("lightmap-{p}"),
+                width: m.width,
+                height: m.height,
+                rgba8: m.to_rgba8(tone),
+            });
+        }
+        plan.stats.raster_seconds = t.elapsed().as_secs_f64();
+        pages_linear = maps;
     }
     let v3 = |v: glam::Vec3| v.to_array();
     // The base textures the materials use, in first-use order.
@@ -743,7 +915,7 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
             fov_y: c.fov_y_deg.to_radians(),
         })
         .collect();
-    lightbake::BakedScene {
+    let baked = lightbake::BakedScene {
         meshes,
         materials: if clusters.is_empty() { Vec::new() } else { materials },
         lights,
@@ -753,5 +925,7 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
             white: f.white as f32,
         }),
         textures: if clusters.is_empty() { Vec::new() } else { textures },
-    }
+        light_maps,
+    };
+    (baked, pages_linear)
 }

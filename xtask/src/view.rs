@@ -721,7 +721,7 @@ pub fn run(opts: ViewOptions) -> Result<ViewReport> {
         let observer = move |u: Update| {
             let _ = tx_updates.lock().map(|t| t.send(Msg::Update(u)));
         };
-        let r = crate::pipeline::bake_observed(&src, Stage::Output, true, None, &out, Some(&observer));
+        let r = crate::pipeline::bake_observed(&src, Stage::Output, true, None, &out, Some(&observer), None);
         let r = r.and_then(|(_, report)| {
             crate::pipeline::write_atomic(&out.join("report.json"), &serde_json::to_vec_pretty(&report)?)
         });

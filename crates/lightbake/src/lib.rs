@@ -28,11 +28,14 @@
 //!     radiosity: vec![[1.0, 1.0, 1.0]; 4],
 //!     indices: vec![0, 1, 2, 0, 2, 3],
 //!     primitives: Vec::new(),
+//!     light_map_uvs: None,
 //! };
 //! let glb = write_glb(&[mesh]).unwrap();
 //! assert_eq!(&glb[0..4], b"glTF");
 //! ```
 #![deny(missing_docs)]
+
+pub mod lightmap;
 
 use serde_json::{json, Value};
 
@@ -57,6 +60,11 @@ pub struct BakedMesh {
     pub indices: Vec<u32>,
     /// Runs of triangles per material; empty: one run, material 0.
     pub primitives: Vec<BakedPrimitive>,
+    /// Light-map UVs (`TEXCOORD_1`, page-normalized) on light-mapped
+    /// meshes. Such a mesh carries its light in the maps: its `colors` are
+    /// black and `COLOR_0` is not written, so that glTF viewers show the
+    /// map unmodulated.
+    pub light_map_uvs: Option<Vec<[f32; 2]>>,
 }
 
 /// A run of a mesh's triangles with one material.
@@ -68,6 +76,9 @@ pub struct BakedPrimitive {
     pub first: u32,
     /// Number of indices (a multiple of 3).
     pub count: u32,
+    /// The light-map page (index into [`BakedScene::light_maps`]) of a run
+    /// on a light-mapped mesh.
+    pub light_map: Option<u32>,
 }
 
 /// What the renderer needs of a material beyond the baked light: the
@@ -181,6 +192,8 @@ pub struct BakedScene {
     pub tone_mapping: Option<ToneMapping>,
     /// Base colour textures of the materials.
     pub textures: Vec<BakedTexture>,
+    /// Light-map pages, tone-mapped like `COLOR_0` (sRGB-encoded).
+    pub light_maps: Vec<BakedTexture>,
 }
 
 /// Why a mesh could not be written.
@@ -210,6 +223,7 @@ fn check(m: &BakedMesh) -> Result<(), BakeOutputError> {
         || m.colors.len() != n
         || m.radiosity.len() != n
         || m.uvs.as_ref().is_some_and(|u| u.len() != n)
+        || m.light_map_uvs.as_ref().is_some_and(|u| u.len() != n)
     {
         return Err(bad("vertex arrays have different lengths".into()));
     }
@@ -235,6 +249,7 @@ fn check(m: &BakedMesh) -> Result<(), BakeOutputError> {
     if !m.positions.iter().all(|p| finite(p))
         || !m.radiosity.iter().all(|p| finite(p))
         || !m.colors.iter().all(|p| finite(p))
+        || !m.light_map_uvs.iter().flatten().all(|p| finite(p))
     {
         return Err(bad("non-finite vertex data".into()));
     }
@@ -325,6 +340,11 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
         accessors: Vec::new(),
     };
     let n_materials = scene.materials.len().max(1);
+    // Light-mapped runs get a material of their own per (material, page):
+    // unlit, the page as base colour texture on TEXCOORD_1, so any glTF
+    // viewer shows the baked light; extras.gl11.light_map_of names the
+    // material it stands for.
+    let mut lm_materials: Vec<(u32, u32)> = Vec::new();
     let mut gl_meshes = Vec::new();
     let mut nodes = Vec::new();
     for m in &scene.meshes {
@@ -340,20 +360,42 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
         }
         let pos = b.vec_accessor(&m.positions, true);
         let nrm = b.vec_accessor(&m.normals, false);
-        let col = b.vec_accessor(&m.colors, false);
+        if let Some(p) = m.primitives.iter().find(|p| {
+            p.light_map.is_some_and(|l| l as usize >= scene.light_maps.len())
+                || (p.light_map.is_some() != m.light_map_uvs.is_some())
+        }) {
+            return Err(BakeOutputError::InvalidMesh {
+                mesh: m.name.clone(),
+                problem: format!(
+                    "light map {:?} of a run does not match the mesh ({} pages, light-map UVs {})",
+                    p.light_map,
+                    scene.light_maps.len(),
+                    m.light_map_uvs.is_some()
+                ),
+            });
+        }
+        let col = m.light_map_uvs.is_none().then(|| b.vec_accessor(&m.colors, false));
         let rad = b.vec_accessor(&m.radiosity, false);
         let uv = m.uvs.as_ref().map(|u| b.vec_accessor(u, false));
+        let uv1 = m.light_map_uvs.as_ref().map(|u| b.vec_accessor(u, false));
         let ibytes: Vec<u8> = m.indices.iter().flat_map(|i| i.to_le_bytes()).collect();
         let iview = b.push_view(&ibytes, 34963);
-        let mut attributes = json!({"POSITION": pos, "NORMAL": nrm, "COLOR_0": col, "_RADIOSITY": rad});
+        let mut attributes = json!({"POSITION": pos, "NORMAL": nrm, "_RADIOSITY": rad});
+        if let Some(col) = col {
+            attributes["COLOR_0"] = json!(col);
+        }
         if let Some(uv) = uv {
             attributes["TEXCOORD_0"] = json!(uv);
+        }
+        if let Some(uv1) = uv1 {
+            attributes["TEXCOORD_1"] = json!(uv1);
         }
         let runs = if m.primitives.is_empty() {
             vec![BakedPrimitive {
                 material: 0,
                 first: 0,
                 count: m.indices.len() as u32,
+                light_map: None,
             }]
         } else {
             m.primitives.iter().copied().filter(|p| p.count > 0).collect()
@@ -362,7 +404,18 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
             .iter()
             .map(|p| {
                 b.accessors.push(json!({"bufferView": iview, "byteOffset": p.first * 4, "componentType": 5125, "count": p.count, "type": "SCALAR"}));
-                json!({"attributes": attributes, "indices": b.accessors.len() - 1, "material": p.material, "mode": 4})
+                let material = match p.light_map {
+                    Some(l) => {
+                        let key = (p.material, l);
+                        let k = lm_materials.iter().position(|&x| x == key).unwrap_or_else(|| {
+                            lm_materials.push(key);
+                            lm_materials.len() - 1
+                        });
+                        n_materials + k
+                    }
+                    None => p.material as usize,
+                };
+                json!({"attributes": attributes, "indices": b.accessors.len() - 1, "material": material, "mode": 4})
             })
             .collect();
         gl_meshes.push(json!({"name": m.name, "primitives": prims}));
@@ -442,7 +495,8 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
     // (materials name them in extras.gl11): glTF viewers would multiply
     // COLOR_0, which already holds the mean reflectance, by them again.
     let mut images = Vec::new();
-    for (i, t) in scene.textures.iter().enumerate() {
+    let n_textures = scene.textures.len();
+    for (i, t) in scene.textures.iter().chain(&scene.light_maps).enumerate() {
         if t.rgba8.len() != t.width as usize * t.height as usize * 4 || t.width == 0 || t.height == 0 {
             return Err(BakeOutputError::InvalidMesh {
                 mesh: format!("texture {i} ({})", t.name),
@@ -464,7 +518,11 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
         b.bin.extend_from_slice(&png);
         b.views
             .push(json!({"buffer": 0, "byteOffset": offset, "byteLength": png.len()}));
-        images.push(json!({"name": t.name, "bufferView": b.views.len() - 1, "mimeType": "image/png"}));
+        let mut img = json!({"name": t.name, "bufferView": b.views.len() - 1, "mimeType": "image/png"});
+        if i >= n_textures {
+            img["extras"] = json!({"light_map": true});
+        }
+        images.push(img);
     }
     if let Some(m) = scene
         .materials
@@ -479,7 +537,7 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
     while !b.bin.len().is_multiple_of(4) {
         b.bin.push(0);
     }
-    let materials: Vec<Value> = if scene.materials.is_empty() {
+    let base_materials: Vec<BakedMaterial> = if scene.materials.is_empty() {
         vec![BakedMaterial {
             name: "baked".into(),
             specular: [0.0; 3],
@@ -490,17 +548,31 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
         }]
     } else {
         scene.materials.clone()
-    }
-    .iter()
-    .map(|m| {
-        json!({
-            "name": m.name,
-            "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0},
-            "extensions": {"KHR_materials_unlit": {}},
-            "extras": {"gl11": {"specular": m.specular, "shininess": m.shininess, "diffuse": m.diffuse, "base_texture": m.base_texture, "base_mean": m.base_mean}}
+    };
+    let gl11 = |m: &BakedMaterial| json!({"specular": m.specular, "shininess": m.shininess, "diffuse": m.diffuse, "base_texture": m.base_texture, "base_mean": m.base_mean});
+    let mut materials: Vec<Value> = base_materials
+        .iter()
+        .map(|m| {
+            json!({
+                "name": m.name,
+                "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0},
+                "extensions": {"KHR_materials_unlit": {}},
+                "extras": {"gl11": gl11(m)}
+            })
         })
-    })
-    .collect();
+        .collect();
+    for &(mat, page) in &lm_materials {
+        let m = &base_materials[mat as usize];
+        let mut g = gl11(m);
+        g["light_map_of"] = json!(mat);
+        g["light_map"] = json!(page);
+        materials.push(json!({
+            "name": format!("{} (light map {page})", m.name),
+            "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "baseColorTexture": {"index": page, "texCoord": 1}, "metallicFactor": 0.0, "roughnessFactor": 1.0},
+            "extensions": {"KHR_materials_unlit": {}},
+            "extras": {"gl11": g}
+        }));
+    }
     let node_ids: Vec<usize> = (0..nodes.len()).collect();
     let mut asset = json!({"version": "2.0", "generator": "radiosity light baker (lightbake)"});
     if let Some(t) = scene.tone_mapping {
@@ -531,6 +603,15 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
     }
     if !images.is_empty() {
         doc["images"] = json!(images);
+    }
+    if !scene.light_maps.is_empty() {
+        // Linear filtering with mip-maps, clamped: the pages are filled by
+        // pull-push, so mip levels stay free of black bleeding.
+        doc["samplers"] = json!([{"magFilter": 9729, "minFilter": 9987, "wrapS": 33071, "wrapT": 33071}]);
+        let textures: Vec<Value> = (0..scene.light_maps.len())
+            .map(|i| json!({"sampler": 0, "source": n_textures + i, "name": format!("light map {i}")}))
+            .collect();
+        doc["textures"] = json!(textures);
     }
     let obj = doc.as_object_mut().expect("object");
     if no_meshes {
@@ -636,8 +717,15 @@ pub fn read_scene_glb(bytes: &[u8]) -> Result<BakedScene, BakeOutputError> {
         Ok(floats(acc, 3)?.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
     };
     let mut scene = BakedScene::default();
+    // glTF material → (the material it stands for, light-map page).
+    let mut material_of: Vec<(u32, Option<u32>)> = Vec::new();
     for m in doc["materials"].as_array().map(Vec::as_slice).unwrap_or(&[]) {
         let g = &m["extras"]["gl11"];
+        if let Some(of) = g["light_map_of"].as_u64() {
+            material_of.push((of as u32, g["light_map"].as_u64().map(|p| p as u32)));
+            continue;
+        }
+        material_of.push((scene.materials.len() as u32, None));
         scene.materials.push(BakedMaterial {
             name: m["name"].as_str().unwrap_or("").to_string(),
             specular: vec3_of(&g["specular"]),
@@ -661,12 +749,17 @@ pub fn read_scene_glb(bytes: &[u8]) -> Result<BakedScene, BakeOutputError> {
         let decoded = image::load_from_memory(png)
             .map_err(|e| bad(&format!("image: {e}")))?
             .into_rgba8();
-        scene.textures.push(BakedTexture {
+        let t = BakedTexture {
             name: img["name"].as_str().unwrap_or("").to_string(),
             width: decoded.width(),
             height: decoded.height(),
             rgba8: decoded.into_raw(),
-        });
+        };
+        if img["extras"]["light_map"].as_bool() == Some(true) {
+            scene.light_maps.push(t);
+        } else {
+            scene.textures.push(t);
+        }
     }
     let t = &doc["asset"]["extras"]["tone_mapping"];
     if let (Some(scale), Some(white)) = (t["scale"].as_f64(), t["white"].as_f64()) {
@@ -750,10 +843,16 @@ pub fn read_scene_glb(bytes: &[u8]) -> Result<BakedScene, BakeOutputError> {
                 ids.chunks_exact(4)
                     .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])),
             );
+            let gl_material = p["material"].as_u64().unwrap_or(0) as usize;
+            let (material, light_map) = material_of
+                .get(gl_material)
+                .copied()
+                .unwrap_or((gl_material as u32, None));
             primitives.push(BakedPrimitive {
-                material: p["material"].as_u64().unwrap_or(0) as u32,
+                material,
                 first: start,
                 count: indices.len() as u32 - start,
+                light_map,
             });
         }
         let matrix = match node["matrix"].as_array() {
@@ -765,16 +864,27 @@ pub fn read_scene_glb(bytes: &[u8]) -> Result<BakedScene, BakeOutputError> {
             Some(a) => Some(floats(a, 2)?.chunks_exact(2).map(|c| [c[0], c[1]]).collect()),
             None => None,
         };
+        let light_map_uvs: Option<Vec<[f32; 2]>> = match attrs.get("TEXCOORD_1") {
+            Some(a) => Some(floats(a, 2)?.chunks_exact(2).map(|c| [c[0], c[1]]).collect()),
+            None => None,
+        };
+        let positions = vec3(&attrs["POSITION"])?;
+        let colors = match attrs.get("COLOR_0") {
+            Some(c) => vec3(c)?,
+            None if light_map_uvs.is_some() => vec![[0.0; 3]; positions.len()],
+            None => return Err(bad("a mesh with neither COLOR_0 nor light-map UVs")),
+        };
         let m = BakedMesh {
             name: node["name"].as_str().unwrap_or("").to_string(),
             world_from_object: matrix,
-            positions: vec3(&attrs["POSITION"])?,
+            positions,
             normals: vec3(&attrs["NORMAL"])?,
             uvs,
-            colors: vec3(&attrs["COLOR_0"])?,
+            colors,
             radiosity: vec3(&attrs["_RADIOSITY"])?,
             indices,
             primitives,
+            light_map_uvs,
         };
         check(&m).map_err(|e| bad(&e.to_string()))?;
         scene.meshes.push(m);

@@ -19,7 +19,9 @@ fn quad(name: &str, offset: f32) -> BakedMesh {
             material: 0,
             first: 0,
             count: 6,
+            light_map: None,
         }],
+        light_map_uvs: None,
     }
 }
 
@@ -87,11 +89,13 @@ fn scene() -> BakedScene {
             material: 0,
             first: 0,
             count: 3,
+            light_map: None,
         },
         BakedPrimitive {
             material: 1,
             first: 3,
             count: 3,
+            light_map: None,
         },
     ];
     BakedScene {
@@ -143,6 +147,7 @@ fn scene() -> BakedScene {
             white: 3.0,
         }),
         textures: vec![],
+        light_maps: vec![],
     }
 }
 

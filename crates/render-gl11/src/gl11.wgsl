@@ -2,7 +2,8 @@
 //   diffuse and ambient material black, so lighting adds only specular;
 //   emission = the per-vertex radiosity colour (COLOR_0, tone mapped);
 //   + light map (texture environment ADD; a black 1×1 map on vertex-lit
-//     surfaces, black vertex colours on light-mapped ones);
+//     surfaces, black vertex colours on light-mapped ones; the map holds
+//     linear radiosity, tone mapped per pixel with the bake's operator);
 //   × base texture (MODULATE; white 1×1 when there is none);
 //   then the environment map as DECAL (sphere-mapped; a transparent 1×1
 //   map when there is none).
@@ -191,16 +192,18 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
     let env = textureSample(environment, linear_sampler, r.xy / max(m, 1e-6) + vec2<f32>(0.5));
     if (u32(g.tone.z) == 1u) {
         // Linear radiance for comparison with reference renderers: the baked
-        // radiosity over π plus the specular radiance (light maps and the
-        // environment are display-space and are left out).
-        return vec4<f32>((in.radiosity / PI * baked + specular) * base, 1.0);
+        // radiosity (vertex or light map) over π plus the specular radiance
+        // (the environment is display-space and is left out).
+        return vec4<f32>(((in.radiosity + light_mapped) / PI * baked + specular) * base, 1.0);
     }
     // Tone mapping acts on exitance (π × radiance), the unit the bake fitted it on.
     var lit: vec3<f32>;
     if (g.counts.z == 1u) {
-        lit = tone_map(in.radiosity * baked + PI * specular) + light_mapped * baked;
+        lit = tone_map((in.radiosity + light_mapped) * baked + PI * specular);
     } else {
-        lit = in.color * baked + tone_map(PI * specular) + light_mapped * baked;
+        // The light map holds linear radiosity: tone mapped here with the
+        // bake's operator, like COLOR_0 was at bake time.
+        lit = in.color * baked + tone_map(PI * specular) + tone_map(light_mapped) * baked;
     }
     let modulated = lit * base;
     return vec4<f32>(mix(modulated, env.rgb, env.a), 1.0);

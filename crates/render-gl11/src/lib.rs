@@ -54,6 +54,76 @@ use glam::{Mat3, Mat4, Vec3};
 use lightbake::{BakedCamera, BakedLight, BakedScene};
 use wgpu::util::DeviceExt;
 
+fn srgb_decode(c: f32) -> f32 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Linear radiosity from a tone-mapped display colour: the inverse of
+/// `lightbake::ToneMapping` (Reinhard with white point), per luminance.
+/// Identity without an operator.
+pub fn inverse_tone(d: [f32; 3], tone: Option<lightbake::ToneMapping>) -> [f32; 3] {
+    let Some(t) = tone else { return d };
+    let ld = 0.2126 * d[0] + 0.7152 * d[1] + 0.0722 * d[2];
+    if !(ld > 0.0) || !(t.scale > 0.0) {
+        return [0.0; 3];
+    }
+    // l (1 + l / w²) / (1 + l) = ld  ⇒  l² / w² + l (1 − ld) − ld = 0.
+    let ld = ld.min(0.999_9);
+    let w2 = (t.white * t.white).max(1e-30);
+    let a = 1.0 / w2;
+    let b = 1.0 - ld;
+    let l = if a > 0.0 {
+        (-b + (b * b + 4.0 * a * ld).sqrt()) / (2.0 * a)
+    } else {
+        ld / b
+    };
+    let lw = l / t.scale;
+    d.map(|c| c * lw / ld)
+}
+
+/// IEEE half from f32 (round to nearest even; overflow to infinity).
+fn f32_to_f16(x: f32) -> u16 {
+    let b = x.to_bits();
+    let sign = ((b >> 16) & 0x8000) as u16;
+    let exp = ((b >> 23) & 0xff) as i32;
+    let man = b & 0x7f_ffff;
+    if exp == 0xff {
+        return sign | 0x7c00 | if man != 0 { 0x200 } else { 0 };
+    }
+    let e = exp - 127 + 15;
+    if e >= 0x1f {
+        return sign | 0x7c00;
+    }
+    if e <= 0 {
+        if e < -10 {
+            return sign;
+        }
+        let m = man | 0x80_0000;
+        let shift = (14 - e) as u32;
+        let half = m >> shift;
+        let rem = m & ((1 << shift) - 1);
+        let mid = 1 << (shift - 1);
+        let r = if rem > mid || (rem == mid && half & 1 == 1) {
+            half + 1
+        } else {
+            half
+        };
+        return sign | r as u16;
+    }
+    let half = ((e as u32) << 10) | (man >> 13);
+    let rem = man & 0x1fff;
+    let r = if rem > 0x1000 || (rem == 0x1000 && half & 1 == 1) {
+        half + 1
+    } else {
+        half
+    };
+    sign | r as u16
+}
+
 /// The WGSL source of the renderer's one pipeline.
 pub const SHADER: &str = include_str!("gl11.wgsl");
 
@@ -422,6 +492,7 @@ impl Renderer {
             address_mode_v: wgpu::AddressMode::Repeat,
             mag_filter: wgpu::FilterMode::Linear,
             min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
             ..Default::default()
         });
         Ok(Renderer {
@@ -477,6 +548,85 @@ impl Renderer {
             .create_view(&Default::default())
     }
 
+    /// A light-map page as a linear-radiosity texture (RGBA16F) with a full
+    /// mip chain (2 × 2 box means). The page holds the bake's tone-mapped
+    /// sRGB colour; it is brought back to radiosity with the inverse of the
+    /// bake's operator, so re-exposure and radiance output see the same
+    /// light as vertex-lit surfaces.
+    fn light_map_view(&self, t: &lightbake::BakedTexture, tone: Option<lightbake::ToneMapping>) -> wgpu::TextureView {
+        let limit = self.device.limits().max_texture_dimension_2d;
+        let ok = t.width > 0
+            && t.height > 0
+            && t.width <= limit
+            && t.height <= limit
+            && t.rgba8.len() == t.width as usize * t.height as usize * 4;
+        if !ok {
+            return self.black.clone();
+        }
+        let (mut w, mut h) = (t.width as usize, t.height as usize);
+        let mut level: Vec<[f32; 4]> = t
+            .rgba8
+            .chunks_exact(4)
+            .map(|c| {
+                let d = [c[0], c[1], c[2]].map(|x| srgb_decode(x as f32 / 255.0));
+                let r = inverse_tone(d, tone);
+                [r[0], r[1], r[2], 1.0]
+            })
+            .collect();
+        let mut bytes: Vec<u8> = Vec::new();
+        let mut levels = 0u32;
+        loop {
+            bytes.extend(level.iter().flatten().flat_map(|&x| f32_to_f16(x).to_le_bytes()));
+            levels += 1;
+            if w == 1 && h == 1 {
+                break;
+            }
+            let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+            let mut next = vec![[0.0f32; 4]; nw * nh];
+            for y in 0..nh {
+                for x in 0..nw {
+                    let mut acc = [0.0f32; 4];
+                    let mut n = 0.0;
+                    for dy in 0..2 {
+                        for dx in 0..2 {
+                            let (sx, sy) = ((2 * x + dx).min(w - 1), (2 * y + dy).min(h - 1));
+                            let v = level[sy * w + sx];
+                            for k in 0..4 {
+                                acc[k] += v[k];
+                            }
+                            n += 1.0;
+                        }
+                    }
+                    next[y * nw + x] = acc.map(|a| a / n);
+                }
+            }
+            level = next;
+            w = nw;
+            h = nh;
+        }
+        self.device
+            .create_texture_with_data(
+                &self.queue,
+                &wgpu::TextureDescriptor {
+                    label: Some("light map"),
+                    size: wgpu::Extent3d {
+                        width: t.width,
+                        height: t.height,
+                        depth_or_array_layers: 1,
+                    },
+                    mip_level_count: levels,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: wgpu::TextureFormat::Rgba16Float,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                    view_formats: &[],
+                },
+                wgpu::util::TextureDataOrder::LayerMajor,
+                &bytes,
+            )
+            .create_view(&Default::default())
+    }
+
     /// The adapter's name, backend and kind.
     pub fn adapter_name(&self) -> &str {
         &self.adapter
@@ -508,32 +658,57 @@ impl Renderer {
         let mut draws = Vec::new();
         for m in &scene.meshes {
             let base = vertices.len() as u32;
+            // Light-mapped meshes carry their light in the maps only.
+            let mapped = m.light_map_uvs.is_some();
             let xf = m.world_from_object;
             let nxf = Mat3::from_mat4(xf).inverse().transpose();
             for i in 0..m.positions.len() {
                 vertices.push(Vertex {
                     position: xf.transform_point3(Vec3::from(m.positions[i])).to_array(),
                     normal: (nxf * Vec3::from(m.normals[i])).normalize_or_zero().to_array(),
-                    color: m.colors[i],
-                    radiosity: m.radiosity[i],
+                    color: if mapped { [0.0; 3] } else { m.colors[i] },
+                    radiosity: if mapped { [0.0; 3] } else { m.radiosity[i] },
                     uv: m.uvs.as_ref().map_or([0.0; 2], |u| u[i]),
-                    light_map_uv: [0.0; 2],
+                    light_map_uv: m.light_map_uvs.as_ref().map_or([0.0; 2], |u| u[i]),
                 });
             }
             let first = indices.len() as u32;
             indices.extend(m.indices.iter().map(|&i| i + base));
             if m.primitives.is_empty() {
-                draws.push((0, first, m.indices.len() as u32));
+                draws.push(((0, None), first, m.indices.len() as u32));
             } else {
                 for p in &m.primitives {
-                    draws.push((p.material as usize, first + p.first, p.count));
+                    draws.push(((p.material as usize, p.light_map), first + p.first, p.count));
                 }
             }
         }
         let n_materials = scene.materials.len().max(1);
         let textures: Vec<wgpu::TextureView> = scene.textures.iter().map(|t| self.texture_view(t)).collect();
-        let materials = (0..n_materials)
-            .map(|i| {
+        let light_maps: Vec<wgpu::TextureView> = scene
+            .light_maps
+            .iter()
+            .map(|t| self.light_map_view(t, scene.tone_mapping))
+            .collect();
+        // One bind group per (material, light-map page) drawn.
+        let mut groups: Vec<(usize, Option<u32>)> = Vec::new();
+        let draws: Vec<(usize, u32, u32)> = draws
+            .into_iter()
+            .filter(|d| d.2 > 0)
+            .map(|((m, l), f, c)| {
+                let key = (m.min(n_materials - 1), l.filter(|&l| (l as usize) < light_maps.len()));
+                let g = groups.iter().position(|&k| k == key).unwrap_or_else(|| {
+                    groups.push(key);
+                    groups.len() - 1
+                });
+                (g, f, c)
+            })
+            .collect();
+        if groups.is_empty() {
+            groups.push((0, None));
+        }
+        let materials = groups
+            .iter()
+            .map(|&(i, lm)| {
                 let m = scene.materials.get(i);
                 let base = m
                     .and_then(|m| m.base_texture)
@@ -567,7 +742,9 @@ impl Renderer {
                         },
                         wgpu::BindGroupEntry {
                             binding: 2,
-                            resource: wgpu::BindingResource::TextureView(&self.black),
+                            resource: wgpu::BindingResource::TextureView(
+                                lm.map_or(&self.black, |l| &light_maps[l as usize]),
+                            ),
                         },
                         wgpu::BindGroupEntry {
                             binding: 3,
@@ -580,11 +757,6 @@ impl Renderer {
                     ],
                 })
             })
-            .collect();
-        let draws: Vec<(usize, u32, u32)> = draws
-            .into_iter()
-            .map(|(m, f, c)| (m.min(n_materials - 1), f, c))
-            .filter(|d| d.2 > 0)
             .collect();
         let mut lights: Vec<GpuLight> = scene.lights.iter().map(gpu_light).collect();
         let light_count = lights.len() as u32;

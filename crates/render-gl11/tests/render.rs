@@ -33,7 +33,9 @@ fn quad(c: [f32; 3], b: [f32; 3], material: u32) -> BakedMesh {
             material,
             first: 0,
             count: 6,
+            light_map: None,
         }],
+        light_map_uvs: None,
     }
 }
 
@@ -55,6 +57,7 @@ fn scene(ks: f32) -> BakedScene {
         cameras: vec![],
         tone_mapping: Some(ToneMapping { scale: 1.0, white: 4.0 }),
         textures: vec![],
+        light_maps: vec![],
     }
 }
 

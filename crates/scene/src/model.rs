@@ -61,6 +61,8 @@ pub struct ObjectOverrides {
     pub exclude: bool,
     /// Light-map density in texels per metre, if overridden.
     pub lightmap_density: Option<f32>,
+    /// Vertex colours or light maps for this object, if overridden.
+    pub representation: Option<crate::settings::Representation>,
 }
 
 impl Default for ObjectOverrides {
@@ -69,6 +71,7 @@ impl Default for ObjectOverrides {
             reflectance_scale: 1.0,
             exclude: false,
             lightmap_density: None,
+            representation: None,
         }
     }
 }

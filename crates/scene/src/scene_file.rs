@@ -28,6 +28,7 @@
 //! reflectance_scale = 0.8
 //! exclude = false
 //! lightmap_density = 64.0         # texels per metre
+//! representation = "lightmap"     # or "vertex"; default: the bake's choice
 //!
 //! [settings]                      # see `BakeSettings`
 //! cluster_compactness = 0.1
@@ -121,6 +122,7 @@ struct ObjectEntry {
     reflectance_scale: Option<f32>,
     exclude: Option<bool>,
     lightmap_density: Option<f32>,
+    representation: Option<crate::settings::Representation>,
 }
 
 /// Loads a scene file and every model it names.
@@ -139,6 +141,36 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
         return Err(SceneError::SceneFile {
             file,
             message: format!("[settings] solver_patch_snap = {snap}: must be between 0 and 0.5 (a fraction of the patch's long side)"),
+        });
+    }
+    let st = &doc.settings;
+    let lightmap_problem = if st.lightmap_density.is_some_and(|d| !(d.is_finite() && d > 0.0)) {
+        Some(format!(
+            "lightmap_density = {:?}: must be finite and > 0 texels per metre",
+            st.lightmap_density
+        ))
+    } else if st.lightmap_budget_texels < 1024 {
+        Some(format!(
+            "lightmap_budget_texels = {}: must be at least 1024",
+            st.lightmap_budget_texels
+        ))
+    } else if st.lightmap_gutter > 64 {
+        Some(format!(
+            "lightmap_gutter = {}: must be at most 64 texels",
+            st.lightmap_gutter
+        ))
+    } else if !(64..=16384).contains(&st.lightmap_max_page) {
+        Some(format!(
+            "lightmap_max_page = {}: must be within 64..=16384 texels",
+            st.lightmap_max_page
+        ))
+    } else {
+        None
+    };
+    if let Some(message) = lightmap_problem {
+        return Err(SceneError::SceneFile {
+            file,
+            message: format!("[settings] {message}"),
         });
     }
     if doc.model.is_empty() {
@@ -218,7 +250,17 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
                 inst.overrides.exclude = e;
             }
             if let Some(d) = o.lightmap_density {
+                if !(d.is_finite() && d > 0.0) {
+                    return Err(SceneError::InvalidValue {
+                        file,
+                        object: o.name.clone(),
+                        problem: format!("lightmap_density must be finite and > 0 texels per metre, got {d}"),
+                    });
+                }
                 inst.overrides.lightmap_density = Some(d);
+            }
+            if let Some(r) = o.representation {
+                inst.overrides.representation = Some(r);
             }
         }
         if matched == 0 {

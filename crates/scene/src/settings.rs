@@ -14,6 +14,12 @@
 //! | `solver_patches` | `"bsp"`, `"regular"` or `"off"` | bsp | refinement below the input triangles at shadow boundaries and near lights: BSP cuts across each patch's minimum-area rectangle, quadtree midpoints (for comparison), or none |
 //! | `solver_patch_snap` | float in [0, 0.5] | 0.2 | BSP cuts move onto a boundary vertex within this fraction of the patch's long side (fewer t-vertices) |
 //! | `solver_patch_max_depth` | integer | 12 | most cuts below one input triangle (up to 2^depth patches) |
+//! | `representation` | `"auto"`, `"vertex"` or `"lightmap"` | auto | how surfaces carry their light: vertex colours on the refined mesh, or light maps over the input triangles; auto turns the surfaces refinement added most triangles to into light maps until fewer than `lightmap_threshold` added triangles remain |
+//! | `lightmap_threshold` | integer | 5% of the input triangles | added triangles that may stay in vertex-lit surfaces (auto) |
+//! | `lightmap_density` | float > 0 | from the budget | light-map texels per metre (per-object `lightmap_density` overrides) |
+//! | `lightmap_budget_texels` | integer ≥ 1024 | 1048576 | texels spread evenly over the light-mapped area when no density is set |
+//! | `lightmap_gutter` | integer ≤ 64 | 4 | empty texels between charts |
+//! | `lightmap_max_page` | integer in 64..=16384 | 2048 | largest light-map page side; more pages beyond it |
 //! | `ray_chunk_triangles` | integer ≥ 1 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
 //!
 //! Unknown keys are errors that name the key.
@@ -50,6 +56,31 @@ pub struct BakeSettings {
     pub solver_patch_snap: f64,
     /// Most cuts below one input triangle.
     pub solver_patch_max_depth: u32,
+    /// Vertex colours, light maps, or the choice by added triangles.
+    pub representation: Representation,
+    /// Added triangles that may stay vertex-lit (None: 5% of the input).
+    pub lightmap_threshold: Option<usize>,
+    /// Texels per metre (None: from `lightmap_budget_texels`).
+    pub lightmap_density: Option<f64>,
+    /// Texel budget spread over the light-mapped area.
+    pub lightmap_budget_texels: u64,
+    /// Empty texels between charts.
+    pub lightmap_gutter: u32,
+    /// Largest page side.
+    pub lightmap_max_page: u32,
+}
+
+/// How a surface carries its light.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Representation {
+    /// Light maps where refinement added the most triangles.
+    #[default]
+    Auto,
+    /// Vertex colours on the refined mesh.
+    Vertex,
+    /// Light maps over the input triangles.
+    Lightmap,
 }
 
 /// Refinement below the input triangles (see `patchmesh::SplitRule`).
@@ -92,6 +123,12 @@ impl Default for BakeSettings {
             solver_patches: PatchRefinement::Bsp,
             solver_patch_snap: 0.2,
             solver_patch_max_depth: 12,
+            representation: Representation::Auto,
+            lightmap_threshold: None,
+            lightmap_density: None,
+            lightmap_budget_texels: 1 << 20,
+            lightmap_gutter: 4,
+            lightmap_max_page: 2048,
         }
     }
 }

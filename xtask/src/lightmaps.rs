@@ -1,0 +1,368 @@
+//! The representation choice and the atlas stage (thesis §5.3): which
+//! surfaces get light maps, their charts (from each surface's face-cluster
+//! hierarchy, shared by the instances of a mesh) and the packed atlas.
+//! Rasterizing the maps happens with the output (`solve::build_scene`),
+//! where the vertex radiosity is known.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use anyhow::Result;
+use facecluster::FaceClusters;
+use scene::{Representation, Scene};
+use serde::Serialize;
+
+use crate::solve::Solution;
+
+/// Per solver surface: face → (chart index in the atlas, corner UVs).
+pub type FaceUvs = Vec<HashMap<u32, (u32, [[f32; 2]; 3])>>;
+
+/// The light-mapped surfaces and their atlas.
+pub struct LightMapPlan {
+    /// Per solver surface: light-mapped?
+    pub chosen: Vec<bool>,
+    /// The atlas over all light-mapped surfaces.
+    pub atlas: atlas::Atlas,
+    /// Per solver surface: face → (chart index in the atlas, corner UVs).
+    pub face_uv: FaceUvs,
+    /// What was chosen and measured.
+    pub stats: LightMapStats,
+}
+
+/// The atlas stage's numbers, in `report.json`.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct LightMapStats {
+    /// The representation asked for.
+    pub representation: String,
+    /// Solver surfaces.
+    pub surfaces: usize,
+    /// Of which light-mapped.
+    pub light_mapped: usize,
+    /// Triangles refinement added over the input, all surfaces.
+    pub added_triangles: usize,
+    /// Added triangles left in vertex-lit surfaces.
+    pub added_remaining: usize,
+    /// The threshold for `auto`.
+    pub threshold: usize,
+    /// Texels per metre (before per-object overrides).
+    pub density: f64,
+    /// Charts.
+    pub charts: usize,
+    /// Charts of one triangle.
+    pub single_triangle_charts: usize,
+    /// Page sizes.
+    pub pages: Vec<(u32, u32)>,
+    /// Texels in all pages.
+    pub texels: u64,
+    /// Share of texels a chart touches.
+    pub utilization: f64,
+    /// Area-weighted L2 stretch.
+    pub stretch_l2: f64,
+    /// Largest L∞ stretch.
+    pub stretch_inf: f64,
+    /// Area-weighted angle distortion.
+    pub angle: f64,
+    /// Segmentation and packing time, seconds.
+    pub atlas_seconds: f64,
+    /// Seam error (mean, max; relative) before stitching.
+    pub seam_before: (f64, f64),
+    /// Seam error after stitching.
+    pub seam_after: (f64, f64),
+    /// Rasterizing, filling and stitching time, seconds.
+    pub raster_seconds: f64,
+}
+
+/// Scale of an instance's transform, for areas: |det|^(1/3).
+fn linear_scale(m: glam::Mat4) -> f64 {
+    (glam::DMat3::from_mat4(m.as_dmat4()).determinant().abs())
+        .cbrt()
+        .max(1e-30)
+}
+
+/// Chooses the representation of every solver surface and builds the atlas
+/// of the light-mapped ones. `None` when nothing is light-mapped.
+pub fn plan(
+    scene: &Scene,
+    clusters: &[FaceClusters],
+    sol: &Solution,
+    force: Option<Representation>,
+) -> Result<Option<LightMapPlan>> {
+    let st = &scene.settings;
+    let global = force.unwrap_or(st.representation);
+    let n = sol.placed.len();
+    // Added triangles per surface.
+    let added: Vec<usize> = (0..n)
+        .map(|si| {
+            let inputs = sol.faces[si].len();
+            sol.refined[si]
+                .as_ref()
+                .map_or(0, |r| r.triangles.len().saturating_sub(inputs))
+        })
+        .collect();
+    let total_added: usize = added.iter().sum();
+    let input_triangles: usize = sol.faces.iter().map(Vec::len).sum();
+    let threshold = st.lightmap_threshold.unwrap_or(input_triangles / 20);
+    let mut chosen = vec![false; n];
+    let mut fixed = vec![false; n];
+    for (si, &(inst, _)) in sol.placed.iter().enumerate() {
+        let per_object = scene.instances[inst].overrides.representation;
+        // --representation forces all objects; otherwise the object's own
+        // choice, then the scene's.
+        let r = if force.is_some() {
+            global
+        } else {
+            per_object.unwrap_or(global)
+        };
+        match r {
+            Representation::Vertex => fixed[si] = true,
+            Representation::Lightmap => {
+                chosen[si] = true;
+                fixed[si] = true;
+            }
+            Representation::Auto => {}
+        }
+    }
+    let mut remaining: usize = (0..n).filter(|&si| !chosen[si]).map(|si| added[si]).sum();
+    let mut order: Vec<usize> = (0..n).filter(|&si| !fixed[si] && added[si] > 0).collect();
+    order.sort_by_key(|&si| (std::cmp::Reverse(added[si]), si));
+    for si in order {
+        if remaining < threshold.max(1) {
+            break;
+        }
+        chosen[si] = true;
+        remaining -= added[si];
+    }
+    let light_mapped = chosen.iter().filter(|&&c| c).count();
+    if light_mapped == 0 {
+        return Ok(None);
+    }
+    let t = Instant::now();
+    // World area of the light-mapped surfaces, for the budget density.
+    let mut area = 0.0;
+    for (si, &(inst, surf)) in sol.placed.iter().enumerate() {
+        if chosen[si] {
+            let i = &scene.instances[inst];
+            let s = linear_scale(i.world_from_object);
+            area += clusters[i.mesh as usize].surfaces[surf].area as f64 * s * s;
+        }
+    }
+    let density = st
+        .lightmap_density
+        .unwrap_or_else(|| atlas::density_for_budget(area, st.lightmap_budget_texels, 0.6));
+    let limits = atlas::ChartLimits {
+        max_extent: (st.lightmap_max_page as f64 - 2.0 * st.lightmap_gutter as f64 - 4.0) / density,
+        ..Default::default()
+    };
+    // Charts per (mesh, surface), shared by the mesh's instances; the
+    // extent limit is in object units scaled by the largest instance.
+    let mut keys: Vec<(u32, usize)> = Vec::new();
+    let mut scale_of: HashMap<(u32, usize), f64> = HashMap::new();
+    for (si, &(inst, surf)) in sol.placed.iter().enumerate() {
+        if chosen[si] {
+            let i = &scene.instances[inst];
+            let d = i.overrides.lightmap_density.map_or(density, |d| d as f64);
+            let s = linear_scale(i.world_from_object) * d / density;
+            let e = scale_of.entry((i.mesh, surf)).or_insert(0.0);
+            if *e == 0.0 {
+                keys.push((i.mesh, surf));
+            }
+            *e = e.max(s);
+        }
+    }
+    use rayon::prelude::*;
+    let charts_of: Vec<Vec<atlas::Chart>> = keys
+        .par_iter()
+        .map(|&(m, surf)| {
+            let mesh = &scene.meshes[m as usize];
+            let fc = &clusters[m as usize];
+            let l = atlas::ChartLimits {
+                max_extent: limits.max_extent / scale_of[&(m, surf)],
+                ..limits
+            };
+            atlas::segment_nodes(&mesh.positions, &mesh.triangles, fc, &[fc.surfaces[surf].root], &l)
+        })
+        .collect();
+    let index_of: HashMap<(u32, usize), usize> = keys.iter().enumerate().map(|(k, &key)| (key, k)).collect();
+    let mut all = Vec::new();
+    let mut owner = Vec::new();
+    for (si, &(inst, surf)) in sol.placed.iter().enumerate() {
+        if !chosen[si] {
+            continue;
+        }
+        let i = &scene.instances[inst];
+        let d = i.overrides.lightmap_density.map_or(density, |d| d as f64);
+        let s = linear_scale(i.world_from_object) * d / density;
+        for c in &charts_of[index_of[&(i.mesh, surf)]] {
+            all.push(c.scaled(s));
+            owner.push(si);
+        }
+    }
+    let settings = atlas::AtlasSettings {
+        texels_per_unit: density,
+        gutter: st.lightmap_gutter,
+        max_page_size: st.lightmap_max_page,
+        packing: atlas::Packing::Shapes,
+    };
+    let atlas = atlas::pack(all, &settings)?;
+    let mut face_uv: FaceUvs = vec![HashMap::new(); n];
+    for (ci, c) in atlas.charts.iter().enumerate() {
+        for (k, &f) in c.faces.iter().enumerate() {
+            face_uv[owner[ci]].insert(f, (ci as u32, c.uvs[k]));
+        }
+    }
+    let a = atlas.stats();
+    let stats = LightMapStats {
+        representation: format!("{global:?}").to_lowercase(),
+        surfaces: n,
+        light_mapped,
+        added_triangles: total_added,
+        added_remaining: remaining,
+        threshold,
+        density,
+        charts: a.charts,
+        single_triangle_charts: a.single_triangle_charts,
+        pages: atlas.pages.iter().map(|p| (p.width, p.height)).collect(),
+        texels: a.texels,
+        utilization: a.utilization,
+        stretch_l2: a.stretch_l2,
+        stretch_inf: a.stretch_inf,
+        angle: a.angle,
+        atlas_seconds: t.elapsed().as_secs_f64(),
+        ..Default::default()
+    };
+    Ok(Some(LightMapPlan {
+        chosen,
+        atlas,
+        face_uv,
+        stats,
+    }))
+}
+
+/// Seams of the light-mapped surfaces: every edge shared by two faces of
+/// one solver surface (by vertex index: radiosity is continuous across it)
+/// that lie in different charts. Edges where the mesh splits its vertices
+/// (creases with their own normals) carry a real discontinuity in the
+/// solution and are not seams.
+pub fn seams(scene: &Scene, sol: &Solution, plan: &LightMapPlan) -> Vec<lightbake::lightmap::Seam> {
+    let mut out = Vec::new();
+    for (si, &(inst, _)) in sol.placed.iter().enumerate() {
+        if !plan.chosen[si] {
+            continue;
+        }
+        let mesh = &scene.meshes[scene.instances[inst].mesh as usize];
+        let key = |v: u32| v;
+        // Edge (sorted vertex indices) → (face, corner k)
+        let mut edges: HashMap<(u32, u32), Vec<(u32, usize)>> = HashMap::new();
+        let mut faces: Vec<u32> = plan.face_uv[si].keys().copied().collect();
+        faces.sort_unstable();
+        for &f in &faces {
+            let t = mesh.triangles[f as usize];
+            for k in 0..3 {
+                let (a, b) = (key(t[k]), key(t[(k + 1) % 3]));
+                edges.entry((a.min(b), a.max(b))).or_default().push((f, k));
+            }
+        }
+        let mut list: Vec<_> = edges.into_iter().filter(|(_, v)| v.len() == 2).collect();
+        list.sort_unstable_by_key(|(k, _)| *k);
+        for (_, sides) in list {
+            let (fa, ka) = sides[0];
+            let (fb, kb) = sides[1];
+            let (ca, uva) = plan.face_uv[si][&fa];
+            let (cb, uvb) = plan.face_uv[si][&fb];
+            if ca == cb {
+                continue;
+            }
+            let ta = mesh.triangles[fa as usize];
+            let tb = mesh.triangles[fb as usize];
+            let a0 = key(ta[ka]);
+            // Side B's end points in the order of side A's.
+            let (b0, b1) = if key(tb[kb]) == a0 {
+                (uvb[kb], uvb[(kb + 1) % 3])
+            } else {
+                (uvb[(kb + 1) % 3], uvb[kb])
+            };
+            let page = |c: u32| plan.atlas.charts[c as usize].page;
+            out.push(lightbake::lightmap::Seam {
+                a: (page(ca), [uva[ka], uva[(ka + 1) % 3]]),
+                b: (page(cb), [b0, b1]),
+            });
+        }
+    }
+    out
+}
+
+/// The atlas as a picture: each page's light map (exposed to its own mean),
+/// dimmed outside the charts, with every chart outlined in its own colour;
+/// pages side by side.
+pub fn write_atlas_picture(
+    atlas: &atlas::Atlas,
+    maps: &[lightbake::lightmap::LightMap],
+    path: &std::path::Path,
+) -> Result<()> {
+    let owners = atlas.owners()?;
+    let pages = atlas.pages.len().min(4);
+    let width: u32 = atlas.pages[..pages].iter().map(|p| p.width + 8).sum();
+    let height = atlas.pages[..pages].iter().map(|p| p.height).max().unwrap_or(1);
+    let mut img = image::RgbImage::from_pixel(width.max(1), height.max(1), image::Rgb([40, 40, 48]));
+    let mut x0 = 0;
+    for p in 0..pages {
+        let (w, h) = (atlas.pages[p].width, atlas.pages[p].height);
+        let m = &maps[p];
+        let own = &owners[p];
+        let lum = |t: [f32; 3]| 0.2126 * t[0] + 0.7152 * t[1] + 0.0722 * t[2];
+        let mean = {
+            let (s, n) = own
+                .iter()
+                .zip(&m.texels)
+                .filter(|(o, _)| **o != u32::MAX)
+                .fold((0.0f64, 0usize), |(s, n), (_, t)| (s + lum(*t) as f64, n + 1));
+            (s / n.max(1) as f64).max(1e-12) as f32
+        };
+        for y in 0..h {
+            for x in 0..w {
+                let i = (y * w + x) as usize;
+                let o = own[i];
+                let edge = o != u32::MAX
+                    && [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)].iter().any(|&(dx, dy)| {
+                        let (xx, yy) = (x as i64 + dx, y as i64 + dy);
+                        xx < 0 || yy < 0 || xx >= w as i64 || yy >= h as i64 || own[(yy * w as i64 + xx) as usize] != o
+                    });
+                let c = if edge {
+                    let hue = (o as usize * 137 % 360) as f32;
+                    hsv(hue, 0.8, 1.0)
+                } else {
+                    let v = m.texels[i].map(|c| {
+                        let e = c / mean * 0.4;
+                        let d = e / (1.0 + e);
+                        (d.powf(1.0 / 2.2) * 255.0) as u8
+                    });
+                    if o == u32::MAX {
+                        v.map(|c| c / 3)
+                    } else {
+                        v
+                    }
+                };
+                img.put_pixel(x0 + x, y, image::Rgb(c));
+            }
+        }
+        x0 += w + 8;
+    }
+    let mut bytes = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;
+    crate::pipeline::write_atomic(path, &bytes)
+}
+
+fn hsv(h: f32, s: f32, v: f32) -> [u8; 3] {
+    let c = v * s;
+    let x = c * (1.0 - ((h / 60.0) % 2.0 - 1.0).abs());
+    let (r, g, b) = match (h / 60.0) as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = v - c;
+    [r, g, b].map(|u| ((u + m) * 255.0) as u8)
+}
