@@ -89,7 +89,7 @@ fn a_light_sealed_in_a_box_with_one_tiny_hole_lights_a_spot_outside() {
     .unwrap();
     std::fs::write(
         dir.join("scene.toml"),
-        "[[model]]\npath = \"box.obj\"\n\n[[light]]\nkind = \"point\"\nname = \"bulb\"\nposition = [0, 0, 0]\nintensity = [10, 10, 10]\n",
+        "[settings]\nrepresentation = \"vertex\"\n\n[[model]]\npath = \"box.obj\"\n\n[[light]]\nkind = \"point\"\nname = \"bulb\"\nposition = [0, 0, 0]\nintensity = [10, 10, 10]\n",
     )
     .unwrap();
     let meshes = bake_dir(&dir);
@@ -149,7 +149,7 @@ fn a_thousand_overlapping_coplanar_faces_are_lit_like_one() {
         std::fs::write(dir.join("q.mtl"), "newmtl grey\nKd 0.5 0.5 0.5\n").unwrap();
         std::fs::write(
             dir.join("scene.toml"),
-            "[[model]]\npath = \"q.obj\"\n\n[[light]]\nkind = \"point\"\nname = \"bulb\"\nposition = [0.5, 0.5, 1]\nintensity = [1, 1, 1]\n",
+            "[settings]\nrepresentation = \"vertex\"\n\n[[model]]\npath = \"q.obj\"\n\n[[light]]\nkind = \"point\"\nname = \"bulb\"\nposition = [0.5, 0.5, 1]\nintensity = [1, 1, 1]\n",
         )
         .unwrap();
         let meshes = bake_dir(&dir);

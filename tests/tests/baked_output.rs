@@ -35,10 +35,15 @@ fn read_radiosity(glb: &Path) -> Vec<[f32; 3]> {
                 data.chunks_exact(12)
                     .map(|c| [0, 4, 8].map(|k| f32::from_le_bytes([c[k], c[k + 1], c[k + 2], c[k + 3]]))),
             );
-            assert!(
-                prim.reader(|b| Some(&buffers[b.index()])).read_colors(0).is_some(),
-                "COLOR_0"
-            );
+            // Vertex-lit primitives carry COLOR_0; light-mapped ones TEXCOORD_1
+            // and a material whose base colour is the light map.
+            let reader = prim.reader(|b| Some(&buffers[b.index()]));
+            if reader.read_tex_coords(1).is_some() {
+                let t = prim.material().pbr_metallic_roughness().base_color_texture();
+                assert_eq!(t.map(|t| t.tex_coord()), Some(1), "light map on TEXCOORD_1");
+            } else {
+                assert!(reader.read_colors(0).is_some(), "COLOR_0");
+            }
         }
     }
     out

@@ -23,6 +23,11 @@ pub struct Golden {
 pub const GOLDENS: &[Golden] = &[
     Golden {
         name: "cornell-vertex-lit",
+        scene: "fixtures/cornell-box/vertex.toml",
+        specular: Specular::Off,
+    },
+    Golden {
+        name: "cornell-light-mapped",
         scene: "fixtures/cornell-box/scene.toml",
         specular: Specular::Off,
     },

@@ -6,8 +6,9 @@
 //! Keys: `Tab` orbit / fly camera; orbit: drag to turn, wheel to zoom,
 //! right-drag to pan; fly: drag to look, W A S D to move, Q E down / up,
 //! Shift faster. `P` cycles specular (off, per vertex, per pixel), `L`
-//! baked light / plain local lighting, `M` vertex colours / light maps
-//! (light maps arrive with the atlas), `F` wireframe, `X` exposure fitted
+//! baked light / plain local lighting, `M` the bake's light maps / the
+//! solution's vertex colours on the refined mesh (light maps show once the
+//! bake has written them), `F` wireframe, `X` exposure fitted
 //! to the view (default) / the bake's own, `+` `-` exposure in half
 //! stops, `C` the next scene camera, `Esc` quits. The title bar shows the bake's progress and the
 //! toggles.
@@ -142,6 +143,11 @@ struct App {
     specular: SpecularMode,
     lighting: Lighting,
     light_maps: bool,
+    /// The latest solution with vertex colours on the refined mesh, and
+    /// the finished bake's light-mapped output (when it has light maps):
+    /// `M` switches between them.
+    vertex_scene: Option<BakedScene>,
+    mapped_scene: Option<BakedScene>,
     wireframe: bool,
     /// Exposure fitted to the view (None: the bake's own, `COLOR_0`).
     exposure: Option<lightbake::ToneMapping>,
@@ -267,10 +273,11 @@ impl App {
             Some(CameraMode::Fly) => "fly",
             _ => "orbit",
         };
-        let output = if self.light_maps {
-            "light maps (none in this bake: vertex colours shown)"
-        } else {
-            "vertex colours"
+        let output = match (self.light_maps, self.mapped_scene.is_some()) {
+            (true, true) => "light maps",
+            (true, false) if self.finished.is_some() => "light maps (none in this bake: vertex colours shown)",
+            (true, false) => "light maps (once the bake finishes; vertex colours now)",
+            _ => "vertex colours",
         };
         let exposure = if self.auto_exposure {
             format!("auto exposure {:+.1} EV", self.stops)
@@ -299,9 +306,20 @@ impl App {
                         "solving: iteration {iteration}, {links} links, {:.1} s",
                         self.started.elapsed().as_secs_f64()
                     );
+                    self.vertex_scene = Some((*scene).clone());
                     self.show(*scene);
                 }
                 Msg::Done(r) => {
+                    // The bake's own output: light maps where it made them.
+                    if r.is_ok() {
+                        if let Ok(baked) = crate::render::read_bake(&self.opts.out.join("baked.glb")) {
+                            if !baked.light_maps.is_empty() {
+                                self.mapped_scene = Some(baked.clone());
+                                self.light_maps = true;
+                                self.show(baked);
+                            }
+                        }
+                    }
                     self.status = match &r {
                         Ok(()) => format!("baked in {:.1} s", self.started.elapsed().as_secs_f64()),
                         Err(e) => format!("bake failed: {e}"),
@@ -516,7 +534,17 @@ impl App {
                     Lighting::Local => Lighting::Baked,
                 }
             }
-            "m" => self.light_maps = !self.light_maps,
+            "m" => {
+                self.light_maps = !self.light_maps;
+                let next = if self.light_maps {
+                    &self.mapped_scene
+                } else {
+                    &self.vertex_scene
+                };
+                if let Some(scene) = next.clone() {
+                    self.show(scene);
+                }
+            }
             "x" => {
                 self.auto_exposure = !self.auto_exposure;
                 self.fit_exposure();
@@ -738,6 +766,8 @@ pub fn run(opts: ViewOptions) -> Result<ViewReport> {
         specular: SpecularMode::PerPixel,
         lighting: Lighting::Baked,
         light_maps: false,
+        vertex_scene: None,
+        mapped_scene: None,
         wireframe: false,
         held: Default::default(),
         shift: false,

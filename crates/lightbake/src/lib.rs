@@ -388,6 +388,11 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
             attributes["TEXCOORD_0"] = json!(uv);
         }
         if let Some(uv1) = uv1 {
+            // glTF needs TEXCOORD_0 before TEXCOORD_1: a mesh without its own
+            // UVs shares the light-map accessor for both (read back as none).
+            if uv.is_none() {
+                attributes["TEXCOORD_0"] = json!(uv1);
+            }
             attributes["TEXCOORD_1"] = json!(uv1);
         }
         let runs = if m.primitives.is_empty() {
@@ -860,7 +865,8 @@ pub fn read_scene_glb(bytes: &[u8]) -> Result<BakedScene, BakeOutputError> {
             Some(_) => return Err(bad("node matrix")),
             None => glam::Mat4::IDENTITY,
         };
-        let uvs = match attrs.get("TEXCOORD_0") {
+        let shared_uv = attrs.get("TEXCOORD_1").is_some() && attrs.get("TEXCOORD_0") == attrs.get("TEXCOORD_1");
+        let uvs = match attrs.get("TEXCOORD_0").filter(|_| !shared_uv) {
             Some(a) => Some(floats(a, 2)?.chunks_exact(2).map(|c| [c[0], c[1]]).collect()),
             None => None,
         };

@@ -57,12 +57,12 @@ fn texel_point(uv: [f32; 2], w: u32, h: u32) -> DVec2 {
 fn nearest_barycentric(t: [DVec2; 3], p: DVec2) -> ([f64; 3], f64) {
     let area2 = (t[1] - t[0]).perp_dot(t[2] - t[0]);
     if area2.abs() > 1e-300 {
-        let l1 = (t[2] - t[1]).perp_dot(p - t[1]) / area2;
-        let l2 = (t[0] - t[2]).perp_dot(p - t[2]) / area2;
-        let l0 = 1.0 - l1 - l2;
-        let l = [l1, l2, l0];
+        // λ0 is the area opposite vertex 0 (p, t1, t2), and so on.
+        let l0 = (t[2] - t[1]).perp_dot(p - t[1]) / area2;
+        let l1 = (t[0] - t[2]).perp_dot(p - t[2]) / area2;
+        let l = [l0, l1, 1.0 - l0 - l1];
         if l.iter().all(|&x| x >= 0.0) {
-            return ([l0, l1, l2], 0.0);
+            return (l, 0.0);
         }
     }
     // Outside (or degenerate): nearest point on the three edges.
@@ -521,6 +521,36 @@ mod tests {
         // Pull-push: the gap between the charts holds values between them.
         let mid = m.texels[(8 * 32 + 16) as usize][0];
         assert!(mid > 0.5 && mid < 1.5, "{mid}");
+    }
+
+    #[test]
+    fn texels_hold_the_linear_interpolation_of_the_corners() {
+        // Radiosity r = x + 2y + 3 over a triangle in texel units.
+        let (w, h) = (16u32, 16u32);
+        let p = [[1.0f32, 1.0], [15.0, 2.0], [3.0, 14.0]];
+        let r = |q: [f32; 2]| q[0] + 2.0 * q[1] + 3.0;
+        let tri = MapTriangle {
+            page: 0,
+            uv: p.map(|q| [q[0] / w as f32, q[1] / h as f32]),
+            radiosity: p.map(|q| [r(q); 3]),
+            chart: 0,
+        };
+        let m = &rasterize(&[(w, h)], &[tri])[0];
+        let mut inside = 0;
+        for y in 0..h {
+            for x in 0..w {
+                let c = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
+                let t = p.map(|q| DVec2::new(q[0] as f64, q[1] as f64));
+                let (_, d) = nearest_barycentric(t, c);
+                if d == 0.0 && m.owner[(y * w + x) as usize] == 0 {
+                    let want = r([c.x as f32, c.y as f32]);
+                    let got = m.texels[(y * w + x) as usize][0];
+                    assert!((got - want).abs() < 1e-4, "texel ({x}, {y}): {got} vs {want}");
+                    inside += 1;
+                }
+            }
+        }
+        assert!(inside > 50, "{inside}");
     }
 
     #[test]
