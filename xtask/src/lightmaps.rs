@@ -204,6 +204,11 @@ pub fn plan(
         packing: atlas::Packing::Shapes,
     };
     let atlas = atlas::pack(all, &settings)?;
+    // The page validators on every bake: UVs inside their pages, no two
+    // triangles overlapping (exactly), gutters kept.
+    atlas
+        .check(&settings)
+        .map_err(|e| anyhow::anyhow!("the light-map atlas failed its checks: {e}"))?;
     let mut face_uv: FaceUvs = vec![HashMap::new(); n];
     for (ci, c) in atlas.charts.iter().enumerate() {
         for (k, &f) in c.faces.iter().enumerate() {
