@@ -44,21 +44,24 @@ pub fn overlapping_pairs(tris: &[[DVec2; 3]], limit: usize) -> Vec<(u32, u32)> {
     if live.len() < 2 {
         return Vec::new();
     }
+    let boxes: Vec<(DVec2, DVec2)> = tris
+        .iter()
+        .map(|t| (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2])))
+        .collect();
     let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
-    let mut area = 0.0;
+    let mut side = 0.0;
     for &i in &live {
-        let t = tris[i as usize];
-        for p in t {
-            lo = lo.min(p);
-            hi = hi.max(p);
-        }
-        area += 0.5 * (t[1] - t[0]).perp_dot(t[2] - t[0]);
+        let (a, b) = boxes[i as usize];
+        lo = lo.min(a);
+        hi = hi.max(b);
+        side += (b - a).max_element();
     }
     let extent = (hi - lo).max(DVec2::splat(1e-300));
-    // About two triangles per cell, at most 2048 cells a side.
-    let cell = (area / live.len() as f64 * 2.0)
-        .sqrt()
-        .max(extent.max_element() / 2048.0);
+    // Cells as large as the mean box side, so that long slivers cover a
+    // few cells each rather than thousands; at most 2048 cells a side.
+    let cell = (side / live.len() as f64)
+        .max(extent.max_element() / 2048.0)
+        .max(1e-300);
     let dims = ((extent / cell).ceil().as_uvec2().max(glam::UVec2::ONE)).min(glam::UVec2::splat(2048));
     let cell_of = |p: DVec2| {
         let c = ((p - lo) / extent * dims.as_dvec2()).floor();
@@ -67,13 +70,13 @@ pub fn overlapping_pairs(tris: &[[DVec2; 3]], limit: usize) -> Vec<(u32, u32)> {
             c.y.clamp(0.0, dims.y as f64 - 1.0) as u32,
         )
     };
+    // Each live triangle's first cell, and one entry per cell its box covers.
+    let mut first_cell = vec![(0u32, 0u32); tris.len()];
     let mut entries: Vec<(u32, u32)> = Vec::new();
-    let mut boxes = Vec::with_capacity(tris.len());
     for &i in &live {
-        let t = tris[i as usize];
-        let (a, b) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
+        let (a, b) = boxes[i as usize];
         let (c0, c1) = (cell_of(a), cell_of(b));
-        boxes.push((a, b));
+        first_cell[i as usize] = c0;
         for y in c0.1..=c1.1 {
             for x in c0.0..=c1.0 {
                 entries.push((y * dims.x + x, i));
@@ -81,7 +84,6 @@ pub fn overlapping_pairs(tris: &[[DVec2; 3]], limit: usize) -> Vec<(u32, u32)> {
         }
     }
     entries.sort_unstable();
-    let box_of = |i: u32| boxes[live.binary_search(&i).unwrap_or(0)];
     let mut out = Vec::new();
     let mut s = 0;
     while s < entries.len() {
@@ -93,14 +95,15 @@ pub fn overlapping_pairs(tris: &[[DVec2; 3]], limit: usize) -> Vec<(u32, u32)> {
         for x in s..e {
             for y in x + 1..e {
                 let (i, j) = (entries[x].1, entries[y].1);
-                let (bi, bj) = (box_of(i), box_of(j));
+                let (bi, bj) = (boxes[i as usize], boxes[j as usize]);
                 if bi.0.x > bj.1.x || bj.0.x > bi.1.x || bi.0.y > bj.1.y || bj.0.y > bi.1.y {
                     continue;
                 }
                 // Test each pair once: in the cell holding the corner where
-                // their boxes' intersection starts.
-                let (cx, cy) = cell_of(bi.0.max(bj.0));
-                if cy * dims.x + cx != cell_id {
+                // their boxes' intersection starts (the larger of their
+                // first cells, as the cell map is monotone).
+                let (ci, cj) = (first_cell[i as usize], first_cell[j as usize]);
+                if ci.1.max(cj.1) * dims.x + ci.0.max(cj.0) != cell_id {
                     continue;
                 }
                 if triangles_overlap(tris[i as usize], tris[j as usize]) {
@@ -221,6 +224,24 @@ mod tests {
         assert!(triangles_overlap(a, inner));
         assert_eq!(overlapping_pairs(&[a, b, far], 10), vec![]);
         assert_eq!(overlapping_pairs(&[a, b, inner, far], 10), vec![(0, 2)]);
+    }
+
+    #[test]
+    fn the_grid_finds_overlaps_among_long_slivers() {
+        // A strip of 5,000 slivers 1e-4 wide and 1 long, side by side, then
+        // one sliver shifted half a width onto its neighbour.
+        let w = 1e-4;
+        let mut tris = Vec::new();
+        for k in 0..5000 {
+            let x = k as f64 * w;
+            tris.push([DVec2::new(x, 0.0), DVec2::new(x + w, 0.0), DVec2::new(x + w, 1.0)]);
+            tris.push([DVec2::new(x, 0.0), DVec2::new(x + w, 1.0), DVec2::new(x, 1.0)]);
+        }
+        assert_eq!(overlapping_pairs(&tris, 10), vec![]);
+        let shifted = tris[4000].map(|p| p + DVec2::new(0.5 * w, 0.0));
+        tris.push(shifted);
+        let pairs = overlapping_pairs(&tris, 10);
+        assert!(pairs.contains(&(4000, 10_000)), "{pairs:?}");
     }
 
     #[test]
