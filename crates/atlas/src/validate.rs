@@ -228,14 +228,15 @@ mod tests {
 
     #[test]
     fn the_grid_finds_overlaps_among_long_slivers() {
-        // A strip of 5,000 slivers 1e-4 wide and 1 long, side by side, then
+        // A strip of 5,000 slivers 1 wide and 10,000 long, side by side
+        // (integer coordinates: neighbours share their edges exactly), then
         // one sliver shifted half a width onto its neighbour.
-        let w = 1e-4;
+        let (w, l) = (1.0, 1e4);
         let mut tris = Vec::new();
         for k in 0..5000 {
-            let x = k as f64 * w;
-            tris.push([DVec2::new(x, 0.0), DVec2::new(x + w, 0.0), DVec2::new(x + w, 1.0)]);
-            tris.push([DVec2::new(x, 0.0), DVec2::new(x + w, 1.0), DVec2::new(x, 1.0)]);
+            let x = k as f64;
+            tris.push([DVec2::new(x, 0.0), DVec2::new(x + w, 0.0), DVec2::new(x + w, l)]);
+            tris.push([DVec2::new(x, 0.0), DVec2::new(x + w, l), DVec2::new(x, l)]);
         }
         assert_eq!(overlapping_pairs(&tris, 10), vec![]);
         let shifted = tris[4000].map(|p| p + DVec2::new(0.5 * w, 0.0));
