@@ -514,31 +514,53 @@ impl Renderer {
     /// An sRGB texture of `t` (white 1×1 where its size is wrong or beyond
     /// the adapter's limit).
     fn texture_view(&self, t: &lightbake::BakedTexture) -> wgpu::TextureView {
+        if !self.fits(t) {
+            return self.white.clone();
+        }
+        self.upload_texture(
+            "texture",
+            t.width,
+            t.height,
+            1,
+            wgpu::TextureFormat::Rgba8UnormSrgb,
+            &t.rgba8,
+        )
+    }
+
+    /// Whether a texture's size is valid and within the adapter's limit.
+    fn fits(&self, t: &lightbake::BakedTexture) -> bool {
         let limit = self.device.limits().max_texture_dimension_2d;
-        let ok = t.width > 0
+        t.width > 0
             && t.height > 0
             && t.width <= limit
             && t.height <= limit
-            && t.rgba8.len() == t.width as usize * t.height as usize * 4;
-        let (w, h, data): (u32, u32, &[u8]) = if ok {
-            (t.width, t.height, &t.rgba8)
-        } else {
-            (1, 1, &[255, 255, 255, 255])
-        };
+            && t.rgba8.len() == t.width as usize * t.height as usize * 4
+    }
+
+    /// A 2D texture with `mips` levels from `data` (levels one after another).
+    fn upload_texture(
+        &self,
+        label: &str,
+        width: u32,
+        height: u32,
+        mips: u32,
+        format: wgpu::TextureFormat,
+        data: &[u8],
+    ) -> wgpu::TextureView {
         self.device
             .create_texture_with_data(
                 &self.queue,
                 &wgpu::TextureDescriptor {
-                    label: Some("texture"),
+                    label: Some(label),
                     size: wgpu::Extent3d {
-                        width: w,
-                        height: h,
+                        width,
+                        height,
                         depth_or_array_layers: 1,
                     },
-                    mip_level_count: 1,
+                    mip_level_count: mips,
                     sample_count: 1,
                     dimension: wgpu::TextureDimension::D2,
-                    format: wgpu::TextureFormat::Rgba8UnormSrgb,
+                    format,
                     usage: wgpu::TextureUsages::TEXTURE_BINDING,
                     view_formats: &[],
                 },
@@ -554,13 +576,7 @@ impl Renderer {
     /// bake's operator, so re-exposure and radiance output see the same
     /// light as vertex-lit surfaces.
     fn light_map_view(&self, t: &lightbake::BakedTexture, tone: Option<lightbake::ToneMapping>) -> wgpu::TextureView {
-        let limit = self.device.limits().max_texture_dimension_2d;
-        let ok = t.width > 0
-            && t.height > 0
-            && t.width <= limit
-            && t.height <= limit
-            && t.rgba8.len() == t.width as usize * t.height as usize * 4;
-        if !ok {
+        if !self.fits(t) {
             return self.black.clone();
         }
         let (mut w, mut h) = (t.width as usize, t.height as usize);
@@ -604,27 +620,14 @@ impl Renderer {
             w = nw;
             h = nh;
         }
-        self.device
-            .create_texture_with_data(
-                &self.queue,
-                &wgpu::TextureDescriptor {
-                    label: Some("light map"),
-                    size: wgpu::Extent3d {
-                        width: t.width,
-                        height: t.height,
-                        depth_or_array_layers: 1,
-                    },
-                    mip_level_count: levels,
-                    sample_count: 1,
-                    dimension: wgpu::TextureDimension::D2,
-                    format: wgpu::TextureFormat::Rgba16Float,
-                    usage: wgpu::TextureUsages::TEXTURE_BINDING,
-                    view_formats: &[],
-                },
-                wgpu::util::TextureDataOrder::LayerMajor,
-                &bytes,
-            )
-            .create_view(&Default::default())
+        self.upload_texture(
+            "light map",
+            t.width,
+            t.height,
+            levels,
+            wgpu::TextureFormat::Rgba16Float,
+            &bytes,
+        )
     }
 
     /// The adapter's name, backend and kind.
@@ -1207,4 +1210,52 @@ pub fn validate_shader() -> Result<(), String> {
         .validate(&module)
         .map(|_| ())
         .map_err(|e| e.emit_to_string(SHADER))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shader's `tone_map`, on the CPU.
+    fn tone(c: [f32; 3], t: lightbake::ToneMapping) -> [f32; 3] {
+        let lw = 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+        let l = lw * t.scale;
+        let ld = l * (1.0 + l / (t.white * t.white)) / (1.0 + l);
+        c.map(|x| (x * ld / lw).clamp(0.0, 1.0))
+    }
+
+    #[test]
+    fn inverse_tone_undoes_the_bake_operator() {
+        let t = lightbake::ToneMapping { scale: 0.7, white: 3.0 };
+        for c in [[0.01f32, 0.02, 0.03], [0.5, 0.4, 0.3], [2.0, 1.5, 1.0]] {
+            let back = inverse_tone(tone(c, t), Some(t));
+            for k in 0..3 {
+                assert!((back[k] - c[k]).abs() < 1e-3 * c[k].max(1.0), "{c:?} → {back:?}");
+            }
+        }
+        assert_eq!(inverse_tone([0.0; 3], Some(t)), [0.0; 3]);
+        assert_eq!(inverse_tone([0.3; 3], None), [0.3; 3]);
+    }
+
+    #[test]
+    fn half_floats_round_trip_the_values_light_maps_hold() {
+        let to_f32 = |h: u16| {
+            let (s, e, m) = ((h >> 15) as u32, ((h >> 10) & 0x1f) as i32, (h & 0x3ff) as f32);
+            let v = if e == 0 {
+                m / 1024.0 * 2f32.powi(-14)
+            } else {
+                (1.0 + m / 1024.0) * 2f32.powi(e - 15)
+            };
+            if s == 1 {
+                -v
+            } else {
+                v
+            }
+        };
+        for x in [0.0f32, 1.0, 0.5, 1e-3, 3.14159, 1000.0, 6e-5] {
+            let y = to_f32(f32_to_f16(x));
+            assert!((y - x).abs() <= x * 1e-3 + 1e-7, "{x} → {y}");
+        }
+        assert_eq!(f32_to_f16(1e9), 0x7c00);
+    }
 }
