@@ -395,4 +395,63 @@ mod tests {
         }
         let _ = std::fs::remove_dir_all(&dir);
     }
+
+    #[test]
+    fn light_map_settings_out_of_range_are_errors_naming_the_key() {
+        let dir = std::env::temp_dir().join(format!("lm-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s.toml");
+        for (key, bad) in [
+            ("lightmap_density", "0.0"),
+            ("lightmap_density", "-4.0"),
+            ("lightmap_density", "nan"),
+            ("lightmap_budget_texels", "10"),
+            ("lightmap_gutter", "65"),
+            ("lightmap_max_page", "32"),
+            ("lightmap_max_page", "100000"),
+            ("representation", "\"texture\""),
+        ] {
+            std::fs::write(
+                &path,
+                format!("[[model]]\npath = \"x.obj\"\n[settings]\n{key} = {bad}\n"),
+            )
+            .unwrap();
+            let err = load_scene_file(&path).unwrap_err().to_string();
+            assert!(err.contains(key) && err.contains("s.toml"), "{key} = {bad}: {err}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_bad_object_light_map_override_names_the_object() {
+        let dir = std::env::temp_dir().join(format!("lmo-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("x.obj"), "o box\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+        let path = dir.join("s.toml");
+        for bad in [
+            "lightmap_density = 0",
+            "lightmap_density = -1",
+            "representation = \"pixels\"",
+        ] {
+            std::fs::write(
+                &path,
+                format!("[[model]]\npath = \"x.obj\"\n[[object]]\nname = \"box\"\n{bad}\n"),
+            )
+            .unwrap();
+            let err = load_scene_file(&path).unwrap_err().to_string();
+            assert!(err.contains("s.toml"), "{bad}: {err}");
+            assert!(err.contains("box") || err.contains("representation"), "{bad}: {err}");
+        }
+        std::fs::write(
+            &path,
+            "[[model]]\npath = \"x.obj\"\n[[object]]\nname = \"box\"\nrepresentation = \"lightmap\"\n",
+        )
+        .unwrap();
+        let scene = load_scene_file(&path).unwrap();
+        assert_eq!(
+            scene.instances[0].overrides.representation,
+            Some(crate::settings::Representation::Lightmap)
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
