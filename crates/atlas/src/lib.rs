@@ -288,14 +288,7 @@ pub fn segment_nodes(
                     // its own frame, for the record.
                     let f = faces[0];
                     let p = triangles[f as usize].map(|v| positions[v as usize].as_dvec3());
-                    let x = (p[1] - p[0]).normalize_or(DVec3::X);
-                    let d2 = p[2] - p[0];
-                    let along = d2.dot(x);
-                    let uv = [
-                        DVec2::ZERO,
-                        DVec2::new((p[1] - p[0]).length(), 0.0),
-                        DVec2::new(along, (d2 - x * along).length()),
-                    ];
+                    let uv = lscm::local_frame(p);
                     let d = validate::distortion(&[p], &[uv]);
                     out.push(Chart {
                         faces: vec![f],

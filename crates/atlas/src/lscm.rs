@@ -92,7 +92,7 @@ pub(crate) fn is_disc(mesh: &ChartMesh) -> bool {
 }
 
 /// Each triangle in its own orthonormal frame: q0 = 0, q1 on +x.
-fn local_frame(p: [DVec3; 3]) -> [DVec2; 3] {
+pub(crate) fn local_frame(p: [DVec3; 3]) -> [DVec2; 3] {
     let e1 = p[1] - p[0];
     let l1 = e1.length();
     let x = e1 / l1.max(f64::MIN_POSITIVE);
