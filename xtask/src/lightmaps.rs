@@ -149,19 +149,28 @@ pub fn plan(
     let density = st
         .lightmap_density
         .unwrap_or_else(|| atlas::density_for_budget(area, st.lightmap_budget_texels, 0.6));
+    // Charts never cross a vertex split: the solution's vertex radiosity
+    // is per vertex index, so it may jump there (creases), and a chart
+    // across the jump would blur it over a texel.
     let limits = atlas::ChartLimits {
         max_extent: (st.lightmap_max_page as f64 - 2.0 * st.lightmap_gutter as f64 - 4.0) / density,
+        weld_positions: false,
         ..Default::default()
     };
     // Charts per (mesh, surface), shared by the mesh's instances; the
     // extent limit is in object units scaled by the largest instance.
+    // An instance's charts are its mesh's, scaled by its transform and by
+    // its own density against the atlas density.
+    let chart_scale = |i: &scene::Instance| {
+        let d = i.overrides.lightmap_density.map_or(density, |d| d as f64);
+        linear_scale(i.world_from_object) * d / density
+    };
     let mut keys: Vec<(u32, usize)> = Vec::new();
     let mut scale_of: HashMap<(u32, usize), f64> = HashMap::new();
     for (si, &(inst, surf)) in sol.placed.iter().enumerate() {
         if chosen[si] {
             let i = &scene.instances[inst];
-            let d = i.overrides.lightmap_density.map_or(density, |d| d as f64);
-            let s = linear_scale(i.world_from_object) * d / density;
+            let s = chart_scale(i);
             let e = scale_of.entry((i.mesh, surf)).or_insert(0.0);
             if *e == 0.0 {
                 keys.push((i.mesh, surf));
@@ -190,8 +199,7 @@ pub fn plan(
             continue;
         }
         let i = &scene.instances[inst];
-        let d = i.overrides.lightmap_density.map_or(density, |d| d as f64);
-        let s = linear_scale(i.world_from_object) * d / density;
+        let s = chart_scale(i);
         for c in &charts_of[index_of[&(i.mesh, surf)]] {
             all.push(c.scaled(s));
             owner.push(si);

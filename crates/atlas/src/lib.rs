@@ -85,6 +85,12 @@ pub struct ChartLimits {
     /// Largest chart side in world units (0: no limit); the packer needs
     /// every chart to fit a page.
     pub max_extent: f64,
+    /// Vertices at bit-identical positions are one chart vertex (true), so
+    /// meshes split at normal or UV seams unwrap in one piece; or only
+    /// shared vertex indices connect faces (false), so that no chart
+    /// crosses a place where the mesh splits its vertices — the light
+    /// baker's choice, as its radiosity may jump there (creases).
+    pub weld_positions: bool,
 }
 
 impl Default for ChartLimits {
@@ -94,6 +100,7 @@ impl Default for ChartLimits {
             max_angle: 1.3,
             max_stretch_inf: 6.0,
             max_extent: 0.0,
+            weld_positions: true,
         }
     }
 }
@@ -138,6 +145,7 @@ impl Chart {
         faces: &[u32],
         limits: &ChartLimits,
     ) -> Result<Chart, ChartRejected> {
+        // Chart vertex per position (welded) or per vertex index.
         let mut welded: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();
         let mut local_positions = Vec::new();
         let local: Vec<[u32; 3]> = faces
@@ -145,7 +153,12 @@ impl Chart {
             .map(|&f| {
                 triangles[f as usize].map(|v| {
                     let p = positions[v as usize];
-                    *welded.entry(p.to_array().map(f32::to_bits)).or_insert_with(|| {
+                    let key = if limits.weld_positions {
+                        p.to_array().map(f32::to_bits)
+                    } else {
+                        [v, 0, 0]
+                    };
+                    *welded.entry(key).or_insert_with(|| {
                         local_positions.push(p.as_dvec3());
                         local_positions.len() as u32 - 1
                     })
@@ -267,6 +280,7 @@ pub fn segment_nodes(
                 max_angle: f64::INFINITY,
                 max_stretch_inf: f64::INFINITY,
                 max_extent: 0.0,
+                weld_positions: limits.weld_positions,
             }
         } else {
             *limits

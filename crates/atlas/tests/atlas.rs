@@ -127,6 +127,35 @@ fn an_open_tube_is_rejected_and_split() {
 }
 
 #[test]
+fn without_position_welding_charts_stop_at_vertex_splits() {
+    // Two quads folded at 90°, their shared edge's vertices duplicated.
+    let p = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(1.0, 1.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::new(1.0, 1.0, 0.0),
+        Vec3::new(1.0, 1.0, 1.0),
+        Vec3::new(0.0, 1.0, 1.0),
+    ];
+    let t = vec![[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]];
+    let all = [0, 1, 2, 3];
+    let welded = ChartLimits::default();
+    assert!(
+        Chart::parameterize(&p, &t, &all, &welded).is_ok(),
+        "welded: one chart over the fold"
+    );
+    let split = ChartLimits {
+        weld_positions: false,
+        ..Default::default()
+    };
+    assert_eq!(Chart::parameterize(&p, &t, &all, &split), Err(ChartRejected::Topology));
+    let charts = segment(&p, &t, &clusters(&p, &t), &split);
+    assert_eq!(charts.len(), 2, "one chart per side of the split");
+}
+
+#[test]
 fn a_curved_cap_stays_conformal() {
     // A spherical cap of 60°: LSCM keeps angles, stretch is mild.
     let (p, t) = grid(30, |u, v| {

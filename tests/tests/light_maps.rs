@@ -1,0 +1,110 @@
+//! Light maps through the pipeline: the representation choice, the files,
+//! and agreement between the light-mapped and the vertex-lit output of the
+//! same solution.
+
+mod common;
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use xtask::pipeline::{bake, bake_with_representation, SceneSource, Stage};
+
+fn out_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lightmaps-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn cornell(file: &str) -> SceneSource {
+    SceneSource::File(common::root().join("fixtures/cornell-box").join(file))
+}
+
+#[test]
+fn the_light_mapped_cornell_box_agrees_with_its_vertex_colours() {
+    let mapped_dir = out_dir("auto");
+    let (_, report) = bake(&cornell("scene.toml"), Stage::Output, true, None, &mapped_dir).unwrap();
+    let stats = report
+        .output
+        .as_ref()
+        .unwrap()
+        .light_maps
+        .clone()
+        .expect("auto light-maps the refined box");
+    assert_eq!(stats.light_mapped, stats.surfaces.min(stats.light_mapped));
+    assert!(stats.light_mapped > 0 && stats.added_remaining < stats.threshold.max(1));
+    for f in ["baked.glb", "lightmap-0.exr", "lightmap-0.png", "atlas.png"] {
+        assert!(mapped_dir.join(f).is_file(), "{f} written");
+    }
+    let mapped = lightbake::read_scene_glb(&std::fs::read(mapped_dir.join("baked.glb")).unwrap()).unwrap();
+    assert_eq!(mapped.light_maps.len(), stats.pages.len());
+    let triangles: usize = mapped.meshes.iter().map(|m| m.indices.len() / 3).sum();
+    assert_eq!(
+        triangles, 36,
+        "light maps carry the refinement at the input's triangle count"
+    );
+
+    let vertex_dir = out_dir("vertex");
+    bake(&cornell("vertex.toml"), Stage::Output, true, None, &vertex_dir).unwrap();
+    let vertex = lightbake::read_scene_glb(&std::fs::read(vertex_dir.join("baked.glb")).unwrap()).unwrap();
+    assert!(vertex.light_maps.is_empty() && !vertex_dir.join("lightmap-0.exr").exists());
+
+    // Vertex radiosity by (mesh name, position, normal) from the vertex-lit
+    // bake (the blocks split their vertices per face: the normal tells them apart).
+    type Key = (String, [u32; 3], [u32; 3]);
+    let key = |name: &str, p: &[f32; 3], n: &[f32; 3]| -> Key {
+        (name.to_string(), p.map(f32::to_bits), n.map(f32::to_bits))
+    };
+    let mut at: HashMap<Key, [f32; 3]> = HashMap::new();
+    for m in &vertex.meshes {
+        for ((p, n), b) in m.positions.iter().zip(&m.normals).zip(&m.radiosity) {
+            at.insert(key(&m.name, p, n), *b);
+        }
+    }
+    // The linear page, sampled at each light-mapped vertex. Charts do not
+    // cross the blocks' creases (vertices split per face), so even corner
+    // vertices read their own face's value.
+    let exr = image::open(mapped_dir.join("lightmap-0.exr")).unwrap().into_rgb32f();
+    let map = lightbake::lightmap::LightMap {
+        width: exr.width(),
+        height: exr.height(),
+        texels: exr.pixels().map(|p| p.0).collect(),
+        owner: vec![0; (exr.width() * exr.height()) as usize],
+        covered: 0,
+    };
+    let lum = |b: [f32; 3]| 0.2126 * b[0] + 0.7152 * b[1] + 0.0722 * b[2];
+    let (mut err, mut sum, mut n) = (0.0f64, 0.0f64, 0);
+    for m in mapped.meshes.iter().filter(|m| m.light_map_uvs.is_some()) {
+        let name = m.name.trim_end_matches(" (light-mapped)").to_string();
+        let uvs = m.light_map_uvs.as_ref().unwrap();
+        for (k, p) in m.positions.iter().enumerate() {
+            let want = at[&key(&name, p, &m.normals[k])];
+            let got = map.sample(uvs[k]).to_array();
+            err += (lum(got) - lum(want)).abs() as f64;
+            sum += lum(want) as f64;
+            n += 1;
+        }
+    }
+    let rel = err / sum;
+    println!("{n} light-mapped vertices: mean |map − vertex| / mean = {rel:.4}");
+    assert!(n > 0 && rel < 0.002, "light map and vertex colours disagree by {rel}");
+}
+
+#[test]
+fn representation_vertex_everywhere_writes_no_light_maps_and_the_refined_mesh() {
+    let dir = out_dir("forced");
+    let (_, report) = bake_with_representation(
+        &cornell("scene.toml"),
+        Stage::Output,
+        true,
+        None,
+        &dir,
+        Some(scene::Representation::Vertex),
+    )
+    .unwrap();
+    assert!(report.output.as_ref().unwrap().light_maps.is_none());
+    let baked = lightbake::read_scene_glb(&std::fs::read(dir.join("baked.glb")).unwrap()).unwrap();
+    assert!(baked.light_maps.is_empty());
+    let triangles: usize = baked.meshes.iter().map(|m| m.indices.len() / 3).sum();
+    assert!(triangles > 36, "the refined mesh: {triangles} triangles");
+}
