@@ -62,6 +62,9 @@ pub struct LightMapStats {
     pub stretch_inf: f64,
     /// Area-weighted angle distortion.
     pub angle: f64,
+    /// Sliver triangles under 1e-4 texel² of UV area, left out of the
+    /// exact checks (f32 UVs may collapse or flip them).
+    pub rounded_flat: usize,
     /// Segmentation and packing time, seconds.
     pub atlas_seconds: f64,
     /// Seam error (mean, max; relative) before stitching.
@@ -149,12 +152,13 @@ pub fn plan(
     let density = st
         .lightmap_density
         .unwrap_or_else(|| atlas::density_for_budget(area, st.lightmap_budget_texels, 0.6));
-    // Charts never cross a vertex split: the solution's vertex radiosity
-    // is per vertex index, so it may jump there (creases), and a chart
-    // across the jump would blur it over a texel.
+    // Charts do not cross vertex splits at creases (normals
+    // `lightmap_crease_deg` apart or more): the solution's vertex radiosity
+    // is per vertex index and jumps there, and a chart across the jump
+    // would blur it over a texel.
     let limits = atlas::ChartLimits {
         max_extent: (st.lightmap_max_page as f64 - 2.0 * st.lightmap_gutter as f64 - 4.0) / density,
-        weld_positions: false,
+        weld_crease_deg: st.lightmap_crease_deg,
         ..Default::default()
     };
     // Charts per (mesh, surface), shared by the mesh's instances; the
@@ -240,6 +244,7 @@ pub fn plan(
         stretch_l2: a.stretch_l2,
         stretch_inf: a.stretch_inf,
         angle: a.angle,
+        rounded_flat: a.rounded_flat,
         atlas_seconds: t.elapsed().as_secs_f64(),
         ..Default::default()
     };

@@ -550,6 +550,26 @@ fn print_report(r: &pipeline::Report) {
             x.triangles,
             mb(x.bytes)
         );
+        if let Some(l) = &x.light_maps {
+            let _ = writeln!(
+                o,
+                "  light maps: {} of {} surfaces ({} added triangles left vertex-lit, threshold {}), {} charts on {} page(s) {}, {:.1} texels/unit, utilization {:.0}%, stretch L2 {:.3}, seams {:.2}% → {:.2}% after stitching; atlas {:.2} s, maps {:.2} s",
+                l.light_mapped,
+                l.surfaces,
+                l.added_remaining,
+                l.threshold,
+                l.charts,
+                l.pages.len(),
+                l.pages.iter().map(|(w, h)| format!("{w}×{h}")).collect::<Vec<_>>().join(" "),
+                l.density,
+                100.0 * l.utilization,
+                l.stretch_l2,
+                100.0 * l.seam_before.0,
+                100.0 * l.seam_after.0,
+                l.atlas_seconds,
+                l.raster_seconds
+            );
+        }
     }
     if let Some(p) = r.peak_memory_bytes {
         let _ = writeln!(

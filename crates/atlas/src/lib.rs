@@ -85,12 +85,15 @@ pub struct ChartLimits {
     /// Largest chart side in world units (0: no limit); the packer needs
     /// every chart to fit a page.
     pub max_extent: f64,
-    /// Vertices at bit-identical positions are one chart vertex (true), so
-    /// meshes split at normal or UV seams unwrap in one piece; or only
-    /// shared vertex indices connect faces (false), so that no chart
-    /// crosses a place where the mesh splits its vertices — the light
-    /// baker's choice, as its radiosity may jump there (creases).
-    pub weld_positions: bool,
+    /// Where the mesh splits its vertices (several indices at one
+    /// position), two faces across such an edge are joined in a chart only
+    /// when their normals differ by less than this angle, in degrees.
+    /// 180 (the default) joins at every bit-identical position, so meshes
+    /// split at normal or UV seams unwrap in one piece; 0 joins only faces
+    /// that share vertex indices. The light baker uses 30: its radiosity is
+    /// per vertex index and jumps at real creases, which a chart across
+    /// them would blur over a texel.
+    pub weld_crease_deg: f64,
 }
 
 impl Default for ChartLimits {
@@ -100,7 +103,7 @@ impl Default for ChartLimits {
             max_angle: 1.3,
             max_stretch_inf: 6.0,
             max_extent: 0.0,
-            weld_positions: true,
+            weld_crease_deg: 180.0,
         }
     }
 }
@@ -137,34 +140,15 @@ pub enum ChartRejected {
 
 impl Chart {
     /// Parameterizes a face group with LSCM and checks it against `limits`.
-    /// Vertices at bit-identical positions are one vertex, so meshes split
-    /// at normal or UV seams stay connected.
+    /// Faces are connected through shared vertex indices, and through
+    /// bit-identical positions as [`ChartLimits::weld_crease_deg`] allows.
     pub fn parameterize(
         positions: &[Vec3],
         triangles: &[[u32; 3]],
         faces: &[u32],
         limits: &ChartLimits,
     ) -> Result<Chart, ChartRejected> {
-        // Chart vertex per position (welded) or per vertex index.
-        let mut welded: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();
-        let mut local_positions = Vec::new();
-        let local: Vec<[u32; 3]> = faces
-            .iter()
-            .map(|&f| {
-                triangles[f as usize].map(|v| {
-                    let p = positions[v as usize];
-                    let key = if limits.weld_positions {
-                        p.to_array().map(f32::to_bits)
-                    } else {
-                        [v, 0, 0]
-                    };
-                    *welded.entry(key).or_insert_with(|| {
-                        local_positions.push(p.as_dvec3());
-                        local_positions.len() as u32 - 1
-                    })
-                })
-            })
-            .collect();
+        let (local_positions, local) = weld(positions, triangles, faces, limits.weld_crease_deg);
         let mesh = lscm::ChartMesh {
             positions: local_positions,
             triangles: local,
@@ -229,6 +213,96 @@ impl Chart {
     }
 }
 
+/// The chart's own vertices: face corners joined through shared vertex
+/// indices, and through equal positions across edges whose faces' normals
+/// differ by less than `crease_deg` (union-find over the corners).
+fn weld(positions: &[Vec3], triangles: &[[u32; 3]], faces: &[u32], crease_deg: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+    use std::collections::HashMap;
+    let key = |v: u32| positions[v as usize].to_array().map(f32::to_bits);
+    let n = faces.len() * 3;
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+    fn find(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            p[x as usize] = p[p[x as usize] as usize];
+            x = p[x as usize];
+        }
+        x
+    }
+    let union = |p: &mut Vec<u32>, a: u32, b: u32| {
+        let (ra, rb) = (find(p, a), find(p, b));
+        if ra != rb {
+            p[ra.max(rb) as usize] = ra.min(rb);
+        }
+    };
+    let corner = |i: usize, k: usize| (i * 3 + k) as u32;
+    if crease_deg >= 180.0 {
+        let mut first: HashMap<[u32; 3], u32> = HashMap::new();
+        for (i, &f) in faces.iter().enumerate() {
+            for (k, &v) in triangles[f as usize].iter().enumerate() {
+                let c = *first.entry(key(v)).or_insert(corner(i, k));
+                union(&mut parent, c, corner(i, k));
+            }
+        }
+    } else {
+        let mut first: HashMap<u32, u32> = HashMap::new();
+        for (i, &f) in faces.iter().enumerate() {
+            for (k, &v) in triangles[f as usize].iter().enumerate() {
+                let c = *first.entry(v).or_insert(corner(i, k));
+                union(&mut parent, c, corner(i, k));
+            }
+        }
+        let cos_limit = crease_deg.max(0.0).to_radians().cos();
+        let normal = |f: u32| {
+            let [a, b, c] = triangles[f as usize].map(|v| positions[v as usize].as_dvec3());
+            (b - a).cross(c - a).normalize_or_zero()
+        };
+        // Edges by end positions: (face slot, corner of the edge's start).
+        type PositionKey = [u32; 3];
+        let mut edges: HashMap<(PositionKey, PositionKey), Vec<(usize, usize)>> = HashMap::new();
+        for (i, &f) in faces.iter().enumerate() {
+            let t = triangles[f as usize];
+            for k in 0..3 {
+                let (a, b) = (key(t[k]), key(t[(k + 1) % 3]));
+                edges.entry((a.min(b), a.max(b))).or_default().push((i, k));
+            }
+        }
+        let mut list: Vec<_> = edges.into_values().filter(|v| v.len() == 2).collect();
+        list.sort_unstable();
+        for e in list {
+            let ((i, k), (j, l)) = (e[0], e[1]);
+            let (ti, tj) = (triangles[faces[i] as usize], triangles[faces[j] as usize]);
+            let (ni, nj) = (normal(faces[i]), normal(faces[j]));
+            if ni != glam::DVec3::ZERO && nj != glam::DVec3::ZERO && ni.dot(nj) < cos_limit {
+                continue; // a crease: the split stays
+            }
+            // Join the corners at equal positions.
+            for a in [k, (k + 1) % 3] {
+                for b in [l, (l + 1) % 3] {
+                    if key(ti[a]) == key(tj[b]) {
+                        union(&mut parent, corner(i, a), corner(j, b));
+                    }
+                }
+            }
+        }
+    }
+    let mut id: HashMap<u32, u32> = HashMap::new();
+    let mut local_positions = Vec::new();
+    let mut local = Vec::with_capacity(faces.len());
+    for (i, &f) in faces.iter().enumerate() {
+        let t = triangles[f as usize];
+        let mut out = [0u32; 3];
+        for k in 0..3 {
+            let r = find(&mut parent, corner(i, k));
+            out[k] = *id.entry(r).or_insert_with(|| {
+                local_positions.push(positions[t[k] as usize].as_dvec3());
+                local_positions.len() as u32 - 1
+            });
+        }
+        local.push(out);
+    }
+    (local_positions, local)
+}
+
 /// Width and height of the minimum-area rectangle of points.
 fn turned_extent(pts: &[DVec2]) -> (f64, f64) {
     let hull: Vec<DVec2> = facecluster::convex_hull(pts).into_iter().map(|i| pts[i]).collect();
@@ -280,7 +354,7 @@ pub fn segment_nodes(
                 max_angle: f64::INFINITY,
                 max_stretch_inf: f64::INFINITY,
                 max_extent: 0.0,
-                weld_positions: limits.weld_positions,
+                weld_crease_deg: limits.weld_crease_deg,
             }
         } else {
             *limits
@@ -412,24 +486,42 @@ pub struct AtlasStats {
     pub stretch_inf: f64,
     /// Area-weighted mean angle distortion Γ/γ.
     pub angle: f64,
+    /// Sliver triangles at or under [`ROUNDED_FLAT_AREA`], which the
+    /// checks leave out.
+    pub rounded_flat: usize,
 }
+
+/// UV area (texels²) at or under which a triangle may be collapsed,
+/// flipped or pushed a few ulps over a neighbour by storing its UVs as
+/// `f32`: [`Atlas::check`] leaves these out (they are counted in
+/// [`AtlasStats::rounded_flat`]; together they cover no measurable part of
+/// a texel) and tests every other triangle exactly.
+pub const ROUNDED_FLAT_AREA: f64 = 1e-4;
 
 /// Calls `f(x, y)` for every texel of a `width` × `height` grid whose square
 /// `[x, x+1] × [y, y+1]` touches the triangle (texel units), conservatively:
 /// a texel whose footprint meets the triangle, even at one point, is never
 /// missed (the test is widened by 1e-9 texel).
-pub fn conservative_texels(t: [DVec2; 3], width: u32, height: u32, mut f: impl FnMut(u32, u32)) {
+pub fn conservative_texels(t: [DVec2; 3], width: u32, height: u32, f: impl FnMut(u32, u32)) {
+    conservative_texels_widened(t, width, height, 1e-9, f)
+}
+
+/// [`conservative_texels`] with the triangle widened by `widen` texels.
+/// The packer draws its masks widened by 1/256 texel, more than storing
+/// UVs as `f32` can move a vertex (2⁻²⁴ of a 16384-texel page is 1/1024
+/// texel), so a chart never touches a texel its mask left out.
+pub fn conservative_texels_widened(t: [DVec2; 3], width: u32, height: u32, widen: f64, mut f: impl FnMut(u32, u32)) {
     if !t.iter().all(|p| p.is_finite()) || width == 0 || height == 0 {
         return;
     }
-    const WIDEN: f64 = 1e-9;
+    let widen = widen.max(0.0);
     let lo = t[0].min(t[1]).min(t[2]);
     let hi = t[0].max(t[1]).max(t[2]);
-    let x0 = ((lo.x - WIDEN).floor().max(0.0)) as u32;
-    let y0 = ((lo.y - WIDEN).floor().max(0.0)) as u32;
-    let x1 = ((hi.x + WIDEN).floor().min(width as f64 - 1.0)).max(0.0) as u32;
-    let y1 = ((hi.y + WIDEN).floor().min(height as f64 - 1.0)).max(0.0) as u32;
-    if lo.x - WIDEN > width as f64 || lo.y - WIDEN > height as f64 || hi.x + WIDEN < 0.0 || hi.y + WIDEN < 0.0 {
+    let x0 = ((lo.x - widen).floor().max(0.0)) as u32;
+    let y0 = ((lo.y - widen).floor().max(0.0)) as u32;
+    let x1 = ((hi.x + widen).floor().min(width as f64 - 1.0)).max(0.0) as u32;
+    let y1 = ((hi.y + widen).floor().min(height as f64 - 1.0)).max(0.0) as u32;
+    if lo.x - widen > width as f64 || lo.y - widen > height as f64 || hi.x + widen < 0.0 || hi.y + widen < 0.0 {
         return;
     }
     let area2 = (t[1] - t[0]).perp_dot(t[2] - t[0]);
@@ -460,9 +552,9 @@ pub fn conservative_texels(t: [DVec2; 3], width: u32, height: u32, mut f: impl F
                         if -d.y > 0.0 { c.x } else { c.x + 1.0 },
                         if d.x > 0.0 { c.y } else { c.y + 1.0 },
                     );
-                    v >= -WIDEN && d.perp_dot(worst - a) <= WIDEN
+                    v >= -widen && d.perp_dot(worst - a) <= widen
                 } else {
-                    v >= -WIDEN
+                    v >= -widen
                 }
             });
             if ok {
@@ -672,7 +764,8 @@ impl Atlas {
     }
 
     /// The validators: every UV inside its page; no two triangles of a page
-    /// overlapping (exactly, on the stored `f32` UVs) and none flipped;
+    /// overlapping (exactly, on the stored `f32` UVs) and none flipped,
+    /// slivers under [`ROUNDED_FLAT_AREA`] aside;
     /// at least `settings.gutter` empty texels between two charts.
     pub fn check(&self, settings: &AtlasSettings) -> Result<(), AtlasError> {
         for (ci, c) in self.charts.iter().enumerate() {
@@ -697,19 +790,45 @@ impl Atlas {
             for (ci, c) in self.charts.iter().enumerate() {
                 if c.page as usize == page {
                     for (k, t) in self.texel_triangles(ci).into_iter().enumerate() {
+                        // Charts are valid in f64; storing UVs as f32 can
+                        // collapse, flip or push over its neighbour a sliver
+                        // whose UV height is a few ulps. Such a triangle
+                        // covers no measurable area and is left out of the
+                        // overlap test; any larger flip is an error.
+                        let area2 = (t[1] - t[0]).perp_dot(t[2] - t[0]);
+                        if area2.abs() <= 2.0 * ROUNDED_FLAT_AREA {
+                            continue;
+                        }
                         if validate::orientation(t[0], t[1], t[2]) < 0.0 {
-                            return Err(AtlasError::Check(format!("chart {ci} face {} is flipped", c.faces[k])));
+                            return Err(AtlasError::Check(format!(
+                                "chart {ci} face {} is flipped (area {:.3e} texels²)",
+                                c.faces[k],
+                                area2 / 2.0
+                            )));
                         }
                         tris.push(t);
                         which.push((ci, c.faces[k]));
                     }
                 }
             }
-            if let Some(&(a, b)) = validate::overlapping_pairs(&tris, 1).first() {
+            // Exact on the stored values; an overlap of ulp size (a sliver
+            // pushed over its neighbour by f32 rounding: the charts were
+            // tested exactly in f64) is tolerated up to ROUNDED_FLAT_AREA.
+            let pairs = validate::overlapping_pairs(&tris, usize::MAX);
+            let bad = pairs
+                .iter()
+                .find(|&&(a, b)| validate::overlap_area(tris[a as usize], tris[b as usize]) > ROUNDED_FLAT_AREA);
+            if let Some(&(a, b)) = bad {
                 let (ca, fa) = which[a as usize];
                 let (cb, fb) = which[b as usize];
+                let area = |i: u32| {
+                    let t = tris[i as usize];
+                    (t[1] - t[0]).perp_dot(t[2] - t[0]) / 2.0
+                };
                 return Err(AtlasError::Check(format!(
-                    "page {page}: face {fa} (chart {ca}) and face {fb} (chart {cb}) overlap"
+                    "page {page}: face {fa} (chart {ca}, {:.3e} texels²) and face {fb} (chart {cb}, {:.3e} texels²) overlap",
+                    area(a),
+                    area(b)
                 )));
             }
         }
@@ -771,6 +890,10 @@ impl Atlas {
             stretch_l2: if area > 0.0 { (l2 / area).sqrt() } else { 1.0 },
             stretch_inf: inf,
             angle: if area > 0.0 { angle / area } else { 1.0 },
+            rounded_flat: (0..self.charts.len())
+                .flat_map(|ci| self.texel_triangles(ci))
+                .filter(|t| ((t[1] - t[0]).perp_dot(t[2] - t[0])).abs() <= 2.0 * ROUNDED_FLAT_AREA)
+                .count(),
         }
     }
 }

@@ -8,7 +8,7 @@
 
 use glam::DVec2;
 
-use crate::{conservative_texels, Packing};
+use crate::{conservative_texels_widened, Packing};
 
 /// A chart's mask at one orientation: occupied rows per column.
 pub(crate) struct Mask {
@@ -38,8 +38,10 @@ pub(crate) fn mask(tris: &[[DVec2; 3]], grow: u32, packing: Packing) -> Mask {
     // The chart's lower corner sits half a texel inside its grown border.
     let shift = DVec2::splat(grow as f64 + 0.5) - lo;
     let ext = hi - lo;
-    let width = (grow as f64 + 0.5 + ext.x).floor() as u32 + 1 + grow;
-    let height = (grow as f64 + 0.5 + ext.y).floor() as u32 + 1 + grow;
+    // One spare texel beyond the grown border: the widened coverage of a
+    // far side within 1/256 texel of a texel edge reaches the next texel.
+    let width = (grow as f64 + 0.5 + ext.x).floor() as u32 + 2 + grow;
+    let height = (grow as f64 + 0.5 + ext.y).floor() as u32 + 2 + grow;
     let mut bottom = vec![u32::MAX; width as usize];
     let mut top = vec![0u32; width as usize];
     if packing == Packing::Rectangles {
@@ -57,7 +59,9 @@ pub(crate) fn mask(tris: &[[DVec2; 3]], grow: u32, packing: Packing) -> Mask {
     let mut grid = vec![false; width as usize * height as usize];
     for t in tris {
         let s = t.map(|p| p + shift);
-        conservative_texels(s, width, height, |x, y| grid[(y * width + x) as usize] = true);
+        conservative_texels_widened(s, width, height, 1.0 / 256.0, |x, y| {
+            grid[(y * width + x) as usize] = true
+        });
     }
     // Grow: a square dilation by `grow`, done separably.
     let g = grow as i64;

@@ -119,6 +119,38 @@ pub fn overlapping_pairs(tris: &[[DVec2; 3]], limit: usize) -> Vec<(u32, u32)> {
     out
 }
 
+/// Area of the intersection of two counter-clockwise triangles
+/// (Sutherland–Hodgman clipping, f64): how much an overlap matters.
+pub fn overlap_area(a: [DVec2; 3], b: [DVec2; 3]) -> f64 {
+    let mut poly: Vec<DVec2> = a.to_vec();
+    for k in 0..3 {
+        let (p, q) = (b[k], b[(k + 1) % 3]);
+        let inside = |r: DVec2| (q - p).perp_dot(r - p) >= 0.0;
+        let mut out = Vec::with_capacity(poly.len() + 2);
+        for i in 0..poly.len() {
+            let (c, d) = (poly[i], poly[(i + 1) % poly.len()]);
+            let (ic, id) = (inside(c), inside(d));
+            if ic {
+                out.push(c);
+            }
+            if ic != id {
+                let (sc, sd) = ((q - p).perp_dot(c - p), (q - p).perp_dot(d - p));
+                let t = sc / (sc - sd);
+                out.push(c + (d - c) * t);
+            }
+        }
+        poly = out;
+        if poly.len() < 3 {
+            return 0.0;
+        }
+    }
+    let mut area = 0.0;
+    for i in 0..poly.len() {
+        area += poly[i].perp_dot(poly[(i + 1) % poly.len()]);
+    }
+    (area / 2.0).abs()
+}
+
 /// Triangles whose UV orientation is not strictly counter-clockwise
 /// (flipped or collapsed), decided exactly.
 pub fn flipped(tris: &[[DVec2; 3]]) -> Vec<u32> {
@@ -223,6 +255,10 @@ mod tests {
         let inner = [DVec2::new(0.1, 0.1), DVec2::new(0.2, 0.1), DVec2::new(0.1, 0.2)];
         assert!(triangles_overlap(a, inner));
         assert_eq!(overlapping_pairs(&[a, b, far], 10), vec![]);
+        assert!((overlap_area(a, a) - 0.5).abs() < 1e-12);
+        assert!((overlap_area(a, inner) - 0.005).abs() < 1e-12);
+        assert_eq!(overlap_area(a, b), 0.0);
+        assert!(overlap_area(a, c) < 1e-15 && overlap_area(a, c) > 0.0);
         assert_eq!(overlapping_pairs(&[a, b, inner, far], 10), vec![(0, 2)]);
     }
 

@@ -127,7 +127,7 @@ fn an_open_tube_is_rejected_and_split() {
 }
 
 #[test]
-fn without_position_welding_charts_stop_at_vertex_splits() {
+fn charts_stop_at_vertex_splits_on_creases() {
     // Two quads folded at 90°, their shared edge's vertices duplicated.
     let p = vec![
         Vec3::new(0.0, 0.0, 0.0),
@@ -147,12 +147,29 @@ fn without_position_welding_charts_stop_at_vertex_splits() {
         "welded: one chart over the fold"
     );
     let split = ChartLimits {
-        weld_positions: false,
+        weld_crease_deg: 30.0,
         ..Default::default()
     };
     assert_eq!(Chart::parameterize(&p, &t, &all, &split), Err(ChartRejected::Topology));
     let charts = segment(&p, &t, &clusters(&p, &t), &split);
     assert_eq!(charts.len(), 2, "one chart per side of the split");
+    // Fold the second quad only 10° up: under 30°, the split is welded.
+    let (c, s) = (10f32.to_radians().cos(), 10f32.to_radians().sin());
+    let mut p = p;
+    p[6] = Vec3::new(1.0, 1.0 + c, s);
+    p[7] = Vec3::new(0.0, 1.0 + c, s);
+    assert!(
+        Chart::parameterize(&p, &t, &all, &split).is_ok(),
+        "a gentle fold is welded"
+    );
+    let index_only = ChartLimits {
+        weld_crease_deg: 0.0,
+        ..Default::default()
+    };
+    assert_eq!(
+        Chart::parameterize(&p, &t, &all, &index_only),
+        Err(ChartRejected::Topology)
+    );
 }
 
 #[test]

@@ -159,6 +159,11 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
             "lightmap_gutter = {}: must be at most 64 texels",
             st.lightmap_gutter
         ))
+    } else if !(0.0..=180.0).contains(&st.lightmap_crease_deg) {
+        Some(format!(
+            "lightmap_crease_deg = {}: must be within 0..=180 degrees",
+            st.lightmap_crease_deg
+        ))
     } else if !(64..=16384).contains(&st.lightmap_max_page) {
         Some(format!(
             "lightmap_max_page = {}: must be within 64..=16384 texels",
@@ -409,6 +414,8 @@ mod tests {
             ("lightmap_gutter", "65"),
             ("lightmap_max_page", "32"),
             ("lightmap_max_page", "100000"),
+            ("lightmap_crease_deg", "-1.0"),
+            ("lightmap_crease_deg", "nan"),
             ("representation", "\"texture\""),
         ] {
             std::fs::write(

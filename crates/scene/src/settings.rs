@@ -19,6 +19,7 @@
 //! | `lightmap_density` | float > 0 | from the budget | light-map texels per metre (per-object `lightmap_density` overrides) |
 //! | `lightmap_budget_texels` | integer ≥ 1024 | 1048576 | texels spread evenly over the light-mapped area when no density is set |
 //! | `lightmap_gutter` | integer ≤ 64 | 4 | empty texels between charts |
+//! | `lightmap_crease_deg` | float in [0, 180] | 89 | where the mesh splits its vertices, charts join faces whose normals differ by less than this; at sharper creases the light map keeps the jump in radiosity (see `docs/atlas.md`) |
 //! | `lightmap_max_page` | integer in 64..=16384 | 2048 | largest light-map page side; more pages beyond it |
 //! | `ray_chunk_triangles` | integer ≥ 1 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
 //!
@@ -68,6 +69,8 @@ pub struct BakeSettings {
     pub lightmap_gutter: u32,
     /// Largest page side.
     pub lightmap_max_page: u32,
+    /// Charts join faces across vertex splits below this crease angle.
+    pub lightmap_crease_deg: f64,
 }
 
 /// How a surface carries its light.
@@ -129,6 +132,7 @@ impl Default for BakeSettings {
             lightmap_budget_texels: 1 << 20,
             lightmap_gutter: 4,
             lightmap_max_page: 2048,
+            lightmap_crease_deg: 89.0,
         }
     }
 }
