@@ -19,8 +19,9 @@
 //!   rectangles, for comparison); a new page when one would exceed
 //!   [`AtlasSettings::max_page_size`].
 //! - **Checks** ([`Atlas::check`]): every UV inside its page, no two
-//!   triangles of a page overlapping (exactly, on the final `f32` UVs), and
-//!   at least `gutter` empty texels between any two charts' texels.
+//!   triangles of a page overlapping (exactly, on the final `f32` UVs, but
+//!   for slivers of at most [`ROUNDED_FLAT_AREA`] that rounding may move by
+//!   an ulp), and at least `gutter` empty texels between any two charts.
 //!
 //! Main types: [`Chart`], [`Atlas`], [`AtlasSettings`], [`AtlasStats`]. The
 //! crate takes plain slices and a [`facecluster::FaceClusters`] hierarchy
