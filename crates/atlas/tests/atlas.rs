@@ -300,6 +300,36 @@ fn extreme_scales_and_slivers() {
 }
 
 #[test]
+fn the_page_check_tolerates_only_ulp_size_slivers() {
+    // One 64 × 64 page, one chart: a big triangle and a sliver lying over
+    // its edge by `h` texels (as f32 rounding can leave a sliver whose UV
+    // height is a few ulps).
+    let uv = |x: f32, y: f32| [x / 64.0, y / 64.0];
+    let chart = |h: f32| atlas::PlacedChart {
+        page: 0,
+        faces: vec![0, 1],
+        uvs: vec![
+            [uv(10.0, 10.0), uv(50.0, 10.0), uv(10.0, 50.0)],
+            [uv(20.0, 10.0 + h), uv(21.0, 10.0 - 0.1 * h), uv(22.0, 10.0 + h)],
+        ],
+        turned: false,
+        distortion: Default::default(),
+    };
+    let atlas_with = |h: f32| atlas::Atlas {
+        pages: vec![atlas::Page { width: 64, height: 64 }],
+        charts: vec![chart(h)],
+        texels_per_unit: 1.0,
+    };
+    let s = AtlasSettings::default();
+    // Area about h texels²: 1e-5 is an ulp-size sliver, 0.5 a real overlap.
+    let tiny = atlas_with(1e-5);
+    tiny.check(&s).unwrap();
+    assert_eq!(tiny.stats().rounded_flat, 1);
+    let err = atlas_with(0.5).check(&s).unwrap_err().to_string();
+    assert!(err.contains("overlap"), "{err}");
+}
+
+#[test]
 fn bad_settings_are_errors() {
     for s in [
         AtlasSettings {
