@@ -93,6 +93,8 @@ fn the_light_mapped_cornell_box_agrees_with_its_vertex_colours() {
 #[test]
 fn representation_vertex_everywhere_writes_no_light_maps_and_the_refined_mesh() {
     let dir = out_dir("forced");
+    bake(&cornell("scene.toml"), Stage::Output, true, None, &dir).unwrap();
+    assert!(dir.join("lightmap-0.exr").is_file() && dir.join("atlas.png").is_file());
     let (_, report) = bake_with_representation(
         &cornell("scene.toml"),
         Stage::Output,
@@ -103,6 +105,11 @@ fn representation_vertex_everywhere_writes_no_light_maps_and_the_refined_mesh() 
     )
     .unwrap();
     assert!(report.output.as_ref().unwrap().light_maps.is_none());
+    // A light-mapped bake's pages in the same folder are gone: the folder
+    // holds one bake.
+    for f in ["lightmap-0.exr", "lightmap-0.png", "atlas.png"] {
+        assert!(!dir.join(f).exists(), "{f} left from the earlier bake");
+    }
     let baked = lightbake::read_scene_glb(&std::fs::read(dir.join("baked.glb")).unwrap()).unwrap();
     assert!(baked.light_maps.is_empty());
     let triangles: usize = baked.meshes.iter().map(|m| m.indices.len() / 3).sum();

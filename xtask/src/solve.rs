@@ -492,6 +492,10 @@ pub fn write_output(
     }
     let glb = lightbake::write_scene_glb(&baked)?;
     crate::pipeline::write_atomic(path, &glb)?;
+    // Pages and the atlas picture an earlier bake here left and this one
+    // did not write (fewer pages, or none): removed once the new GLB is in
+    // place, so the folder never mixes two bakes.
+    remove_stale_light_maps(dir, pages.len(), plan.is_some());
     write_preview(scene, &baked, &dir.join("preview").join("final.png"))?;
     Ok(OutputStats {
         vertices,
@@ -500,6 +504,22 @@ pub fn write_output(
         seconds: t.elapsed().as_secs_f64(),
         light_maps: plan.map(|p| p.stats.clone()),
     })
+}
+
+/// Removes `lightmap-N.exr` / `.png` for N ≥ `pages`, and `atlas.png`
+/// when there is no atlas.
+fn remove_stale_light_maps(dir: &std::path::Path, pages: usize, atlas: bool) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let stale = match name.strip_prefix("lightmap-").and_then(|r| r.rsplit_once('.')) {
+            Some((n, "exr" | "png")) => n.parse::<usize>().is_ok_and(|n| n >= pages),
+            _ => name == "atlas.png" && !atlas,
+        };
+        if stale && e.path().is_file() {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
 }
 
 /// Renders the CPU preview of `meshes` to a PNG at `path`.
