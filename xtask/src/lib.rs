@@ -10,6 +10,7 @@ macro_rules! outln {
 }
 
 pub mod bench;
+pub mod cache;
 pub mod compare;
 pub mod goldens;
 pub mod lightmaps;
@@ -18,6 +19,7 @@ pub mod pipeline;
 pub mod preview;
 pub mod render;
 pub mod solve;
+pub mod stagekeys;
 pub mod trade;
 pub mod view;
 

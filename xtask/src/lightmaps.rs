@@ -27,7 +27,13 @@ pub struct LightMapPlan {
     pub face_uv: FaceUvs,
     /// What was chosen and measured.
     pub stats: LightMapStats,
+    /// Mesh surfaces charted, and of those how many came from the cache.
+    pub chart_reuse: (usize, usize),
 }
+
+/// Where [`plan`] keeps the charts of each mesh surface: a cache and the
+/// meshes' cluster keys.
+pub type ChartCache<'a> = (&'a crate::cache::Cache, &'a [crate::cache::Key]);
 
 /// The atlas stage's numbers, in `report.json`.
 #[derive(Clone, Debug, Default, Serialize)]
@@ -89,6 +95,7 @@ pub fn plan(
     clusters: &[FaceClusters],
     sol: &Solution,
     force: Option<Representation>,
+    chart_cache: Option<ChartCache>,
 ) -> Result<Option<LightMapPlan>> {
     let st = &scene.settings;
     let global = force.unwrap_or(st.representation);
@@ -183,7 +190,7 @@ pub fn plan(
         }
     }
     use rayon::prelude::*;
-    let charts_of: Vec<Vec<atlas::Chart>> = keys
+    let charted: Vec<(Vec<atlas::Chart>, bool)> = keys
         .par_iter()
         .map(|&(m, surf)| {
             let mesh = &scene.meshes[m as usize];
@@ -192,9 +199,23 @@ pub fn plan(
                 max_extent: limits.max_extent / scale_of[&(m, surf)],
                 ..limits
             };
-            atlas::segment_nodes(&mesh.positions, &mesh.triangles, fc, &[fc.surfaces[surf].root], &l)
+            let segment = || atlas::segment_nodes(&mesh.positions, &mesh.triangles, fc, &[fc.surfaces[surf].root], &l);
+            let Some((cache, mesh_keys)) = chart_cache else {
+                return (segment(), false);
+            };
+            let key = crate::stagekeys::charts_key(&mesh_keys[m as usize], surf, &l);
+            if let crate::cache::Lookup::Hit(c) = cache.load("charts", &key) {
+                return (c, true);
+            }
+            let c = segment();
+            if let Some(w) = cache.store("charts", &key, &c) {
+                eprintln!("warning: {w}");
+            }
+            (c, false)
         })
         .collect();
+    let chart_reuse = (charted.len(), charted.iter().filter(|c| c.1).count());
+    let charts_of: Vec<Vec<atlas::Chart>> = charted.into_iter().map(|c| c.0).collect();
     let index_of: HashMap<(u32, usize), usize> = keys.iter().enumerate().map(|(k, &key)| (key, k)).collect();
     let mut all = Vec::new();
     let mut owner = Vec::new();
@@ -253,6 +274,7 @@ pub fn plan(
         atlas,
         face_uv,
         stats,
+        chart_reuse,
     }))
 }
 

@@ -71,6 +71,12 @@ enum Command {
         /// scene's `representation`, per-object overrides, then auto).
         #[arg(long, value_enum)]
         representation: Option<RepresentationArg>,
+        /// Stage-cache folder (default: OUT/cache).
+        #[arg(long)]
+        cache: Option<PathBuf>,
+        /// Compute every stage; read and write no cache.
+        #[arg(long)]
+        no_cache: bool,
     },
     /// Write a generated CAD-like scene as OBJ + MTL (for other tools, or the
     /// facecluster example).
@@ -112,6 +118,12 @@ enum Command {
         /// A sphere-map image (mirror ball) applied as decal; its alpha is the coverage.
         #[arg(long)]
         environment: Option<PathBuf>,
+        /// Stage- and render-cache folder (default: OUT/cache).
+        #[arg(long)]
+        cache: Option<PathBuf>,
+        /// Bake and render everything again; read and write no cache.
+        #[arg(long)]
+        no_cache: bool,
     },
     /// Open a window that shows the scene while it bakes, then the result.
     View {
@@ -225,6 +237,8 @@ fn run() -> Result<()> {
             check,
             ray_chunk,
             representation,
+            cache,
+            no_cache,
         } => {
             let src = scene_or_default(scene)?;
             let representation = representation.map(|r| match r {
@@ -232,8 +246,14 @@ fn run() -> Result<()> {
                 RepresentationArg::Vertex => scene::Representation::Vertex,
                 RepresentationArg::Lightmap => scene::Representation::Lightmap,
             });
-            let (baked, report) =
-                pipeline::bake_with_representation(&src, until, quiet, ray_chunk, &out, representation)?;
+            let opts = pipeline::BakeOptions {
+                until,
+                quiet,
+                ray_chunk,
+                representation,
+                cache: (!no_cache).then(|| cache.unwrap_or_else(|| out.join("cache"))),
+            };
+            let (baked, report) = pipeline::bake_with(&src, &opts, &out, None)?;
             print_report(&report);
             if check {
                 pipeline::check_well_formed(&baked)?;
@@ -260,7 +280,10 @@ fn run() -> Result<()> {
             exr,
             lighting,
             environment,
+            cache,
+            no_cache,
         } => {
+            let cache_dir = (!no_cache).then(|| cache.unwrap_or_else(|| out.join("cache")));
             let path = PathBuf::from(&scene);
             let is_glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
             // A .glb is read as a bake first; anything else (or a .glb that
@@ -274,7 +297,12 @@ fn run() -> Result<()> {
                 Some(Ok(b)) => b,
                 not_a_bake => {
                     let baked = SceneSource::parse(&scene).and_then(|src| {
-                        let (_, report) = pipeline::bake(&src, Stage::Output, true, None, &out)?;
+                        let opts = pipeline::BakeOptions {
+                            cache: cache_dir.clone(),
+                            ..Default::default()
+                        };
+                        let (_, report) = pipeline::bake_with(&src, &opts, &out, None)?;
+                        print_cache_line(&report);
                         pipeline::write_atomic(&out.join("report.json"), &serde_json::to_vec_pretty(&report)?)?;
                         xtask::render::read_bake(&out.join("baked.glb"))
                     });
@@ -297,7 +325,16 @@ fn run() -> Result<()> {
                 lighting,
                 environment,
             };
-            let written = xtask::render::render_bake(&bake, &out, &opts)?;
+            let glb_path = if is_glb { path.clone() } else { out.join("baked.glb") };
+            let render_cache = cache_dir.as_ref().map(xtask::cache::Cache::at);
+            let bake_key = std::fs::read(&glb_path)
+                .map(|b| xtask::cache::KeyBuilder::new("bake").bytes("glb", &b).finish())
+                .ok();
+            let (written, reused) =
+                xtask::render::render_bake_cached(&bake, &out, &opts, render_cache.as_ref().zip(bake_key))?;
+            if render_cache.is_some() {
+                outln!("renders: {reused} of {} from the cache", written_cameras(&written));
+            }
             let r = xtask::render::renderer().map_err(|e| anyhow::anyhow!("{e}"))?;
             outln!("adapter: {}", r.adapter_name());
             for w in written {
@@ -450,6 +487,55 @@ fn write_obj(s: &scene::Scene, obj_path: &std::path::Path) -> (String, String) {
     (obj, mtl)
 }
 
+/// Cameras among rendered files (one PNG each).
+fn written_cameras(files: &[PathBuf]) -> usize {
+    files
+        .iter()
+        .filter(|f| f.extension().is_some_and(|e| e == "png"))
+        .count()
+}
+
+/// The report's `cache:` line alone (the render command's bake).
+fn print_cache_line(r: &pipeline::Report) {
+    let mut o = String::new();
+    cache_line(&mut o, r);
+    emit(&o);
+}
+
+fn cache_line(o: &mut String, r: &pipeline::Report) {
+    use std::fmt::Write as _;
+    if !r.cache.is_empty() {
+        use xtask::cache::Outcome;
+        let list = |want: Outcome| {
+            r.cache
+                .iter()
+                .filter(|e| e.outcome == want)
+                .map(|e| match (e.items, want) {
+                    (n, Outcome::Reused) if n > 1 => format!("{} ({n})", e.stage),
+                    (n, Outcome::Computed) if n > 1 && e.reused > 0 => {
+                        format!("{} ({} of {n} reused)", e.stage, e.reused)
+                    }
+                    _ => e.stage.clone(),
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let mut parts = Vec::new();
+        for (name, o) in [
+            ("reused", Outcome::Reused),
+            ("computed", Outcome::Computed),
+            ("recomputed (cache entry failed its check)", Outcome::Recomputed),
+            ("skipped", Outcome::Skipped),
+        ] {
+            let l = list(o);
+            if !l.is_empty() {
+                parts.push(format!("{name}: {l}"));
+            }
+        }
+        let _ = writeln!(o, "cache: {}", parts.join("; "));
+    }
+}
+
 fn mb(b: usize) -> f64 {
     b as f64 / (1024.0 * 1024.0)
 }
@@ -457,6 +543,12 @@ fn mb(b: usize) -> f64 {
 fn print_report(r: &pipeline::Report) {
     use std::fmt::Write as _;
     let mut o = String::new();
+    let reused = |stage: &str| {
+        r.cache
+            .iter()
+            .any(|e| e.stage == stage && e.outcome == xtask::cache::Outcome::Reused)
+    };
+    let from_cache = |stage: &str| if reused(stage) { "  (from the cache)" } else { "" };
     if let Some(l) = &r.load {
         let _ = writeln!(o, "stage 1 load      {:8.3} s  {}", l.seconds, l.scene);
         let _ = writeln!(
@@ -490,7 +582,7 @@ fn print_report(r: &pipeline::Report) {
         );
     }
     if let Some(c) = &r.cluster {
-        let _ = writeln!(o, "stage 2a cluster  {:8.3} s", c.seconds);
+        let _ = writeln!(o, "stage 2a cluster  {:8.3} s{}", c.seconds, from_cache("cluster"));
         let _ = writeln!(
             o,
             "  {} surfaces ({} placed), {} face-cluster nodes, max depth {}, {:.1} MiB",
@@ -517,7 +609,16 @@ fn print_report(r: &pipeline::Report) {
         );
     }
     if let Some(sv) = &r.solve {
-        let _ = writeln!(o, "stage 3-4 solve   {:8.3} s", sv.seconds);
+        let _ = writeln!(
+            o,
+            "stage 3-4 solve   {:8.3} s{}",
+            sv.seconds,
+            if reused("solve") {
+                "  (from the cache: the time of the solve that computed it)"
+            } else {
+                ""
+            }
+        );
         let _ = writeln!(
             o,
             "  {} surfaces, {} lights, {} links, {} elements, {} rays, {} iterations, final change {:.2e}{}",
@@ -571,6 +672,7 @@ fn print_report(r: &pipeline::Report) {
             );
         }
     }
+    cache_line(&mut o, r);
     if let Some(p) = r.peak_memory_bytes {
         let _ = writeln!(
             o,

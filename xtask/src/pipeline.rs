@@ -199,6 +199,8 @@ pub struct Report {
     pub total_seconds: f64,
     /// Worker threads used.
     pub threads: usize,
+    /// Per stage, whether its result came from the cache.
+    pub cache: Vec<crate::cache::CacheEvent>,
 }
 
 /// Everything the stages produce, for later stages and tests.
@@ -216,7 +218,7 @@ pub struct Baked {
 }
 
 /// One surface placed in the world: an instance and a surface of its mesh.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub struct SurfaceRef {
     /// Instance index.
     pub instance: u32,
@@ -263,6 +265,18 @@ pub fn load(src: &SceneSource, quiet: bool) -> Result<(Scene, LoadStats)> {
 /// Stage 2a: one face-cluster hierarchy set per unique mesh that some
 /// included instance uses (meshes nobody places are not clustered).
 pub fn cluster(scene: &Scene, quiet: bool) -> Result<(Vec<FaceClusters>, ClusterStats)> {
+    cluster_cached(scene, quiet, &crate::cache::Cache::off(), None).map(|(c, s, _)| (c, s))
+}
+
+/// [`cluster`], each mesh's hierarchies read from `cache` under its key in
+/// `mesh_keys` when there, stored when computed. Also returns (meshes
+/// clustered, of which reused).
+pub fn cluster_cached(
+    scene: &Scene,
+    quiet: bool,
+    cache: &crate::cache::Cache,
+    mesh_keys: Option<&[crate::cache::Key]>,
+) -> Result<(Vec<FaceClusters>, ClusterStats, (usize, usize))> {
     let t = Instant::now();
     let params = ClusterParams {
         compactness: scene.settings.cluster_compactness,
@@ -290,21 +304,39 @@ pub fn cluster(scene: &Scene, quiet: bool) -> Result<(Vec<FaceClusters>, Cluster
             .unwrap()
             .progress_chars("=> "),
     );
-    let clusters: Vec<FaceClusters> = scene
+    let built: Vec<(FaceClusters, bool)> = scene
         .meshes
         .par_iter()
         .zip(used.par_iter())
-        .map(|(mesh, &used)| {
+        .enumerate()
+        .map(|(m, (mesh, &used))| {
             if !used {
-                return Ok(FaceClusters::default());
+                return Ok((FaceClusters::default(), false));
+            }
+            let key = mesh_keys.map(|k| k[m]);
+            if let Some(k) = &key {
+                if let crate::cache::Lookup::Hit(fc) = cache.load::<FaceClusters>("cluster", k) {
+                    pb.inc(mesh.triangles.len() as u64);
+                    return Ok((fc, true));
+                }
             }
             let fc = FaceClusters::build(&mesh.positions, &mesh.triangles, Some(&mesh.material_ids), &params)
                 .with_context(|| format!("clustering mesh '{}'", mesh.name))?;
+            if let Some(k) = &key {
+                if let Some(w) = cache.store("cluster", k, &fc) {
+                    eprintln!("warning: {w}");
+                }
+            }
             pb.inc(mesh.triangles.len() as u64);
-            Ok(fc)
+            Ok((fc, false))
         })
         .collect::<Result<_>>()?;
     pb.finish_and_clear();
+    let reuse = (
+        used.iter().filter(|u| **u).count(),
+        built.iter().filter(|b| b.1).count(),
+    );
+    let clusters: Vec<FaceClusters> = built.into_iter().map(|b| b.0).collect();
     let surfaces = clusters.iter().map(|c| c.surfaces.len()).sum();
     let instanced_surfaces = scene
         .instances
@@ -320,7 +352,7 @@ pub fn cluster(scene: &Scene, quiet: bool) -> Result<(Vec<FaceClusters>, Cluster
         bytes: clusters.iter().map(FaceClusters::memory_bytes).sum(),
         seconds: t.elapsed().as_secs_f64(),
     };
-    Ok((clusters, stats))
+    Ok((clusters, stats, reuse))
 }
 
 /// World-space box of a surface's root cluster under an instance transform.
@@ -371,6 +403,17 @@ pub fn bvh(
     clusters: &[FaceClusters],
     quiet: bool,
 ) -> ((VolumeHierarchy, Vec<SurfaceRef>), VolumeHierarchy, BvhStats) {
+    bvh_with(scene, clusters, quiet, None)
+}
+
+/// [`bvh`] with the volume hierarchy given (from the cache): only the
+/// light hierarchy is built.
+pub fn bvh_with(
+    scene: &Scene,
+    clusters: &[FaceClusters],
+    quiet: bool,
+    cached: Option<(VolumeHierarchy, Vec<SurfaceRef>)>,
+) -> ((VolumeHierarchy, Vec<SurfaceRef>), VolumeHierarchy, BvhStats) {
     let t = Instant::now();
     let pb = spinner("volume clusters", quiet);
     let mut refs = Vec::new();
@@ -409,10 +452,14 @@ pub fn bvh(
             scene::Light::Directional { .. } => distant += 1,
         }
     }
-    let (volumes, lights) = rayon::join(
-        || VolumeHierarchy::build(&boxes),
-        || VolumeHierarchy::build(&light_boxes),
-    );
+    let cached = cached.filter(|(v, r)| *r == refs && v.items.len() == boxes.len());
+    let (volumes, lights) = match cached {
+        Some((v, _)) => (v, VolumeHierarchy::build(&light_boxes)),
+        None => rayon::join(
+            || VolumeHierarchy::build(&boxes),
+            || VolumeHierarchy::build(&light_boxes),
+        ),
+    };
     pb.finish_and_clear();
     let vbytes =
         |v: &VolumeHierarchy| v.nodes.capacity() * std::mem::size_of::<volbvh::VolumeNode>() + v.items.capacity() * 24;
@@ -522,19 +569,81 @@ pub fn bake_observed(
     observer: Option<&Observer>,
     representation: Option<scene::Representation>,
 ) -> Result<(Baked, Report)> {
+    let opts = BakeOptions {
+        until,
+        quiet,
+        ray_chunk,
+        representation,
+        cache: None,
+    };
+    bake_with(src, &opts, out, observer)
+}
+
+/// How [`bake_with`] runs.
+#[derive(Clone, Debug)]
+pub struct BakeOptions {
+    /// Last stage.
+    pub until: Stage,
+    /// No progress bars.
+    pub quiet: bool,
+    /// Override of `ray_chunk_triangles`.
+    pub ray_chunk: Option<usize>,
+    /// `--representation`.
+    pub representation: Option<scene::Representation>,
+    /// The stage-cache folder (`None`: no caching).
+    pub cache: Option<PathBuf>,
+}
+
+impl Default for BakeOptions {
+    fn default() -> Self {
+        BakeOptions {
+            until: Stage::Output,
+            quiet: true,
+            ray_chunk: None,
+            representation: None,
+            cache: None,
+        }
+    }
+}
+
+/// The bake: every stage up to `opts.until`, each stage's result read from
+/// the cache when its key ([`crate::stagekeys`]) is there and stored when
+/// it is computed. A reused solution skips the ray-casting BVH, the
+/// volume hierarchy and the solve; `report.cache` says what was reused.
+pub fn bake_with(
+    src: &SceneSource,
+    opts: &BakeOptions,
+    out: &Path,
+    observer: Option<&Observer>,
+) -> Result<(Baked, Report)> {
+    use crate::cache::{Cache, CacheEvent, Lookup, Outcome};
+    let mut report = Report {
+        threads: rayon::current_num_threads(),
+        ..Default::default()
+    };
+    let (until, quiet) = (opts.until, opts.quiet);
     let tell = |u: Update| {
         if let Some(o) = observer {
             o(u)
         }
     };
     let t = Instant::now();
-    let mut report = Report {
-        threads: rayon::current_num_threads(),
-        ..Default::default()
-    };
     remove_stale_temporaries(out);
+    let cache = match &opts.cache {
+        Some(d) => {
+            remove_stale_temporaries(d);
+            for e in std::fs::read_dir(d).into_iter().flatten().flatten() {
+                if e.path().is_dir() {
+                    remove_stale_temporaries(&e.path());
+                }
+            }
+            Cache::at(d)
+        }
+        None => Cache::off(),
+    };
+    let caching = cache.dir().is_some();
     let (mut scene, load_stats) = load(src, quiet)?;
-    if let Some(c) = ray_chunk {
+    if let Some(c) = opts.ray_chunk {
         anyhow::ensure!(c >= 1, "--ray-chunk must be at least 1");
         scene.settings.ray_chunk_triangles = c;
     }
@@ -542,6 +651,16 @@ pub fn bake_observed(
     tell(Update::Stage(Stage::Load));
     report.stage_peak_bytes.push((Stage::Load, peak_memory().unwrap_or(0)));
     report.load = Some(load_stats);
+    let keys = caching.then(|| crate::stagekeys::stage_keys(&scene, opts.representation));
+    // A cached solution makes the rays, volumes and solve unnecessary.
+    let cached_solve = match (&keys, until >= Stage::Solve) {
+        (Some(k), true) => match cache.load::<crate::solve::CachedSolve>("solve", &k.solve) {
+            Lookup::Hit(c) => Some(c),
+            Lookup::Miss | Lookup::Invalid(_) => None,
+        },
+        _ => None,
+    };
+    let solve_problems = cache.take_problems();
     let mut baked = Baked {
         scene,
         clusters: Vec::new(),
@@ -550,16 +669,31 @@ pub fn bake_observed(
         rays: None,
     };
     if until >= Stage::Rays {
-        let (rays, stats) = rays(&baked.scene, quiet);
-        baked.rays = Some(rays);
+        if cached_solve.is_none() {
+            let (rays, stats) = rays(&baked.scene, quiet);
+            baked.rays = Some(rays);
+            report.rays = Some(stats);
+            if caching {
+                push_event(&mut report, &cache, "rays", Outcome::Computed, 1, 0);
+            }
+        } else {
+            push_event(&mut report, &cache, "rays", Outcome::Skipped, 0, 0);
+        }
         report.stages.push(Stage::Rays);
         tell(Update::Stage(Stage::Rays));
         report.stage_peak_bytes.push((Stage::Rays, peak_memory().unwrap_or(0)));
-        report.rays = Some(stats);
     }
     if until >= Stage::Cluster {
-        let (clusters, stats) = cluster(&baked.scene, quiet)?;
+        let mesh_keys = keys.as_ref().map(|k| k.meshes.as_slice());
+        let (clusters, stats, reuse) = cluster_cached(&baked.scene, quiet, &cache, mesh_keys)?;
         baked.clusters = clusters;
+        if caching {
+            let outcome = match reuse {
+                (n, r) if r == n && n > 0 => Outcome::Reused,
+                _ => Outcome::Computed,
+            };
+            push_event(&mut report, &cache, "cluster", outcome, reuse.0, reuse.1);
+        }
         report.stages.push(Stage::Cluster);
         tell(Update::Stage(Stage::Cluster));
         report
@@ -568,40 +702,132 @@ pub fn bake_observed(
         report.cluster = Some(stats);
     }
     if until >= Stage::Bvh {
-        let (volumes, lights, stats) = bvh(&baked.scene, &baked.clusters, quiet);
-        baked.volumes = Some(volumes);
-        baked.lights = Some(lights);
+        if cached_solve.is_none() {
+            let t = Instant::now();
+            let cached = keys.as_ref().and_then(|k| {
+                match cache.load::<(VolumeHierarchy, Vec<SurfaceRef>)>("volumes", &k.volumes) {
+                    Lookup::Hit(v) => Some(v),
+                    _ => None,
+                }
+            });
+            let reused = cached.is_some();
+            let (volumes, lights, mut stats) = bvh_with(&baked.scene, &baked.clusters, quiet, cached);
+            if let (Some(k), false) = (&keys, reused) {
+                if let Some(w) = cache.store("volumes", &k.volumes, &volumes) {
+                    eprintln!("warning: {w}");
+                }
+            }
+            stats.seconds = t.elapsed().as_secs_f64();
+            if caching {
+                let outcome = if reused { Outcome::Reused } else { Outcome::Computed };
+                push_event(&mut report, &cache, "volumes", outcome, 1, usize::from(reused));
+            }
+            baked.volumes = Some(volumes);
+            baked.lights = Some(lights);
+            report.bvh = Some(stats);
+        } else {
+            push_event(&mut report, &cache, "volumes", Outcome::Skipped, 0, 0);
+        }
         report.stages.push(Stage::Bvh);
         tell(Update::Stage(Stage::Bvh));
         report.stage_peak_bytes.push((Stage::Bvh, peak_memory().unwrap_or(0)));
-        report.bvh = Some(stats);
     }
     if until >= Stage::Solve {
-        let rays = baked.rays.as_ref().expect("the ray stage ran");
-        let previews = (until >= Stage::Output).then(|| out.join("preview"));
-        let volumes = baked.volumes.as_ref().map(|v| &v.0);
-        let (solution, stats) = crate::solve::solve(
-            &baked.scene,
-            &baked.clusters,
-            rays,
-            volumes,
-            quiet,
-            previews.as_deref(),
-            observer,
-        )?;
+        let (solution, stats) = match cached_solve {
+            Some(c) => {
+                push_event(&mut report, &cache, "solve", Outcome::Reused, 1, 1);
+                c.into_parts()
+            }
+            None => {
+                let rays = baked.rays.as_ref().expect("the ray stage ran");
+                let previews = (until >= Stage::Output).then(|| out.join("preview"));
+                let volumes = baked.volumes.as_ref().map(|v| &v.0);
+                let (solution, stats) = crate::solve::solve(
+                    &baked.scene,
+                    &baked.clusters,
+                    rays,
+                    volumes,
+                    quiet,
+                    previews.as_deref(),
+                    observer,
+                )?;
+                // An interrupted solve is the best so far, not the answer:
+                // it is written out but never cached.
+                if let (Some(k), false) = (&keys, stats.interrupted) {
+                    let c = crate::solve::CachedSolve::new(&solution, &stats);
+                    if let Some(w) = cache.store("solve", &k.solve, &c) {
+                        eprintln!("warning: {w}");
+                    }
+                }
+                if caching {
+                    let outcome = if solve_problems.is_empty() {
+                        Outcome::Computed
+                    } else {
+                        Outcome::Recomputed
+                    };
+                    report.cache.push(CacheEvent {
+                        stage: "solve".into(),
+                        outcome,
+                        items: 1,
+                        reused: 0,
+                        problems: solve_problems,
+                    });
+                }
+                (solution, stats)
+            }
+        };
+        // The rays are not needed past the solve.
+        baked.rays = None;
         report.stages.push(Stage::Solve);
         tell(Update::Stage(Stage::Solve));
         report.stage_peak_bytes.push((Stage::Solve, peak_memory().unwrap_or(0)));
         report.solve = Some(stats);
         if until >= Stage::Output {
-            let mut plan = crate::lightmaps::plan(&baked.scene, &baked.clusters, &solution, representation)?;
-            let stats = crate::solve::write_output(
+            let chart_cache = keys.as_ref().map(|k| (&cache, k.meshes.as_slice()));
+            let mut plan = crate::lightmaps::plan(
+                &baked.scene,
+                &baked.clusters,
+                &solution,
+                opts.representation,
+                chart_cache,
+            )?;
+            if let (Some(p), true) = (&plan, caching) {
+                let (n, r) = p.chart_reuse;
+                let outcome = if r == n { Outcome::Reused } else { Outcome::Computed };
+                push_event(&mut report, &cache, "charts", outcome, n, r);
+            }
+            let cached_maps = match (&keys, &plan) {
+                (Some(k), Some(_)) => match cache.load::<crate::solve::CachedMaps>("lightmaps", &k.light_maps) {
+                    Lookup::Hit(m) => Some(m),
+                    _ => None,
+                },
+                _ => None,
+            };
+            let maps_reused = cached_maps.is_some();
+            let (stats, maps) = crate::solve::write_output(
                 &baked.scene,
                 &baked.clusters,
                 &solution,
                 &out.join("baked.glb"),
                 plan.as_mut(),
+                cached_maps,
             )?;
+            if let (Some(k), Some(m), false) = (&keys, &maps, maps_reused) {
+                if let Some(w) = cache.store("lightmaps", &k.light_maps, m) {
+                    eprintln!("warning: {w}");
+                }
+            }
+            if caching && plan.is_some() {
+                let outcome = if maps_reused {
+                    Outcome::Reused
+                } else {
+                    Outcome::Computed
+                };
+                push_event(&mut report, &cache, "lightmaps", outcome, 1, usize::from(maps_reused));
+            }
+            if caching {
+                push_event(&mut report, &cache, "output", Outcome::Computed, 1, 0);
+            }
             report.stages.push(Stage::Output);
             tell(Update::Stage(Stage::Output));
             report.output = Some(stats);
@@ -612,6 +838,34 @@ pub fn bake_observed(
     let tris = baked.scene.instanced_triangle_count().max(1) as f64;
     report.peak_bytes_per_triangle = report.peak_memory_bytes.map(|b| b as f64 / tris);
     Ok((baked, report))
+}
+
+/// Records how a stage got its result, with the cache problems found on
+/// the way (a computed stage with problems was recomputed).
+fn push_event(
+    report: &mut Report,
+    cache: &crate::cache::Cache,
+    stage: &str,
+    outcome: crate::cache::Outcome,
+    items: usize,
+    reused: usize,
+) {
+    use crate::cache::Outcome;
+    let problems = cache.take_problems();
+    let outcome = match outcome {
+        Outcome::Computed if !problems.is_empty() => Outcome::Recomputed,
+        o => o,
+    };
+    for p in &problems {
+        eprintln!("warning: cache: {p}");
+    }
+    report.cache.push(crate::cache::CacheEvent {
+        stage: stage.to_string(),
+        outcome,
+        items,
+        reused,
+        problems,
+    });
 }
 
 /// Checks every hierarchy the bake built (used by tests).

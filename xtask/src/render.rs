@@ -155,29 +155,103 @@ pub fn render_to(
 /// `cargo xtask render`: renders every chosen camera of `bake` into `out`
 /// as `render-CAMERA.png` (and `.exr`).
 pub fn render_bake(bake: &BakedScene, out: &Path, opts: &RenderOptions) -> Result<Vec<PathBuf>> {
+    Ok(render_bake_cached(bake, out, opts, None)?.0)
+}
+
+/// [`render_bake`] with a render cache: `cache` and the key of the bake's
+/// content (the hash of its `baked.glb`). A camera whose render (same bake,
+/// camera, options, environment image and adapter) is in the cache is
+/// copied from it; the others are rendered and stored. Also returns how
+/// many cameras came from the cache.
+pub fn render_bake_cached(
+    bake: &BakedScene,
+    out: &Path,
+    opts: &RenderOptions,
+    cache: Option<(&crate::cache::Cache, crate::cache::Key)>,
+) -> Result<(Vec<PathBuf>, usize)> {
+    use crate::cache::{KeyBuilder, Lookup};
     let r = renderer().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let env = opts.environment.as_deref().map(load_environment).transpose()?;
-    let gpu = r.upload_with_environment(bake, env.as_ref())?;
+    let env_bytes = match &opts.environment {
+        Some(p) => std::fs::read(p).with_context(|| format!("reading the environment map {}", p.display()))?,
+        None => Vec::new(),
+    };
+    let mut gpu = None;
     let mut written = Vec::new();
+    let mut reused = 0;
     for c in cameras(bake, opts.camera.as_deref())? {
-        let safe: String = c
-            .name
-            .chars()
-            .map(|ch| {
-                if ch.is_ascii_alphanumeric() || ch == '-' || ch == '_' {
-                    ch
-                } else {
-                    '_'
+        let stem = render_stem(out, &c);
+        let key = cache.as_ref().map(|(_, bake_key)| {
+            KeyBuilder::new("render")
+                .key("bake", bake_key)
+                .debug("camera", &c)
+                .debug(
+                    "options",
+                    &(
+                        opts.width,
+                        opts.height,
+                        opts.specular,
+                        opts.exposure,
+                        opts.exr,
+                        opts.lighting,
+                    ),
+                )
+                .bytes("environment", &env_bytes)
+                .bytes("adapter", r.adapter_name().as_bytes())
+                .finish()
+        });
+        if let (Some((cache, _)), Some(k)) = (&cache, &key) {
+            if let Lookup::Hit(files) = cache.load::<Vec<(String, Vec<u8>)>>("render", k) {
+                for (ext, bytes) in files {
+                    let path = stem.with_extension(ext);
+                    crate::pipeline::write_atomic(&path, &bytes)?;
+                    written.push(path);
                 }
-            })
-            .collect();
-        let stem = out.join(format!(
-            "render-{}",
-            if safe.is_empty() { "camera".into() } else { safe }
-        ));
-        written.extend(render_to(&gpu, &c, opts, &stem)?);
+                reused += 1;
+                continue;
+            }
+        }
+        if gpu.is_none() {
+            let env = opts.environment.as_deref().map(load_environment).transpose()?;
+            gpu = Some(r.upload_with_environment(bake, env.as_ref())?);
+        }
+        let files = render_to(gpu.as_ref().expect("uploaded"), &c, opts, &stem)?;
+        if let (Some((cache, _)), Some(k)) = (&cache, &key) {
+            let entry: Vec<(String, Vec<u8>)> = files
+                .iter()
+                .map(|f| {
+                    let ext = f
+                        .extension()
+                        .map(|e| e.to_string_lossy().into_owned())
+                        .unwrap_or_default();
+                    Ok((ext, std::fs::read(f)?))
+                })
+                .collect::<std::io::Result<_>>()?;
+            if let Some(w) = cache.store("render", k, &entry) {
+                eprintln!("warning: {w}");
+            }
+        }
+        written.extend(files);
     }
-    Ok(written)
+    Ok((written, reused))
+}
+
+/// `OUT/render-CAMERA` with the camera's name made safe for a file name.
+fn render_stem(out: &Path, c: &BakedCamera) -> PathBuf {
+    let safe: String = c
+        .name
+        .chars()
+        .map(|ch| {
+            if ch.is_ascii_alphanumeric() || ch == '-' || ch == '_' {
+                ch
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    out.join(format!(
+        "render-{}",
+        if safe.is_empty() { "camera".into() } else { safe }
+    ))
 }
 
 /// Loads an environment map (any image the `image` crate reads).

@@ -15,7 +15,7 @@ use hrsolver::tonemap::Reinhard;
 use hrsolver::transfer::Visibility;
 use indicatif::{ProgressBar, ProgressStyle};
 use scene::{Light, Scene, Sky};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use volbvh::{Ray, RayScene};
 
 /// Visibility for the solver, by ray casting. Segments are shortened by a
@@ -29,7 +29,7 @@ impl Visibility for RayVisibility<'_> {
 }
 
 /// One iteration, as recorded in `report.json`.
-#[derive(Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct IterationRecord {
     /// Absolute ε used for refinement.
     pub epsilon: f64,
@@ -52,7 +52,7 @@ pub struct IterationRecord {
 }
 
 /// Solve statistics.
-#[derive(Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SolveStats {
     /// Surfaces placed in the solver.
     pub surfaces: usize,
@@ -177,6 +177,63 @@ pub struct Solution {
     /// Final-gathered radiosity per `(instance, surface, input vertex)`,
     /// when the final gather ran; it replaces the face average there.
     pub gathered: Option<HashMap<(usize, usize, u32), DVec3>>,
+}
+
+/// A final-gathered vertex value: `((instance, surface, vertex), radiosity)`.
+type GatheredValue = ((usize, usize, u32), DVec3);
+
+/// A finished solve as the cache stores it: the solution (the final
+/// gather's values sorted by key) and the statistics of the run that made it.
+#[derive(Serialize, Deserialize)]
+pub struct CachedSolve {
+    placed: Vec<(usize, usize)>,
+    faces: Vec<Vec<(u32, DVec3, DVec3)>>,
+    refined: Vec<Option<RefinedSurface>>,
+    gathered: Option<Vec<GatheredValue>>,
+    /// The statistics of the solve that computed it.
+    pub stats: SolveStats,
+}
+
+impl CachedSolve {
+    /// The cached form of `sol` and its statistics.
+    pub fn new(sol: &Solution, stats: &SolveStats) -> Self {
+        CachedSolve {
+            placed: sol.placed.clone(),
+            faces: sol.faces.clone(),
+            refined: sol.refined.clone(),
+            gathered: sol.gathered.as_ref().map(|g| {
+                let mut v: Vec<_> = g.iter().map(|(k, b)| (*k, *b)).collect();
+                v.sort_unstable_by_key(|(k, _)| *k);
+                v
+            }),
+            stats: stats.clone(),
+        }
+    }
+
+    /// Back to the solution and its statistics.
+    pub fn into_parts(self) -> (Solution, SolveStats) {
+        (
+            Solution {
+                placed: self.placed,
+                faces: self.faces,
+                refined: self.refined,
+                gathered: self.gathered.map(|v| v.into_iter().collect()),
+            },
+            self.stats,
+        )
+    }
+}
+
+/// Light-map pages after drawing, filling and stitching (linear), with
+/// their seam errors and the time they took: what the light-map cache holds.
+#[derive(Clone, Serialize, Deserialize)]
+pub struct CachedMaps {
+    /// The pages.
+    pub pages: Vec<lightbake::lightmap::LightMap>,
+    /// Seam error (mean, max) before and after stitching.
+    pub seams: ((f64, f64), (f64, f64)),
+    /// Seconds it took.
+    pub seconds: f64,
 }
 
 /// The solver's current solution (faces, and patches where refined).
@@ -466,9 +523,11 @@ pub fn write_output(
     sol: &Solution,
     path: &std::path::Path,
     mut plan: Option<&mut crate::lightmaps::LightMapPlan>,
-) -> Result<OutputStats> {
+    cached_maps: Option<CachedMaps>,
+) -> Result<(OutputStats, Option<CachedMaps>)> {
     let t = Instant::now();
-    let (baked, pages) = build_scene_with(scene, sol, clusters, plan.as_deref_mut());
+    let (baked, maps) = build_scene_with(scene, sol, clusters, plan.as_deref_mut(), cached_maps);
+    let pages: &[lightbake::lightmap::LightMap] = maps.as_ref().map_or(&[], |m| &m.pages);
     let meshes = &baked.meshes;
     let vertices = meshes.iter().map(|m| m.positions.len()).sum();
     let triangles = meshes.iter().map(|m| m.indices.len() / 3).sum();
@@ -488,7 +547,7 @@ pub fn write_output(
         crate::pipeline::write_atomic(&dir.join(format!("lightmap-{p}.png")), &bytes)?;
     }
     if let Some(plan) = plan.as_deref() {
-        crate::lightmaps::write_atlas_picture(&plan.atlas, &pages, &dir.join("atlas.png"))?;
+        crate::lightmaps::write_atlas_picture(&plan.atlas, pages, &dir.join("atlas.png"))?;
     }
     let glb = lightbake::write_scene_glb(&baked)?;
     crate::pipeline::write_atomic(path, &glb)?;
@@ -497,13 +556,16 @@ pub fn write_output(
     // place, so the folder never mixes two bakes.
     remove_stale_light_maps(dir, pages.len(), plan.is_some());
     write_preview(scene, &baked, &dir.join("preview").join("final.png"))?;
-    Ok(OutputStats {
-        vertices,
-        triangles,
-        bytes: glb.len(),
-        seconds: t.elapsed().as_secs_f64(),
-        light_maps: plan.map(|p| p.stats.clone()),
-    })
+    Ok((
+        OutputStats {
+            vertices,
+            triangles,
+            bytes: glb.len(),
+            seconds: t.elapsed().as_secs_f64(),
+            light_maps: plan.map(|p| p.stats.clone()),
+        },
+        maps,
+    ))
 }
 
 /// Removes `lightmap-N.exr` / `.png` for N ≥ `pages`, and `atlas.png`
@@ -558,20 +620,22 @@ pub fn build_meshes(scene: &Scene, sol: &Solution) -> Vec<lightbake::BakedMesh> 
 /// and the tone mapping used for `COLOR_0`. `clusters` gives each placed
 /// surface's material; without it (previews) every run uses material 0.
 pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> lightbake::BakedScene {
-    build_scene_with(scene, sol, clusters, None).0
+    build_scene_with(scene, sol, clusters, None, None).0
 }
 
 /// [`build_scene`] with light maps for the surfaces `plan` chose: those
 /// surfaces are written over their input triangles, vertices split per
 /// chart, with `TEXCOORD_1`; their refined radiosity mesh is drawn into the
 /// atlas pages, borders extrapolated, the rest pull-pushed, seams stitched.
-/// Returns the linear pages too (for the EXR files).
+/// Returns the linear pages too (for the EXR files and the cache); with
+/// `cached` (the same plan's pages from the cache) nothing is drawn again.
 pub fn build_scene_with(
     scene: &Scene,
     sol: &Solution,
     clusters: &[FaceClusters],
     plan: Option<&mut crate::lightmaps::LightMapPlan>,
-) -> (lightbake::BakedScene, Vec<lightbake::lightmap::LightMap>) {
+    cached: Option<CachedMaps>,
+) -> (lightbake::BakedScene, Option<CachedMaps>) {
     let surface_materials: Vec<u32> = sol
         .placed
         .iter()
@@ -830,22 +894,35 @@ pub fn build_scene_with(
         k += n;
     }
     // The pages: drawn, grown, filled, stitched, tone mapped.
-    let mut pages_linear = Vec::new();
+    let mut pages_linear = None;
     let mut light_maps = Vec::new();
     if let Some(plan) = plan {
         let t = Instant::now();
         let sizes: Vec<(u32, u32)> = plan.atlas.pages.iter().map(|p| (p.width, p.height)).collect();
-        let mut maps = lightbake::lightmap::rasterize(&sizes, &map_triangles);
-        let rings = (scene.settings.lightmap_gutter / 2).max(1);
-        for m in &mut maps {
-            m.extrapolate(rings);
-            m.pull_push();
-        }
-        let seams = crate::lightmaps::seams(scene, sol, plan);
-        let before = lightbake::lightmap::seam_error(&maps, &seams);
-        let after = lightbake::lightmap::stitch_seams(&mut maps, &seams, 0.05, 100);
-        plan.stats.seam_before = (before.mean, before.max);
-        plan.stats.seam_after = (after.mean, after.max);
+        let cached = cached.filter(|c| c.pages.iter().map(|m| (m.width, m.height)).eq(sizes.iter().copied()));
+        let made = match cached {
+            Some(c) => c,
+            None => {
+                let mut maps = lightbake::lightmap::rasterize(&sizes, &map_triangles);
+                let rings = (scene.settings.lightmap_gutter / 2).max(1);
+                for m in &mut maps {
+                    m.extrapolate(rings);
+                    m.pull_push();
+                }
+                let seams = crate::lightmaps::seams(scene, sol, plan);
+                let before = lightbake::lightmap::seam_error(&maps, &seams);
+                let after = lightbake::lightmap::stitch_seams(&mut maps, &seams, 0.05, 100);
+                CachedMaps {
+                    pages: maps,
+                    seams: ((before.mean, before.max), (after.mean, after.max)),
+                    seconds: t.elapsed().as_secs_f64(),
+                }
+            }
+        };
+        plan.stats.seam_before = made.seams.0;
+        plan.stats.seam_after = made.seams.1;
+        plan.stats.raster_seconds = made.seconds;
+        let maps = &made.pages;
         let tone = |c: [f32; 3]| {
             let b = DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64);
             fitted.map_or(DVec3::ZERO, |f| f.apply(b)).as_vec3().to_array()
@@ -858,8 +935,7 @@ pub fn build_scene_with(
                 rgba8: m.to_rgba8(tone),
             });
         }
-        plan.stats.raster_seconds = t.elapsed().as_secs_f64();
-        pages_linear = maps;
+        pages_linear = Some(made);
     }
     let v3 = |v: glam::Vec3| v.to_array();
     // The base textures the materials use, in first-use order.

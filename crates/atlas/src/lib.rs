@@ -112,6 +112,7 @@ impl Default for ChartLimits {
 /// A parameterized chart: faces and one UV per face corner, in world units
 /// with the chart's UV area equal to its surface area.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Chart {
     /// Triangle indices.
     pub faces: Vec<u32>,

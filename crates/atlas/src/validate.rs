@@ -166,6 +166,7 @@ pub fn flipped(tris: &[[DVec2; 3]]) -> Vec<u32> {
 /// Gortler, Hoppe 2001), after scaling the UVs so that their total area
 /// equals the surface area.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Distortion {
     /// L2 stretch: √(Σ A (Γ² + γ²)/2 / Σ A) over the triangles, Γ ≥ γ the
     /// singular values of the map from UV to the surface. 1 is isometric.

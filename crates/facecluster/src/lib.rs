@@ -114,6 +114,7 @@ pub enum ClusterError {
 /// (index into [`FaceClusters::nodes`]). Leaves are not stored as nodes,
 /// which halves the hierarchy's memory.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum NodeRef {
     /// An input triangle.
     Face(u32),
@@ -123,6 +124,7 @@ pub enum NodeRef {
 
 /// An internal cluster of the hierarchy.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Node {
     /// The two clusters merged to form this one.
     pub children: [NodeRef; 2],
@@ -142,6 +144,7 @@ pub struct Node {
 
 /// One connected, single-material component with its single-rooted hierarchy.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Surface {
     /// The hierarchy's root (a face when the component is one triangle).
     pub root: NodeRef,
@@ -157,6 +160,7 @@ pub struct Surface {
 
 /// All face-cluster hierarchies of one triangle set.
 #[derive(Clone, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct FaceClusters {
     /// Internal nodes; children precede parents.
     pub nodes: Vec<Node>,

@@ -5,6 +5,7 @@ use glam::{DMat3, DVec2, DVec3, Quat, Vec3};
 
 /// An oriented box: `center + rotation * (±half_extents)`.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Obb {
     /// Centre, object space.
     pub center: Vec3,

@@ -227,6 +227,7 @@ pub struct GatherPoint {
 /// One triangle of a surface's output mesh where it was refined below
 /// the input triangles ([`Solver::refined_surface`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct OutputTriangle {
     /// The input face it lies in.
     pub face: u32,
@@ -243,6 +244,7 @@ pub struct OutputTriangle {
 /// t-vertices: the faces beside refined ones are re-triangulated through
 /// the vertices their neighbours' cuts put on their sides).
 #[derive(Clone, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RefinedSurface {
     /// The mesh's vertex count: indices from here on are new vertices.
     pub first_new_vertex: u32,

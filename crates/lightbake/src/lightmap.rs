@@ -35,6 +35,7 @@ pub struct MapTriangle {
 
 /// One page of linear radiosity.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct LightMap {
     /// Width in texels.
     pub width: u32,

@@ -4,6 +4,7 @@ use glam::Vec3;
 
 /// An axis-aligned box. An empty box has `min > max`.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Aabb {
     /// Lower corner.
     pub min: Vec3,

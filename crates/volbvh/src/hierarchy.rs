@@ -6,6 +6,7 @@ use crate::Aabb;
 
 /// A child of a volume cluster: another cluster, or an item (a surface root).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum VolumeRef {
     /// An inner cluster: index into [`VolumeHierarchy::nodes`].
     Cluster(u32),
@@ -15,6 +16,7 @@ pub enum VolumeRef {
 
 /// An inner cluster.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct VolumeNode {
     /// Box around both children.
     pub aabb: Aabb,
@@ -26,6 +28,7 @@ pub struct VolumeNode {
 
 /// A single-rooted binary hierarchy over a set of boxes.
 #[derive(Clone, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct VolumeHierarchy {
     /// Inner clusters; parents precede children, `nodes[0]` is the root when
     /// there are two or more items.
