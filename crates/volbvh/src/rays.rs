@@ -306,6 +306,7 @@ impl RayScene {
         if self.tris.is_empty() || !valid(ray) {
             return (None, stats);
         }
+        let ray = &positive_zeros(ray);
         let w = Watertight::new(ray);
         let mut best: Option<usize> = None;
         let mut top_hit = RayHit::none();
@@ -345,6 +346,7 @@ impl RayScene {
         if self.tris.is_empty() || !valid(ray) {
             return false;
         }
+        let ray = &positive_zeros(ray);
         let w = Watertight::new(ray);
         let ob = ObRay::new(ray.origin.into(), ray.direction.into(), ray.t_min, ray.t_max);
         !self.top.ray_traverse_miss(ob, |r, c| {
@@ -372,6 +374,17 @@ impl RayScene {
     /// Occlusion for many rays, in parallel; the result is in ray order.
     pub fn occluded_batch(&self, rays: &[Ray]) -> Vec<bool> {
         rays.par_iter().with_min_len(256).map(|r| self.occluded(r)).collect()
+    }
+}
+
+/// `ray` with every −0.0 of its direction made +0.0: the traversal's
+/// reciprocal directions and slab tests treat −0.0 as pointing backwards
+/// (1/−0 = −∞), so a ray along `-Vec3::Y`, whose x and z are −0.0, missed
+/// every triangle below it.
+fn positive_zeros(ray: &Ray) -> Ray {
+    Ray {
+        direction: ray.direction + Vec3::ZERO,
+        ..*ray
     }
 }
 

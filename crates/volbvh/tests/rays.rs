@@ -317,3 +317,39 @@ fn bvh_quality_holds_on_a_closed_axis_aligned_room() {
         t.len()
     );
 }
+
+/// Directions with −0.0 components (`-Vec3::Y` is (−0, −1, −0)) hit what
+/// the same direction with +0.0 hits: two floors and a ceiling, rays
+/// straight down and up along every axis.
+#[test]
+fn negative_zero_directions_hit() {
+    let floor = [
+        Vec3::new(552.8, 0.0, 0.0),
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(0.0, 0.0, 559.2),
+    ];
+    let far = [
+        Vec3::new(0.0, 500.0, 0.0),
+        Vec3::new(1.0, 500.0, 0.0),
+        Vec3::new(0.0, 500.0, 1.0),
+    ];
+    let wall = [
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(0.0, 0.0, 559.2),
+        Vec3::new(0.0, 548.8, 0.0),
+    ];
+    let scene = RayScene::from_triangles(vec![floor, far, wall]);
+    for (o, d) in [
+        (Vec3::new(100.0, 5.0, 100.0), -Vec3::Y),
+        (Vec3::new(0.5, 0.01, 0.2), -Vec3::Y),
+        (Vec3::new(5.0, 10.0, 100.0), -Vec3::X),
+        (Vec3::new(0.1, 400.0, 0.1), Vec3::Y),
+    ] {
+        assert!(d.to_array().iter().any(|c| *c == 0.0 && c.is_sign_negative()) || d.y > 0.0);
+        let hit = scene.intersect(&Ray::new(o, d));
+        let plus = scene.intersect(&Ray::new(o, d + Vec3::ZERO));
+        assert!(hit.is_some(), "{o} along {d} missed");
+        assert_eq!(hit.map(|h| h.t), plus.map(|h| h.t));
+        assert!(scene.occluded(&Ray::new(o, d)), "{o} along {d}: not occluded");
+    }
+}
