@@ -360,6 +360,13 @@ pub struct IterationStats {
     pub change: f64,
     /// Largest error estimate among links that could not be refined further.
     pub max_link_error: f64,
+    /// The solver's own estimate of its relative error: per link, its BFA
+    /// value (the power it carries, at most) times how far its kernel can
+    /// vary over its ends, `min(1, (r_s + r_r) / d)`; summed over every
+    /// link (self-links count whole, light links their BFA value) and
+    /// divided by the total power. It falls as refinement shrinks the links
+    /// against their lengths.
+    pub error_estimate: f64,
     /// Seconds since the solver was created (initial linking included).
     pub seconds: f64,
     /// Seconds this iteration spent refining (links and light links).
@@ -2015,6 +2022,33 @@ impl<'a> Solver<'a> {
         b
     }
 
+    /// Σ of every link's error estimate over `total` power (see
+    /// [`IterationStats::error_estimate`]).
+    fn error_estimate(&self, total: f64) -> f64 {
+        use rayon::prelude::*;
+        // Fixed chunks summed in order: the same bits whatever the thread count.
+        let chunks: Vec<f64> = self
+            .links
+            .par_chunks(4096)
+            .map(|c| {
+                c.iter()
+                    .map(|l| {
+                        if l.is_self {
+                            return self.self_error(l.src);
+                        }
+                        let (a, b) = (&self.elements[l.src as usize], &self.elements[l.rcv as usize]);
+                        let d = (a.centre - b.centre).length();
+                        let spread = ((a.radius + b.radius) / d.max(f64::MIN_POSITIVE)).min(1.0);
+                        self.link_error(l) * spread
+                    })
+                    .sum()
+            })
+            .collect();
+        let links: f64 = chunks.iter().sum();
+        let lights: f64 = self.light_links.iter().map(|l| self.light_error(l)).sum();
+        (links + lights) / total.abs().max(f64::MIN_POSITIVE)
+    }
+
     fn total_power(&self) -> f64 {
         self.roots
             .iter()
@@ -2071,6 +2105,7 @@ impl<'a> Solver<'a> {
         let total = self.total_power();
         let last = self.stats.iterations.last().map_or(0.0, |i| i.total_power);
         let change = (total - last).abs() / total.abs().max(f64::MIN_POSITIVE);
+        let error_estimate = self.error_estimate(total);
         let it = IterationStats {
             epsilon: eps,
             links: self.links.len() + self.light_links.len(),
@@ -2078,6 +2113,7 @@ impl<'a> Solver<'a> {
             total_power: total,
             change,
             max_link_error: max_err,
+            error_estimate,
             seconds: self.started.elapsed().as_secs_f64(),
             refine_seconds,
             rays: self.stats.rays,

@@ -19,6 +19,8 @@
 //!   patches (furnace, energy balance), for small scenes and for measuring
 //!   the hierarchical solver.
 //! - [`tonemap`]: Reinhard 2002 global tone mapping and sRGB encoding.
+//! - [`montecarlo`]: an independent reference, radiosity at points by path
+//!   tracing through a [`montecarlo::Tracer`], sharing no code with the solver.
 //!
 //! Quantities follow `docs/units.md` and `docs/vector-radiosity.md`:
 //! radiosity is exitance (π × radiance), per RGB channel.
@@ -68,6 +70,7 @@
 
 pub mod hierarchical;
 pub mod matrix;
+pub mod montecarlo;
 pub mod sampling;
 pub mod shaft;
 pub mod tonemap;
