@@ -267,7 +267,15 @@ fn a_textured_bake_carries_its_base_texture_and_the_renderer_shows_it() {
 fn the_trade_sweep_measures_error_falling_with_epsilon() {
     let dir = out_dir("trade");
     let scene = common::root().join("fixtures/cornell-box/scene.toml");
-    let t = xtask::trade::run(scene.to_str().unwrap(), 1e-5, 0, true, &dir).unwrap();
+    let opts = xtask::trade::TradeOptions {
+        reference_epsilon: 1e-5,
+        reference_final_gather: 0,
+        final_gather: true,
+        mc_paths: 256,
+        mc_points: 500,
+        light_maps: true,
+    };
+    let t = xtask::trade::run(scene.to_str().unwrap(), &opts, &dir).unwrap();
     let series: Vec<f64> = t
         .points
         .iter()
@@ -283,7 +291,31 @@ fn the_trade_sweep_measures_error_falling_with_epsilon() {
     for w in series.windows(2) {
         assert!(w[1] <= w[0] * 1.05 + 1e-4, "error grew as ε fell: {series:?}");
     }
-    for f in ["trade.json", "error-vs-time.svg", "memory-vs-time.svg"] {
+    // The Monte Carlo reference: quiet enough to measure against, and every
+    // point measured against it.
+    let mc = t.monte_carlo.as_ref().expect("the Monte Carlo reference ran");
+    assert!(mc.points > 400 && mc.noise < 0.05, "{mc:?}");
+    assert!(t
+        .points
+        .iter()
+        .all(|p| p.mc_relative_rms.is_some_and(|e| e.is_finite())));
+    // The solver's estimate falls with the measured error.
+    assert!(t.estimate.rank_correlation_fine > 0.5, "{:?}", t.estimate);
+    assert!(t
+        .points
+        .iter()
+        .all(|p| p.error_estimate.is_finite() && p.error_estimate > 0.0));
+    // Light maps: more texels hold the solution more closely.
+    let maps: Vec<f64> = t.light_maps.iter().map(|m| m.relative_rms).collect();
+    assert_eq!(maps.len(), 5);
+    assert!(maps[4] < maps[0], "{maps:?}");
+    for f in [
+        "trade.json",
+        "error-vs-time.svg",
+        "memory-vs-time.svg",
+        "estimate-vs-error.svg",
+        "lightmap-error-vs-texels.svg",
+    ] {
         assert!(dir.join(f).metadata().unwrap().len() > 500, "{f}");
     }
 }

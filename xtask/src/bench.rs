@@ -24,6 +24,10 @@ pub enum Which {
     /// Frames per second of a bake against plain local lighting, and the
     /// output's triangle count against the input's.
     Render,
+    /// Rebakes from the stage caches after changing only the camera, a
+    /// light or the light-map density, against clean bakes of the same
+    /// change: time, what was reused, and bit-identity of the output.
+    Rebake,
 }
 
 /// One row of results.
@@ -42,6 +46,13 @@ fn default_scenes(which: Which) -> Vec<String> {
         Which::Preprocess => vec![sponza, "cad:250k".into(), "cad:1M".into(), "cad:4M".into()],
         Which::Rays => vec![sponza],
         Which::Render => vec![sponza],
+        Which::Rebake => {
+            let cornell = crate::workspace_root()
+                .join("fixtures/cornell-box/scene.toml")
+                .display()
+                .to_string();
+            vec![cornell, sponza, "cad:250k:1:40".into()]
+        }
         Which::Solve => {
             let f = |p: &str| crate::workspace_root().join(p).display().to_string();
             let mut v = vec![
@@ -67,6 +78,7 @@ pub fn run(which: Which, scenes: &[String], chunk: Option<usize>) -> Result<Vec<
         Which::Rays => rays(&scenes, chunk),
         Which::Solve => solve(&scenes),
         Which::Render => render(&scenes),
+        Which::Rebake => rebake(&scenes),
     }
 }
 
@@ -323,4 +335,173 @@ fn rays(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
         }
     }
     Ok(rows)
+}
+
+/// Moves the first camera a tenth of the way to its target (adds one
+/// looking at the scene's centre when there is none).
+fn move_camera(s: &mut scene::Scene) {
+    match s.cameras.first_mut() {
+        Some(c) => c.position += (c.target - c.position) * 0.1,
+        None => {
+            let (lo, hi) = s.world_bounds().unwrap_or((Vec3::ZERO, Vec3::ONE));
+            s.cameras.push(scene::Camera {
+                name: "moved".into(),
+                position: hi + (hi - lo) * 0.5,
+                target: (lo + hi) * 0.5,
+                up: Vec3::Y,
+                fov_y_deg: 45.0,
+            });
+        }
+    }
+}
+
+/// Every light, the sky and every emitter 1.5× as bright.
+fn brighter_lights(s: &mut scene::Scene) {
+    for l in &mut s.lights {
+        match l {
+            scene::Light::Point { intensity, .. } | scene::Light::Spot { intensity, .. } => *intensity *= 1.5,
+            scene::Light::Directional { irradiance, .. } => *irradiance *= 1.5,
+        }
+    }
+    match &mut s.sky {
+        Some(scene::Sky::Uniform { radiance }) => *radiance *= 1.5,
+        Some(scene::Sky::Gradient { zenith, horizon, .. }) => {
+            *zenith *= 1.5;
+            *horizon *= 1.5;
+        }
+        None => {}
+    }
+    for m in &mut s.materials {
+        m.emission *= 1.5;
+    }
+}
+
+/// Twice the light-map texel budget (√2× the density).
+fn denser_maps(s: &mut scene::Scene) {
+    s.settings.lightmap_budget_texels *= 2;
+}
+
+/// A rebake row: its name, the change, and the representation forced.
+type RebakeCase = (
+    &'static str,
+    Option<fn(&mut scene::Scene)>,
+    Option<scene::Representation>,
+);
+
+fn rebake(scenes: &[String]) -> Result<Vec<Row>> {
+    use crate::cache::Outcome;
+    use pipeline::BakeOptions;
+    let tmp = std::env::temp_dir().join(format!("xtask-rebake-{}", std::process::id()));
+    let has_renderer = crate::render::renderer().is_ok();
+    outln!(
+        "machine: {} threads; each time is load + bake + {} (640×480); rebakes read the stage caches the earlier rows filled\n",
+        rayon::current_num_threads(),
+        if has_renderer { "render of every camera" } else { "no render (no adapter)" }
+    );
+    outln!("| scene | change | rebake s | clean bake s | speed-up | reused | output identical |");
+    outln!("|---|---|---|---|---|---|---|");
+    let mut rows = Vec::new();
+    for (i, scene) in scenes.iter().enumerate() {
+        let src = SceneSource::parse(scene)?;
+        let base = tmp.join(format!("scene-{i}"));
+        let _ = std::fs::remove_dir_all(&base);
+        let cache = base.join("cache");
+        let run = |tag: &str,
+                   edit: Option<fn(&mut scene::Scene)>,
+                   representation: Option<scene::Representation>,
+                   cached: bool|
+         -> Result<(f64, Vec<u8>, pipeline::Report)> {
+            let out = base.join(tag);
+            let opts = BakeOptions {
+                cache: cached.then(|| cache.clone()),
+                edit,
+                representation,
+                ..Default::default()
+            };
+            let t = Instant::now();
+            let (_, report) = pipeline::bake_with(&src, &opts, &out, None)?;
+            let glb = std::fs::read(out.join("baked.glb"))?;
+            if has_renderer {
+                let bake = lightbake::read_scene_glb(&glb)?;
+                let ropts = crate::render::RenderOptions {
+                    width: 640,
+                    height: 480,
+                    ..Default::default()
+                };
+                let render_cache = crate::cache::Cache::at(&cache);
+                let key = crate::cache::KeyBuilder::new("bake").bytes("glb", &glb).finish();
+                crate::render::render_bake_cached(&bake, &out, &ropts, cached.then_some((&render_cache, key)))?;
+            }
+            Ok((t.elapsed().as_secs_f64(), glb, report))
+        };
+        let lightmap = Some(scene::Representation::Lightmap);
+        let (clean_s, clean_glb, _) = run("clean", None, None, false)?;
+        let (first_s, first_glb, _) = run("first", None, None, true)?;
+        anyhow::ensure!(
+            first_glb == clean_glb,
+            "{scene}: a caching bake differs from a clean one"
+        );
+        let cases: [RebakeCase; 4] = [
+            ("nothing", None, None),
+            ("camera", Some(move_camera), None),
+            ("light", Some(brighter_lights), None),
+            ("light-map density", Some(denser_maps), lightmap),
+        ];
+        let mut values = serde_json::json!({
+            "clean_seconds": clean_s,
+            "first_cached_seconds": first_s,
+        });
+        for (name, edit, repr) in cases {
+            // The density row starts from a light-mapped bake (whose
+            // solution is the first row's).
+            if repr.is_some() {
+                run("lightmapped", None, repr, true)?;
+            }
+            let tag = name.replace(' ', "-");
+            let (s, glb, report) = run(&tag, edit, repr, true)?;
+            let (clean_variant_s, clean_variant) = if edit.is_none() && repr.is_none() {
+                (clean_s, clean_glb.clone())
+            } else {
+                let (t, g, _) = run(&format!("{tag}-clean"), edit, repr, false)?;
+                (t, g)
+            };
+            let reused: Vec<String> = report
+                .cache
+                .iter()
+                .filter(|e| e.outcome == Outcome::Reused)
+                .map(|e| e.stage.clone())
+                .collect();
+            let identical = glb == clean_variant;
+            outln!(
+                "| {} | {name} | {s:.3} | {clean_variant_s:.3} | {:.1}× | {} | {} |",
+                short_name(&src.name()),
+                clean_variant_s / s.max(1e-9),
+                reused.join(", "),
+                if identical { "yes" } else { "NO" }
+            );
+            anyhow::ensure!(
+                identical,
+                "{scene}: the rebake after changing {name} differs from a clean bake"
+            );
+            values[name] = serde_json::json!({
+                "seconds": s,
+                "clean_seconds": clean_variant_s,
+                "speedup": clean_variant_s / s.max(1e-9),
+                "reused": reused,
+                "identical": identical,
+            });
+        }
+        rows.push(Row {
+            scene: src.name(),
+            values,
+        });
+        let _ = std::fs::remove_dir_all(&base);
+    }
+    Ok(rows)
+}
+
+/// `fixtures/sponza/scene.toml` → `sponza/scene.toml`; `cad:…` as it is.
+fn short_name(name: &str) -> String {
+    let parts: Vec<&str> = name.rsplit('/').take(2).collect();
+    parts.into_iter().rev().collect::<Vec<_>>().join("/")
 }

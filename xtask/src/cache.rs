@@ -207,7 +207,13 @@ impl Cache {
             Err(e) => return self.invalid(&path, format!("unreadable: {e}")),
         };
         match decode(&bytes, stage, key) {
-            Ok(v) => Lookup::Hit(v),
+            Ok(v) => {
+                // Recently used entries survive pruning.
+                if let Ok(f) = std::fs::File::options().append(true).open(&path) {
+                    let _ = f.set_modified(std::time::SystemTime::now());
+                }
+                Lookup::Hit(v)
+            }
             Err(why) => self.invalid(&path, why),
         }
     }
@@ -231,6 +237,39 @@ impl Cache {
         crate::pipeline::write_atomic(&path, &bytes)
             .err()
             .map(|e| format!("cache {stage}: not stored: {e:#}"))
+    }
+
+    /// Removes the least recently used entries until the cache holds at
+    /// most `max_bytes`; returns (entries removed, bytes freed). Entries a
+    /// rebuilt baker can no longer read (their keys cover the build) age
+    /// out this way.
+    pub fn prune(&self, max_bytes: u64) -> (usize, u64) {
+        let Some(dir) = &self.dir else { return (0, 0) };
+        let mut entries: Vec<(std::time::SystemTime, u64, PathBuf)> = Vec::new();
+        for stage in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            for e in std::fs::read_dir(stage.path()).into_iter().flatten().flatten() {
+                let path = e.path();
+                if path.extension().is_some_and(|x| x == "bin") {
+                    if let Ok(m) = e.metadata() {
+                        entries.push((m.modified().unwrap_or(std::time::UNIX_EPOCH), m.len(), path));
+                    }
+                }
+            }
+        }
+        let mut total: u64 = entries.iter().map(|e| e.1).sum();
+        entries.sort();
+        let (mut removed, mut freed) = (0, 0);
+        for (_, len, path) in entries {
+            if total <= max_bytes {
+                break;
+            }
+            if std::fs::remove_file(&path).is_ok() {
+                total -= len;
+                freed += len;
+                removed += 1;
+            }
+        }
+        (removed, freed)
     }
 
     /// The problems found since the last call.
@@ -357,6 +396,38 @@ mod tests {
         std::fs::write(&path, encode("solve", &key, &[0xff; 3])).unwrap();
         assert!(
             matches!(cache.load::<Vec<(u32, f64)>>("solve", &key), Lookup::Invalid(m) if m.contains("undecodable"))
+        );
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn pruning_removes_the_least_recently_used_first() {
+        let d = dir("prune");
+        let cache = Cache::at(&d);
+        let keys: Vec<Key> = (0..4u8)
+            .map(|i| KeyBuilder::new("s").bytes("i", &[i]).finish())
+            .collect();
+        let big = vec![7u8; 10_000];
+        for k in &keys {
+            assert!(cache.store("s", k, &big).is_none());
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        // Reading the oldest makes it the most recent.
+        assert!(matches!(cache.load::<Vec<u8>>("s", &keys[0]), Lookup::Hit(_)));
+        let (removed, freed) = cache.prune(25_000);
+        assert_eq!(removed, 2);
+        assert!(freed >= 20_000);
+        assert!(
+            matches!(cache.load::<Vec<u8>>("s", &keys[0]), Lookup::Hit(_)),
+            "recently read: kept"
+        );
+        assert!(
+            matches!(cache.load::<Vec<u8>>("s", &keys[1]), Lookup::Miss),
+            "oldest: removed"
+        );
+        assert!(
+            matches!(cache.load::<Vec<u8>>("s", &keys[3]), Lookup::Hit(_)),
+            "newest: kept"
         );
         let _ = std::fs::remove_dir_all(&d);
     }

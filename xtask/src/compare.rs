@@ -24,6 +24,16 @@ pub struct Comparison {
     pub relative_mean_abs: f64,
 }
 
+/// A vertex's identity across bakes of one scene: its position, bit for
+/// bit, and its normal rounded to 1/100.
+pub type VertexKey = ([u32; 3], [i32; 3]);
+
+/// The [`VertexKey`] of vertex `v` of `m`.
+pub fn vertex_key(m: &lightbake::BakedMesh, v: usize) -> VertexKey {
+    let q = m.normals[v].map(|c| (c * 100.0).round() as i32);
+    (m.positions[v].map(f32::to_bits), q)
+}
+
 fn read(path: &Path) -> Result<Vec<lightbake::BakedMesh>> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     lightbake::read_glb(&bytes).with_context(|| format!("{}", path.display()))
@@ -48,10 +58,7 @@ pub fn compare_meshes(ma: &[lightbake::BakedMesh], mb: &[lightbake::BakedMesh]) 
         // at different settings): the vertices both share, found by position
         // and (coarse) normal: every input vertex of every surface is in both.
         let same = x.positions.len() == y.positions.len() && x.indices == y.indices;
-        let key = |m: &lightbake::BakedMesh, v: usize| {
-            let q = m.normals[v].map(|c| (c * 100.0).round() as i32);
-            (m.positions[v].map(f32::to_bits), q)
-        };
+        let key = vertex_key;
         let lookup: std::collections::HashMap<_, usize> = if same {
             Default::default()
         } else {

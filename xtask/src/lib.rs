@@ -17,6 +17,7 @@ pub mod lightmaps;
 pub mod patches;
 pub mod pipeline;
 pub mod preview;
+pub mod reference;
 pub mod render;
 pub mod solve;
 pub mod stagekeys;

@@ -35,6 +35,17 @@ struct Cli {
     command: Command,
 }
 
+/// `--preset`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum PresetArg {
+    /// ε 1e-2, 4 samples per link, 256k light-map texels: seconds on big scenes.
+    Draft,
+    /// ε 1e-3, 16 samples per link, 1M texels.
+    Preview,
+    /// ε 1e-4, 16 samples, final gather of 4 rays per link, 4M texels.
+    Production,
+}
+
 /// `--representation`.
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 enum RepresentationArg {
@@ -77,6 +88,12 @@ enum Command {
         /// Compute every stage; read and write no cache.
         #[arg(long)]
         no_cache: bool,
+        /// Accuracy preset over the scene's settings (see docs/trade.md).
+        #[arg(long, value_enum)]
+        preset: Option<PresetArg>,
+        /// Most MiB the cache keeps; least recently used entries go first.
+        #[arg(long, default_value_t = 4096)]
+        cache_max_mib: u64,
     },
     /// Write a generated CAD-like scene as OBJ + MTL (for other tools, or the
     /// facecluster example).
@@ -174,6 +191,15 @@ enum Command {
         /// Leave out the sweep points with a final gather (slow on large meshes).
         #[arg(long)]
         no_final_gather: bool,
+        /// Paths per vertex of the Monte Carlo reference (0: none).
+        #[arg(long, default_value_t = 256)]
+        monte_carlo_paths: usize,
+        /// Vertices the Monte Carlo reference samples (by area).
+        #[arg(long, default_value_t = 2000)]
+        monte_carlo_points: usize,
+        /// Leave out the light-map density sweep.
+        #[arg(long)]
+        no_light_maps: bool,
     },
     /// Re-render the golden images (`tests/goldens/`) that the tests compare against.
     Bless,
@@ -239,6 +265,8 @@ fn run() -> Result<()> {
             representation,
             cache,
             no_cache,
+            preset,
+            cache_max_mib,
         } => {
             let src = scene_or_default(scene)?;
             let representation = representation.map(|r| match r {
@@ -252,6 +280,13 @@ fn run() -> Result<()> {
                 ray_chunk,
                 representation,
                 cache: (!no_cache).then(|| cache.unwrap_or_else(|| out.join("cache"))),
+                edit: None,
+                preset: preset.map(|p| match p {
+                    PresetArg::Draft => scene::Preset::Draft,
+                    PresetArg::Preview => scene::Preset::Preview,
+                    PresetArg::Production => scene::Preset::Production,
+                }),
+                cache_max_bytes: cache_max_mib.saturating_mul(1 << 20),
             };
             let (baked, report) = pipeline::bake_with(&src, &opts, &out, None)?;
             print_report(&report);
@@ -377,14 +412,19 @@ fn run() -> Result<()> {
             reference_epsilon,
             reference_final_gather,
             no_final_gather,
+            monte_carlo_paths,
+            monte_carlo_points,
+            no_light_maps,
         } => {
-            xtask::trade::run(
-                &scene,
+            let opts = xtask::trade::TradeOptions {
                 reference_epsilon,
                 reference_final_gather,
-                !no_final_gather,
-                &out,
-            )?;
+                final_gather: !no_final_gather,
+                mc_paths: monte_carlo_paths,
+                mc_points: monte_carlo_points,
+                light_maps: !no_light_maps,
+            };
+            xtask::trade::run(&scene, &opts, &out)?;
             Ok(())
         }
         Command::Patches { out, fan } => {

@@ -575,6 +575,9 @@ pub fn bake_observed(
         ray_chunk,
         representation,
         cache: None,
+        edit: None,
+        preset: None,
+        cache_max_bytes: DEFAULT_CACHE_MAX_BYTES,
     };
     bake_with(src, &opts, out, observer)
 }
@@ -592,6 +595,14 @@ pub struct BakeOptions {
     pub representation: Option<scene::Representation>,
     /// The stage-cache folder (`None`: no caching).
     pub cache: Option<PathBuf>,
+    /// A change to the loaded scene before any stage reads it (benchmarks
+    /// and tests of what a change invalidates).
+    pub edit: Option<fn(&mut Scene)>,
+    /// `--preset`: its accuracy settings over the scene's.
+    pub preset: Option<scene::Preset>,
+    /// Most bytes the cache may hold after the bake (least recently used
+    /// entries go first).
+    pub cache_max_bytes: u64,
 }
 
 impl Default for BakeOptions {
@@ -602,9 +613,15 @@ impl Default for BakeOptions {
             ray_chunk: None,
             representation: None,
             cache: None,
+            edit: None,
+            preset: None,
+            cache_max_bytes: DEFAULT_CACHE_MAX_BYTES,
         }
     }
 }
+
+/// The default cache size limit: 4 GiB.
+pub const DEFAULT_CACHE_MAX_BYTES: u64 = 4 << 30;
 
 /// The bake: every stage up to `opts.until`, each stage's result read from
 /// the cache when its key ([`crate::stagekeys`]) is there and stored when
@@ -646,6 +663,12 @@ pub fn bake_with(
     if let Some(c) = opts.ray_chunk {
         anyhow::ensure!(c >= 1, "--ray-chunk must be at least 1");
         scene.settings.ray_chunk_triangles = c;
+    }
+    if let Some(p) = opts.preset {
+        p.apply(&mut scene.settings);
+    }
+    if let Some(edit) = opts.edit {
+        edit(&mut scene);
     }
     report.stages.push(Stage::Load);
     tell(Update::Stage(Stage::Load));
@@ -783,6 +806,7 @@ pub fn bake_with(
         report.stage_peak_bytes.push((Stage::Solve, peak_memory().unwrap_or(0)));
         report.solve = Some(stats);
         if until >= Stage::Output {
+            let pb = spinner("output: representation, atlas, light maps, baked.glb", quiet);
             let chart_cache = keys.as_ref().map(|k| (&cache, k.meshes.as_slice()));
             let mut plan = crate::lightmaps::plan(
                 &baked.scene,
@@ -825,12 +849,23 @@ pub fn bake_with(
                 };
                 push_event(&mut report, &cache, "lightmaps", outcome, 1, usize::from(maps_reused));
             }
+            pb.finish_and_clear();
             if caching {
                 push_event(&mut report, &cache, "output", Outcome::Computed, 1, 0);
             }
             report.stages.push(Stage::Output);
             tell(Update::Stage(Stage::Output));
             report.output = Some(stats);
+        }
+    }
+    if caching {
+        let (removed, freed) = cache.prune(opts.cache_max_bytes);
+        if removed > 0 && !quiet {
+            eprintln!(
+                "cache: removed {removed} least recently used entries ({:.1} MiB) to stay under {:.0} MiB",
+                freed as f64 / 1048576.0,
+                opts.cache_max_bytes as f64 / 1048576.0
+            );
         }
     }
     report.total_seconds = t.elapsed().as_secs_f64();

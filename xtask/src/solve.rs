@@ -39,10 +39,13 @@ pub struct IterationRecord {
     pub elements: usize,
     /// Σ b·A over the scene (all channels).
     pub total_power: f64,
-    /// Relative change of the total power.
+    /// Relative change of the total power: the residual of this iteration.
     pub change: f64,
     /// Largest error of a link that could not be refined (leaf to leaf).
     pub max_link_error: f64,
+    /// The solver's estimate of its relative error: Σ of every link's BFA
+    /// error estimate over the total power.
+    pub error_estimate: f64,
     /// Seconds since the solve started.
     pub seconds: f64,
     /// Seconds spent refining in this iteration.
@@ -66,8 +69,10 @@ pub struct SolveStats {
     pub rays: u64,
     /// Iterations run.
     pub iterations: usize,
-    /// Relative change of total power in the last iteration.
+    /// Relative change of total power in the last iteration (the residual).
     pub final_residual: f64,
+    /// The solver's error estimate after the last iteration.
+    pub final_error_estimate: f64,
     /// Whether the link budget stopped refinement.
     pub budget_hit: bool,
     /// Refined links proven fully visible by a shaft test (their children cast no rays).
@@ -113,6 +118,12 @@ fn placed_surfaces(scene: &Scene, clusters: &[FaceClusters]) -> Vec<(usize, usiz
         }
     }
     out
+}
+
+/// The scene's point, spot and directional lights and sky as the solver's
+/// (and the Monte Carlo reference's) light inputs.
+pub fn light_inputs_of(scene: &Scene) -> Vec<LightInput> {
+    light_inputs(scene)
 }
 
 fn light_inputs(scene: &Scene) -> Vec<LightInput> {
@@ -480,6 +491,7 @@ pub fn solve(
         rays: st.rays,
         iterations: st.iterations.len(),
         final_residual: st.iterations.last().map_or(0.0, |i| i.change),
+        final_error_estimate: st.iterations.last().map_or(0.0, |i| i.error_estimate),
         budget_hit: st.budget_hit,
         shafts_proven: st.shafts_proven,
         solver_bytes: solver.memory_bytes(),
@@ -496,6 +508,7 @@ pub fn solve(
                 total_power: i.total_power,
                 change: i.change,
                 max_link_error: i.max_link_error,
+                error_estimate: i.error_estimate,
                 seconds: i.seconds,
                 refine_seconds: i.refine_seconds,
                 rays: i.rays,
@@ -526,7 +539,7 @@ pub fn write_output(
     cached_maps: Option<CachedMaps>,
 ) -> Result<(OutputStats, Option<CachedMaps>)> {
     let t = Instant::now();
-    let (baked, maps) = build_scene_with(scene, sol, clusters, plan.as_deref_mut(), cached_maps);
+    let (baked, maps, _) = build_scene_with(scene, sol, clusters, plan.as_deref_mut(), cached_maps);
     let pages: &[lightbake::lightmap::LightMap] = maps.as_ref().map_or(&[], |m| &m.pages);
     let meshes = &baked.meshes;
     let vertices = meshes.iter().map(|m| m.positions.len()).sum();
@@ -627,7 +640,8 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
 /// surfaces are written over their input triangles, vertices split per
 /// chart, with `TEXCOORD_1`; their refined radiosity mesh is drawn into the
 /// atlas pages, borders extrapolated, the rest pull-pushed, seams stitched.
-/// Returns the linear pages too (for the EXR files and the cache); with
+/// Returns the linear pages too (for the EXR files and the cache), and the
+/// refined triangles drawn into them (for measuring the maps); with
 /// `cached` (the same plan's pages from the cache) nothing is drawn again.
 pub fn build_scene_with(
     scene: &Scene,
@@ -635,7 +649,11 @@ pub fn build_scene_with(
     clusters: &[FaceClusters],
     plan: Option<&mut crate::lightmaps::LightMapPlan>,
     cached: Option<CachedMaps>,
-) -> (lightbake::BakedScene, Option<CachedMaps>) {
+) -> (
+    lightbake::BakedScene,
+    Option<CachedMaps>,
+    Vec<lightbake::lightmap::MapTriangle>,
+) {
     let surface_materials: Vec<u32> = sol
         .placed
         .iter()
@@ -1023,5 +1041,5 @@ pub fn build_scene_with(
         textures: if clusters.is_empty() { Vec::new() } else { textures },
         light_maps,
     };
-    (baked, pages_linear)
+    (baked, pages_linear, map_triangles)
 }

@@ -355,6 +355,53 @@ fn seam_samples(maps: &[LightMap], s: &Seam) -> Vec<([f32; 2], [f32; 2])> {
         .collect()
 }
 
+/// How well `maps` reproduce the linear radiosity of the triangles drawn
+/// into them: bilinear samples at each triangle's corners, edge midpoints
+/// and centroid (pulled a tenth of the way to the centroid, inside the
+/// chart) against the exact linear interpolation, weighted by the
+/// triangles' UV area. Returns (relative RMS, relative mean absolute
+/// error), both over the weighted mean radiosity (channel means).
+pub fn fidelity(maps: &[LightMap], triangles: &[MapTriangle]) -> (f64, f64) {
+    let (mut w_sum, mut mean, mut sq, mut abs) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    let bary: [[f32; 3]; 7] = [
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [0.5, 0.5, 0.0],
+        [0.0, 0.5, 0.5],
+        [0.5, 0.0, 0.5],
+        [1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0],
+    ];
+    for t in triangles {
+        let Some(m) = maps.get(t.page as usize) else { continue };
+        let [a, b, c] = t.uv;
+        let area = 0.5
+            * ((b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1])).abs() as f64
+            * m.width as f64
+            * m.height as f64;
+        if !(area > 0.0) {
+            continue;
+        }
+        let w = area / bary.len() as f64;
+        for l in bary {
+            let l = l.map(|x| 0.9 * x + 0.1 / 3.0);
+            let uv = [0, 1].map(|k| l[0] * a[k] + l[1] * b[k] + l[2] * c[k]);
+            let exact = (0..3)
+                .map(|ch| (l[0] * t.radiosity[0][ch] + l[1] * t.radiosity[1][ch] + l[2] * t.radiosity[2][ch]) as f64)
+                .sum::<f64>()
+                / 3.0;
+            let got = m.sample(uv).element_sum() as f64 / 3.0;
+            w_sum += w;
+            mean += w * exact;
+            sq += w * (got - exact).powi(2);
+            abs += w * (got - exact).abs();
+        }
+    }
+    let scale = (mean / w_sum.max(f64::MIN_POSITIVE)).abs().max(f64::MIN_POSITIVE);
+    let w_sum = w_sum.max(f64::MIN_POSITIVE);
+    ((sq / w_sum).sqrt() / scale, abs / w_sum / scale)
+}
+
 /// Measures the discontinuity along seams under bilinear sampling.
 pub fn seam_error(maps: &[LightMap], seams: &[Seam]) -> SeamError {
     let (mut sum, mut max, mut lum, mut n) = (0.0f64, 0.0f64, 0.0f64, 0usize);

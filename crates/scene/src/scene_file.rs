@@ -44,7 +44,6 @@ use serde::Deserialize;
 
 use crate::error::SceneError;
 use crate::model::{Camera, Light, Scene, Sky};
-use crate::settings::BakeSettings;
 use crate::warning::{Warning, WarningKind};
 
 #[derive(Deserialize)]
@@ -60,7 +59,7 @@ struct Doc {
     #[serde(default)]
     object: Vec<ObjectEntry>,
     #[serde(default)]
-    settings: BakeSettings,
+    settings: crate::settings::SettingsTable,
 }
 
 #[derive(Deserialize)]
@@ -136,14 +135,14 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
         file: file.clone(),
         message: e.to_string().trim_end().to_string(),
     })?;
-    let snap = doc.settings.solver_patch_snap;
+    let snap = doc.settings.0.solver_patch_snap;
     if !(0.0..=0.5).contains(&snap) {
         return Err(SceneError::SceneFile {
             file,
             message: format!("[settings] solver_patch_snap = {snap}: must be between 0 and 0.5 (a fraction of the patch's long side)"),
         });
     }
-    let st = &doc.settings;
+    let st = &doc.settings.0;
     let lightmap_problem = if st.lightmap_density.is_some_and(|d| !(d.is_finite() && d > 0.0)) {
         Some(format!(
             "lightmap_density = {:?}: must be finite and > 0 texels per metre",
@@ -186,7 +185,7 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
     }
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut scene = Scene {
-        settings: doc.settings,
+        settings: doc.settings.0,
         ..Default::default()
     };
     // Expand every entry first, then load the files in parallel, each into

@@ -23,6 +23,16 @@
 //! | `lightmap_max_page` | integer in 64..=16384 | 2048 | largest light-map page side; more pages beyond it |
 //! | `ray_chunk_triangles` | integer ≥ 1 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
 //!
+//! `preset = "draft" | "preview" | "production"` first sets the accuracy
+//! keys to one of the points chosen from the measured trade curves
+//! (`docs/trade.md`); keys the file sets itself win over the preset:
+//!
+//! | preset | `solver_epsilon` | `solver_samples` | `solver_final_gather_samples` | `lightmap_budget_texels` |
+//! |---|---|---|---|---|
+//! | `draft` | 1e-2 | 4 | 0 | 262144 |
+//! | `preview` | 1e-3 | 16 | 0 | 1048576 |
+//! | `production` | 1e-4 | 16 | 4 | 4194304 |
+//!
 //! Unknown keys are errors that name the key.
 
 use serde::{Deserialize, Serialize};
@@ -134,5 +144,80 @@ impl Default for BakeSettings {
             lightmap_max_page: 2048,
             lightmap_crease_deg: 89.0,
         }
+    }
+}
+
+/// A named point on the speed/accuracy curve.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    /// Seconds on big scenes: a first look (ε 1e-2, 4 samples per link).
+    Draft,
+    /// ε 1e-3, 16 samples per link: where the curves bend.
+    Preview,
+    /// ε 1e-4, 16 samples, a final gather at the vertices, 4M light-map texels.
+    Production,
+}
+
+impl Preset {
+    /// Sets the accuracy settings of `s` to this preset's.
+    pub fn apply(self, s: &mut BakeSettings) {
+        let (eps, samples, gather, texels) = match self {
+            Preset::Draft => (1e-2, 4, 0, 1 << 18),
+            Preset::Preview => (1e-3, 16, 0, 1 << 20),
+            Preset::Production => (1e-4, 16, 4, 1 << 22),
+        };
+        s.solver_epsilon = eps;
+        s.solver_samples = samples;
+        s.solver_final_gather_samples = gather;
+        s.lightmap_budget_texels = texels;
+    }
+}
+
+/// A scene file's `[settings]` table: its `preset` (if any) applied to the
+/// defaults first, then its own keys over them.
+#[derive(Default)]
+pub(crate) struct SettingsTable(pub(crate) BakeSettings);
+
+impl<'de> Deserialize<'de> for SettingsTable {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let mut table = toml::Table::deserialize(d)?;
+        let mut base = BakeSettings::default();
+        if let Some(p) = table.remove("preset") {
+            Preset::deserialize(p)
+                .map_err(|e| D::Error::custom(format!("preset: {e}")))?
+                .apply(&mut base);
+        }
+        let mut merged = toml::Table::try_from(&base).map_err(D::Error::custom)?;
+        merged.extend(table);
+        BakeSettings::deserialize(toml::Value::Table(merged))
+            .map(SettingsTable)
+            .map_err(D::Error::custom)
+    }
+}
+
+#[cfg(test)]
+mod preset_tests {
+    use super::*;
+
+    #[test]
+    fn a_preset_sets_its_keys_and_the_file_keys_win() {
+        let t: SettingsTable = toml::from_str("preset = \"draft\"\nsolver_samples = 9\n").unwrap();
+        assert_eq!(t.0.solver_epsilon, 1e-2);
+        assert_eq!(t.0.solver_samples, 9, "the file's own key wins");
+        assert_eq!(t.0.lightmap_budget_texels, 1 << 18);
+        let t: SettingsTable = toml::from_str("lightmap_gutter = 6\n").unwrap();
+        assert_eq!(t.0.solver_epsilon, BakeSettings::default().solver_epsilon);
+        assert_eq!(t.0.lightmap_gutter, 6);
+        let e = toml::from_str::<SettingsTable>("preset = \"fastest\"\n").err().unwrap();
+        assert!(
+            e.to_string().contains("preset") && e.to_string().contains("fastest"),
+            "{e}"
+        );
+        let e = toml::from_str::<SettingsTable>("preset = \"draft\"\nbogus = 1\n")
+            .err()
+            .unwrap();
+        assert!(e.to_string().contains("bogus"), "{e}");
     }
 }
