@@ -56,7 +56,22 @@ fn luminance(b: &[f32; 3]) -> f64 {
 
 #[test]
 fn a_light_sealed_in_a_box_with_one_tiny_hole_lights_a_spot_outside() {
-    let dir = out_dir("hole");
+    hole_box(1.0);
+}
+
+/// The same box 1e-4 across: shadows and the spot survive a tiny scene.
+/// (The solver's visibility segments measure t in their own length, so
+/// they are scale-free; unit-direction rays once lost every hit closer
+/// than 1e-4 scene units, see volbvh's `hits_near_the_origin…` test.)
+#[test]
+fn the_sealed_box_at_scale_1e_minus_4_keeps_its_shadows() {
+    hole_box(1e-4);
+}
+
+/// The sealed box under `scale` (the light's intensity × scale², so the
+/// radiosity is the same).
+fn hole_box(scale: f64) {
+    let dir = out_dir(&format!("hole-{scale}"));
     // The box [-1, 1]³, faces wound to face inwards; the +x wall has a
     // square hole |y|, |z| < h (0.25% of the wall).
     let h = 0.05f32;
@@ -100,7 +115,10 @@ fn a_light_sealed_in_a_box_with_one_tiny_hole_lights_a_spot_outside() {
     .unwrap();
     std::fs::write(
         dir.join("scene.toml"),
-        "[settings]\nrepresentation = \"vertex\"\n\n[[model]]\npath = \"box.obj\"\n\n[[light]]\nkind = \"point\"\nname = \"bulb\"\nposition = [0, 0, 0]\nintensity = [10, 10, 10]\n",
+        format!(
+            "[settings]\nrepresentation = \"vertex\"\n\n[[model]]\npath = \"box.obj\"\ntransform = {{ scale = {scale} }}\n\n[[light]]\nkind = \"point\"\nname = \"bulb\"\nposition = [0, 0, 0]\nintensity = [{i}, {i}, {i}]\n",
+            i = 10.0 * scale * scale
+        ),
     )
     .unwrap();
     let meshes = bake_dir(&dir);

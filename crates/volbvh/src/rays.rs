@@ -308,35 +308,44 @@ impl RayScene {
         }
         let ray = &positive_zeros(ray);
         let w = Watertight::new(ray);
-        let mut best: Option<usize> = None;
+        // The closest hit so far, in the ray's own units (the traversal's
+        // are SHIFT more).
+        let mut best: Option<(usize, f32)> = None;
         let mut top_hit = RayHit::none();
-        let ob = ObRay::new(ray.origin.into(), ray.direction.into(), ray.t_min, ray.t_max);
-        self.top.ray_traverse(ob, &mut top_hit, |r, c| {
+        self.top.ray_traverse(traversal_ray(ray), &mut top_hit, |r, c| {
             let (bvh, offset) = &self.chunks[c];
             let offset = *offset as usize;
             let mut hit = RayHit::none();
+            let mut found: Option<(usize, f32)> = None;
             let inner = ObRay::new(r.origin, r.direction, r.tmin, r.tmax);
-            bvh.ray_traverse(inner, &mut hit, |rr, id| {
+            bvh.ray_traverse(inner, &mut hit, |_, id| {
                 stats.triangle_tests += 1;
                 let tri = offset + bvh.primitive_indices[id] as usize;
-                w.intersect(&self.tris[tri], rr.tmin, rr.tmax)
-                    .map_or(f32::INFINITY, |h| h.0)
+                let t_max = best.map_or(ray.t_max, |b| b.1).min(found.map_or(ray.t_max, |f| f.1));
+                match w.intersect(&self.tris[tri], ray.t_min, t_max) {
+                    Some((t, _)) => {
+                        found = Some((tri, t));
+                        t + SHIFT
+                    }
+                    None => f32::INFINITY,
+                }
             });
-            if hit.t < r.tmax && hit.primitive_id != u32::MAX {
-                best = Some(offset + bvh.primitive_indices[hit.primitive_id as usize] as usize);
-                hit.t
-            } else {
-                f32::INFINITY
+            match found {
+                Some(f) if best.is_none_or(|b| f.1 < b.1) => {
+                    best = Some(f);
+                    f.1 + SHIFT
+                }
+                _ => f32::INFINITY,
             }
         });
         match best {
-            Some(prim) if top_hit.t < ray.t_max => {
+            Some((prim, t)) => {
                 let uv = w
                     .intersect(&self.tris[prim], ray.t_min, ray.t_max)
                     .map_or([0.0; 2], |h| h.1);
-                (Some(self.resolve(prim, top_hit.t, uv)), stats)
+                (Some(self.resolve(prim, t, uv)), stats)
             }
-            _ => (None, stats),
+            None => (None, stats),
         }
     }
 
@@ -348,15 +357,14 @@ impl RayScene {
         }
         let ray = &positive_zeros(ray);
         let w = Watertight::new(ray);
-        let ob = ObRay::new(ray.origin.into(), ray.direction.into(), ray.t_min, ray.t_max);
-        !self.top.ray_traverse_miss(ob, |r, c| {
+        !self.top.ray_traverse_miss(traversal_ray(ray), |r, c| {
             let (bvh, offset) = &self.chunks[c];
             let offset = *offset as usize;
             let inner = ObRay::new(r.origin, r.direction, r.tmin, r.tmax);
-            let missed = bvh.ray_traverse_miss(inner, |rr, id| {
+            let missed = bvh.ray_traverse_miss(inner, |_, id| {
                 let tri = offset + bvh.primitive_indices[id] as usize;
-                w.intersect(&self.tris[tri], rr.tmin, rr.tmax)
-                    .map_or(f32::INFINITY, |h| h.0)
+                w.intersect(&self.tris[tri], ray.t_min, ray.t_max)
+                    .map_or(f32::INFINITY, |h| h.0 + SHIFT)
             });
             if missed {
                 f32::INFINITY
@@ -377,15 +385,34 @@ impl RayScene {
     }
 }
 
-/// `ray` with every −0.0 of its direction made +0.0: the traversal's
-/// reciprocal directions and slab tests treat −0.0 as pointing backwards
-/// (1/−0 = −∞), so a ray along `-Vec3::Y`, whose x and z are −0.0, missed
-/// every triangle below it.
+/// How far back (in units of the direction) traversal starts: obvhs's
+/// node test ignores boxes that end within `t < 1e-4` of the origin (its
+/// `cwbvh::node::EPSILON`), which lost every hit closer than 1e-4 scene
+/// units to a unit-direction ray: all of them in a scene 1e-4 across.
+/// Traversal runs from `origin − SHIFT·direction` with its interval moved
+/// by SHIFT, so that band lies behind the real origin; the exact
+/// triangle tests still run on the ray itself, with its own interval, so
+/// their results are the same bits as without the shift.
+const SHIFT: f32 = 1e-3;
+
+/// `ray` with every −0.0 of its direction made +0.0: obvhs's reciprocal
+/// turns −0.0 into a large negative number, so a ray along `-Vec3::Y`,
+/// whose x and z are −0.0, missed every triangle below it.
 fn positive_zeros(ray: &Ray) -> Ray {
     Ray {
         direction: ray.direction + Vec3::ZERO,
         ..*ray
     }
+}
+
+/// The obvhs ray that traverses for `ray`: started [`SHIFT`] back.
+fn traversal_ray(ray: &Ray) -> ObRay {
+    ObRay::new(
+        (ray.origin - ray.direction * SHIFT).into(),
+        ray.direction.into(),
+        ray.t_min + SHIFT,
+        ray.t_max + SHIFT,
+    )
 }
 
 fn valid(ray: &Ray) -> bool {

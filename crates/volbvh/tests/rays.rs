@@ -353,3 +353,57 @@ fn negative_zero_directions_hit() {
         assert!(scene.occluded(&Ray::new(o, d)), "{o} along {d}: not occluded");
     }
 }
+
+/// Hits closer than 1e-4 to the origin count (obvhs's node test drops
+/// boxes ending within t < 1e-4): from 1e-7 above a floor, and in a scene
+/// 1e-4 across, where an occluder between two points must block them.
+#[test]
+fn hits_near_the_origin_and_in_tiny_scenes_count() {
+    let floor = [
+        [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+        ],
+        [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ],
+    ];
+    let wall = [
+        [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(0.0, 1.0, 1.0),
+        ],
+        [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(0.0, 1.0, 1.0),
+            Vec3::new(0.0, 0.0, 1.0),
+        ],
+    ];
+    let scene = RayScene::from_triangles([floor.to_vec(), wall.to_vec()].concat());
+    for h in [1e-7f32, 1e-6, 1e-5, 1e-4, 1e-3, 0.1] {
+        let hit = scene.intersect(&Ray::new(Vec3::new(0.5, 0.6, h), Vec3::new(0.0, 0.0, -1.0)));
+        let t = hit.unwrap_or_else(|| panic!("missed the floor from {h} above")).t;
+        assert!((t - h).abs() <= h * 1e-3 + 1e-9, "t {t} from {h} above");
+        assert!(scene.occluded(&Ray::new(Vec3::new(0.5, 0.6, h), Vec3::new(0.0, 0.0, -1.0))));
+    }
+    for k in [1e-4f32, 1e-6] {
+        let tiny: Vec<[Vec3; 3]> = [floor.to_vec(), wall.to_vec()]
+            .concat()
+            .into_iter()
+            .map(|t| t.map(|v| v * k))
+            .collect();
+        let scene = RayScene::from_triangles(tiny);
+        // Two points on either side of the wall x = 0.
+        let (a, b) = (Vec3::new(-0.5, 0.5, 0.5) * k, Vec3::new(0.5, 0.5, 0.5) * k);
+        assert!(
+            scene.occluded(&Ray::segment(a, b, 1e-4)),
+            "scale {k}: the wall does not block"
+        );
+        let hit = scene.intersect(&Ray::new(a, b - a)).expect("hits the wall");
+        assert!((hit.t - 0.5).abs() < 1e-4, "scale {k}: t {}", hit.t);
+    }
+}
