@@ -1,11 +1,11 @@
 //! The solver against the independent Monte Carlo reference
 //! (`xtask::reference`, `hrsolver::montecarlo`) on a floor meeting a wall
-//! under a point light (no patches: the vertices are the eight corners):
-//! at the vertices away from the contact edge they
-//! agree to within the reference's noise. At the contact edge the solver is
-//! brighter: its final gather weighs the wall by its elements' mean
-//! radiosity, while the strip of wall the corner mostly sees is darker
-//! (measured 19–27% above the reference here; docs/trade.md).
+//! under a point light (no patches: the vertices are the eight corners),
+//! final-gathered at the vertices. Away from the contact edge they agree
+//! to within the reference's noise. On the contact edge the final gather
+//! once weighed the wall by its elements' mean radiosity, while the strip
+//! of wall the corner mostly sees is darker: 18–27% too bright. Near,
+//! small sources are now resolved locally (`Solver::gather_chain`): 3–6%.
 
 mod common;
 

@@ -97,6 +97,25 @@ pub fn plan(
     force: Option<Representation>,
     chart_cache: Option<ChartCache>,
 ) -> Result<Option<LightMapPlan>> {
+    plan_with_progress(
+        scene,
+        clusters,
+        sol,
+        force,
+        chart_cache,
+        &indicatif::ProgressBar::hidden(),
+    )
+}
+
+/// [`plan`], counting the charted mesh surfaces on `progress`.
+pub fn plan_with_progress(
+    scene: &Scene,
+    clusters: &[FaceClusters],
+    sol: &Solution,
+    force: Option<Representation>,
+    chart_cache: Option<ChartCache>,
+    progress: &indicatif::ProgressBar,
+) -> Result<Option<LightMapPlan>> {
     let st = &scene.settings;
     let global = force.unwrap_or(st.representation);
     let n = sol.placed.len();
@@ -190,9 +209,11 @@ pub fn plan(
         }
     }
     use rayon::prelude::*;
+    progress.set_length(keys.len() as u64);
     let charted: Vec<(Vec<atlas::Chart>, bool)> = keys
         .par_iter()
         .map(|&(m, surf)| {
+            let _tick = Tick(progress);
             let mesh = &scene.meshes[m as usize];
             let fc = &clusters[m as usize];
             let l = atlas::ChartLimits {
@@ -276,6 +297,15 @@ pub fn plan(
         stats,
         chart_reuse,
     }))
+}
+
+/// Advances a progress bar by one when dropped (on every return path).
+struct Tick<'a>(&'a indicatif::ProgressBar);
+
+impl Drop for Tick<'_> {
+    fn drop(&mut self) {
+        self.0.inc(1);
+    }
 }
 
 /// Seams of the light-mapped surfaces: every edge shared by two faces of

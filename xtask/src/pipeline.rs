@@ -806,15 +806,27 @@ pub fn bake_with(
         report.stage_peak_bytes.push((Stage::Solve, peak_memory().unwrap_or(0)));
         report.solve = Some(stats);
         if until >= Stage::Output {
-            let pb = spinner("output: representation, atlas, light maps, baked.glb", quiet);
+            let bar = if quiet {
+                ProgressBar::hidden()
+            } else {
+                ProgressBar::new(0)
+            };
+            bar.set_style(
+                ProgressStyle::with_template("charts [{bar:40}] {pos}/{len} surfaces, ETA {eta}")
+                    .unwrap()
+                    .progress_chars("=> "),
+            );
             let chart_cache = keys.as_ref().map(|k| (&cache, k.meshes.as_slice()));
-            let mut plan = crate::lightmaps::plan(
+            let mut plan = crate::lightmaps::plan_with_progress(
                 &baked.scene,
                 &baked.clusters,
                 &solution,
                 opts.representation,
                 chart_cache,
+                &bar,
             )?;
+            bar.finish_and_clear();
+            let pb = spinner("output: light maps, baked.glb, preview", quiet);
             if let (Some(p), true) = (&plan, caching) {
                 let (n, r) = p.chart_reuse;
                 let outcome = if r == n { Outcome::Reused } else { Outcome::Computed };

@@ -2348,52 +2348,160 @@ impl<'a> Solver<'a> {
                         }
                     }
                 }
-                let mut irr = [DVec3::ZERO; 3];
-                let mut rays = 0u64;
-                while e != NONE {
-                    let (start, list) = &links_in;
-                    for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
-                        let l = &self.links[link_ids[li as usize] as usize];
-                        let (m, r) = self.point_transfer(l.src, y, n, samples, vis);
-                        rays += r;
-                        let b = self.source_radiosity(l.src, e);
-                        irr[0] += m * b.x;
-                        irr[1] += m * b.y;
-                        irr[2] += m * b.z;
-                    }
-                    let (start, list) = &lights_in;
-                    for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
-                        let light = &self.lights[self.light_links[li as usize].light as usize];
-                        // Only the sky varies between samples.
-                        let k_max = if matches!(light, LightInput::Sky { .. }) {
-                            samples
-                        } else {
-                            1
-                        };
-                        let mut sum = [DVec3::ZERO; 3];
-                        for k in 0..k_max {
-                            let h = crate::sampling::halton4(k as u64);
-                            if let Some((strength, dir, to)) = self.light_sample(light, y, Some(n), h, 0.0) {
-                                rays += 1;
-                                if vis.visible(y, to) {
-                                    for c in 0..3 {
-                                        sum[c] += dir * strength[c];
-                                    }
-                                }
-                            }
-                        }
-                        for c in 0..3 {
-                            irr[c] += sum[c] / k_max as f64;
-                        }
-                    }
-                    e = self.elements[e as usize].parent;
-                }
+                let index = GatherIndex {
+                    links_in: &links_in,
+                    link_ids: &link_ids,
+                    lights_in: &lights_in,
+                };
+                let (irr, rays) = self.gather_chain(e, y, n, samples, vis, &index, LOCAL_LEVELS);
                 let h = DVec3::new(n.dot(irr[0]).max(0.0), n.dot(irr[1]).max(0.0), n.dot(irr[2]).max(0.0));
                 (surf.emission + surf.reflectance * h, rays)
             })
             .collect();
         let rays = results.iter().map(|r| r.1).sum();
         (results.into_iter().map(|r| r.0).collect(), rays)
+    }
+
+    /// The irradiance vectors (per channel) at point `y` (normal `n`) from
+    /// every link and light link into `e` and its ancestors. With `local`,
+    /// a source near `y` (closer than twice its radius) of at most
+    /// [`Solver::LOCAL_SOURCE_FACES`] faces is not taken at its mean
+    /// radiosity: each face is cut into pieces that shrink towards `y`, each weighted by its
+    /// exact form factor from `y` and lit by a gather of its own at its
+    /// centre (one level: constant sources there). At a contact edge the
+    /// strip of the neighbour that `y` mostly sees is darker than the
+    /// neighbour's mean, and the mean made such vertices 18–27% too bright
+    /// against the Monte Carlo reference; resolved one level deep they are
+    /// 3–6% bright, two levels 0–2% at about ten times the cost
+    /// (`tests/tests/reference.rs`). One level doubles the final gather's
+    /// time on the Cornell box.
+    #[allow(clippy::too_many_arguments)]
+    fn gather_chain(
+        &self,
+        mut e: u32,
+        y: DVec3,
+        n: DVec3,
+        samples: usize,
+        vis: &impl Visibility,
+        index: &GatherIndex,
+        local: u32,
+    ) -> ([DVec3; 3], u64) {
+        let mut irr = [DVec3::ZERO; 3];
+        let mut rays = 0u64;
+        while e != NONE {
+            let (start, list) = index.links_in;
+            for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
+                let l = &self.links[index.link_ids[li as usize] as usize];
+                if local > 0 {
+                    if let Some((g, r)) = self.local_source(l.src, y, n, samples, vis, index, local - 1) {
+                        rays += r;
+                        for c in 0..3 {
+                            irr[c] += g[c];
+                        }
+                        continue;
+                    }
+                }
+                let (m, r) = self.point_transfer(l.src, y, n, samples, vis);
+                rays += r;
+                let b = self.source_radiosity(l.src, e);
+                irr[0] += m * b.x;
+                irr[1] += m * b.y;
+                irr[2] += m * b.z;
+            }
+            let (start, list) = index.lights_in;
+            for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
+                let light = &self.lights[self.light_links[li as usize].light as usize];
+                // Only the sky varies between samples.
+                let k_max = if matches!(light, LightInput::Sky { .. }) {
+                    samples
+                } else {
+                    1
+                };
+                let mut sum = [DVec3::ZERO; 3];
+                for k in 0..k_max {
+                    let h = crate::sampling::halton4(k as u64);
+                    if let Some((strength, dir, to)) = self.light_sample(light, y, Some(n), h, 0.0) {
+                        rays += 1;
+                        if vis.visible(y, to) {
+                            for c in 0..3 {
+                                sum[c] += dir * strength[c];
+                            }
+                        }
+                    }
+                }
+                for c in 0..3 {
+                    irr[c] += sum[c] / k_max as f64;
+                }
+            }
+            e = self.elements[e as usize].parent;
+        }
+        (irr, rays)
+    }
+
+    /// Most faces a near source may have for [`Solver::gather_chain`]'s
+    /// local treatment.
+    const LOCAL_SOURCE_FACES: usize = 8;
+
+    /// A near, small source's irradiance vectors at `y` with its radiosity
+    /// resolved locally (see [`Solver::gather_chain`]); `None` when `src`
+    /// is not such a source.
+    #[allow(clippy::too_many_arguments)]
+    fn local_source(
+        &self,
+        src: u32,
+        y: DVec3,
+        n: DVec3,
+        samples: usize,
+        vis: &impl Visibility,
+        index: &GatherIndex,
+        local: u32,
+    ) -> Option<([DVec3; 3], u64)> {
+        let s = &self.elements[src as usize];
+        if s.is_volume() || (s.centre - y).length() >= 2.0 * s.radius {
+            return None;
+        }
+        let surface = s.surface()?;
+        let polys = self.source_faces(src)?;
+        if polys.len() > Self::LOCAL_SOURCE_FACES {
+            return None;
+        }
+        let surf = &self.surfaces[surface as usize];
+        // The visible fraction, as point_transfer takes it.
+        let seen = (0..samples)
+            .filter(|&k| {
+                let h = crate::sampling::halton4(k as u64);
+                vis.visible(self.sample_point(src, h[0], h[1]), y)
+            })
+            .count();
+        let mut rays = samples as u64;
+        let frac = seen as f64 / samples as f64;
+        let mut out = [DVec3::ZERO; 3];
+        if frac == 0.0 {
+            return Some((out, rays));
+        }
+        let inner = (samples / 4).max(1);
+        for poly in &polys {
+            for piece in pieces_toward(poly, y) {
+                let phi = clipped_irradiance_vector(y, n, &piece);
+                if phi == DVec3::ZERO {
+                    continue;
+                }
+                let x = piece.vertices.iter().sum::<DVec3>() / piece.vertices.len() as f64;
+                let (irr, r) = self.gather_chain(src, x, piece.normal, inner, vis, index, local);
+                rays += r;
+                let nx = piece.normal;
+                let h = DVec3::new(
+                    nx.dot(irr[0]).max(0.0),
+                    nx.dot(irr[1]).max(0.0),
+                    nx.dot(irr[2]).max(0.0),
+                );
+                let b = surf.emission + surf.reflectance * h;
+                for c in 0..3 {
+                    out[c] += phi * (b[c] * frac);
+                }
+            }
+        }
+        Some((out, rays))
     }
 
     /// The irradiance vector at point `y` (normal `n`) per unit radiosity
@@ -2489,4 +2597,44 @@ impl<'a> Solver<'a> {
     pub fn element_count(&self) -> usize {
         self.elements.len()
     }
+}
+
+/// Levels of local source treatment in the final gather (see
+/// `Solver::gather_chain`).
+const LOCAL_LEVELS: u32 = 1;
+
+/// The incoming links and light links per element, for the final gather.
+struct GatherIndex<'a> {
+    /// CSR over elements: (start, link positions).
+    links_in: &'a (Vec<u32>, Vec<u32>),
+    /// Link positions → link indices (self-links left out).
+    link_ids: &'a [u32],
+    /// CSR over elements of light links.
+    lights_in: &'a (Vec<u32>, Vec<u32>),
+}
+
+/// A triangle cut into pieces that shrink towards `y`: a piece whose
+/// centre is nearer `y` than twice its radius is cut into four by its edge
+/// midpoints, up to six times (at most about 4 + 3·6 pieces near an edge or
+/// corner; other polygons are returned whole).
+fn pieces_toward(p: &Polygon, y: DVec3) -> Vec<Polygon> {
+    fn go(t: [DVec3; 3], y: DVec3, depth: u32, out: &mut Vec<Polygon>) {
+        let c = (t[0] + t[1] + t[2]) / 3.0;
+        let r = t.iter().map(|v| (*v - c).length()).fold(0.0, f64::max);
+        if depth < 6 && (c - y).length() < 2.0 * r {
+            let [a, b, cc] = t;
+            let (ab, bc, ca) = ((a + b) * 0.5, (b + cc) * 0.5, (cc + a) * 0.5);
+            for q in [[a, ab, ca], [ab, b, bc], [ca, bc, cc], [ab, bc, ca]] {
+                go(q, y, depth + 1, out);
+            }
+        } else if let Some(q) = Polygon::new(t.to_vec()) {
+            out.push(q);
+        }
+    }
+    if p.vertices.len() != 3 {
+        return vec![p.clone()];
+    }
+    let mut out = Vec::new();
+    go([p.vertices[0], p.vertices[1], p.vertices[2]], y, 0, &mut out);
+    out
 }
