@@ -103,6 +103,34 @@ pub enum LightInput {
     },
 }
 
+impl LightInput {
+    /// A spot light's fall-off towards a point in unit direction `to_light`
+    /// from it (1 inside the inner cone, 0 outside the outer, squared
+    /// linear in the cosine between); 1 for every other light.
+    pub fn falloff(&self, to_light: DVec3) -> f64 {
+        match *self {
+            LightInput::Spot {
+                direction,
+                inner_cone,
+                outer_cone,
+                ..
+            } => {
+                let c = direction.dot(-to_light);
+                let (ci, co) = (inner_cone.cos(), outer_cone.cos());
+                let t = if ci > co {
+                    ((c - co) / (ci - co)).clamp(0.0, 1.0)
+                } else if c >= co {
+                    1.0
+                } else {
+                    0.0
+                };
+                t * t
+            }
+            _ => 1.0,
+        }
+    }
+}
+
 /// A child of a volume cluster: another volume cluster or a surface.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum VolumeChild {
@@ -1450,26 +1478,7 @@ impl<'a> Solver<'a> {
                 let d = position - y;
                 let d2 = d.length_squared() + disk;
                 let dir = d.normalize_or_zero();
-                let falloff = match *light {
-                    LightInput::Spot {
-                        direction,
-                        inner_cone,
-                        outer_cone,
-                        ..
-                    } => {
-                        let c = direction.dot(-dir);
-                        let (ci, co) = (inner_cone.cos(), outer_cone.cos());
-                        let t = if ci > co {
-                            ((c - co) / (ci - co)).clamp(0.0, 1.0)
-                        } else if c >= co {
-                            1.0
-                        } else {
-                            0.0
-                        };
-                        t * t
-                    }
-                    _ => 1.0,
-                };
+                let falloff = light.falloff(dir);
                 (falloff > 0.0 && d2 > 0.0 && faces(dir)).then(|| (intensity * (falloff / d2), dir, position))
             }
             LightInput::Directional { direction, irradiance } => {

@@ -1,7 +1,7 @@
 //! An independent reference: radiosity at points by Monte Carlo path
 //! tracing, sharing no code with the hierarchical solver (no elements,
-//! links, transfers or push-pull), only the scene's definition of its
-//! lights. It is the ground truth `cargo xtask trade` measures the solver
+//! links, transfers or push-pull), only the definition of its lights
+//! ([`LightInput::falloff`]). It is the ground truth `cargo xtask trade` measures the solver
 //! against.
 //!
 //! At a point x with normal n, reflectance ρ and emitted exitance E,
@@ -225,26 +225,7 @@ fn direct(p: DVec3, n: DVec3, lights: &[LightInput], tracer: &impl Tracer, s: &M
                 if cos <= 0.0 || d2 <= 0.0 {
                     continue;
                 }
-                let falloff = match *l {
-                    LightInput::Spot {
-                        direction,
-                        inner_cone,
-                        outer_cone,
-                        ..
-                    } => {
-                        let c = direction.normalize_or_zero().dot(-dir);
-                        let (ci, co) = (inner_cone.cos(), outer_cone.cos());
-                        let t = if ci > co {
-                            ((c - co) / (ci - co)).clamp(0.0, 1.0)
-                        } else if c >= co {
-                            1.0
-                        } else {
-                            0.0
-                        };
-                        t * t
-                    }
-                    _ => 1.0,
-                };
+                let falloff = l.falloff(dir);
                 if falloff > 0.0 && tracer.visible(from, position) {
                     e += intensity * (falloff * cos / d2);
                 }
