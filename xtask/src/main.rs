@@ -200,6 +200,9 @@ enum Command {
         /// Leave out the light-map density sweep.
         #[arg(long)]
         no_light_maps: bool,
+        /// Only redraw the plots from OUT/trade.json of an earlier run.
+        #[arg(long)]
+        replot: bool,
     },
     /// Re-render the golden images (`tests/goldens/`) that the tests compare against.
     Bless,
@@ -415,7 +418,13 @@ fn run() -> Result<()> {
             monte_carlo_paths,
             monte_carlo_points,
             no_light_maps,
+            replot,
         } => {
+            if replot {
+                xtask::trade::replot(&out)?;
+                outln!("redrew the plots in {}", out.display());
+                return Ok(());
+            }
             let opts = xtask::trade::TradeOptions {
                 reference_epsilon,
                 reference_final_gather,

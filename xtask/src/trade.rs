@@ -11,14 +11,14 @@
 
 use std::path::Path;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use plotters::prelude::*;
 use serde::Serialize;
 
 use crate::pipeline::{self, SceneSource, Stage};
 
 /// One point of the sweep and what it measured.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
 pub struct TradePoint {
     /// Final ε (relative).
     pub epsilon: f64,
@@ -50,7 +50,7 @@ pub struct TradePoint {
 }
 
 /// One light-map density and how well its maps hold the solution.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
 pub struct MapPoint {
     /// Texels per scene unit.
     pub density: f64,
@@ -71,7 +71,7 @@ pub struct MapPoint {
 }
 
 /// The Monte Carlo reference and the fine solve measured against it.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
 pub struct McSummary {
     /// Paths per vertex (each of two runs).
     pub paths: usize,
@@ -88,7 +88,7 @@ pub struct McSummary {
 }
 
 /// How the solver's error estimate follows the measured error.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
 pub struct EstimateSummary {
     /// Smallest estimate / measured ratio over the sweep.
     pub min_ratio: f64,
@@ -106,7 +106,7 @@ pub struct EstimateSummary {
 }
 
 /// The sweep and its reference.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
 pub struct Trade {
     /// The scene.
     pub scene: String,
@@ -324,6 +324,91 @@ pub fn run(scene: &str, o: &TradeOptions, out: &Path) -> Result<Trade> {
     Ok(trade)
 }
 
+/// Values 1, 2, 5 × 10ᵏ in [a, b] (1 to 9 × 10ᵏ within a single decade).
+fn nice_ticks(a: f64, b: f64) -> Vec<f64> {
+    let (ka, kb) = (a.log10().floor() as i32, b.log10().floor() as i32);
+    let steps: &[f64] = if ka == kb {
+        &[1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]
+    } else {
+        &[1.0, 2.0, 5.0]
+    };
+    let mut out = Vec::new();
+    for k in ka..=kb {
+        for m in steps {
+            let v = m * 10f64.powi(k);
+            if v >= a && v <= b {
+                out.push(v);
+            }
+        }
+    }
+    out
+}
+
+/// Hand-drawn ticks on a log y axis that holds fewer than two powers of
+/// ten (plotters labels only those): grey lines and labels at the left.
+fn hand_ticks<DB: DrawingBackend>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>,
+    (xa, xb): (f64, f64),
+    (ya, yb): (f64, f64),
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let decades = (ya.log10().ceil() as i32..=yb.log10().floor() as i32).count();
+    if decades >= 2 {
+        return Ok(());
+    }
+    let ticks = nice_ticks(ya, yb);
+    let grey = RGBColor(210, 210, 210);
+    chart
+        .draw_series(
+            ticks
+                .iter()
+                .map(|&v| PathElement::new(vec![(xa, v), (xb, v)], grey.stroke_width(1))),
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    chart
+        .draw_series(
+            ticks
+                .iter()
+                .map(|&v| Text::new(short(v), (xa, v), ("sans-serif", 13).into_font().color(&BLACK))),
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
+
+/// A plot label: three significant digits, no trailing zeros.
+fn short(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let digits = (2 - v.abs().log10().floor() as i32).max(0) as usize;
+    let s = format!("{v:.digits$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+/// Rewrites the plots of an earlier run from its `trade.json` in `out`.
+pub fn replot(out: &Path) -> Result<()> {
+    let path = out.join("trade.json");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let trade: Trade = serde_json::from_str(&text).with_context(|| path.display().to_string())?;
+    for (file, what) in [
+        ("error-vs-time.svg", Plot::Error),
+        ("memory-vs-time.svg", Plot::Memory),
+        ("estimate-vs-error.svg", Plot::Estimate),
+    ] {
+        plot(&trade, what, &out.join(file))?;
+    }
+    if !trade.light_maps.is_empty() {
+        plot_maps(&trade, &out.join("lightmap-error-vs-texels.svg"))?;
+    }
+    Ok(())
+}
+
 /// Ratios and rank correlation of estimate against measured error.
 fn estimate_summary(points: &[TradePoint]) -> EstimateSummary {
     let ratios: Vec<f64> = points
@@ -465,9 +550,13 @@ fn plot_maps(trade: &Trade, path: &Path) -> Result<()> {
             .build_cartesian_2d((x0 * 0.8..x1 * 1.25).log_scale(), (y0 * 0.8..y1 * 1.25).log_scale())?;
         chart
             .configure_mesh()
+            .y_labels(8)
+            .y_label_formatter(&|v| short(*v))
+            .x_label_formatter(&|v| short(*v))
             .x_desc("texels (all pages)")
             .y_desc("relative RMS of the maps vs the solution (%)")
             .draw()?;
+        hand_ticks(&mut chart, (x0 * 0.8, x1 * 1.25), (y0 * 0.8, y1 * 1.25))?;
         let c = RGBColor(120, 60, 170);
         chart.draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))?;
         chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 4, c.filled())))?;
@@ -532,7 +621,15 @@ fn plot(trade: &Trade, what: Plot, path: &Path) -> Result<()> {
                 .x_label_area_size(40)
                 .y_label_area_size(60)
                 .build_cartesian_2d((x0 * 0.8..x1 * 1.25).log_scale(), (y0 * 0.8..y1 * 1.25).log_scale())?;
-            chart.configure_mesh().x_desc(xlabel).y_desc(ylabel).draw()?;
+            chart
+                .configure_mesh()
+                .x_desc(xlabel)
+                .y_desc(ylabel)
+                .y_labels(8)
+                .y_label_formatter(&|v| short(*v))
+                .x_label_formatter(&|v| short(*v))
+                .draw()?;
+            hand_ticks(&mut chart, (x0 * 0.8, x1 * 1.25), (y0 * 0.8, y1 * 1.25))?;
             let series: [(usize, usize, RGBColor, &str); 3] = [
                 (4, 0, RGBColor(200, 80, 30), "4 samples per link"),
                 (16, 0, RGBColor(30, 90, 200), "16 samples per link"),
