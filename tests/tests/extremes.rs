@@ -26,8 +26,9 @@ fn out_dir(tag: &str) -> PathBuf {
     d
 }
 
-/// Bakes `dir/scene.toml` and returns the baked meshes.
-fn bake_dir(dir: &Path) -> Vec<lightbake::BakedMesh> {
+/// Bakes `dir/scene.toml` into `dir/out`; returns the bake read back and
+/// that folder.
+fn bake_scene(dir: &Path) -> (lightbake::BakedScene, PathBuf) {
     let out = dir.join("out");
     bake(
         &SceneSource::File(dir.join("scene.toml")),
@@ -38,6 +39,12 @@ fn bake_dir(dir: &Path) -> Vec<lightbake::BakedMesh> {
     )
     .unwrap();
     let baked = lightbake::read_scene_glb(&std::fs::read(out.join("baked.glb")).unwrap()).unwrap();
+    (baked, out)
+}
+
+/// Bakes `dir/scene.toml` and returns the baked meshes.
+fn bake_dir(dir: &Path) -> Vec<lightbake::BakedMesh> {
+    let (baked, _) = bake_scene(dir);
     for m in &baked.meshes {
         for b in &m.radiosity {
             assert!(
@@ -197,9 +204,17 @@ fn a_thousand_overlapping_coplanar_faces_are_lit_like_one() {
 
 /// A closed box [-1, 1]³ facing inwards, every wall of reflectance `rho`
 /// emitting radiance `e`, under `scale`; `slivers` cuts a sliver of
-/// aspect about 1e5 into every wall. Returns the bake's meshes and light
-/// maps (representation `repr`).
-fn furnace(tag: &str, scale: f64, rho: f64, e: f64, slivers: bool, repr: &str, extra: &str) -> lightbake::BakedScene {
+/// aspect about 1e5 into every wall. Returns the bake (representation
+/// `repr`) and its output folder.
+fn furnace(
+    tag: &str,
+    scale: f64,
+    rho: f64,
+    e: f64,
+    slivers: bool,
+    repr: &str,
+    extra: &str,
+) -> (lightbake::BakedScene, PathBuf) {
     let dir = out_dir(tag);
     let mut obj = String::from("mtllib box.mtl\no box\nusemtl glow\n");
     let mut n = 0u32;
@@ -243,21 +258,12 @@ fn furnace(tag: &str, scale: f64, rho: f64, e: f64, slivers: bool, repr: &str, e
         ),
     )
     .unwrap();
-    let out = dir.join("out");
-    bake(
-        &SceneSource::File(dir.join("scene.toml")),
-        Stage::Output,
-        true,
-        None,
-        &out,
-    )
-    .unwrap();
-    lightbake::read_scene_glb(&std::fs::read(out.join("baked.glb")).unwrap()).unwrap()
+    bake_scene(&dir)
 }
 
 /// The largest relative deviation of any vertex's radiosity (and, when
 /// light-mapped, any covered texel's, from the linear EXR) from `want`.
-fn worst_deviation(baked: &lightbake::BakedScene, dir_tag: &str, want: f64) -> f64 {
+fn worst_deviation(baked: &lightbake::BakedScene, out: &Path, dir_tag: &str, want: f64) -> f64 {
     let mut worst = 0.0f64;
     for m in &baked.meshes {
         for b in &m.radiosity {
@@ -268,9 +274,8 @@ fn worst_deviation(baked: &lightbake::BakedScene, dir_tag: &str, want: f64) -> f
             worst = worst.max((luminance(b) - want).abs() / want);
         }
     }
-    let pages = std::env::temp_dir().join(format!("bake-adversarial-{dir_tag}-{}", std::process::id()));
     for p in 0..baked.light_maps.len() {
-        let exr = image::open(pages.join("out").join(format!("lightmap-{p}.exr")))
+        let exr = image::open(out.join(format!("lightmap-{p}.exr")))
             .unwrap()
             .into_rgb32f();
         for px in exr.pixels() {
@@ -301,9 +306,9 @@ fn a_glowing_closed_box_is_exact_at_every_scale_reflectance_and_emission() {
     ];
     for (tag, scale, rho, e, slivers, bound) in cases {
         let want = pi * e / (1.0 - rho);
-        let baked = furnace(tag, scale, rho, e, slivers, "lightmap", "");
+        let (baked, out) = furnace(tag, scale, rho, e, slivers, "lightmap", "");
         assert!(!baked.light_maps.is_empty(), "{tag}: light-mapped");
-        let worst = worst_deviation(&baked, tag, want);
+        let worst = worst_deviation(&baked, &out, tag, want);
         println!(
             "{tag}: B = {want:e}, worst vertex or texel off by {:.4}%",
             worst * 100.0
@@ -322,8 +327,8 @@ fn light_maps_at_extreme_densities_stay_valid() {
         ("density-tiny", "lightmap_density = 1.0\n"),
         ("density-huge", "lightmap_density = 3000.0\nlightmap_max_page = 512\n"),
     ] {
-        let baked = furnace(tag, 1.0, 0.5, 1.0, false, "lightmap", extra);
-        let worst = worst_deviation(&baked, tag, want);
+        let (baked, out) = furnace(tag, 1.0, 0.5, 1.0, false, "lightmap", extra);
+        let worst = worst_deviation(&baked, &out, tag, want);
         println!(
             "{tag}: {} pages, worst off by {:.4}%",
             baked.light_maps.len(),
