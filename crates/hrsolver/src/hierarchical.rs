@@ -2475,15 +2475,8 @@ impl<'a> Solver<'a> {
             return None;
         }
         let surf = &self.surfaces[surface as usize];
-        // The visible fraction, as point_transfer takes it.
-        let seen = (0..samples)
-            .filter(|&k| {
-                let h = crate::sampling::halton4(k as u64);
-                vis.visible(self.sample_point(src, h[0], h[1]), y)
-            })
-            .count();
+        let frac = self.visible_fraction(src, y, samples, vis);
         let mut rays = samples as u64;
-        let frac = seen as f64 / samples as f64;
         let mut out = [DVec3::ZERO; 3];
         if frac == 0.0 {
             return Some((out, rays));
@@ -2513,6 +2506,17 @@ impl<'a> Solver<'a> {
         Some((out, rays))
     }
 
+    /// The share of `samples` Halton points on `src` that `y` sees (one ray each).
+    fn visible_fraction(&self, src: u32, y: DVec3, samples: usize, vis: &impl Visibility) -> f64 {
+        let seen = (0..samples)
+            .filter(|&k| {
+                let h = crate::sampling::halton4(k as u64);
+                vis.visible(self.sample_point(src, h[0], h[1]), y)
+            })
+            .count();
+        seen as f64 / samples as f64
+    }
+
     /// The irradiance vector at point `y` (normal `n`) per unit radiosity
     /// of `src`, with `samples` rays: exact in the source (clipped polygon
     /// irradiance vectors, times the visible fraction) for sources of at
@@ -2528,13 +2532,7 @@ impl<'a> Solver<'a> {
                 if phi == DVec3::ZERO {
                     return (DVec3::ZERO, 0);
                 }
-                let seen = (0..samples)
-                    .filter(|&k| {
-                        let h = crate::sampling::halton4(k as u64);
-                        vis.visible(self.sample_point(src, h[0], h[1]), y)
-                    })
-                    .count();
-                return (phi * (seen as f64 / samples as f64), samples as u64);
+                return (phi * self.visible_fraction(src, y, samples, vis), samples as u64);
             }
         }
         let reg = s.area / samples as f64;
