@@ -35,7 +35,7 @@ impl<'a> SceneTracer<'a> {
             let inst = &scene.instances[i];
             let mesh = &scene.meshes[inst.mesh as usize];
             for (t, &m) in mesh.triangles.iter().zip(&mesh.material_ids) {
-                let e = scene.materials[m as usize].emission.as_dvec3();
+                let (_, e) = crate::solve::surface_material(scene, inst, m);
                 if e.max_element() > 0.0 {
                     emitters.push(Emitter {
                         corners: t.map(|v| {
@@ -43,7 +43,7 @@ impl<'a> SceneTracer<'a> {
                                 .transform_point3(mesh.positions[v as usize])
                                 .as_dvec3()
                         }),
-                        exitance: e * std::f64::consts::PI,
+                        exitance: e,
                     });
                 }
             }
@@ -67,10 +67,8 @@ impl<'a> SceneTracer<'a> {
                 .as_dvec3()
         });
         let normal = (w[1] - w[0]).cross(w[2] - w[0]).normalize_or_zero();
-        let m = &self.scene.materials[mesh.material_ids[triangle as usize] as usize];
-        let rho = (m.diffuse.as_dvec3() * inst.overrides.reflectance_scale as f64)
-            .min(DVec3::splat(scene::MAX_REFLECTANCE as f64));
-        (normal, rho, m.emission.as_dvec3() * std::f64::consts::PI)
+        let (rho, emission) = crate::solve::surface_material(self.scene, inst, mesh.material_ids[triangle as usize]);
+        (normal, rho, emission)
     }
 }
 
@@ -204,7 +202,7 @@ pub fn build(
         seed,
         ..Default::default()
     };
-    let lights = crate::solve::light_inputs_of(scene);
+    let lights = crate::solve::light_inputs(scene);
     let a = radiosity_at(&points, &lights, &tracer, &settings(1));
     let b = radiosity_at(&points, &lights, &tracer, &settings(2));
     let mean_of = |x: &DVec3| x.element_sum() / 3.0;

@@ -120,13 +120,20 @@ fn placed_surfaces(scene: &Scene, clusters: &[FaceClusters]) -> Vec<(usize, usiz
     out
 }
 
-/// The scene's point, spot and directional lights and sky as the solver's
-/// (and the Monte Carlo reference's) light inputs.
-pub fn light_inputs_of(scene: &Scene) -> Vec<LightInput> {
-    light_inputs(scene)
+/// What the solver (and the Monte Carlo reference) takes from material
+/// `material` on instance `inst`: diffuse reflectance times the object's
+/// reflectance scale, at most [`scene::MAX_REFLECTANCE`], and emitted
+/// exitance (π × emitted radiance).
+pub fn surface_material(scene: &Scene, inst: &scene::Instance, material: u32) -> (DVec3, DVec3) {
+    let m = &scene.materials[material as usize];
+    let rho = (m.diffuse.as_dvec3() * inst.overrides.reflectance_scale as f64)
+        .min(DVec3::splat(scene::MAX_REFLECTANCE as f64));
+    (rho, m.emission.as_dvec3() * std::f64::consts::PI)
 }
 
-fn light_inputs(scene: &Scene) -> Vec<LightInput> {
+/// The scene's point, spot and directional lights and sky as the solver's
+/// (and the Monte Carlo reference's) light inputs.
+pub fn light_inputs(scene: &Scene) -> Vec<LightInput> {
     let v = |x: glam::Vec3| x.as_dvec3();
     let mut out: Vec<LightInput> = scene
         .lights
@@ -382,16 +389,13 @@ pub fn solve(
         .map(|&(i, s)| {
             let inst = &scene.instances[i];
             let fc = &clusters[inst.mesh as usize];
-            let mat = &scene.materials[fc.surfaces[s].material as usize];
-            let rho = (mat.diffuse.as_dvec3() * inst.overrides.reflectance_scale as f64)
-                .min(DVec3::splat(scene::MAX_REFLECTANCE as f64));
+            let (reflectance, emission) = surface_material(scene, inst, fc.surfaces[s].material);
             SurfaceInput {
                 mesh: inst.mesh,
                 surface: s as u32,
                 world_from_object: DMat4::from_cols_array(&inst.world_from_object.to_cols_array().map(|x| x as f64)),
-                reflectance: rho,
-                // Emitted exitance is π × emitted radiance.
-                emission: mat.emission.as_dvec3() * std::f64::consts::PI,
+                reflectance,
+                emission,
             }
         })
         .collect();
