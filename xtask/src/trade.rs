@@ -344,6 +344,37 @@ fn nice_ticks(a: f64, b: f64) -> Vec<f64> {
     out
 }
 
+/// The charts `trade` draws: log-log, to SVG.
+type LogLogChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>;
+
+/// A log-log chart over the data range (x0..x1, y0..y1), padded, with its
+/// mesh, labels and (where plotters draws too few) hand ticks.
+fn log_log_chart<'a, 'b>(
+    root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    caption: String,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    (xdesc, ydesc): (&str, &str),
+) -> Result<LogLogChart<'a, 'b>> {
+    let (xs, ys) = ((x0 * 0.8, x1 * 1.25), (y0 * 0.8, y1 * 1.25));
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d((xs.0..xs.1).log_scale(), (ys.0..ys.1).log_scale())?;
+    chart
+        .configure_mesh()
+        .x_desc(xdesc)
+        .y_desc(ydesc)
+        .y_labels(8)
+        .y_label_formatter(&|v| short(*v))
+        .x_label_formatter(&|v| short(*v))
+        .draw()?;
+    hand_ticks(&mut chart, xs, ys)?;
+    Ok(chart)
+}
+
 /// Hand-drawn ticks on a log y axis that holds fewer than two powers of
 /// ten (plotters labels only those): grey lines and labels at the left.
 fn hand_ticks<DB: DrawingBackend>(
@@ -539,24 +570,13 @@ fn plot_maps(trade: &Trade, path: &Path) -> Result<()> {
         let (y0, y1) = pts
             .iter()
             .fold((f64::INFINITY, 0f64), |(a, b), p| (a.min(p.1), b.max(p.1)));
-        let mut chart = ChartBuilder::on(&root)
-            .caption(
-                format!("{}: light-map error against texels", trade.scene),
-                ("sans-serif", 18),
-            )
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d((x0 * 0.8..x1 * 1.25).log_scale(), (y0 * 0.8..y1 * 1.25).log_scale())?;
-        chart
-            .configure_mesh()
-            .y_labels(8)
-            .y_label_formatter(&|v| short(*v))
-            .x_label_formatter(&|v| short(*v))
-            .x_desc("texels (all pages)")
-            .y_desc("relative RMS of the maps vs the solution (%)")
-            .draw()?;
-        hand_ticks(&mut chart, (x0 * 0.8, x1 * 1.25), (y0 * 0.8, y1 * 1.25))?;
+        let mut chart = log_log_chart(
+            &root,
+            format!("{}: light-map error against texels", trade.scene),
+            (x0, x1),
+            (y0, y1),
+            ("texels (all pages)", "relative RMS of the maps vs the solution (%)"),
+        )?;
         let c = RGBColor(120, 60, 170);
         chart.draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))?;
         chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 4, c.filled())))?;
@@ -615,21 +635,13 @@ fn plot(trade: &Trade, what: Plot, path: &Path) -> Result<()> {
                     xlabel_est.as_str(),
                 ),
             };
-            let mut chart = ChartBuilder::on(&root)
-                .caption(format!("{}: {title}", trade.scene), ("sans-serif", 18))
-                .margin(12)
-                .x_label_area_size(40)
-                .y_label_area_size(60)
-                .build_cartesian_2d((x0 * 0.8..x1 * 1.25).log_scale(), (y0 * 0.8..y1 * 1.25).log_scale())?;
-            chart
-                .configure_mesh()
-                .x_desc(xlabel)
-                .y_desc(ylabel)
-                .y_labels(8)
-                .y_label_formatter(&|v| short(*v))
-                .x_label_formatter(&|v| short(*v))
-                .draw()?;
-            hand_ticks(&mut chart, (x0 * 0.8, x1 * 1.25), (y0 * 0.8, y1 * 1.25))?;
+            let mut chart = log_log_chart(
+                &root,
+                format!("{}: {title}", trade.scene),
+                (x0, x1),
+                (y0, y1),
+                (xlabel, ylabel),
+            )?;
             let series: [(usize, usize, RGBColor, &str); 3] = [
                 (4, 0, RGBColor(200, 80, 30), "4 samples per link"),
                 (16, 0, RGBColor(30, 90, 200), "16 samples per link"),
