@@ -107,8 +107,12 @@ pub struct RefPoint {
 /// The reference: values at sampled vertices and their own noise.
 #[derive(Clone, Debug)]
 pub struct McReference {
-    /// The sampled vertices.
+    /// The samples: vertices drawn by area, so a vertex with much area
+    /// may be drawn (and path-traced, with its own random stream) more
+    /// than once.
     pub points: Vec<RefPoint>,
+    /// Distinct vertices among them.
+    pub distinct: usize,
     /// Mean radiosity over them (area-weighted by the sampling).
     pub mean: f64,
     /// RMS of the reference's own noise relative to its mean (from two
@@ -166,7 +170,8 @@ pub fn build(
         }
     }
     let total: f64 = cands.iter().map(|c| c.2).sum();
-    anyhow::ensure!(total > 0.0 && n > 0, "no vertex with area to sample");
+    anyhow::ensure!(n > 0, "the Monte Carlo reference needs at least one point");
+    anyhow::ensure!(total > 0.0, "no vertex with area to sample");
     let step = total / n as f64;
     let mut picked = Vec::with_capacity(n);
     let (mut acc, mut next) = (0.0, step * 0.5);
@@ -217,7 +222,7 @@ pub fn build(
     // The averaged reference's noise is half the variance of one run's
     // difference: σ²(mean of two) = σ²(one)/2 = E[(a − b)²]/4.
     let noise = (diff2 / 4.0).sqrt() / mean.abs().max(f64::MIN_POSITIVE);
-    let points = keep
+    let points: Vec<RefPoint> = keep
         .into_iter()
         .zip(values)
         .map(|((mi, v), value)| RefPoint {
@@ -226,8 +231,14 @@ pub fn build(
             value,
         })
         .collect();
+    let distinct = points
+        .iter()
+        .map(|p| (p.mesh, p.key))
+        .collect::<std::collections::HashSet<_>>()
+        .len();
     Ok(McReference {
         points,
+        distinct,
         mean,
         noise,
         paths,

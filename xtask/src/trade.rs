@@ -75,8 +75,11 @@ pub struct MapPoint {
 pub struct McSummary {
     /// Paths per vertex (each of two runs).
     pub paths: usize,
-    /// Vertices sampled (by area).
+    /// Samples of the vertices (by area; a vertex may be drawn more than once).
     pub points: usize,
+    /// Distinct vertices among them.
+    #[serde(default)]
+    pub distinct_vertices: usize,
     /// The reference's own noise (relative RMS).
     pub noise: f64,
     /// Seconds.
@@ -182,6 +185,10 @@ fn solve_keep(
 /// meshes. With `mc_paths` > 0 every point is also measured against the
 /// Monte Carlo reference.
 pub fn run(scene: &str, o: &TradeOptions, out: &Path) -> Result<Trade> {
+    anyhow::ensure!(
+        o.mc_paths == 0 || o.mc_points > 0,
+        "--monte-carlo-points must be at least 1 (or --monte-carlo-paths 0 for no Monte Carlo reference)"
+    );
     let src = SceneSource::parse(scene)?;
     let (mut baked, _) = pipeline::bake(&src, Stage::Bvh, true, None, &out.join("work"))?;
     let (reference, ref_stats) = solve_once(&mut baked, o.reference_epsilon, 16, o.reference_final_gather)?;
@@ -202,8 +209,9 @@ pub fn run(scene: &str, o: &TradeOptions, out: &Path) -> Result<Trade> {
         let r = crate::reference::build(&baked.scene, rays, &inputs, o.mc_points, o.mc_paths)?;
         let (rms, mean_abs) = crate::reference::compare(&reference, &r)?;
         crate::outln!(
-            "Monte Carlo reference: {} vertices × {} paths × 2 runs, {:.1} s, own noise {:.2}% RMS; the fine solve against it: {:.2}% RMS, {:.2}% mean abs.",
+            "Monte Carlo reference: {} samples ({} distinct vertices) × {} paths × 2 runs, {:.1} s, own noise {:.2}% RMS; the fine solve against it: {:.2}% RMS, {:.2}% mean abs.",
             r.points.len(),
+            r.distinct,
             r.paths,
             r.seconds,
             r.noise * 100.0,
@@ -296,6 +304,7 @@ pub fn run(scene: &str, o: &TradeOptions, out: &Path) -> Result<Trade> {
         monte_carlo: mc.map(|(r, rms, mean_abs)| McSummary {
             paths: r.paths,
             points: r.points.len(),
+            distinct_vertices: r.distinct,
             noise: r.noise,
             seconds: r.seconds,
             fine_relative_rms: rms,
