@@ -165,3 +165,20 @@ fn damaged_cache_entries_are_recomputed_not_trusted() {
     assert_eq!(g, glb);
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn a_cache_path_that_is_a_file_bakes_without_a_cache() {
+    let d = dir("file");
+    let base = scene(&d, "base.toml", 278.0, "");
+    let not_a_folder = d.join("cache");
+    std::fs::write(&not_a_folder, b"someone's file").unwrap();
+    let (report, glb) = bake(&base, &d.join("out"), Some(&not_a_folder));
+    assert!(report.cache.is_empty(), "no cache was used: {:?}", report.cache);
+    assert_eq!(glb, clean(&base, "file"), "the bake is whole");
+    assert_eq!(
+        std::fs::read(&not_a_folder).unwrap(),
+        b"someone's file",
+        "the file is untouched"
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -647,15 +647,30 @@ pub fn bake_with(
     let t = Instant::now();
     remove_stale_temporaries(out);
     let cache = match &opts.cache {
-        Some(d) => {
-            remove_stale_temporaries(d);
-            for e in std::fs::read_dir(d).into_iter().flatten().flatten() {
-                if e.path().is_dir() {
-                    remove_stale_temporaries(&e.path());
-                }
-            }
-            Cache::at(d)
+        // A cache folder that cannot be made (a file in its place, no
+        // permission) turns caching off for this bake, with one warning.
+        Some(d) if d.exists() && !d.is_dir() => {
+            eprintln!(
+                "warning: cache {}: a file, not a folder; baking without a cache",
+                d.display()
+            );
+            Cache::off()
         }
+        Some(d) => match std::fs::create_dir_all(d) {
+            Err(e) => {
+                eprintln!("warning: cache {}: {e}; baking without a cache", d.display());
+                Cache::off()
+            }
+            Ok(()) => {
+                remove_stale_temporaries(d);
+                for e in std::fs::read_dir(d).into_iter().flatten().flatten() {
+                    if e.path().is_dir() {
+                        remove_stale_temporaries(&e.path());
+                    }
+                }
+                Cache::at(d)
+            }
+        },
         None => Cache::off(),
     };
     let caching = cache.dir().is_some();
