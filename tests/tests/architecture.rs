@@ -112,3 +112,48 @@ fn every_rust_file_opens_with_a_module_doc_and_no_test_is_ignored() {
     }
     assert!(bad.is_empty(), "{}", bad.join("\n"));
 }
+
+/// Every package `name` reaches through `Cargo.lock`, itself included.
+fn lock_closure(name: &str) -> BTreeSet<String> {
+    let lock: toml::Value =
+        toml::from_str(&std::fs::read_to_string(common::root().join("Cargo.lock")).unwrap()).unwrap();
+    let packages = lock["package"].as_array().unwrap();
+    let deps_of = |n: &str| -> Vec<String> {
+        packages
+            .iter()
+            .filter(|p| p["name"].as_str() == Some(n))
+            .flat_map(|p| {
+                p.get("dependencies")
+                    .and_then(|d| d.as_array())
+                    .cloned()
+                    .unwrap_or_default()
+            })
+            .map(|d| d.as_str().unwrap().split(' ').next().unwrap().to_string())
+            .collect()
+    };
+    let mut seen = BTreeSet::new();
+    let mut stack = vec![name.to_string()];
+    while let Some(n) = stack.pop() {
+        if seen.insert(n.clone()) {
+            stack.extend(deps_of(&n));
+        }
+    }
+    seen
+}
+
+#[test]
+fn the_bake_builds_without_a_window_system() {
+    // `cargo xtask bake` builds xtask: the viewer's window system (winit,
+    // X11, Wayland) is the `viewer` crate's alone.
+    let reach = lock_closure("xtask");
+    for windowing in ["winit", "x11rb", "wayland-client", "viewer"] {
+        assert!(
+            !reach.contains(windowing),
+            "xtask reaches {windowing} through Cargo.lock"
+        );
+    }
+    assert!(
+        lock_closure("viewer").contains("winit"),
+        "the closure walk finds nothing"
+    );
+}

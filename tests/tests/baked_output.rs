@@ -233,8 +233,7 @@ fn a_textured_bake_carries_its_base_texture_and_the_renderer_shows_it() {
     assert!(m.base_mean.iter().all(|&c| c > 0.0 && c < 1.0), "{:?}", m.base_mean);
     validate(&glb);
     // Rendered from above, the quad shows both checker colours.
-    let Ok(r) = xtask::render::renderer() else {
-        assert!(std::env::var_os("CI").is_none(), "CI must have a graphics adapter");
+    let Some(r) = render_gl11::expect_renderer(xtask::render::renderer()) else {
         return;
     };
     let gpu = r.upload(&baked).unwrap();

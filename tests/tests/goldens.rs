@@ -4,61 +4,82 @@
 //! `target/golden-failures/` and prints their paths; `cargo xtask bless`
 //! re-renders the goldens once a change is intended.
 //!
-//! Skips, saying why, only where no graphics adapter exists at all; under
-//! CI (`CI` set) it never skips: `.ci/run` installs lavapipe.
+//! The goldens are Vulkan renders (lavapipe in CI). Renders on the GL
+//! backend are held to them within [`GL_MEAN`], and the same scenes
+//! rendered by both backends in one process must agree within it too (see
+//! `docs/rendering.md`). Skips, saying why, only where no graphics adapter
+//! exists at all; under CI (`CI` set) it never skips unless
+//! `RENDER_ADAPTER_EXPECT=none` says there is none.
 
+use render_gl11::{FormatPolicy, Renderer};
 use xtask::goldens::{golden_path, render_golden, GOLDENS};
 
-/// Mean FLIP error allowed over the image.
+/// Mean FLIP error allowed over the image (Vulkan, against the goldens).
 const MEAN: f32 = 0.005;
-/// FLIP error allowed at the 99th percentile of pixels.
-const P99: f32 = 0.05;
+/// FLIP error allowed at the 99th percentile of pixels (Vulkan). Renders
+/// from lavapipe on two CPUs differed by one level on 4% of pixels, which
+/// put the edge of the Cornell lamp at 0.06.
+const P99: f32 = 0.08;
+/// Mean FLIP error allowed between a GL render and the Vulkan one.
+const GL_MEAN: f32 = 0.01;
 
 fn rgb(img: &image::RgbaImage) -> nv_flip::FlipImageRgb8 {
     let rgb = image::DynamicImage::ImageRgba8(img.clone()).into_rgb8();
     nv_flip::FlipImageRgb8::with_data(rgb.width(), rgb.height(), &rgb)
 }
 
+/// FLIP of `b` against reference `a`: the mean, the 99th percentile and the
+/// error map.
+fn flip(a: &image::RgbaImage, b: &image::RgbaImage) -> (f32, f32, nv_flip::FlipImageFloat) {
+    let error = nv_flip::flip(rgb(a), rgb(b), nv_flip::DEFAULT_PIXELS_PER_DEGREE);
+    let mut pool = nv_flip::FlipPool::from_image(&error);
+    (pool.mean(), pool.get_percentile(0.99, true), error)
+}
+
+/// Writes `actual` and the error map under `target/golden-failures/` and
+/// returns their paths.
+fn keep_failure(name: &str, actual: &image::RgbaImage, error: &nv_flip::FlipImageFloat) -> (String, String) {
+    let dir = xtask::workspace_root().join("target/golden-failures");
+    std::fs::create_dir_all(&dir).unwrap();
+    let actual_path = dir.join(format!("{name}-actual.png"));
+    let diff_path = dir.join(format!("{name}-flip.png"));
+    actual.save(&actual_path).unwrap();
+    let lut = error.apply_color_lut(&nv_flip::magma_lut());
+    image::RgbImage::from_raw(lut.width(), lut.height(), lut.to_vec())
+        .unwrap()
+        .save(&diff_path)
+        .unwrap();
+    (actual_path.display().to_string(), diff_path.display().to_string())
+}
+
 #[test]
 fn renders_match_the_golden_images() {
-    if let Err(e) = xtask::render::renderer() {
-        if std::env::var_os("CI").is_some() {
-            panic!("CI must have a graphics adapter (lavapipe from mesa-vulkan-drivers): {e}");
-        }
-        eprintln!("skipping the golden images: {e}");
+    let Some(r) = render_gl11::expect_renderer(xtask::render::renderer()) else {
         return;
-    }
-    let root = xtask::workspace_root();
+    };
+    let gl = r.backend() == wgpu::Backend::Gl;
+    let (mean_allowed, p99_allowed) = if gl { (GL_MEAN, 1.0) } else { (MEAN, P99) };
     let work = std::env::temp_dir().join(format!("goldens-{}", std::process::id()));
-    let failures_dir = root.join("target/golden-failures");
     let mut failures = Vec::new();
     for g in GOLDENS {
-        let actual = render_golden(g, &work).unwrap();
+        let actual = render_golden(g, &work, r).unwrap();
         let path = golden_path(g);
         let golden = image::open(&path)
             .unwrap_or_else(|e| panic!("{}: {e} (run `cargo xtask bless` to create it)", path.display()))
             .into_rgba8();
         assert_eq!(golden.dimensions(), actual.dimensions(), "{}: size changed", g.name);
-        let error = nv_flip::flip(rgb(&golden), rgb(&actual), nv_flip::DEFAULT_PIXELS_PER_DEGREE);
-        let mut pool = nv_flip::FlipPool::from_image(&error);
-        let (mean, p99) = (pool.mean(), pool.get_percentile(0.99, true));
-        eprintln!("{}: FLIP mean {mean:.5}, 99th percentile {p99:.5}", g.name);
-        if mean > MEAN || p99 > P99 {
-            std::fs::create_dir_all(&failures_dir).unwrap();
-            let actual_path = failures_dir.join(format!("{}-actual.png", g.name));
-            let diff_path = failures_dir.join(format!("{}-flip.png", g.name));
-            actual.save(&actual_path).unwrap();
-            let lut = error.apply_color_lut(&nv_flip::magma_lut());
-            image::RgbImage::from_raw(lut.width(), lut.height(), lut.to_vec())
-                .unwrap()
-                .save(&diff_path)
-                .unwrap();
+        let (mean, p99, error) = flip(&golden, &actual);
+        eprintln!(
+            "{} on {}: FLIP mean {mean:.5}, 99th percentile {p99:.5}",
+            g.name,
+            r.adapter_name()
+        );
+        if mean > mean_allowed || p99 > p99_allowed {
+            let (a, d) = keep_failure(g.name, &actual, &error);
             failures.push(format!(
-                "{}: FLIP mean {mean:.4} (allowed {MEAN}), p99 {p99:.4} (allowed {P99}); golden {}, actual {}, error map {}",
+                "{}: FLIP mean {mean:.4} (allowed {mean_allowed}), p99 {p99:.4} (allowed {p99_allowed}); golden {}, actual {a}, error map {d}",
                 g.name,
                 path.display(),
-                actual_path.display(),
-                diff_path.display()
             ));
         }
     }
@@ -67,17 +88,55 @@ fn renders_match_the_golden_images() {
 }
 
 #[test]
+fn gl_renders_match_vulkan_renders() {
+    // Both backends in one process, on the same bakes: the GL path (an
+    // 8-bit or sRGB target, radiance as f32 bits, depth through GL's
+    // [−1, 1] clip range) must show what the Vulkan path shows.
+    let vulkan = Renderer::new_on(wgpu::Backends::VULKAN, FormatPolicy::Native);
+    let gl = Renderer::new_on(wgpu::Backends::GL, FormatPolicy::Native);
+    let (vulkan, gl) = match (vulkan, gl) {
+        (Ok(v), Ok(g)) => (v, g),
+        (v, g) => {
+            let why = format!("Vulkan: {:?}; GL: {:?}", v.err(), g.err());
+            // Under CI both must exist, unless the run stands for a machine
+            // with one backend or none (RENDER_ADAPTER_EXPECT=gl or none).
+            let expect = std::env::var("RENDER_ADAPTER_EXPECT").ok();
+            if std::env::var_os("CI").is_some() && matches!(expect.as_deref(), None | Some("vulkan")) {
+                panic!("CI must have both backends (lavapipe and Mesa's EGL): {why}");
+            }
+            eprintln!("skipping: both backends are needed ({why})");
+            return;
+        }
+    };
+    let work = std::env::temp_dir().join(format!("goldens-gl-{}", std::process::id()));
+    let mut worst = 0.0f32;
+    for g in GOLDENS {
+        let a = render_golden(g, &work.join("vulkan"), &vulkan).unwrap();
+        let b = render_golden(g, &work.join("gl"), &gl).unwrap();
+        let (mean, p99, error) = flip(&a, &b);
+        eprintln!(
+            "{}: GL against Vulkan, FLIP mean {mean:.5}, 99th percentile {p99:.5}",
+            g.name
+        );
+        if mean > GL_MEAN {
+            let (a, d) = keep_failure(&format!("{}-gl", g.name), &b, &error);
+            panic!(
+                "{}: the GL render differs from the Vulkan one by FLIP mean {mean:.4} (allowed {GL_MEAN}); GL render {a}, error map {d}",
+                g.name
+            );
+        }
+        worst = worst.max(mean);
+    }
+    eprintln!("worst FLIP mean between GL and Vulkan: {worst:.5}");
+    let _ = std::fs::remove_dir_all(&work);
+}
+
+#[test]
 fn a_changed_render_fails_the_comparison() {
     // The thresholds must catch a visible change: the vertex-lit golden
     // against the specular one differs only where highlights are.
     let a = image::open(golden_path(&GOLDENS[0])).unwrap().into_rgba8();
     let b = image::open(golden_path(&GOLDENS[1])).unwrap().into_rgba8();
-    let error = nv_flip::flip(rgb(&a), rgb(&b), nv_flip::DEFAULT_PIXELS_PER_DEGREE);
-    let mut pool = nv_flip::FlipPool::from_image(&error);
-    assert!(
-        pool.mean() > MEAN || pool.get_percentile(0.99, true) > P99,
-        "mean {}, p99 {}",
-        pool.mean(),
-        pool.get_percentile(0.99, true)
-    );
+    let (mean, p99, _) = flip(&a, &b);
+    assert!(mean > MEAN || p99 > P99, "mean {mean}, p99 {p99}");
 }

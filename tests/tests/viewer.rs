@@ -18,6 +18,10 @@ fn skip_or_fail(why: &str) {
 #[test]
 fn the_viewer_shows_the_bake_in_a_window() {
     if let Err(e) = xtask::render::renderer() {
+        if std::env::var("RENDER_ADAPTER_EXPECT").as_deref() == Ok("none") {
+            eprintln!("skipping the viewer test: no adapter, as RENDER_ADAPTER_EXPECT=none says ({e})");
+            return;
+        }
         return skip_or_fail(&format!("no graphics adapter ({e})"));
     }
     let xvfb = Command::new("Xvfb")
@@ -39,7 +43,7 @@ fn the_viewer_shows_the_bake_in_a_window() {
     let dir = std::env::temp_dir().join(format!("viewer-{}", std::process::id()));
     let shot = dir.join("shot.png");
     let scene = xtask::workspace_root().join("fixtures/cornell-box/scene.toml");
-    let result = xtask::view::run(xtask::view::ViewOptions {
+    let result = viewer::run(viewer::ViewOptions {
         scene: xtask::pipeline::SceneSource::File(scene),
         out: dir.clone(),
         width: 320,

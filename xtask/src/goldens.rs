@@ -53,9 +53,9 @@ pub fn golden_path(g: &Golden) -> PathBuf {
         .join(format!("{}.png", g.name))
 }
 
-/// Bakes the golden's scene into `work` and renders it (the bake's first
-/// camera, the bake's own exposure).
-pub fn render_golden(g: &Golden, work: &Path) -> Result<image::RgbaImage> {
+/// Bakes the golden's scene into `work` and renders it on `r` (the bake's
+/// first camera, the bake's own exposure).
+pub fn render_golden(g: &Golden, work: &Path, r: &render_gl11::Renderer) -> Result<image::RgbaImage> {
     let src = crate::pipeline::SceneSource::File(crate::workspace_root().join(g.scene));
     let out = work.join(g.name);
     crate::pipeline::bake(&src, crate::pipeline::Stage::Output, true, None, &out)
@@ -71,17 +71,27 @@ pub fn render_golden(g: &Golden, work: &Path) -> Result<image::RgbaImage> {
         lighting: crate::render::LightingChoice::Baked,
         environment: None,
     };
-    let written = crate::render::render_bake(&bake, &out, &opts)?;
+    let written = crate::render::render_bake_with(r, &bake, &out, &opts)?;
     let png = written.first().context("nothing rendered")?;
     Ok(image::open(png)?.into_rgba8())
 }
 
 /// Re-renders every golden into `tests/goldens/`.
+///
+/// Goldens are Vulkan renders (lavapipe where there is no GPU), the path
+/// CI compares them on; other backends are held to them within the looser
+/// bound of `docs/rendering.md`.
 pub fn bless() -> Result<Vec<PathBuf>> {
+    anyhow::ensure!(
+        std::env::var_os("CI").is_none(),
+        "golden images are not rewritten under CI: run `cargo xtask bless` locally and commit them"
+    );
+    let r = render_gl11::Renderer::new_on(wgpu::Backends::VULKAN, Default::default())
+        .context("goldens are Vulkan renders (install mesa-vulkan-drivers for lavapipe)")?;
     let work = std::env::temp_dir().join(format!("xtask-bless-{}", std::process::id()));
     let mut written = Vec::new();
     for g in GOLDENS {
-        let img = render_golden(g, &work)?;
+        let img = render_golden(g, &work, &r)?;
         let path = golden_path(g);
         let mut bytes = Vec::new();
         img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;

@@ -22,7 +22,6 @@ pub mod render;
 pub mod solve;
 pub mod stagekeys;
 pub mod trade;
-pub mod view;
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};

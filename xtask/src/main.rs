@@ -6,7 +6,7 @@
 //! | `cargo xtask gen cad:20k --out cad.obj` | writes a generated CAD-like scene as OBJ + MTL |
 //! | `cargo xtask bench preprocess` | load + both hierarchies on Sponza and generated CAD scenes: time and peak memory |
 //! | `cargo xtask render SCENE_OR_BAKE --out DIR` | renders a bake (or bakes a scene first) to PNG, and linear EXR with `--exr` |
-//! | `cargo xtask view [SCENE]` | a window showing the bake live as it solves (keys in `xtask::view`) |
+//! | `cargo xtask view [SCENE]` | a window showing the bake live as it solves (the `viewer` crate; keys in its docs) |
 //! | `cargo xtask trade SCENE --out DIR` | the speed/accuracy sweep (ε, samples, final gather) against a fine reference: table, JSON, SVG plots |
 //! | `cargo xtask bless` | re-renders the golden images in `tests/goldens/` (after checking a change is intended) |
 //! | `cargo xtask compare A.glb B.glb` | area-weighted difference of A's radiosity from reference B's (same scene) |
@@ -91,8 +91,8 @@ enum Command {
         /// Accuracy preset over the scene's settings (see docs/trade.md).
         #[arg(long, value_enum)]
         preset: Option<PresetArg>,
-        /// Most MiB the cache keeps; least recently used entries go first.
-        #[arg(long, default_value_t = 4096)]
+        /// Most MiB the cache keeps; least recently used entries go first (1 to 16777216).
+        #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u64).range(1..=1 << 24))]
         cache_max_mib: u64,
     },
     /// Write a generated CAD-like scene as OBJ + MTL (for other tools, or the
@@ -111,11 +111,11 @@ enum Command {
         /// Output folder.
         #[arg(long, default_value = "out")]
         out: PathBuf,
-        /// Width in pixels.
-        #[arg(long, default_value_t = 960)]
+        /// Width in pixels (1 to 16384).
+        #[arg(long, default_value_t = 960, value_parser = clap::value_parser!(u32).range(1..=16384))]
         width: u32,
-        /// Height in pixels.
-        #[arg(long, default_value_t = 720)]
+        /// Height in pixels (1 to 16384).
+        #[arg(long, default_value_t = 720, value_parser = clap::value_parser!(u32).range(1..=16384))]
         height: u32,
         /// Only this camera (default: every camera of the bake, or a view fitted to it).
         #[arg(long)]
@@ -149,11 +149,11 @@ enum Command {
         /// Where the bake writes.
         #[arg(long, default_value = "out")]
         out: PathBuf,
-        /// Window width.
-        #[arg(long, default_value_t = 1280)]
+        /// Window width (1 to 16384).
+        #[arg(long, default_value_t = 1280, value_parser = clap::value_parser!(u32).range(1..=16384))]
         width: u32,
-        /// Window height.
-        #[arg(long, default_value_t = 720)]
+        /// Window height (1 to 16384).
+        #[arg(long, default_value_t = 720, value_parser = clap::value_parser!(u32).range(1..=16384))]
         height: u32,
         /// Save the window's image here once the bake is done, then close.
         #[arg(long)]
@@ -321,8 +321,22 @@ fn run() -> Result<()> {
             cache,
             no_cache,
         } => {
+            // Without an adapter there is nothing to render: say so before
+            // any bake is started.
+            let r = xtask::render::renderer_or_explain()?;
             let cache_dir = (!no_cache).then(|| cache.unwrap_or_else(|| out.join("cache")));
-            let path = PathBuf::from(&scene);
+            let mut path = PathBuf::from(&scene);
+            // A bake's folder stands for the baked.glb in it.
+            if path.is_dir() {
+                let glb = path.join("baked.glb");
+                anyhow::ensure!(
+                    glb.is_file(),
+                    "{}: a folder without a baked.glb (bake into it first: cargo xtask bake SCENE --out {})",
+                    path.display(),
+                    path.display()
+                );
+                path = glb;
+            }
             let is_glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
             // A .glb is read as a bake first; anything else (or a .glb that
             // is not a bake) is baked into `out` first.
@@ -373,7 +387,6 @@ fn run() -> Result<()> {
             if render_cache.is_some() {
                 outln!("renders: {reused} of {} from the cache", written_cameras(&written));
             }
-            let r = xtask::render::renderer().map_err(|e| anyhow::anyhow!("{e}"))?;
             outln!("adapter: {}", r.adapter_name());
             for w in written {
                 outln!("wrote {}", w.display());
@@ -388,26 +401,32 @@ fn run() -> Result<()> {
             screenshot,
             baked_exposure,
         } => {
-            let src = scene_or_default(scene)?;
-            let report = xtask::view::run(xtask::view::ViewOptions {
-                scene: src,
-                out,
-                width,
-                height,
-                screenshot: screenshot.clone(),
-                auto_exposure: !baked_exposure,
-            })?;
-            if let Some(t) = report.first_picture {
-                outln!("first picture of the solution after {t:.2} s");
-            }
+            // The viewer is a crate of its own (winit, X11 and Wayland are a
+            // third of a cold build that a bake does not need): built and
+            // run here, the first time it is asked for.
+            let mut args: Vec<std::ffi::OsString> = Vec::new();
+            args.extend(scene.map(Into::into));
+            args.extend(["--out".into(), out.into_os_string()]);
+            args.extend(["--width".into(), width.to_string().into()]);
+            args.extend(["--height".into(), height.to_string().into()]);
             if let Some(s) = screenshot {
-                let how = match report.screenshot_from_window {
-                    Some(true) => "the window's image",
-                    _ => "an off-screen render of the window's view",
-                };
-                outln!("wrote {} ({how})", s.display());
+                args.extend(["--screenshot".into(), s.into_os_string()]);
             }
-            Ok(())
+            if baked_exposure {
+                args.push("--baked-exposure".into());
+            }
+            let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+            let status = std::process::Command::new(cargo)
+                .current_dir(workspace_root())
+                .args(["run", "--release", "--quiet", "-p", "viewer", "--"])
+                .args(&args)
+                .status()
+                .context("starting the viewer (cargo run -p viewer)")?;
+            match status.code() {
+                Some(0) => Ok(()),
+                Some(c) => std::process::exit(c),
+                None => anyhow::bail!("the viewer was killed ({status})"),
+            }
         }
         Command::Trade {
             scene,
@@ -700,6 +719,7 @@ fn print_report(r: &pipeline::Report) {
             x.triangles,
             mb(x.bytes)
         );
+        let _ = writeln!(o, "  previews: {}", x.previews);
         if let Some(l) = &x.light_maps {
             let _ = writeln!(
                 o,

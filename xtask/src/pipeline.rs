@@ -645,6 +645,21 @@ pub fn bake_with(
         }
     };
     let t = Instant::now();
+    // The scene and every setting are read and checked before anything in
+    // the output folder is touched: a bad value leaves it as it was.
+    let (mut scene, load_stats) = load(src, quiet)?;
+    if let Some(c) = opts.ray_chunk {
+        scene::check_value("ray_chunk_triangles", c as f64).context("--ray-chunk")?;
+        scene.settings.ray_chunk_triangles = c;
+    }
+    if let Some(p) = opts.preset {
+        p.apply(&mut scene.settings);
+    }
+    if let Some(edit) = opts.edit {
+        edit(&mut scene);
+    }
+    scene::validate::check_settings(&scene, &src.name(), opts.representation)
+        .context("the settings after the command line's changes")?;
     remove_stale_temporaries(out);
     let cache = match &opts.cache {
         // A cache folder that cannot be made (a file in its place, no
@@ -674,17 +689,6 @@ pub fn bake_with(
         None => Cache::off(),
     };
     let caching = cache.dir().is_some();
-    let (mut scene, load_stats) = load(src, quiet)?;
-    if let Some(c) = opts.ray_chunk {
-        anyhow::ensure!(c >= 1, "--ray-chunk must be at least 1");
-        scene.settings.ray_chunk_triangles = c;
-    }
-    if let Some(p) = opts.preset {
-        p.apply(&mut scene.settings);
-    }
-    if let Some(edit) = opts.edit {
-        edit(&mut scene);
-    }
     report.stages.push(Stage::Load);
     tell(Update::Stage(Stage::Load));
     report.stage_peak_bytes.push((Stage::Load, peak_memory().unwrap_or(0)));

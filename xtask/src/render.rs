@@ -95,6 +95,26 @@ pub fn renderer() -> Result<&'static Renderer, &'static RenderError> {
     R.get_or_init(Renderer::new).as_ref()
 }
 
+/// One line saying what draws a bake's previews: the adapter and backend,
+/// or the CPU rasterizer and why no adapter renders.
+pub fn preview_renderer() -> String {
+    match renderer() {
+        Ok(r) => format!("render-gl11 on {}", r.adapter_name()),
+        Err(e) => format!("the CPU rasterizer ({e})"),
+    }
+}
+
+/// [`renderer`], or the error `cargo xtask render` reports without one.
+pub fn renderer_or_explain() -> Result<&'static Renderer> {
+    renderer().map_err(|e| {
+        anyhow::anyhow!(
+            "cannot render: {e}\n(a bake works without a graphics adapter: `cargo xtask bake` \
+             writes baked.glb and CPU previews; for renders install a GPU driver or \
+             Mesa's software one: apt-get install mesa-vulkan-drivers)"
+        )
+    })
+}
+
 /// The cameras to render: the named one, or all, or the fitted default.
 pub fn cameras(scene: &BakedScene, only: Option<&str>) -> Result<Vec<BakedCamera>> {
     match only {
@@ -110,14 +130,15 @@ pub fn cameras(scene: &BakedScene, only: Option<&str>) -> Result<Vec<BakedCamera
     }
 }
 
-/// Renders `scene` from `camera` and writes `stem.png` (and `stem.exr`).
+/// Renders `scene` (uploaded to `r`) from `camera` and writes `stem.png`
+/// (and `stem.exr`).
 pub fn render_to(
+    r: &Renderer,
     scene_gpu: &render_gl11::GpuScene,
     camera: &BakedCamera,
     opts: &RenderOptions,
     stem: &Path,
 ) -> Result<Vec<PathBuf>> {
-    let r = renderer().map_err(|e| anyhow::anyhow!("{e}"))?;
     let view = |output| View {
         camera: camera.clone(),
         width: opts.width,
@@ -155,7 +176,12 @@ pub fn render_to(
 /// `cargo xtask render`: renders every chosen camera of `bake` into `out`
 /// as `render-CAMERA.png` (and `.exr`).
 pub fn render_bake(bake: &BakedScene, out: &Path, opts: &RenderOptions) -> Result<Vec<PathBuf>> {
-    Ok(render_bake_cached(bake, out, opts, None)?.0)
+    render_bake_with(renderer_or_explain()?, bake, out, opts)
+}
+
+/// [`render_bake`] on a given renderer.
+pub fn render_bake_with(r: &Renderer, bake: &BakedScene, out: &Path, opts: &RenderOptions) -> Result<Vec<PathBuf>> {
+    Ok(render_bake_on(r, bake, out, opts, None)?.0)
 }
 
 /// [`render_bake`] with a render cache: `cache` and the key of the bake's
@@ -169,8 +195,17 @@ pub fn render_bake_cached(
     opts: &RenderOptions,
     cache: Option<(&crate::cache::Cache, crate::cache::Key)>,
 ) -> Result<(Vec<PathBuf>, usize)> {
+    render_bake_on(renderer_or_explain()?, bake, out, opts, cache)
+}
+
+fn render_bake_on(
+    r: &Renderer,
+    bake: &BakedScene,
+    out: &Path,
+    opts: &RenderOptions,
+    cache: Option<(&crate::cache::Cache, crate::cache::Key)>,
+) -> Result<(Vec<PathBuf>, usize)> {
     use crate::cache::{KeyBuilder, Lookup};
-    let r = renderer().map_err(|e| anyhow::anyhow!("{e}"))?;
     let env_bytes = match &opts.environment {
         Some(p) => std::fs::read(p).with_context(|| format!("reading the environment map {}", p.display()))?,
         None => Vec::new(),
@@ -214,7 +249,7 @@ pub fn render_bake_cached(
             let env = opts.environment.as_deref().map(load_environment).transpose()?;
             gpu = Some(r.upload_with_environment(bake, env.as_ref())?);
         }
-        let files = render_to(gpu.as_ref().expect("uploaded"), &c, opts, &stem)?;
+        let files = render_to(r, gpu.as_ref().expect("uploaded"), &c, opts, &stem)?;
         if let (Some((cache, _)), Some(k)) = (&cache, &key) {
             let entry: Vec<(String, Vec<u8>)> = files
                 .iter()

@@ -104,6 +104,8 @@ pub struct OutputStats {
     pub seconds: f64,
     /// The atlas and light maps, when some surfaces are light-mapped.
     pub light_maps: Option<crate::lightmaps::LightMapStats>,
+    /// What drew the previews: the adapter, or the CPU rasterizer and why.
+    pub previews: String,
 }
 
 /// Placed surfaces in solver order: (instance, surface index in its mesh).
@@ -580,6 +582,7 @@ pub fn write_output(
             bytes: glb.len(),
             seconds: t.elapsed().as_secs_f64(),
             light_maps: plan.map(|p| p.stats.clone()),
+            previews: crate::render::preview_renderer(),
         },
         maps,
     ))
@@ -601,7 +604,8 @@ fn remove_stale_light_maps(dir: &std::path::Path, pages: usize, atlas: bool) {
     }
 }
 
-/// Renders the CPU preview of `meshes` to a PNG at `path`.
+/// Renders a preview of `baked` to a PNG at `path`: through `render-gl11`
+/// where an adapter renders, with the CPU rasterizer otherwise.
 pub fn write_preview(scene: &Scene, baked: &lightbake::BakedScene, path: &std::path::Path) -> Result<()> {
     // Through the renderer where there is an adapter, exposed over the
     // pixels in view; the CPU preview otherwise.
@@ -618,7 +622,7 @@ pub fn write_preview(scene: &Scene, baked: &lightbake::BakedScene, path: &std::p
             exposure: crate::render::Exposure::Auto,
             ..Default::default()
         };
-        crate::render::render_to(&gpu, &camera, &opts, &path.with_extension(""))?;
+        crate::render::render_to(r, &gpu, &camera, &opts, &path.with_extension(""))?;
         return Ok(());
     }
     let img = crate::preview::render(&baked.meshes, scene.cameras.first(), 640, 480);

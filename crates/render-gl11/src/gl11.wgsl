@@ -28,7 +28,8 @@ struct Globals {
     // x: number of lights; y: lighting (0 the baked GL 1.1 combination,
     // 1 plain local lighting: Kd / π Σ E⊥ (n·l) + specular, for comparison);
     // z: 1 tone maps the linear radiosity afresh with tone.xy (an exposure
-    // other than the bake's) instead of using COLOR_0.
+    // other than the bake's) instead of using COLOR_0; w: 1 encodes display
+    // colours as sRGB here (an 8-bit target without hardware sRGB).
     counts: vec4<u32>,
 };
 
@@ -171,8 +172,31 @@ fn vs_main(in: VertexIn) -> VertexOut {
     return out;
 }
 
+// sRGB encoding of a linear display value in [0, 1].
+fn srgb_encode(c: vec3<f32>) -> vec3<f32> {
+    let lo = c * 12.92;
+    let hi = 1.055 * pow(c, vec3<f32>(1.0 / 2.4)) - vec3<f32>(0.055);
+    return select(hi, lo, c <= vec3<f32>(0.0031308));
+}
+
+// Display colours into a float or 8-bit target; radiance into Rgba32Float.
 @fragment
 fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
+    let c = pixel(in);
+    if (g.counts.w == 1u && u32(g.tone.z) == 0u) {
+        return vec4<f32>(srgb_encode(clamp(c.rgb, vec3<f32>(0.0), vec3<f32>(1.0))), c.a);
+    }
+    return c;
+}
+
+// Radiance as the bits of each f32 channel, for adapters that cannot draw
+// into float targets (Rgba32Uint is color-renderable on every GLES 3 device).
+@fragment
+fn fs_bits(in: VertexOut) -> @location(0) vec4<u32> {
+    return bitcast<vec4<u32>>(pixel(in));
+}
+
+fn pixel(in: VertexOut) -> vec4<f32> {
     let n = normalize(in.normal);
     var specular = in.specular;
     if (u32(g.tone.w) == 2u) {

@@ -47,6 +47,10 @@
 //! ```
 #![deny(missing_docs)]
 
+mod adapter;
+
+pub use adapter::{expect_renderer, FormatPolicy, Formats};
+
 use std::path::Path;
 
 use bytemuck::{Pod, Zeroable};
@@ -131,12 +135,23 @@ pub const SHADER: &str = include_str!("gl11.wgsl");
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum RenderError {
-    /// No GPU and no software adapter (install `mesa-vulkan-drivers` for lavapipe).
-    #[error("no graphics adapter: {0} (install mesa-vulkan-drivers for a software one)")]
+    /// No adapter renders: none exists (no GPU driver, no Mesa Vulkan or
+    /// EGL), or each one tried failed; the message lists them and why.
+    #[error("no graphics adapter renders: {0}")]
     NoAdapter(String),
-    /// The adapter refused a device.
-    #[error("the adapter refused a device: {0}")]
-    Device(String),
+    /// The adapter refused a device, offers no usable formats, or failed
+    /// the renderer's test frame.
+    #[error("the adapter {adapter} cannot render: {cause}")]
+    Device {
+        /// The adapter (name, backend, kind).
+        adapter: String,
+        /// Why.
+        cause: String,
+    },
+    /// The device reported an error while uploading or drawing (a
+    /// validation error, out of memory, or the device was lost).
+    #[error("the graphics adapter reported: {0}")]
+    Gpu(String),
     /// A frame size of zero or beyond the adapter's limit.
     #[error("frame size {width}×{height} is not renderable (limit {limit})")]
     Size {
@@ -346,6 +361,8 @@ pub struct GpuScene {
     light_count: u32,
     tone: [f32; 2],
     triangles: u64,
+    /// World bounds of every vertex (for the near plane).
+    bounds: Option<(Vec3, Vec3)>,
 }
 
 impl GpuScene {
@@ -360,6 +377,9 @@ pub struct Renderer {
     device: wgpu::Device,
     queue: wgpu::Queue,
     adapter: String,
+    backend: wgpu::Backend,
+    formats: Formats,
+    uncaptured: adapter::Uncaptured,
     globals_layout: wgpu::BindGroupLayout,
     material_layout: wgpu::BindGroupLayout,
     module: wgpu::ShaderModule,
@@ -372,36 +392,102 @@ pub struct Renderer {
     sampler: wgpu::Sampler,
 }
 
-const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-const DISPLAY: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
-const RADIANCE: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
-
 impl Renderer {
-    /// Opens the first adapter wgpu offers (`WGPU_BACKEND=vulkan|gl`
-    /// chooses the backend; lavapipe or llvmpipe serve without a GPU).
+    /// Opens the best adapter that renders. Every adapter wgpu offers
+    /// (`WGPU_BACKEND=vulkan|gl` limits the backends) is tried in order of
+    /// preference — GPUs before software, Vulkan before GL — and the first
+    /// that passes [`Renderer::with_adapter`] (formats, device, a test
+    /// frame) is kept. Lavapipe or llvmpipe serve without a GPU.
+    /// [`RenderError::NoAdapter`] lists every adapter tried and why it failed.
     pub fn new() -> Result<Self, RenderError> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-            power_preference: wgpu::PowerPreference::HighPerformance,
-            force_fallback_adapter: false,
-            compatible_surface: None,
-            apply_limit_buckets: false,
+        Self::new_with(FormatPolicy::Native)
+    }
+
+    /// [`Renderer::new`] with a format policy.
+    pub fn new_with(policy: FormatPolicy) -> Result<Self, RenderError> {
+        let from_env = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        Self::open(from_env.backends, policy)
+    }
+
+    /// [`Renderer::new`] on the given backends only, whatever
+    /// `WGPU_BACKEND` says (to compare backends in one process).
+    pub fn new_on(backends: wgpu::Backends, policy: FormatPolicy) -> Result<Self, RenderError> {
+        Self::open(backends, policy)
+    }
+
+    fn open(backends: wgpu::Backends, policy: FormatPolicy) -> Result<Self, RenderError> {
+        adapter::headless_vulkan_environment();
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        desc.backends = backends;
+        let instance = wgpu::Instance::new(desc);
+        let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
+        adapters.sort_by_key(|a| adapter::preference(&a.get_info()));
+        let mut failures = Vec::new();
+        for a in &adapters {
+            match Self::with_adapter_policy(a, policy) {
+                Ok(r) => return Ok(r),
+                Err(e) => failures.push(e.to_string()),
+            }
+        }
+        Err(RenderError::NoAdapter(if failures.is_empty() {
+            let backends = std::env::var("WGPU_BACKEND").map_or(String::new(), |b| format!(" (WGPU_BACKEND={b})"));
+            format!(
+                "none found{backends}: no GPU driver, and no software one \
+                 (Mesa's lavapipe: apt-get install mesa-vulkan-drivers; or llvmpipe through EGL: libegl-mesa0)"
+            )
+        } else {
+            failures.join("; ")
         }))
-        .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
-        Self::with_adapter(&adapter)
     }
 
     /// Sets the renderer up on a given adapter (a viewer passes the one
-    /// that serves its window).
+    /// that serves its window): chooses the formats it can draw into,
+    /// opens a device, builds the pipelines and renders a test frame, all
+    /// inside error scopes, so that an adapter that cannot render is an
+    /// error here and never a panic later.
     pub fn with_adapter(adapter: &wgpu::Adapter) -> Result<Self, RenderError> {
+        Self::with_adapter_policy(adapter, FormatPolicy::Native)
+    }
+
+    /// [`Renderer::with_adapter`] with a format policy.
+    pub fn with_adapter_policy(adapter: &wgpu::Adapter, policy: FormatPolicy) -> Result<Self, RenderError> {
         let info = adapter.get_info();
+        let name = adapter::describe(&info);
+        let refused = |cause: String| RenderError::Device {
+            adapter: name.clone(),
+            cause,
+        };
+        let formats = Formats::choose(adapter, policy).map_err(refused)?;
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("render-gl11"),
             required_features: adapter.features() & wgpu::Features::POLYGON_MODE_LINE,
             required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
             ..Default::default()
         }))
-        .map_err(|e| RenderError::Device(e.to_string()))?;
+        .map_err(|e| refused(adapter::one_line(&e.to_string())))?;
+        let uncaptured = adapter::Uncaptured::install(&device);
+        let renderer = adapter::scoped(&device, &uncaptured, || {
+            Self::build(
+                device.clone(),
+                queue.clone(),
+                (name.clone(), info.backend),
+                formats,
+                uncaptured.clone(),
+            )
+        })
+        .map_err(refused)?;
+        renderer.self_test().map_err(refused)?;
+        Ok(renderer)
+    }
+
+    /// The pipelines, layouts and fixed textures on `device`.
+    fn build(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        (adapter, backend): (String, wgpu::Backend),
+        formats: Formats,
+        uncaptured: adapter::Uncaptured,
+    ) -> Renderer {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("gl11.wgsl"),
             source: wgpu::ShaderSource::Wgsl(SHADER.into()),
@@ -453,16 +539,17 @@ impl Renderer {
             bind_group_layouts: &[Some(&globals_layout), Some(&material_layout)],
             immediate_size: 0,
         });
-        let pipelines = std::sync::Mutex::new(vec![
-            (
-                (DISPLAY, false),
-                make_pipeline(&device, &module, &layout, DISPLAY, false),
-            ),
-            (
-                (RADIANCE, false),
-                make_pipeline(&device, &module, &layout, RADIANCE, false),
-            ),
-        ]);
+        let pipelines = std::sync::Mutex::new(
+            [formats.display, formats.radiance]
+                .into_iter()
+                .map(|f| {
+                    (
+                        (f, false),
+                        make_pipeline(&device, &module, &layout, f, formats.depth, false),
+                    )
+                })
+                .collect(),
+        );
         let solid = |rgba: [u8; 4]| {
             device
                 .create_texture_with_data(
@@ -495,8 +582,11 @@ impl Renderer {
             mipmap_filter: wgpu::MipmapFilterMode::Linear,
             ..Default::default()
         });
-        Ok(Renderer {
-            adapter: format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type),
+        Renderer {
+            adapter,
+            backend,
+            formats,
+            uncaptured,
             white: solid([255; 4]),
             black: solid([0, 0, 0, 255]),
             clear: solid([0; 4]),
@@ -508,7 +598,86 @@ impl Renderer {
             layout,
             pipelines,
             sampler,
-        })
+        }
+    }
+
+    /// Renders a small known scene both ways and checks the pixels: a
+    /// device that builds its pipelines but draws wrongly (or not at all)
+    /// is found here rather than in a user's bake.
+    fn self_test(&self) -> Result<(), String> {
+        let scene = BakedScene {
+            meshes: vec![lightbake::BakedMesh {
+                name: "test".into(),
+                world_from_object: Mat4::IDENTITY,
+                positions: vec![[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0]],
+                normals: vec![[0.0, 0.0, 1.0]; 4],
+                uvs: None,
+                colors: vec![[0.5, 0.25, 1.0]; 4],
+                radiosity: vec![[std::f32::consts::PI, 2.0 * std::f32::consts::PI, 0.0]; 4],
+                indices: vec![0, 1, 2, 0, 2, 3],
+                primitives: vec![],
+                light_map_uvs: None,
+            }],
+            materials: vec![],
+            lights: vec![],
+            cameras: vec![],
+            tone_mapping: None,
+            textures: vec![],
+            light_maps: vec![lightbake::BakedTexture {
+                name: "test".into(),
+                width: 2,
+                height: 2,
+                rgba8: vec![128; 16],
+            }],
+        };
+        let gpu = self.upload(&scene).map_err(|e| e.to_string())?;
+        let mut view = View {
+            camera: BakedCamera {
+                name: "test".into(),
+                position: [0.0, 0.0, 2.0],
+                target: [0.0; 3],
+                up: [0.0, 1.0, 0.0],
+                fov_y: 1.5,
+            },
+            width: 8,
+            height: 8,
+            specular: SpecularMode::PerPixel,
+            output: Output::Display,
+            lighting: Lighting::Baked,
+            wireframe: false,
+            exposure: None,
+        };
+        let display = self.render(&gpu, &view).map_err(|e| e.to_string())?;
+        let centre = 4 * (4 * 8 + 4);
+        let got = &display.rgba8[centre..centre + 3];
+        // sRGB of (0.5, 0.25, 1.0).
+        let want = [188u8, 137, 255];
+        if got.iter().zip(want).any(|(&g, w)| g.abs_diff(w) > 2) {
+            return Err(format!("its test frame shows {got:?} where {want:?} belongs"));
+        }
+        view.output = Output::Radiance;
+        let radiance = self.render(&gpu, &view).map_err(|e| e.to_string())?;
+        let got = &radiance.radiance[centre..centre + 3];
+        if (got[0] - 1.0).abs() > 1e-5 || (got[1] - 2.0).abs() > 1e-5 || got[2] != 0.0 {
+            return Err(format!("its test frame's radiance is {got:?} where [1, 2, 0] belongs"));
+        }
+        Ok(())
+    }
+
+    /// The backend the adapter runs on.
+    pub fn backend(&self) -> wgpu::Backend {
+        self.backend
+    }
+
+    /// The formats this renderer draws into.
+    pub fn formats(&self) -> Formats {
+        self.formats
+    }
+
+    /// Runs `f` inside error scopes: an error the device reports becomes
+    /// [`RenderError::Gpu`].
+    fn checked<T>(&self, f: impl FnOnce() -> Result<T, RenderError>) -> Result<T, RenderError> {
+        adapter::scoped(&self.device, &self.uncaptured, f).map_err(RenderError::Gpu)?
     }
 
     /// An sRGB texture of `t` (white 1×1 where its size is wrong or beyond
@@ -620,14 +789,7 @@ impl Renderer {
             w = nw;
             h = nh;
         }
-        self.upload_texture(
-            "light map",
-            t.width,
-            t.height,
-            levels,
-            wgpu::TextureFormat::Rgba16Float,
-            &bytes,
-        )
+        self.upload_texture("light map", t.width, t.height, levels, self.formats.light_map, &bytes)
     }
 
     /// The adapter's name, backend and kind.
@@ -650,6 +812,14 @@ impl Renderer {
     /// every surface (sphere-mapped: the texture is the mirror-ball image
     /// of the surroundings, its alpha how much it covers the surface).
     pub fn upload_with_environment(
+        &self,
+        scene: &BakedScene,
+        environment: Option<&lightbake::BakedTexture>,
+    ) -> Result<GpuScene, RenderError> {
+        self.checked(|| self.upload_unchecked(scene, environment))
+    }
+
+    fn upload_unchecked(
         &self,
         scene: &BakedScene,
         environment: Option<&lightbake::BakedTexture>,
@@ -793,11 +963,13 @@ impl Renderer {
             light_count,
             tone,
             triangles,
+            bounds: scene_bounds(scene),
         })
     }
 
-    /// The camera's view-projection (reversed depth, no far plane).
-    pub fn view_projection(camera: &BakedCamera, aspect: f32, scene_radius: f32) -> Mat4 {
+    /// The camera's view-projection (reversed depth, no far plane) with
+    /// its near plane at `near` (see [`near_plane`]).
+    pub fn view_projection(camera: &BakedCamera, aspect: f32, near: f32) -> Mat4 {
         let eye = Vec3::from(camera.position);
         let dir = (Vec3::from(camera.target) - eye).normalize_or(Vec3::NEG_Z);
         let up = Vec3::from(camera.up).normalize_or(Vec3::Y);
@@ -811,7 +983,7 @@ impl Renderer {
         } else {
             std::f32::consts::FRAC_PI_3
         };
-        let near = (scene_radius * 1e-4).max(f32::MIN_POSITIVE);
+        let near = near.max(f32::MIN_POSITIVE);
         glam::camera::rh::proj::directx::perspective_infinite_reverse(fov, aspect.max(1e-6), near)
             * glam::camera::rh::view::look_to_mat4(eye, dir, up)
     }
@@ -824,7 +996,14 @@ impl Renderer {
         if let Some((_, p)) = cache.iter().find(|(k, _)| *k == (format, wireframe)) {
             return p.clone();
         }
-        let p = make_pipeline(&self.device, &self.module, &self.layout, format, wireframe);
+        let p = make_pipeline(
+            &self.device,
+            &self.module,
+            &self.layout,
+            format,
+            self.formats.depth,
+            wireframe,
+        );
         cache.push(((format, wireframe), p.clone()));
         p
     }
@@ -839,9 +1018,10 @@ impl Renderer {
         &self.queue
     }
 
-    fn globals_group(&self, scene: &GpuScene, view: &View) -> wgpu::BindGroup {
-        let radius = scene_radius_of(&view.camera);
-        let vp = Self::view_projection(&view.camera, view.width as f32 / view.height.max(1) as f32, radius);
+    fn globals_group(&self, scene: &GpuScene, view: &View, format: wgpu::TextureFormat) -> wgpu::BindGroup {
+        let floor = if self.backend == wgpu::Backend::Gl { 1e-3 } else { 1e-5 };
+        let near = near_plane(&view.camera, scene.bounds, floor);
+        let vp = Self::view_projection(&view.camera, view.width as f32 / view.height.max(1) as f32, near);
         let globals = Globals {
             view_proj: vp.to_cols_array_2d(),
             eye: [
@@ -870,7 +1050,7 @@ impl Renderer {
                     Lighting::Local => 1,
                 },
                 u32::from(view.exposure.is_some()),
-                0,
+                u32::from(Formats::shader_srgb(format)),
             ],
         };
         let globals_buffer = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -895,7 +1075,8 @@ impl Renderer {
     }
 
     /// Records one frame of `scene` into `target` (of `format`, the size
-    /// of the view) with depth buffer `depth` (`Depth32Float`, same size):
+    /// of the view) with depth buffer `depth` (of [`Renderer::depth_format`],
+    /// same size):
     /// for windows, and for timing without reading back.
     pub fn draw(
         &self,
@@ -907,7 +1088,7 @@ impl Renderer {
         depth: &wgpu::TextureView,
     ) {
         let pipeline = self.pipeline_for(format, view.wireframe);
-        let globals_group = self.globals_group(scene, view);
+        let globals_group = self.globals_group(scene, view, format);
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("gl11"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
@@ -915,7 +1096,15 @@ impl Renderer {
                 depth_slice: None,
                 resolve_target: None,
                 ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                    load: wgpu::LoadOp::Clear(if format == wgpu::TextureFormat::Rgba32Uint {
+                        // Opaque black as f32 bits: alpha 1.0 is 0x3f80_0000.
+                        wgpu::Color {
+                            a: f64::from(1f32.to_bits()),
+                            ..wgpu::Color::TRANSPARENT
+                        }
+                    } else {
+                        wgpu::Color::BLACK
+                    }),
                     store: wgpu::StoreOp::Store,
                 },
             })],
@@ -973,7 +1162,7 @@ impl Renderer {
                 format,
                 wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
             ),
-            target(DEPTH, wgpu::TextureUsages::RENDER_ATTACHMENT),
+            target(self.formats.depth, wgpu::TextureUsages::RENDER_ATTACHMENT),
         ))
     }
 
@@ -981,10 +1170,16 @@ impl Renderer {
     /// returns the seconds they took, from the first submission until the
     /// device is idle (for frames-per-second measurements).
     pub fn time_frames(&self, scene: &GpuScene, view: &View, frames: u32) -> Result<f64, RenderError> {
-        let format = match view.output {
-            Output::Display => DISPLAY,
-            Output::Radiance => RADIANCE,
-        };
+        self.checked(|| self.time_frames_unchecked(scene, view, frames))
+    }
+
+    /// The depth format [`Renderer::draw`] expects.
+    pub fn depth_format(&self) -> wgpu::TextureFormat {
+        self.formats.depth
+    }
+
+    fn time_frames_unchecked(&self, scene: &GpuScene, view: &View, frames: u32) -> Result<f64, RenderError> {
+        let format = self.target_format(view.output);
         let (color, depth) = self.targets(view, format)?;
         let (cv, dv) = (
             color.create_view(&Default::default()),
@@ -1009,11 +1204,25 @@ impl Renderer {
         Ok(t.elapsed().as_secs_f64())
     }
 
+    /// The colour format of a headless frame of `output`.
+    fn target_format(&self, output: Output) -> wgpu::TextureFormat {
+        match output {
+            Output::Display => self.formats.display,
+            Output::Radiance => self.formats.radiance,
+        }
+    }
+
     /// Renders one frame and reads it back.
     pub fn render(&self, scene: &GpuScene, view: &View) -> Result<Frame, RenderError> {
-        let (format, bytes_per_pixel) = match view.output {
-            Output::Display => (DISPLAY, 4u32),
-            Output::Radiance => (RADIANCE, 16u32),
+        self.checked(|| self.render_unchecked(scene, view))
+    }
+
+    fn render_unchecked(&self, scene: &GpuScene, view: &View) -> Result<Frame, RenderError> {
+        let format = self.target_format(view.output);
+        // Rgba32Uint radiance holds the f32 bits: the same bytes.
+        let bytes_per_pixel = match view.output {
+            Output::Display => 4u32,
+            Output::Radiance => 16u32,
         };
         let (color, depth) = self.targets(view, format)?;
         let size = color.size();
@@ -1089,6 +1298,7 @@ fn make_pipeline(
     module: &wgpu::ShaderModule,
     layout: &wgpu::PipelineLayout,
     format: wgpu::TextureFormat,
+    depth: wgpu::TextureFormat,
     wireframe: bool,
 ) -> wgpu::RenderPipeline {
     let attributes = wgpu::vertex_attr_array![
@@ -1122,7 +1332,7 @@ fn make_pipeline(
         // Reversed depth (1 near, 0 at infinity): no far plane, and
         // precision for scenes of any scale.
         depth_stencil: Some(wgpu::DepthStencilState {
-            format: DEPTH,
+            format: depth,
             depth_write_enabled: Some(true),
             depth_compare: Some(wgpu::CompareFunction::Greater),
             stencil: Default::default(),
@@ -1131,7 +1341,12 @@ fn make_pipeline(
         multisample: wgpu::MultisampleState::default(),
         fragment: Some(wgpu::FragmentState {
             module,
-            entry_point: Some("fs_main"),
+            // Integer targets take the f32 bits of the radiance.
+            entry_point: Some(if format == wgpu::TextureFormat::Rgba32Uint {
+                "fs_bits"
+            } else {
+                "fs_main"
+            }),
             compilation_options: Default::default(),
             targets: &[Some(wgpu::ColorTargetState {
                 format,
@@ -1144,11 +1359,27 @@ fn make_pipeline(
     })
 }
 
-/// A length for the near plane: the camera's distance to its target.
-fn scene_radius_of(camera: &BakedCamera) -> f32 {
-    (Vec3::from(camera.target) - Vec3::from(camera.position))
-        .length()
-        .max(1e-6)
+/// The near plane for `camera` over a scene with world bounds `bounds`:
+/// as far out as nothing in the scene is cut, which is what depth precision
+/// depends on. That is just short of the scene's bounding box when the
+/// camera is outside it, and `floor` times the distance to the box's far
+/// corner when inside (or with no bounds, the distance to the target).
+///
+/// Reversed depth into a float buffer keeps its precision at any near
+/// plane, so a `floor` of 1e-5 is fine on Vulkan, Metal and DX12. The GL
+/// backend maps clip depth to [−1, 1] in the shader (`z′ = 2z − w`, GL has
+/// no zero-to-one clip control there), which leaves it the resolution of an
+/// f32 near 1: surfaces closer than about `6e-8 d² / near` fight at distance
+/// d. It takes a floor of 1e-3 (`docs/rendering.md`).
+pub fn near_plane(camera: &BakedCamera, bounds: Option<(Vec3, Vec3)>, floor: f32) -> f32 {
+    let eye = Vec3::from(camera.position);
+    let Some((lo, hi)) = bounds else {
+        let d = (Vec3::from(camera.target) - eye).length();
+        return (d * 1e-4).max(1e-6);
+    };
+    let outside = (lo - eye).max(eye - hi).max(Vec3::ZERO).length();
+    let far = (eye - lo).abs().max((eye - hi).abs()).length();
+    (outside * 0.9).max(far * floor).max(1e-6)
 }
 
 fn gpu_light(l: &BakedLight) -> GpuLight {
@@ -1222,6 +1453,53 @@ mod tests {
         let l = lw * t.scale;
         let ld = l * (1.0 + l / (t.white * t.white)) / (1.0 + l);
         c.map(|x| (x * ld / lw).clamp(0.0, 1.0))
+    }
+
+    #[test]
+    fn a_device_error_is_an_error_not_a_panic() {
+        // A buffer both read- and write-mapped is a validation error in
+        // WebGPU: it must come back as RenderError::Gpu, and the renderer
+        // must go on working after it.
+        let opened = Renderer::new();
+        let Some(r) = crate::expect_renderer(opened.as_ref()) else {
+            return;
+        };
+        let e = r
+            .checked(|| {
+                let _ = r.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("invalid"),
+                    size: 4,
+                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::MAP_WRITE,
+                    mapped_at_creation: false,
+                });
+                Ok(())
+            })
+            .unwrap_err();
+        assert!(matches!(e, RenderError::Gpu(_)), "{e}");
+        assert!(!e.to_string().contains('\n'), "one line: {e}");
+        r.self_test().unwrap();
+    }
+
+    #[test]
+    fn the_near_plane_reaches_the_scene_and_no_further() {
+        let camera = BakedCamera {
+            name: "c".into(),
+            position: [0.0, 0.0, 10.0],
+            target: [0.0; 3],
+            up: [0.0, 1.0, 0.0],
+            fov_y: 1.0,
+        };
+        let bounds = Some((Vec3::splat(-1.0), Vec3::splat(1.0)));
+        // Outside the box: just short of its nearest face, 9 away.
+        assert!((near_plane(&camera, bounds, 1e-5) - 8.1).abs() < 1e-4);
+        // Inside: the floor times the distance to the far corner.
+        let inside = BakedCamera {
+            position: [0.0; 3],
+            ..camera.clone()
+        };
+        let far = 3f32.sqrt();
+        assert!((near_plane(&inside, bounds, 1e-3) - far * 1e-3).abs() < 1e-7);
+        assert!(near_plane(&camera, None, 1e-3) > 0.0);
     }
 
     #[test]

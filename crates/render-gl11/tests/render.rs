@@ -5,17 +5,11 @@
 use lightbake::{BakedCamera, BakedLight, BakedMaterial, BakedMesh, BakedPrimitive, BakedScene, ToneMapping};
 use render_gl11::{Lighting, Output, RenderError, Renderer, SpecularMode, View};
 
-/// A renderer, or `None` (with the reason printed) where no adapter exists
-/// at all; under CI that is a failure.
-pub fn renderer() -> Option<Renderer> {
-    match Renderer::new() {
-        Ok(r) => Some(r),
-        Err(RenderError::NoAdapter(why)) if std::env::var_os("CI").is_none() => {
-            eprintln!("skipping: no graphics adapter ({why}); install mesa-vulkan-drivers");
-            None
-        }
-        Err(e) => panic!("no renderer: {e}"),
-    }
+/// The process's renderer, or `None` where no adapter exists (see
+/// [`render_gl11::expect_renderer`] for what CI expects).
+pub fn renderer() -> Option<&'static Renderer> {
+    static R: std::sync::OnceLock<Result<Renderer, RenderError>> = std::sync::OnceLock::new();
+    render_gl11::expect_renderer(R.get_or_init(Renderer::new).as_ref())
 }
 
 /// A unit quad at z = 0 facing +z, colour `c` (display) and radiosity `b`.
@@ -211,4 +205,46 @@ fn an_environment_map_is_a_decal_over_the_lit_colour() {
     for (g, w) in got.iter().zip(want) {
         assert!((*g as i32 - w as i32).abs() <= 2, "{got:?} against {want:?}");
     }
+}
+
+#[test]
+fn the_portable_formats_render_the_native_frames() {
+    // Rgba8Unorm with the shader's sRGB, and radiance as Rgba32Uint bits,
+    // are what adapters without float or sRGB targets (GL on llvmpipe) get:
+    // on an adapter that has both, they must give the same frames.
+    let Some(native) = renderer() else { return };
+    let portable = Renderer::new_with(render_gl11::FormatPolicy::Portable).unwrap();
+    assert_eq!(portable.formats().radiance, wgpu::TextureFormat::Rgba32Uint);
+    assert_eq!(portable.formats().display, wgpu::TextureFormat::Rgba8Unorm);
+    for specular in [SpecularMode::Off, SpecularMode::PerVertex, SpecularMode::PerPixel] {
+        let (a, b) = (
+            native.upload(&scene(0.5)).unwrap(),
+            portable.upload(&scene(0.5)).unwrap(),
+        );
+        let ra = native.render(&a, &view(specular, Output::Radiance)).unwrap();
+        let rb = portable.render(&b, &view(specular, Output::Radiance)).unwrap();
+        let differ = ra
+            .radiance
+            .iter()
+            .zip(&rb.radiance)
+            .filter(|(x, y)| x.to_bits() != y.to_bits());
+        assert_eq!(differ.count(), 0, "{specular:?}: radiance bits differ");
+        let da = native.render(&a, &view(specular, Output::Display)).unwrap();
+        let db = portable.render(&b, &view(specular, Output::Display)).unwrap();
+        let worst = da
+            .rgba8
+            .iter()
+            .zip(&db.rgba8)
+            .map(|(x, y)| x.abs_diff(*y))
+            .max()
+            .unwrap();
+        assert!(worst <= 1, "{specular:?}: display colours differ by {worst} levels");
+    }
+}
+
+#[test]
+fn the_renderer_names_its_adapter_and_backend() {
+    let Some(r) = renderer() else { return };
+    let name = r.adapter_name();
+    assert!(name.contains(&format!("{:?}", r.backend())), "{name}");
 }

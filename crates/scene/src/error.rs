@@ -43,6 +43,16 @@ pub enum SceneError {
         /// The TOML error, naming the key and line.
         message: String,
     },
+    /// A bake setting is outside its range, or the light maps it asks for
+    /// would take more than `lightmap_max_texels`. The message names the
+    /// key, the value and the range (see the `[settings]` table).
+    #[error("{file}: [settings] {error}")]
+    Setting {
+        /// The scene file (or the model, for a scene without one).
+        file: String,
+        /// The key, the value and what is wrong.
+        error: crate::settings::SettingError,
+    },
     /// A vertex position is NaN or infinite. Fix the exporter or the file.
     #[error("{file}: object '{object}': vertex {vertex} has a non-finite position {value}")]
     NonFiniteCoordinate {

@@ -44,7 +44,10 @@ pub use gltf_load::blinn_phong_from_pbr;
 pub use model::{
     Camera, Instance, Light, Material, Mesh, ObjectOverrides, Scene, Sky, Texture, DEFAULT_ALBEDO, MAX_REFLECTANCE,
 };
-pub use settings::{BakeSettings, PatchRefinement, Preset, Representation, SolverSchedule};
+pub use settings::{
+    check_light_map_texels, check_value, BakeSettings, Limit, PatchRefinement, Preset, Representation, SettingError,
+    SolverSchedule, LIMITS,
+};
 pub use texture::srgb_to_linear;
 pub use warning::{Warning, WarningKind};
 

@@ -37,6 +37,26 @@ impl Mesh {
     pub fn triangle_count(&self) -> usize {
         self.triangles.len()
     }
+
+    /// Total area of the triangles placed by `world_from_object`, in world
+    /// units² (f64 sums).
+    pub fn world_area(&self, world_from_object: Mat4) -> f64 {
+        self.world_triangle_areas(world_from_object).sum()
+    }
+
+    /// Each triangle's area placed by `world_from_object` (triangles with an
+    /// index out of range are left out).
+    pub fn world_triangle_areas(&self, world_from_object: Mat4) -> impl Iterator<Item = f64> + '_ {
+        let p: Vec<glam::DVec3> = self
+            .positions
+            .iter()
+            .map(|&v| world_from_object.transform_point3(v).as_dvec3())
+            .collect();
+        self.triangles.iter().filter_map(move |t| {
+            let [a, b, c] = t.map(|i| p.get(i as usize).copied());
+            Some(0.5 * (b? - a?).cross(c? - a?).length())
+        })
+    }
 }
 
 /// One placement of a mesh in the world.
@@ -334,3 +354,4 @@ impl Scene {
         (lo.x <= hi.x).then_some((lo, hi))
     }
 }
+

@@ -135,48 +135,6 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
         file: file.clone(),
         message: e.to_string().trim_end().to_string(),
     })?;
-    let snap = doc.settings.0.solver_patch_snap;
-    if !(0.0..=0.5).contains(&snap) {
-        return Err(SceneError::SceneFile {
-            file,
-            message: format!("[settings] solver_patch_snap = {snap}: must be between 0 and 0.5 (a fraction of the patch's long side)"),
-        });
-    }
-    let st = &doc.settings.0;
-    let lightmap_problem = if st.lightmap_density.is_some_and(|d| !(d.is_finite() && d > 0.0)) {
-        Some(format!(
-            "lightmap_density = {:?}: must be finite and > 0 texels per metre",
-            st.lightmap_density
-        ))
-    } else if st.lightmap_budget_texels < 1024 {
-        Some(format!(
-            "lightmap_budget_texels = {}: must be at least 1024",
-            st.lightmap_budget_texels
-        ))
-    } else if st.lightmap_gutter > 64 {
-        Some(format!(
-            "lightmap_gutter = {}: must be at most 64 texels",
-            st.lightmap_gutter
-        ))
-    } else if !(0.0..=180.0).contains(&st.lightmap_crease_deg) {
-        Some(format!(
-            "lightmap_crease_deg = {}: must be within 0..=180 degrees",
-            st.lightmap_crease_deg
-        ))
-    } else if !(64..=16384).contains(&st.lightmap_max_page) {
-        Some(format!(
-            "lightmap_max_page = {}: must be within 64..=16384 texels",
-            st.lightmap_max_page
-        ))
-    } else {
-        None
-    };
-    if let Some(message) = lightmap_problem {
-        return Err(SceneError::SceneFile {
-            file,
-            message: format!("[settings] {message}"),
-        });
-    }
     if doc.model.is_empty() {
         return Err(SceneError::SceneFile {
             file,
@@ -241,11 +199,11 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
         for inst in scene.instances.iter_mut().filter(|i| wildcard(&o.name, &i.name)) {
             matched += 1;
             if let Some(s) = o.reflectance_scale {
-                if !(s.is_finite() && s >= 0.0) {
+                if !(s.is_finite() && (0.0..=1000.0).contains(&s)) {
                     return Err(SceneError::InvalidValue {
                         file,
                         object: o.name.clone(),
-                        problem: format!("reflectance_scale must be finite and >= 0, got {s}"),
+                        problem: format!("reflectance_scale = {s}: must be a number from 0 to 1000 (the reflectance it gives is capped below 1)"),
                     });
                 }
                 inst.overrides.reflectance_scale = s;
@@ -254,11 +212,11 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
                 inst.overrides.exclude = e;
             }
             if let Some(d) = o.lightmap_density {
-                if !(d.is_finite() && d > 0.0) {
+                if let Err(e) = crate::settings::check_value("lightmap_density", f64::from(d)) {
                     return Err(SceneError::InvalidValue {
                         file,
                         object: o.name.clone(),
-                        problem: format!("lightmap_density must be finite and > 0 texels per metre, got {d}"),
+                        problem: format!("{e} texels per unit of length"),
                     });
                 }
                 inst.overrides.lightmap_density = Some(d);

@@ -1,27 +1,33 @@
 //! Bake settings carried by a scene file's `[settings]` table.
 //!
-//! | key | type | default | meaning |
-//! |---|---|---|---|
-//! | `cluster_compactness` | float ≥ 0 | 0.1 | k in the face-cluster cost: weight of the compactness term against planarity |
-//! | `cluster_orientation` | float ≥ 0 | 1.0 | weight of the orientation term (how much normals may cancel inside a cluster) |
-//! | `cluster_balance` | float ≥ 0 | 0.3 | weight of the area term that keeps the hierarchy shallow |
-//! | `solver_samples` | integer ≥ 1 | 16 | sample pairs (and visibility rays) per link |
-//! | `solver_epsilon` | float > 0 | 1e-4 | final refinement threshold, as a fraction of the power the scene receives |
-//! | `solver_schedule` | `"interleaved"` or `"scheduled"` | interleaved | refine every iteration while lowering ε, or converge fully at each ε before lowering it |
-//! | `solver_volume_clusters` | bool | true | start from the volume-cluster root's self-link (false: one initial link per pair of surfaces, quadratic; for comparison) |
-//! | `solver_final_gather_samples` | integer | 0 | rays per link for a final gather at every output vertex after the solve (0: off; 4 is a good start, costs vertices × links reaching them × samples rays) |
-//! | `solver_memory_budget_mib` | integer ≥ 1 | 16384 | refinement stops (and the report says so) once the solver's elements and links would take more |
-//! | `solver_patches` | `"bsp"`, `"regular"` or `"off"` | bsp | refinement below the input triangles at shadow boundaries and near lights: BSP cuts across each patch's minimum-area rectangle, quadtree midpoints (for comparison), or none |
-//! | `solver_patch_snap` | float in [0, 0.5] | 0.2 | BSP cuts move onto a boundary vertex within this fraction of the patch's long side (fewer t-vertices) |
-//! | `solver_patch_max_depth` | integer | 12 | most cuts below one input triangle (up to 2^depth patches) |
-//! | `representation` | `"auto"`, `"vertex"` or `"lightmap"` | auto | how surfaces carry their light: vertex colours on the refined mesh, or light maps over the input triangles; auto turns the surfaces refinement added most triangles to into light maps until fewer than `lightmap_threshold` added triangles remain |
-//! | `lightmap_threshold` | integer | 5% of the input triangles | added triangles that may stay in vertex-lit surfaces (auto) |
-//! | `lightmap_density` | float > 0 | from the budget | light-map texels per metre (per-object `lightmap_density` overrides) |
-//! | `lightmap_budget_texels` | integer ≥ 1024 | 1048576 | texels spread evenly over the light-mapped area when no density is set |
-//! | `lightmap_gutter` | integer ≤ 64 | 4 | empty texels between charts |
-//! | `lightmap_crease_deg` | float in [0, 180] | 89 | where the mesh splits its vertices, charts join faces whose normals differ by less than this; at sharper creases the light map keeps the jump in radiosity (see `docs/atlas.md`) |
-//! | `lightmap_max_page` | integer in 64..=16384 | 2048 | largest light-map page side; more pages beyond it |
-//! | `ray_chunk_triangles` | integer ≥ 1 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
+//! Every numeric key has a valid range, checked in one place
+//! ([`check_value`], from [`LIMITS`]) when a scene file is read and again
+//! after the command line changes a setting ([`BakeSettings::check`]); a
+//! value outside it is an error naming the key, the value and the range.
+//!
+//! | key | type | range | default | meaning |
+//! |---|---|---|---|---|
+//! | `cluster_compactness` | float | 0 to 1000 | 0.1 | k in the face-cluster cost: weight of the compactness term against planarity |
+//! | `cluster_orientation` | float | 0 to 1000 | 1.0 | weight of the orientation term (how much normals may cancel inside a cluster) |
+//! | `cluster_balance` | float | 0 to 1000 | 0.3 | weight of the area term that keeps the hierarchy shallow |
+//! | `solver_samples` | integer | 1 to 1024 | 16 | sample pairs (and visibility rays) per link |
+//! | `solver_epsilon` | float | 1e-9 to 1 | 1e-4 | final refinement threshold: a link is refined while the power it carries exceeds this fraction of the power the scene emits |
+//! | `solver_schedule` | `"interleaved"` or `"scheduled"` | | interleaved | refine every iteration while lowering ε, or converge fully at each ε before lowering it |
+//! | `solver_volume_clusters` | bool | | true | start from the volume-cluster root's self-link (false: one initial link per pair of surfaces, quadratic; for comparison) |
+//! | `solver_final_gather_samples` | integer | 0 to 1024 | 0 | rays per link for a final gather at every output vertex after the solve (0: off; 4 is a good start, costs vertices × links reaching them × samples rays) |
+//! | `solver_memory_budget_mib` | integer | 16 to 16777216 | 16384 | refinement stops (and the report says so) once the solver's elements and links would take more |
+//! | `solver_patches` | `"bsp"`, `"regular"` or `"off"` | | bsp | refinement below the input triangles at shadow boundaries and near lights: BSP cuts across each patch's minimum-area rectangle, quadtree midpoints (for comparison), or none |
+//! | `solver_patch_snap` | float | 0 to 0.5 | 0.2 | BSP cuts move onto a boundary vertex within this fraction of the patch's long side (fewer t-vertices) |
+//! | `solver_patch_max_depth` | integer | 0 to 30 | 12 | most cuts below one input triangle (up to 2^depth patches) |
+//! | `representation` | `"auto"`, `"vertex"` or `"lightmap"` | | auto | how surfaces carry their light: vertex colours on the refined mesh, or light maps over the input triangles; auto turns the surfaces refinement added most triangles to into light maps until fewer than `lightmap_threshold` added triangles remain |
+//! | `lightmap_threshold` | integer | 0 to 1e12 | 5% of the input triangles | added triangles that may stay in vertex-lit surfaces (auto) |
+//! | `lightmap_density` | float | 1e-12 to 1e12, and at most `lightmap_max_texels` texels over the scene | from the budget | light-map texels per unit of length (per-object `lightmap_density` overrides) |
+//! | `lightmap_budget_texels` | integer | 1024 to 1073741824, and at most `lightmap_max_texels` | 1048576 | texels spread evenly over the light-mapped area when no density is set |
+//! | `lightmap_max_texels` | integer | 1024 to 1073741824 | 67108864 | the most texels light maps may take; a density that would need more is an error saying how many |
+//! | `lightmap_gutter` | integer | 0 to 64 | 4 | empty texels between charts |
+//! | `lightmap_crease_deg` | float | 0 to 180 | 89 | where the mesh splits its vertices, charts join faces whose normals differ by less than this; at sharper creases the light map keeps the jump in radiosity (see `docs/atlas.md`) |
+//! | `lightmap_max_page` | integer | 64 to 16384 | 2048 | largest light-map page side; more pages beyond it |
+//! | `ray_chunk_triangles` | integer | 64 to 4294967296 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
 //!
 //! `preset = "draft" | "preview" | "production"` first sets the accuracy
 //! keys to one of the points chosen from the measured trade curves
@@ -81,6 +87,8 @@ pub struct BakeSettings {
     pub lightmap_max_page: u32,
     /// Charts join faces across vertex splits below this crease angle.
     pub lightmap_crease_deg: f64,
+    /// The most texels light maps may take.
+    pub lightmap_max_texels: u64,
 }
 
 /// How a surface carries its light.
@@ -143,8 +151,241 @@ impl Default for BakeSettings {
             lightmap_gutter: 4,
             lightmap_max_page: 2048,
             lightmap_crease_deg: 89.0,
+            lightmap_max_texels: 1 << 26,
         }
     }
+}
+
+/// A numeric setting's valid values.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Limit {
+    /// The `[settings]` key.
+    pub key: &'static str,
+    /// Smallest valid value.
+    pub min: f64,
+    /// Largest valid value.
+    pub max: f64,
+    /// Whole numbers only.
+    pub integer: bool,
+}
+
+impl Limit {
+    const fn float(key: &'static str, min: f64, max: f64) -> Self {
+        Limit {
+            key,
+            min,
+            max,
+            integer: false,
+        }
+    }
+
+    const fn int(key: &'static str, min: f64, max: f64) -> Self {
+        Limit {
+            key,
+            min,
+            max,
+            integer: true,
+        }
+    }
+
+    /// The range as the module docs give it ("1 to 1024").
+    pub fn range_text(&self) -> String {
+        format!("{} to {}", number(self.min), number(self.max))
+    }
+}
+
+/// A number as people write it: whole numbers in full, others plainly or
+/// in exponent form when very small or large.
+fn number(x: f64) -> String {
+    if x.fract() == 0.0 && x.abs() < 1e12 {
+        format!("{}", x as i64)
+    } else if x.is_finite() && (1e-4..1e6).contains(&x.abs()) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
+    }
+}
+
+/// Every numeric setting's range (the module docs' table gives the same).
+pub const LIMITS: &[Limit] = &[
+    Limit::float("cluster_compactness", 0.0, 1000.0),
+    Limit::float("cluster_orientation", 0.0, 1000.0),
+    Limit::float("cluster_balance", 0.0, 1000.0),
+    Limit::int("ray_chunk_triangles", 64.0, 4294967296.0),
+    Limit::int("solver_samples", 1.0, 1024.0),
+    Limit::float("solver_epsilon", 1e-9, 1.0),
+    Limit::int("solver_final_gather_samples", 0.0, 1024.0),
+    Limit::int("solver_memory_budget_mib", 16.0, 16777216.0),
+    Limit::float("solver_patch_snap", 0.0, 0.5),
+    Limit::int("solver_patch_max_depth", 0.0, 30.0),
+    Limit::int("lightmap_threshold", 0.0, 1e12),
+    Limit::float("lightmap_density", 1e-12, 1e12),
+    Limit::int("lightmap_budget_texels", 1024.0, 1073741824.0),
+    Limit::int("lightmap_max_texels", 1024.0, 1073741824.0),
+    Limit::int("lightmap_gutter", 0.0, 64.0),
+    Limit::int("lightmap_max_page", 64.0, 16384.0),
+    Limit::float("lightmap_crease_deg", 0.0, 180.0),
+];
+
+/// A setting outside its range.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{key} = {value}: {problem}")]
+pub struct SettingError {
+    /// The key (or, for a per-object override, `object 'NAME': KEY`).
+    pub key: String,
+    /// The value as given.
+    pub value: String,
+    /// What is wrong and what the range is.
+    pub problem: String,
+}
+
+/// Checks one value of a numeric key against [`LIMITS`]. Keys without a
+/// limit pass.
+pub fn check_value(key: &str, value: f64) -> Result<(), SettingError> {
+    let Some(limit) = LIMITS.iter().find(|l| l.key == key) else {
+        return Ok(());
+    };
+    let what = if limit.integer { "an integer" } else { "a number" };
+    let problem = if value.is_nan() {
+        Some("not a number")
+    } else if value.is_infinite() {
+        Some("infinite")
+    } else if limit.integer && value.fract() != 0.0 {
+        Some("not a whole number")
+    } else if value < limit.min {
+        Some("too small")
+    } else if value > limit.max {
+        Some("too large")
+    } else {
+        None
+    };
+    match problem {
+        None => Ok(()),
+        Some(p) => Err(SettingError {
+            key: key.to_string(),
+            value: number(value),
+            problem: format!("{p}: must be {what} from {}", limit.range_text()),
+        }),
+    }
+}
+
+impl BakeSettings {
+    /// The numeric settings as (key, value) pairs, in [`LIMITS`] order.
+    fn numeric(&self) -> Vec<(&'static str, Option<f64>)> {
+        vec![
+            ("cluster_compactness", Some(self.cluster_compactness)),
+            ("cluster_orientation", Some(self.cluster_orientation)),
+            ("cluster_balance", Some(self.cluster_balance)),
+            ("ray_chunk_triangles", Some(self.ray_chunk_triangles as f64)),
+            ("solver_samples", Some(self.solver_samples as f64)),
+            ("solver_epsilon", Some(self.solver_epsilon)),
+            (
+                "solver_final_gather_samples",
+                Some(self.solver_final_gather_samples as f64),
+            ),
+            ("solver_memory_budget_mib", Some(self.solver_memory_budget_mib as f64)),
+            ("solver_patch_snap", Some(self.solver_patch_snap)),
+            ("solver_patch_max_depth", Some(self.solver_patch_max_depth as f64)),
+            ("lightmap_threshold", self.lightmap_threshold.map(|t| t as f64)),
+            ("lightmap_density", self.lightmap_density),
+            ("lightmap_budget_texels", Some(self.lightmap_budget_texels as f64)),
+            ("lightmap_max_texels", Some(self.lightmap_max_texels as f64)),
+            ("lightmap_gutter", Some(self.lightmap_gutter as f64)),
+            ("lightmap_max_page", Some(self.lightmap_max_page as f64)),
+            ("lightmap_crease_deg", Some(self.lightmap_crease_deg)),
+        ]
+    }
+
+    /// Checks every numeric setting against its range, and the light-map
+    /// budget against `lightmap_max_texels`. (The texels a density needs
+    /// depend on the scene: [`check_light_map_texels`].)
+    pub fn check(&self) -> Result<(), SettingError> {
+        for (key, value) in self.numeric() {
+            if let Some(v) = value {
+                check_value(key, v)?;
+            }
+        }
+        if self.lightmap_budget_texels > self.lightmap_max_texels {
+            return Err(SettingError {
+                key: "lightmap_budget_texels".into(),
+                value: self.lightmap_budget_texels.to_string(),
+                problem: format!(
+                    "more than lightmap_max_texels = {}: raise lightmap_max_texels, or lower the budget",
+                    self.lightmap_max_texels
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Checks that the light-map densities of `scene` (the global one and the
+/// per-object overrides) stay within `lightmap_max_texels`. A chart takes
+/// its world area times its density squared, but no more than a page
+/// (`lightmap_max_page`², the atlas scales larger charts down), and charts
+/// are unions of triangles, so Σ over the triangles of
+/// min(area × density², page²) bounds what any charting allocates; objects
+/// without a density share `lightmap_budget_texels`.
+/// Objects that keep vertex colours (by `representation`, their own
+/// override, or `forced` over everything) need none.
+pub fn check_light_map_texels(scene: &crate::Scene, forced: Option<Representation>) -> Result<(), SettingError> {
+    let st = &scene.settings;
+    let mut texels = 0.0f64;
+    let mut budgeted = false;
+    let mut worst: Option<(f64, &str)> = None;
+    let mut area_total = 0.0;
+    for inst in scene.instances.iter().filter(|i| !i.overrides.exclude) {
+        let representation = forced.or(inst.overrides.representation).unwrap_or(st.representation);
+        if representation == Representation::Vertex {
+            continue;
+        }
+        let density = inst.overrides.lightmap_density.map(f64::from).or(st.lightmap_density);
+        let Some(d) = density else {
+            budgeted = true;
+            continue;
+        };
+        let mesh = &scene.meshes[inst.mesh as usize];
+        area_total += mesh.world_area(inst.world_from_object);
+        let page = (st.lightmap_max_page as f64).powi(2);
+        let need: f64 = mesh
+            .world_triangle_areas(inst.world_from_object)
+            .map(|a| (a * d * d).min(page))
+            .sum();
+        texels += need;
+        if inst.overrides.lightmap_density.is_some() && worst.is_none_or(|(w, _)| need > w) {
+            worst = Some((need, inst.name.as_str()));
+        }
+    }
+    if budgeted {
+        texels += st.lightmap_budget_texels as f64;
+    }
+    let max = st.lightmap_max_texels as f64;
+    if texels <= max {
+        return Ok(());
+    }
+    let (key, value) = match (worst, st.lightmap_density) {
+        (Some((w, name)), _) if st.lightmap_density.is_none() || w * 2.0 > texels => {
+            let d = scene
+                .instances
+                .iter()
+                .find(|i| i.name == name)
+                .and_then(|i| i.overrides.lightmap_density)
+                .map_or(0.0, f64::from);
+            (format!("object '{name}': lightmap_density"), d)
+        }
+        (_, Some(d)) => ("lightmap_density".to_string(), d),
+        _ => ("lightmap_density".to_string(), 0.0),
+    };
+    let fits = (max / area_total.max(1e-300)).sqrt();
+    Err(SettingError {
+        key,
+        value: number(value),
+        problem: format!(
+            "light maps over {area_total:.4e} square units would need up to {texels:.3e} texels, more than lightmap_max_texels = {}; lower the density (about {} fits) or raise lightmap_max_texels",
+            st.lightmap_max_texels,
+            number((fits * 1e3).round() / 1e3)
+        ),
+    })
 }
 
 /// A named point on the speed/accuracy curve.
@@ -183,6 +424,16 @@ impl<'de> Deserialize<'de> for SettingsTable {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         use serde::de::Error;
         let mut table = toml::Table::deserialize(d)?;
+        // Ranges first, on the values as written: a negative or fractional
+        // value for an integer key gets the range, not a type error.
+        for (key, value) in &table {
+            let v = match value {
+                toml::Value::Integer(i) => *i as f64,
+                toml::Value::Float(f) => *f,
+                _ => continue,
+            };
+            check_value(key, v).map_err(D::Error::custom)?;
+        }
         let mut base = BakeSettings::default();
         if let Some(p) = table.remove("preset") {
             Preset::deserialize(p)
@@ -191,9 +442,9 @@ impl<'de> Deserialize<'de> for SettingsTable {
         }
         let mut merged = toml::Table::try_from(&base).map_err(D::Error::custom)?;
         merged.extend(table);
-        BakeSettings::deserialize(toml::Value::Table(merged))
-            .map(SettingsTable)
-            .map_err(D::Error::custom)
+        let settings = BakeSettings::deserialize(toml::Value::Table(merged)).map_err(D::Error::custom)?;
+        settings.check().map_err(D::Error::custom)?;
+        Ok(SettingsTable(settings))
     }
 }
 
@@ -219,5 +470,111 @@ mod preset_tests {
             .err()
             .unwrap();
         assert!(e.to_string().contains("bogus"), "{e}");
+    }
+}
+
+#[cfg(test)]
+mod limit_tests {
+    use super::*;
+
+    /// A scene file with one triangle and `[settings]` line `setting`.
+    fn load_with(dir: &std::path::Path, setting: &str) -> Result<crate::Scene, crate::SceneError> {
+        std::fs::write(dir.join("t.obj"), "o tri\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+        let path = dir.join("s.toml");
+        std::fs::write(&path, format!("[[model]]\npath = \"t.obj\"\n[settings]\n{setting}\n")).unwrap();
+        crate::load(&path)
+    }
+
+    #[test]
+    fn every_setting_refuses_zero_negative_nan_infinite_and_huge_values_quickly() {
+        let dir = std::env::temp_dir().join(format!("limits-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let values = [
+            ("0", 0.0),
+            ("-1", -1.0),
+            ("-0.5", -0.5),
+            ("nan", f64::NAN),
+            ("inf", f64::INFINITY),
+            ("-inf", f64::NEG_INFINITY),
+            ("1e300", 1e300),
+            ("9223372036854775807", 9.223372036854776e18),
+            ("0.5", 0.5),
+        ];
+        let mut refused = 0;
+        for limit in LIMITS {
+            for (text, v) in values {
+                let t = std::time::Instant::now();
+                let r = load_with(&dir, &format!("{} = {text}", limit.key));
+                let elapsed = t.elapsed();
+                assert!(elapsed.as_secs_f64() < 1.0, "{} = {text}: {elapsed:?}", limit.key);
+                let valid = v >= limit.min && v <= limit.max && (!limit.integer || v.fract() == 0.0);
+                // The budget is also held to lightmap_max_texels (64M by default).
+                let valid = valid && !(limit.key == "lightmap_budget_texels" && v > (1u64 << 26) as f64);
+                match r {
+                    Ok(_) => assert!(valid, "{} = {text} was accepted", limit.key),
+                    Err(e) => {
+                        assert!(!valid, "{} = {text} was refused: {e}", limit.key);
+                        let m = e.to_string();
+                        assert!(m.contains("s.toml"), "{m}");
+                        assert!(m.contains(limit.key), "{m}");
+                        if limit.key != "lightmap_budget_texels" || !(v > (1u64 << 26) as f64) || v > limit.max {
+                            assert!(m.contains(&limit.range_text()), "{} = {text}: {m}", limit.key);
+                        }
+                        refused += 1;
+                    }
+                }
+            }
+        }
+        // Most of the grid is outside the ranges.
+        assert!(refused > LIMITS.len() * 5, "{refused}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_density_that_would_need_too_many_texels_says_how_many() {
+        let dir = std::env::temp_dir().join(format!("texels-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // The triangle's area is 0.5: density d needs about d² / 2 texels,
+        // up to one page. A one-triangle scene: at most one 2048² page.
+        assert!(load_with(&dir, "lightmap_density = 1e6").is_ok());
+        let e = load_with(&dir, "lightmap_density = 1e6\nlightmap_max_texels = 1048576")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("lightmap_density = 1000000") && e.contains("4.194e6 texels"),
+            "{e}"
+        );
+        assert!(e.contains("lightmap_max_texels = 1048576"), "{e}");
+        // Below the page size, area × density²: 0.5 × 1400² ≈ 980k fits.
+        load_with(&dir, "lightmap_density = 1400\nlightmap_max_texels = 1048576").unwrap();
+        load_with(&dir, "lightmap_density = 1500\nlightmap_max_texels = 1048576").unwrap_err();
+        // Vertex colours need none.
+        load_with(
+            &dir,
+            "lightmap_density = 1e6\nlightmap_max_texels = 1048576\nrepresentation = \"vertex\"",
+        )
+        .unwrap();
+        let e = load_with(&dir, "lightmap_budget_texels = 100000000")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("lightmap_max_texels"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_module_docs_give_every_range() {
+        let doc = include_str!("settings.rs");
+        for l in LIMITS {
+            let row = doc
+                .lines()
+                .find(|line| line.starts_with(&format!("//! | `{}` |", l.key)))
+                .unwrap_or_else(|| panic!("{} has no row in the docs' table", l.key));
+            assert!(
+                row.contains(&l.range_text()),
+                "{}: the docs' row lacks {}: {row}",
+                l.key,
+                l.range_text()
+            );
+        }
     }
 }

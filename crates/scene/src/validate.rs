@@ -24,6 +24,10 @@ pub const DEFAULT_SKY_RADIANCE: f32 = 1.0;
 
 /// Checks and cleans `scene` in place. `file` names the scene for messages.
 pub fn validate_scene(scene: &mut Scene, file: &str) -> Result<(), SceneError> {
+    scene.settings.check().map_err(|error| SceneError::Setting {
+        file: file.to_string(),
+        error,
+    })?;
     dedupe_materials(scene);
     dedupe_warnings(scene);
     // Meshes.
@@ -254,7 +258,24 @@ pub fn validate_scene(scene: &mut Scene, file: &str) -> Result<(), SceneError> {
             format!("the scene has no light; added a uniform sky of radiance {DEFAULT_SKY_RADIANCE}"),
         ));
     }
-    Ok(())
+    check_settings(scene, file, None)
+}
+
+/// The bake settings' ranges and the texels the light-map densities would
+/// need over this scene: the one check the loader and the command line
+/// (after it changes a setting) both run. `forced` is a representation
+/// imposed on every object (`--representation`).
+pub fn check_settings(
+    scene: &Scene,
+    file: &str,
+    forced: Option<crate::settings::Representation>,
+) -> Result<(), SceneError> {
+    let err = |error| SceneError::Setting {
+        file: file.to_string(),
+        error,
+    };
+    scene.settings.check().map_err(err)?;
+    crate::settings::check_light_map_texels(scene, forced).map_err(err)
 }
 
 /// Merges materials that are identical in every field (several OBJ parts

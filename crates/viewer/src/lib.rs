@@ -1,5 +1,25 @@
-//! `cargo xtask view SCENE`: a window (winit + wgpu) showing the bake as
-//! it happens. The pipeline runs on a worker thread; after every solver
+//! The live viewer, `cargo xtask view SCENE`: a window (winit + wgpu)
+//! showing the bake as it happens. A crate of its own, so that the bake's
+//! build carries no window system (winit, X11 and Wayland are about a third
+//! of a cold build); `cargo xtask view` runs this crate's binary.
+//!
+//! Main types: [`ViewOptions`] in, [`run`] opens the window and returns a
+//! [`ViewReport`] once it closes.
+//!
+//! ```no_run
+//! let scene = xtask::pipeline::SceneSource::parse("fixtures/cornell-box/scene.toml").unwrap();
+//! let report = viewer::run(viewer::ViewOptions {
+//!     scene,
+//!     out: "out".into(),
+//!     width: 1280,
+//!     height: 720,
+//!     screenshot: None,
+//!     auto_exposure: true,
+//! })
+//! .unwrap();
+//! println!("first picture after {:?} s", report.first_picture);
+//! ```
+//! The pipeline runs on a worker thread; after every solver
 //! iteration the window swaps in the new solution, so the first picture
 //! arrives as soon as the first iteration does and improves from there.
 //!
@@ -12,6 +32,7 @@
 //! to the view (default) / the bake's own, `+` `-` exposure in half
 //! stops, `C` the next scene camera, `Esc` quits. The title bar shows the bake's progress and the
 //! toggles.
+#![deny(missing_docs)]
 
 use std::path::PathBuf;
 use std::sync::mpsc;
@@ -28,7 +49,7 @@ use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
-use crate::pipeline::{SceneSource, Stage, Update};
+use xtask::pipeline::{SceneSource, Stage, Update};
 
 /// What the viewer opens.
 #[derive(Clone, Debug)]
@@ -180,8 +201,9 @@ pub struct ViewReport {
     pub screenshot_from_window: Option<bool>,
 }
 
-fn depth_view(device: &wgpu::Device, w: u32, h: u32) -> wgpu::TextureView {
-    device
+fn depth_view(renderer: &Renderer, w: u32, h: u32) -> wgpu::TextureView {
+    renderer
+        .device()
         .create_texture(&wgpu::TextureDescriptor {
             label: Some("depth"),
             size: wgpu::Extent3d {
@@ -192,7 +214,7 @@ fn depth_view(device: &wgpu::Device, w: u32, h: u32) -> wgpu::TextureView {
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Depth32Float,
+            format: renderer.depth_format(),
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
             view_formats: &[],
         })
@@ -248,7 +270,7 @@ impl App {
             color_space: Default::default(),
         };
         surface.configure(renderer.device(), &config);
-        let depth = depth_view(renderer.device(), config.width, config.height);
+        let depth = depth_view(&renderer, config.width, config.height);
         self.gpu = Some(Gpu {
             window,
             surface,
@@ -312,7 +334,7 @@ impl App {
                 Msg::Done(r) => {
                     // The bake's own output: light maps where it made them.
                     if r.is_ok() {
-                        if let Ok(baked) = crate::render::read_bake(&self.opts.out.join("baked.glb")) {
+                        if let Ok(baked) = xtask::render::read_bake(&self.opts.out.join("baked.glb")) {
                             if !baked.light_maps.is_empty() {
                                 self.mapped_scene = Some(baked.clone());
                                 self.light_maps = true;
@@ -643,7 +665,7 @@ fn save_readback(gpu: &Gpu, buffer: &wgpu::Buffer, row: u32, path: &std::path::P
     buffer.unmap();
     let mut bytes = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;
-    crate::pipeline::write_atomic(path, &bytes)
+    xtask::pipeline::write_atomic(path, &bytes)
 }
 
 impl ApplicationHandler for App {
@@ -664,7 +686,7 @@ impl ApplicationHandler for App {
                     gpu.config.width = size.width.max(1);
                     gpu.config.height = size.height.max(1);
                     gpu.surface.configure(gpu.renderer.device(), &gpu.config);
-                    gpu.depth = depth_view(gpu.renderer.device(), gpu.config.width, gpu.config.height);
+                    gpu.depth = depth_view(&gpu.renderer, gpu.config.width, gpu.config.height);
                 }
             }
             WindowEvent::RedrawRequested => {
@@ -749,9 +771,9 @@ pub fn run(opts: ViewOptions) -> Result<ViewReport> {
         let observer = move |u: Update| {
             let _ = tx_updates.lock().map(|t| t.send(Msg::Update(u)));
         };
-        let r = crate::pipeline::bake_observed(&src, Stage::Output, true, None, &out, Some(&observer), None);
+        let r = xtask::pipeline::bake_observed(&src, Stage::Output, true, None, &out, Some(&observer), None);
         let r = r.and_then(|(_, report)| {
-            crate::pipeline::write_atomic(&out.join("report.json"), &serde_json::to_vec_pretty(&report)?)
+            xtask::pipeline::write_atomic(&out.join("report.json"), &serde_json::to_vec_pretty(&report)?)
         });
         let _ = tx.send(Msg::Done(r.map_err(|e| format!("{e:#}"))));
     });
