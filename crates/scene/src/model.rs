@@ -38,6 +38,107 @@ impl Mesh {
         self.triangles.len()
     }
 
+    /// This mesh with every triangle split into `n²` by a regular
+    /// barycentric grid: the same surface, `n²` times the triangles, every
+    /// attribute interpolated. Vertices on an edge are shared by the
+    /// triangles on both sides, so connectivity (and the face clusters'
+    /// surfaces) stays as it was. For tessellation studies: a result that
+    /// depends on `n` depends on the tessellation, not on the geometry.
+    pub fn subdivided(&self, n: u32) -> Mesh {
+        let n = n.max(1);
+        if n == 1 {
+            return self.clone();
+        }
+        let mut out = Mesh {
+            name: self.name.clone(),
+            positions: self.positions.clone(),
+            normals: self.normals.clone(),
+            uvs: self.uvs.clone(),
+            colors: self.colors.clone(),
+            triangles: Vec::with_capacity(self.triangles.len() * (n * n) as usize),
+            material_ids: Vec::with_capacity(self.triangles.len() * (n * n) as usize),
+        };
+        // (lower vertex, upper vertex, steps from the lower) → vertex.
+        let mut on_edge: std::collections::HashMap<(u32, u32, u32), u32> = std::collections::HashMap::new();
+        for (t, &[a, b, c]) in self.triangles.iter().enumerate() {
+            let corner = [a, b, c];
+            // Grid point (i, j) is a + (b − a) i/n + (c − a) j/n.
+            let mut grid = vec![u32::MAX; ((n + 1) * (n + 2) / 2) as usize];
+            let index = |i: u32, j: u32| -> usize {
+                // Rows of j, each n + 1 − j long.
+                let row_start: u32 = (0..j).map(|r| n + 1 - r).sum();
+                (row_start + i) as usize
+            };
+            for j in 0..=n {
+                for i in 0..=(n - j) {
+                    let k = n - i - j;
+                    let w = [k as f32 / n as f32, i as f32 / n as f32, j as f32 / n as f32];
+                    let id = if i == 0 && j == 0 {
+                        a
+                    } else if i == n {
+                        b
+                    } else if j == n {
+                        c
+                    } else {
+                        // Which edge, if any: j = 0 is a–b, i = 0 is a–c, k = 0 is b–c.
+                        let edge = if j == 0 {
+                            Some((0usize, 1usize, i))
+                        } else if i == 0 {
+                            Some((0, 2, j))
+                        } else if k == 0 {
+                            Some((1, 2, j))
+                        } else {
+                            None
+                        };
+                        let mut make = || {
+                            out.positions.push(
+                                self.positions[a as usize] * w[0]
+                                    + self.positions[b as usize] * w[1]
+                                    + self.positions[c as usize] * w[2],
+                            );
+                            if let Some(v) = out.normals.as_mut() {
+                                let x = v[a as usize] * w[0] + v[b as usize] * w[1] + v[c as usize] * w[2];
+                                v.push(x.normalize_or_zero());
+                            }
+                            if let Some(v) = out.uvs.as_mut() {
+                                let x = v[a as usize] * w[0] + v[b as usize] * w[1] + v[c as usize] * w[2];
+                                v.push(x);
+                            }
+                            if let Some(v) = out.colors.as_mut() {
+                                let x = v[a as usize] * w[0] + v[b as usize] * w[1] + v[c as usize] * w[2];
+                                v.push(x);
+                            }
+                            out.positions.len() as u32 - 1
+                        };
+                        match edge {
+                            None => make(),
+                            Some((p, q, steps)) => {
+                                let (lo, hi) = (corner[p], corner[q]);
+                                let key = if lo < hi { (lo, hi, steps) } else { (hi, lo, n - steps) };
+                                *on_edge.entry(key).or_insert_with(make)
+                            }
+                        }
+                    };
+                    grid[index(i, j)] = id;
+                }
+            }
+            let material = self.material_ids.get(t).copied().unwrap_or(0);
+            for j in 0..n {
+                for i in 0..(n - j) {
+                    let (p, q, r) = (grid[index(i, j)], grid[index(i + 1, j)], grid[index(i, j + 1)]);
+                    out.triangles.push([p, q, r]);
+                    out.material_ids.push(material);
+                    if i + j + 1 < n {
+                        let s = grid[index(i + 1, j + 1)];
+                        out.triangles.push([q, s, r]);
+                        out.material_ids.push(material);
+                    }
+                }
+            }
+        }
+        out
+    }
+
     /// Total area of the triangles placed by `world_from_object`, in world
     /// units² (f64 sums).
     pub fn world_area(&self, world_from_object: Mat4) -> f64 {
@@ -355,3 +456,35 @@ impl Scene {
     }
 }
 
+#[cfg(test)]
+mod subdivide_tests {
+    use super::*;
+
+    #[test]
+    fn subdividing_keeps_the_area_and_shares_edge_vertices() {
+        // Two triangles sharing an edge: a unit square.
+        let m = Mesh {
+            name: "quad".into(),
+            positions: vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
+            normals: None,
+            uvs: Some(vec![Vec2::ZERO, Vec2::X, Vec2::ONE, Vec2::Y]),
+            colors: None,
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+            material_ids: vec![0, 1],
+        };
+        for n in [1u32, 2, 5, 12] {
+            let s = m.subdivided(n);
+            assert_eq!(s.triangles.len(), 2 * (n * n) as usize);
+            assert!((s.world_area(Mat4::IDENTITY) - 1.0).abs() < 1e-6);
+            // (n + 1)² grid points: the diagonal's are shared, not doubled.
+            assert_eq!(s.positions.len(), ((n + 1) * (n + 1)) as usize, "n = {n}");
+            assert_eq!(s.uvs.as_ref().unwrap().len(), s.positions.len());
+            // Counter-clockwise, as the input: every normal is +z.
+            for t in &s.triangles {
+                let [a, b, c] = t.map(|i| s.positions[i as usize]);
+                assert!((b - a).cross(c - a).z > 0.0);
+            }
+            assert_eq!(s.material_ids.iter().filter(|&&m| m == 1).count(), (n * n) as usize);
+        }
+    }
+}

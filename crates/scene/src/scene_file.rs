@@ -6,6 +6,7 @@
 //! mtl = ["a.mtl", "b.mtl"]       # optional (string or list): replaces every mtllib the OBJ names
 //! name = "box/"                   # optional prefix for object names
 //! transform = { translate = [0, 0, 0], rotate_deg = [0, 90, 0], scale = 0.01 }
+//! subdivide = 12                  # optional, 1 to 64: every triangle split into n² (tessellation studies)
 //!
 //! [sky]                           # optional
 //! kind = "gradient"               # or "uniform" with `radiance = [r, g, b]`
@@ -71,6 +72,8 @@ struct ModelEntry {
     name: Option<String>,
     #[serde(default)]
     transform: TransformEntry,
+    /// Split every triangle into n² (1 to 64): the same geometry, finer.
+    subdivide: Option<u32>,
 }
 
 #[derive(Deserialize, Default)]
@@ -148,7 +151,7 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
     };
     // Expand every entry first, then load the files in parallel, each into
     // its own scene, and append them in file order (deterministic).
-    let mut jobs: Vec<(PathBuf, Vec<PathBuf>, glam::Mat4, String)> = Vec::new();
+    let mut jobs: Vec<(PathBuf, Vec<PathBuf>, glam::Mat4, String, u32)> = Vec::new();
     for entry in &doc.model {
         let paths = expand(&dir.join(&entry.path)).map_err(|message| SceneError::SceneFile {
             file: file.clone(),
@@ -168,15 +171,28 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
                 problem: "model transform is not finite".into(),
             });
         }
+        let subdivide = entry.subdivide.unwrap_or(1);
+        if !(1..=64).contains(&subdivide) {
+            return Err(SceneError::InvalidValue {
+                file,
+                object: entry.path.clone(),
+                problem: format!("subdivide = {subdivide}: must be an integer from 1 to 64"),
+            });
+        }
         for p in paths {
-            jobs.push((p, mtl.clone(), m, prefix.clone()));
+            jobs.push((p, mtl.clone(), m, prefix.clone(), subdivide));
         }
     }
     let parts: Vec<Result<Scene, SceneError>> = jobs
         .par_iter()
-        .map(|(p, mtl, m, prefix)| {
+        .map(|(p, mtl, m, prefix, subdivide)| {
             let mut part = Scene::default();
             crate::load_model_into(p, mtl, *m, prefix, &mut part)?;
+            if *subdivide > 1 {
+                for mesh in &mut part.meshes {
+                    *mesh = mesh.subdivided(*subdivide);
+                }
+            }
             if crate::is_obj(p) {
                 // glTF applies `m` at its root; OBJ instances start at identity.
                 for inst in &mut part.instances {
