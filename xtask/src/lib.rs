@@ -22,6 +22,7 @@ pub mod render;
 pub mod solve;
 pub mod stagekeys;
 pub mod trade;
+pub mod truth;
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -162,6 +162,28 @@ enum Command {
         #[arg(long)]
         baked_exposure: bool,
     },
+    /// What a viewer shows of a bake against the independent reference
+    /// (crates/reference) at points sampled uniformly over its surfaces:
+    /// mean absolute error, bias, percentiles; OUT/truth.json.
+    Truth {
+        /// The bake's folder (with baked.glb and its lightmap-N.exr).
+        bake: PathBuf,
+        /// The scene file the bake was made from.
+        #[arg(long)]
+        scene: PathBuf,
+        /// Points sampled over the baked surfaces (1 to 1000000).
+        #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+        points: u64,
+        /// Reference paths per point (1 to 1000000).
+        #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+        paths: u64,
+        /// Reflections a reference path may make (0: direct light only; default: unlimited).
+        #[arg(long)]
+        max_bounces: Option<u32>,
+        /// Seed of the points and paths.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// The patch-refinement study (docs/patchmesh.md): a fan panel of
     /// slivers under a sharp shadow, BSP / no snapping / regular / none over
     /// an ε ladder against the exact radiosity; a table, DIR/patches.json,
@@ -453,6 +475,27 @@ fn run() -> Result<()> {
                 light_maps: !no_light_maps,
             };
             xtask::trade::run(&scene, &opts, &out)?;
+            Ok(())
+        }
+        Command::Truth {
+            bake,
+            scene,
+            points,
+            paths,
+            max_bounces,
+            seed,
+        } => {
+            let opts = xtask::truth::TruthOptions {
+                points: points as usize,
+                paths: paths as usize,
+                max_bounces,
+                seed,
+            };
+            let report = xtask::truth::run(&bake, &scene, &opts)?;
+            let path = bake.join("truth.json");
+            pipeline::write_atomic(&path, &serde_json::to_vec_pretty(&report)?)?;
+            outln!("{}", xtask::truth::summary(&report));
+            outln!("wrote {}", path.display());
             Ok(())
         }
         Command::Patches { out, fan } => {
