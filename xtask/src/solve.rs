@@ -26,6 +26,16 @@ impl Visibility for RayVisibility<'_> {
     fn visible(&self, a: DVec3, b: DVec3) -> bool {
         !self.0.occluded(&Ray::segment(a.as_vec3(), b.as_vec3(), 1e-4))
     }
+
+    fn first_hit_is_back(&self, origin: DVec3, dir: DVec3, max: f64) -> Option<bool> {
+        let ray = Ray {
+            origin: origin.as_vec3(),
+            direction: dir.as_vec3(),
+            t_min: (max * 1e-6) as f32,
+            t_max: max as f32,
+        };
+        self.0.intersect(&ray).map(|h| h.normal.dot(dir.as_vec3()) > 0.0)
+    }
 }
 
 /// One iteration, as recorded in `report.json`.

@@ -27,9 +27,7 @@ use patchmesh::{PatchMesh, SplitRule};
 
 use crate::sampling::Polygon;
 use crate::shaft::{Box3, Cap, Shaft, ShaftTest};
-use crate::transfer::{
-    clipped_irradiance_vector, estimate_transfer, polygon_irradiance_vector, AreaSampler, Visibility, VisibilityState,
-};
+use crate::transfer::{clipped_irradiance_vector, estimate_transfer, AreaSampler, Visibility, VisibilityState};
 
 const NONE: u32 = u32::MAX;
 
@@ -473,15 +471,37 @@ struct Element {
     power: [DVec3; 3],
     /// Largest radiosity per channel among the elements below.
     b_max: DVec3,
+    /// The part of the element that light can reach: the fraction of its
+    /// receiver samples (Halton points k < [`PROBED_SAMPLES`]) that are not
+    /// covered ([`Visibility::first_hit_is_back`]). Radiosity and
+    /// irradiance are those of that part; its area counts as `live × area`.
+    live: f64,
+    /// Bit k set: receiver sample k is covered (transfers skip it).
+    dead: u64,
+    /// S of the part light can reach (Σ over the leaves of `live × S`), for
+    /// the directional radiosity a cluster sends.
+    live_sum_normal: DVec3,
 }
+
+/// Receiver samples whose cover is probed per element (the bits of
+/// `Element::dead`); later samples count as open.
+const PROBED_SAMPLES: usize = 64;
+/// Probe rays per receiver sample: a sample is covered when every one meets
+/// the back of a surface.
+const PROBE_RAYS: u64 = 4;
 
 #[derive(Clone, Copy, Debug)]
 struct Link {
     src: u32,
     rcv: u32,
     m: DVec3,
-    /// L1 norm of the unoccluded transfer: the error bound where visibility
-    /// is uncertain.
+    /// How much the link carries, per unit source radiosity, for its error:
+    /// the larger of the transfer vector's L1 norm and the form factor with
+    /// each receiver sample projected on its own face (which does not
+    /// cancel where a folded receiver takes light from several sides).
+    strength: f64,
+    /// The same with every sample counted as visible: the error bound where
+    /// visibility is uncertain.
     potential: f64,
     /// True once full visibility is proven (by this link's shaft, or a
     /// parent's): refinement below it casts no rays.
@@ -490,6 +510,11 @@ struct Link {
     /// True for an element's link to itself (a curved cluster), which is
     /// never gathered: it only waits to be refined into its children's links.
     is_self: bool,
+    /// True when the ends are close and the transfer came from point
+    /// pairs (the source has too many faces to integrate exactly): near
+    /// contact the 1/r² kernel peaks where few pairs fall, so the estimate,
+    /// and the error computed from it, cannot be trusted.
+    unreliable: bool,
 }
 
 impl Link {
@@ -499,10 +524,12 @@ impl Link {
             src: e,
             rcv: e,
             m: DVec3::ZERO,
+            strength: 0.0,
             potential: 0.0,
             state: VisibilityState::Unknown,
             proven: false,
             is_self: true,
+            unreliable: false,
         }
     }
 }
@@ -513,7 +540,11 @@ struct LightLink {
     light: u32,
     rcv: u32,
     e: [DVec3; 3],
-    /// Largest channel L1 norm of the unoccluded irradiance vector.
+    /// What the link carries for its error: the larger of the irradiance
+    /// vector's L1 norm and the irradiance on each sample's own face, for
+    /// the largest channel.
+    strength: f64,
+    /// The same with every sample counted as visible.
     potential: f64,
     state: VisibilityState,
 }
@@ -606,6 +637,8 @@ pub struct Solver<'a> {
     patch_bytes: usize,
     settings: SolverSettings,
     total_emitted: f64,
+    /// Elements whose cover is not probed yet ([`Solver::probe_pending`]).
+    unprobed: Vec<u32>,
     /// Statistics so far.
     pub stats: SolveStats,
 }
@@ -629,6 +662,9 @@ impl Element {
             radiosity: surf.emission,
             power: [0, 1, 2].map(|c| sum_normal * surf.emission[c]),
             b_max: surf.emission,
+            live: 1.0,
+            dead: 0,
+            live_sum_normal: sum_normal,
         }
     }
 
@@ -659,7 +695,7 @@ struct ElementSampler<'s, 'a> {
 }
 
 impl AreaSampler for ElementSampler<'_, '_> {
-    fn sample(&self, s: f64, t: f64) -> DVec3 {
+    fn sample(&self, s: f64, t: f64) -> (DVec3, DVec3) {
         self.solver.sample_point(self.e, s, t)
     }
     fn area(&self) -> f64 {
@@ -668,8 +704,8 @@ impl AreaSampler for ElementSampler<'_, '_> {
     fn sum_normal(&self) -> DVec3 {
         self.solver.elements[self.e as usize].sum_normal
     }
-    fn projected_area(&self, dir: DVec3) -> f64 {
-        self.solver.projected_area(self.e, dir)
+    fn dead(&self, k: usize) -> bool {
+        k < PROBED_SAMPLES && self.solver.elements[self.e as usize].dead >> k & 1 == 1
     }
 }
 
@@ -693,7 +729,9 @@ fn curvature_weight(e: &Element) -> f64 {
 }
 
 /// Transfer exact in a source made of triangles: the sum of their
-/// irradiance vectors at each receiver sample, times sampled visibility.
+/// irradiance vectors at each receiver sample (clipped to a planar
+/// receiver's plane: the exact form factor where a source straddles it),
+/// times sampled visibility.
 fn exact_transfer(
     polys: &[Polygon],
     src: &impl AreaSampler,
@@ -705,30 +743,30 @@ fn exact_transfer(
     let n = n.max(1);
     let mut m = DVec3::ZERO;
     let mut free = DVec3::ZERO;
-    let (mut visible, mut rays) = (0usize, 0usize);
-    let s_rcv = rcv.sum_normal();
-    let rcv_planar = s_rcv.length() >= rcv.area() * (1.0 - 1e-6) && s_rcv.length() > 0.0;
+    let (mut f, mut f_free) = (0.0, 0.0);
+    let (mut visible, mut rays, mut live) = (0usize, 0usize, 0usize);
+    let rcv_planar = crate::transfer::is_planar(rcv.sum_normal(), rcv.area());
     for k in 0..n {
+        if rcv.dead(k) {
+            continue;
+        }
+        live += 1;
         let h = crate::sampling::halton4(k as u64);
-        let y = rcv.sample(h[2], h[3]);
-        // Per face, so that a planar receiver ignores the faces behind it.
-        let phi: DVec3 = if rcv_planar {
-            let n = s_rcv.normalize();
-            polys.iter().map(|p| clipped_irradiance_vector(y, n, p)).sum()
-        } else {
-            polys.iter().map(|p| polygon_irradiance_vector(y, p)).sum()
-        };
-        if phi == DVec3::ZERO {
+        let (y, ny) = rcv.sample(h[2], h[3]);
+        let (phi, on_face) = crate::transfer::receiver_irradiance(y, ny, rcv_planar, polys);
+        if phi == DVec3::ZERO && on_face == 0.0 {
             continue;
         }
         let v = skip_visibility || {
             rays += 1;
-            vis.visible(src.sample(h[0], h[1]), y)
+            vis.visible(src.sample(h[0], h[1]).0, y)
         };
         free += phi;
+        f_free += on_face;
         if v {
             visible += 1;
             m += phi;
+            f += on_face;
         }
     }
     let state = if skip_visibility || visible == rays {
@@ -738,9 +776,12 @@ fn exact_transfer(
     } else {
         VisibilityState::Partial
     };
+    let per = 1.0 / live.max(1) as f64;
     crate::transfer::Transfer {
-        unoccluded: free / n as f64,
-        m: m / n as f64,
+        unoccluded: free * per,
+        m: m * per,
+        form_factor: f * per,
+        potential: f_free * per,
         visible_fraction: if rays == 0 { 1.0 } else { visible as f64 / rays as f64 },
         state,
         rays,
@@ -869,6 +910,7 @@ impl<'a> Solver<'a> {
             min_patch_area: (settings.patch_min_size * scene_radius).powi(2),
             settings,
             total_emitted: 0.0,
+            unprobed: Vec::new(),
             stats: SolveStats::default(),
         };
         solver.patches = vec![None; solver.surfaces.len()];
@@ -989,6 +1031,9 @@ impl<'a> Solver<'a> {
                 radiosity: (a.radiosity * a.area + b.radiosity * b.area) / area.max(f64::MIN_POSITIVE),
                 power: [0, 1, 2].map(|c| a.power[c] + b.power[c]),
                 b_max: a.b_max.max(b.b_max),
+                live: 1.0,
+                dead: 0,
+                live_sum_normal: a.sum_normal + b.sum_normal,
             };
             let me = self.elements.len() as u32;
             for c in children {
@@ -996,6 +1041,7 @@ impl<'a> Solver<'a> {
             }
             element_of[v as usize] = me;
             self.elements.push(element);
+            self.unprobed.push(me);
         }
         self.top = match root {
             VolumeChild::Surface(s) => self.roots[s as usize],
@@ -1003,7 +1049,9 @@ impl<'a> Solver<'a> {
         };
     }
 
-    /// The area element `e` shows towards `dir` as a source. Face clusters:
+    /// The area element `e` shows towards `dir`, for choosing which end of
+    /// a link to split (transfers weigh each sample by its own face's
+    /// normal instead). Face clusters:
     /// `S · dir`. Volume clusters hold surfaces facing every way, so their
     /// normals cancel in S: the part of the area that S does not account
     /// for is taken as isotropic (a quarter of it, the mean projected area
@@ -1232,6 +1280,7 @@ impl<'a> Solver<'a> {
             radius,
         ));
         let e = self.elements.len() as u32 - 1;
+        self.unprobed.push(e);
         if let Some(sp) = self.patches[surface as usize].as_mut() {
             if sp.element.len() <= patch as usize {
                 sp.element.resize(patch as usize + 1, NONE);
@@ -1302,11 +1351,14 @@ impl<'a> Solver<'a> {
             centre,
             radius,
         ));
-        self.elements.len() as u32 - 1
+        let e = self.elements.len() as u32 - 1;
+        self.unprobed.push(e);
+        e
     }
 
-    /// Samples a point uniformly by (object-space) area over an element's faces.
-    fn sample_point(&self, e: u32, s: f64, t: f64) -> DVec3 {
+    /// Samples a point uniformly by (object-space) area over an element's
+    /// faces: the world point and the unit world normal of its face.
+    fn sample_point(&self, e: u32, s: f64, t: f64) -> (DVec3, DVec3) {
         let el = &self.elements[e as usize];
         let (surface, node) = match el.kind {
             Kind::Face { surface, node } => (surface, node),
@@ -1315,7 +1367,11 @@ impl<'a> Solver<'a> {
                 let sp = self.patches[surface as usize]
                     .as_ref()
                     .expect("a patch element's surface has patches");
-                return surf.world_from_object.transform_point3(sp.mesh.sample(patch, s, t));
+                let n = sp.mesh.normal(sp.mesh.patches()[patch as usize].triangle);
+                return (
+                    surf.world_from_object.transform_point3(sp.mesh.sample(patch, s, t)),
+                    (cofactor(&surf.world_from_object) * n).normalize_or_zero(),
+                );
             }
             Kind::Volume(v) => {
                 // Pick a surface by area, then a point on it.
@@ -1354,7 +1410,8 @@ impl<'a> Solver<'a> {
         let [a, b, c] = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
         let su = within.sqrt();
         let p = a * (1.0 - su) + b * (su * (1.0 - t)) + c * (su * t);
-        surf.world_from_object.transform_point3(p)
+        let n = cofactor(&surf.world_from_object) * (b - a).cross(c - a);
+        (surf.world_from_object.transform_point3(p), n.normalize_or_zero())
     }
 
     /// Up to this many source faces, a close link's transfer is computed
@@ -1403,6 +1460,7 @@ impl<'a> Solver<'a> {
         // larger ones only when close, where point pairs are unreliable.
         let small = mesh_faces(self, src) <= Self::ALWAYS_EXACT_FACES;
         let exact = if close || small { self.source_faces(src) } else { None };
+        let unreliable = close && exact.is_none();
         let t = match exact {
             Some(polys) => {
                 let r = ElementSampler { solver: self, e: rcv };
@@ -1415,11 +1473,13 @@ impl<'a> Solver<'a> {
                 estimate_transfer(&s, &r, self.settings.samples, vis, skip_visibility)
             }
         };
+        let l1 = |v: DVec3| v.x.abs() + v.y.abs() + v.z.abs();
         let link = Link {
             src,
             rcv,
             m: t.m,
-            potential: t.unoccluded.x.abs() + t.unoccluded.y.abs() + t.unoccluded.z.abs(),
+            strength: l1(t.m).max(t.form_factor),
+            potential: l1(t.unoccluded).max(t.potential),
             state: if proven || !defer {
                 t.state
             } else {
@@ -1427,6 +1487,7 @@ impl<'a> Solver<'a> {
             },
             proven,
             is_self: false,
+            unreliable,
         };
         (link, t.rays as u64)
     }
@@ -1450,26 +1511,94 @@ impl<'a> Solver<'a> {
         made.into_iter().map(|m| m.0).collect()
     }
 
+    /// Probes the cover of every element made since the last call, in
+    /// parallel: each of its first receiver samples is covered when all of
+    /// [`PROBE_RAYS`] cosine-distributed rays from it meet the back of a
+    /// surface first (it lies inside a closed object: under a box standing
+    /// on the floor, behind a lamp set flush on a wall). Transfers then skip
+    /// covered samples, and the element's light and area are those of its
+    /// open part: otherwise light pushed into covered parts is reflected by
+    /// them, yet no link can carry it out (3% of the Cornell box's light).
+    fn probe_pending(&mut self, vis: &impl Visibility) {
+        use rayon::prelude::*;
+        if self.unprobed.is_empty() {
+            return;
+        }
+        let pending = std::mem::take(&mut self.unprobed);
+        let n = self.settings.samples.clamp(1, PROBED_SAMPLES);
+        let this = &*self;
+        let probed: Vec<(u64, f64, u64)> = pending
+            .par_iter()
+            .with_min_len(16)
+            .map(|&e| {
+                let mut dead = 0u64;
+                let mut rays = 0u64;
+                for k in 0..n {
+                    let h = crate::sampling::halton4(k as u64);
+                    let (y, ny) = this.sample_point(e, h[2], h[3]);
+                    if ny == DVec3::ZERO {
+                        continue;
+                    }
+                    let u = ny.any_orthonormal_vector();
+                    let v = ny.cross(u);
+                    let covered = (0..PROBE_RAYS).all(|j| {
+                        let i = k as u64 * PROBE_RAYS + j + 1;
+                        let (a, b) = (
+                            crate::sampling::radical_inverse(i, 11),
+                            crate::sampling::radical_inverse(i, 13),
+                        );
+                        let r = a.sqrt();
+                        let phi = std::f64::consts::TAU * b;
+                        let dir =
+                            (u * (r * phi.cos()) + v * (r * phi.sin()) + ny * (1.0 - a).max(0.0).sqrt()).normalize();
+                        rays += 1;
+                        vis.first_hit_is_back(y, dir, this.far) == Some(true)
+                    });
+                    if covered {
+                        dead |= 1 << k;
+                    }
+                }
+                let live = 1.0 - dead.count_ones() as f64 / n as f64;
+                (dead, live, rays)
+            })
+            .collect();
+        for (&e, (dead, live, rays)) in pending.iter().zip(probed) {
+            let el = &mut self.elements[e as usize];
+            el.dead = dead;
+            el.live = live;
+            self.stats.rays += rays;
+        }
+    }
+
     fn new_links(&mut self, pending: &[(u32, u32, bool)], defer: bool, vis: &impl Visibility) -> Vec<Link> {
+        self.probe_pending(vis);
         self.estimate_all(pending, |s, src, rcv, proven| s.new_link(src, rcv, proven, defer, vis))
     }
 
-    /// One sample of a light seen from `y`: (strength per channel, unit
-    /// direction towards the light, far end of the visibility segment), or
-    /// `None` when it cannot reach y. `front`: the normal of a planar
-    /// receiver (nothing from behind it; the sky is sampled over its
-    /// hemisphere, else over the sphere). `disk`: the area one sample stands
-    /// for, which bounds a point light's 1/r² at contact. `h`: the sample's
-    /// Halton point (h[0], h[1] pick the sky direction).
+    /// One sample of a light seen from `y` on a face with unit normal `n`:
+    /// (strength per channel, unit direction towards the light, far end of
+    /// the visibility segment), or `None` when it cannot reach y (behind the
+    /// face, for `cull`). `strength · (n · dir)⁺` is the sample's
+    /// irradiance on its face. `disk`:
+    /// the area one sample stands for, which bounds a point light's 1/r² at
+    /// contact. `h`: the sample's Halton point (h[0], h[1] pick the sky
+    /// direction).
+    ///
+    /// The sky is sampled with density cos θ / π over the face's
+    /// hemisphere, so each sample's strength is `π L / cos θ` along its
+    /// direction: its normal component is exactly π L, and a uniform sky
+    /// gives a plane exactly π L whatever the samples (uniform hemisphere
+    /// directions from a Halton sequence starting at 0 left it 1/(2n) short).
     fn light_sample(
         &self,
         light: &LightInput,
         y: DVec3,
-        front: Option<DVec3>,
+        n: DVec3,
+        cull: bool,
         h: [f64; 4],
         disk: f64,
     ) -> Option<(DVec3, DVec3, DVec3)> {
-        let faces = |dir: DVec3| front.is_none_or(|n| n.dot(dir) > 0.0);
+        let faces = |dir: DVec3| !cull || n.dot(dir) > 0.0;
         match *light {
             LightInput::Point { position, intensity }
             | LightInput::Spot {
@@ -1486,27 +1615,16 @@ impl<'a> Solver<'a> {
                 faces(dir).then(|| (irradiance, dir, y + dir * self.far))
             }
             LightInput::Sky { zenith, horizon, up } => {
-                // Uniform directions over the hemisphere in front of a
-                // planar receiver, over the whole sphere otherwise.
-                let z = if front.is_some() { h[0] } else { 1.0 - 2.0 * h[0] };
+                // Malley: a uniform disk point lifted onto the hemisphere.
+                let r = h[0].sqrt();
                 let phi = std::f64::consts::TAU * h[1];
-                let r = (1.0 - z * z).max(0.0).sqrt();
-                let (u, v, w) = match front {
-                    Some(n) => {
-                        let u = n.any_orthonormal_vector();
-                        (u, n.cross(u), n)
-                    }
-                    None => (DVec3::X, DVec3::Y, DVec3::Z),
-                };
-                let dir = u * (r * phi.cos()) + v * (r * phi.sin()) + w * z;
-                let solid = if front.is_some() {
-                    std::f64::consts::TAU
-                } else {
-                    2.0 * std::f64::consts::TAU
-                };
+                let cos = (1.0 - h[0]).max(0.0).sqrt().max(1e-6);
+                let u = n.any_orthonormal_vector();
+                let v = n.cross(u);
+                let dir = (u * (r * phi.cos()) + v * (r * phi.sin()) + n * cos).normalize();
                 let elevation = dir.dot(up).clamp(0.0, 1.0);
                 let radiance = horizon.lerp(zenith, elevation);
-                Some((radiance * solid, dir, y + dir * self.far))
+                Some((radiance * (std::f64::consts::PI / cos), dir, y + dir * self.far))
             }
         }
     }
@@ -1523,12 +1641,12 @@ impl<'a> Solver<'a> {
         let skip_visibility = proven || defer;
         let n = self.settings.samples.max(1);
         let light_input = self.lights[light as usize];
-        let el = &self.elements[rcv as usize];
-        let (s_rcv, area) = (el.sum_normal, el.area);
-        let planar = s_rcv.length() >= area * (1.0 - 1e-6) && s_rcv.length() > 0.0;
-        let normal = s_rcv.normalize_or_zero();
+        let area = self.elements[rcv as usize].area;
         let mut e = [DVec3::ZERO; 3];
         let mut free = [DVec3::ZERO; 3];
+        // Irradiance on each sample's own face (does not cancel on folded
+        // receivers), visible and unoccluded, largest channel.
+        let (mut h_seen, mut h_free) = (DVec3::ZERO, DVec3::ZERO);
         let (mut visible, mut rays) = (0usize, 0usize);
         let cast = |a: DVec3, b: DVec3, rays: &mut usize| {
             if skip_visibility {
@@ -1537,33 +1655,50 @@ impl<'a> Solver<'a> {
             *rays += 1;
             vis.visible(a, b)
         };
-        let front = planar.then_some(normal);
         let disk = area / (std::f64::consts::PI * n as f64);
+        // A planar receiver takes nothing from behind its plane; a folded
+        // one keeps every point light's direction in its vector, which each
+        // face projects on its own normal (the sky is always sampled over
+        // each sample's own hemisphere).
+        let planar = crate::transfer::is_planar(self.elements[rcv as usize].sum_normal, area);
+        let sampler = ElementSampler { solver: self, e: rcv };
+        let mut live = 0usize;
         for k in 0..n {
+            if sampler.dead(k) {
+                continue;
+            }
+            live += 1;
             let h = crate::sampling::halton4(k as u64);
-            let y = self.sample_point(rcv, h[2], h[3]);
+            let (y, ny) = self.sample_point(rcv, h[2], h[3]);
             let contribution = self
-                .light_sample(&light_input, y, front, h, disk)
+                .light_sample(&light_input, y, ny, planar, h, disk)
                 .map(|(strength, dir, to)| (strength, dir, cast(y, to, &mut rays)));
             if let Some((strength, dir, seen)) = contribution {
-                free[0] += dir * strength.x;
-                free[1] += dir * strength.y;
-                free[2] += dir * strength.z;
+                let on_face = strength * ny.dot(dir).max(0.0);
+                for c in 0..3 {
+                    free[c] += dir * strength[c];
+                }
+                h_free += on_face;
                 if seen {
                     visible += 1;
-                    e[0] += dir * strength.x;
-                    e[1] += dir * strength.y;
-                    e[2] += dir * strength.z;
+                    for c in 0..3 {
+                        e[c] += dir * strength[c];
+                    }
+                    h_seen += on_face;
                 }
             }
         }
+        let per = 1.0 / live.max(1) as f64;
         for v in e.iter_mut().chain(free.iter_mut()) {
-            *v /= n as f64;
+            *v *= per;
         }
+        let l1 = |v: &DVec3| v.x.abs() + v.y.abs() + v.z.abs();
+        let strength = e.iter().map(l1).fold(0.0, f64::max).max((h_seen * per).max_element());
         let potential = free
             .iter()
-            .map(|v| v.x.abs() + v.y.abs() + v.z.abs())
-            .fold(0.0, f64::max);
+            .map(l1)
+            .fold(0.0, f64::max)
+            .max((h_free * per).max_element());
         let state = if defer && !proven {
             VisibilityState::Unknown
         } else if skip_visibility || visible == rays {
@@ -1578,6 +1713,7 @@ impl<'a> Solver<'a> {
                 light,
                 rcv,
                 e,
+                strength,
                 potential,
                 state,
             },
@@ -1586,6 +1722,7 @@ impl<'a> Solver<'a> {
     }
 
     fn new_light_links(&mut self, pending: &[(u32, u32, bool)], defer: bool, vis: &impl Visibility) -> Vec<LightLink> {
+        self.probe_pending(vis);
         self.estimate_all(pending, |s, light, rcv, proven| {
             s.new_light_link(light, rcv, proven, defer, vis)
         })
@@ -1595,13 +1732,11 @@ impl<'a> Solver<'a> {
         let r = &self.elements[l.rcv as usize];
         let rho = r.rho.max(0.05);
         let e1 = if l.state == VisibilityState::Full {
-            l.e.iter()
-                .map(|v| v.x.abs() + v.y.abs() + v.z.abs())
-                .fold(0.0, f64::max)
+            l.strength
         } else {
             l.potential
         };
-        r.area * e1 * rho * curvature_weight(r)
+        r.area * r.live * e1 * rho * curvature_weight(r)
     }
 
     fn refine_lights(&mut self, eps: f64, vis: &impl Visibility) -> f64 {
@@ -1784,7 +1919,7 @@ impl<'a> Solver<'a> {
         // always opened.
         let rho = r.rho.max(0.05);
         let volume_end = s.is_volume() || r.is_volume();
-        if volume_end && (s.centre - r.centre).length() < CLOSE * (s.radius + r.radius) {
+        if l.unreliable || volume_end && (s.centre - r.centre).length() < CLOSE * (s.radius + r.radius) {
             // Bounded by what could pass at all: no more than S sends, no
             // more than R can take (F ≤ 1). Zero while S is dark, so dark
             // clusters stay closed until light reaches them.
@@ -1794,14 +1929,11 @@ impl<'a> Solver<'a> {
         // through bounds the error: a shadow boundary is refined, and a link
         // whose few samples were all blocked is not trusted at face value.
         let m1 = if l.state == VisibilityState::Full {
-            l.m.x.abs() + l.m.y.abs() + l.m.z.abs()
+            l.strength
         } else {
             l.potential
         };
-        // A volume source's isotropic share (`projected_area`) may be off by
-        // up to 4× where all its surfaces face the receiver.
-        let source_weight = if s.is_volume() { 4.0 } else { 1.0 };
-        r.area * m1 * s.radiosity.max_element() * rho * curvature_weight(r) * source_weight
+        r.area * r.live * m1 * s.radiosity.max_element() * rho * curvature_weight(r)
     }
 
     /// Error of ignoring a curved cluster's light onto itself: the power its
@@ -1966,8 +2098,8 @@ impl<'a> Solver<'a> {
             return s.radiosity;
         }
         let d = (self.elements[rcv as usize].centre - s.centre).normalize_or_zero();
-        let sd = s.sum_normal.dot(d);
-        if sd <= 0.1 * s.sum_normal.length() || sd <= 0.0 {
+        let sd = s.live_sum_normal.dot(d);
+        if sd <= 0.1 * s.live_sum_normal.length() || sd <= 0.0 {
             return s.radiosity;
         }
         let eff = DVec3::new(s.power[0].dot(d), s.power[1].dot(d), s.power[2].dot(d)) / sd;
@@ -1998,36 +2130,41 @@ impl<'a> Solver<'a> {
         }
         let children = el.children;
         let leaf_surface = if children[0] == NONE { el.surface() } else { None };
-        let (b, power, b_max) = if let Some(surface) = leaf_surface {
+        // Radiosity and irradiance are those of the part light can reach
+        // (`live`); areas weigh by it.
+        let (b, power, b_max, live_s) = if let Some(surface) = leaf_surface {
             let surf = self.surfaces[surface as usize];
             let a = el.area.max(f64::MIN_POSITIVE);
             let h = DVec3::new(s.dot(irr[0]).max(0.0), s.dot(irr[1]).max(0.0), s.dot(irr[2]).max(0.0)) / a;
             let b = surf.emission + surf.reflectance * h;
-            (b, [0, 1, 2].map(|c| s * b[c]), b)
+            let ls = s * el.live;
+            (b, [0, 1, 2].map(|c| ls * b[c]), b, ls)
         } else {
             let mut acc = DVec3::ZERO;
+            let mut weight = 0.0;
             let mut power = [DVec3::ZERO; 3];
             let mut b_max = DVec3::ZERO;
+            let mut live_s = DVec3::ZERO;
             for c in children {
                 let bc = self.push_pull_element(c, irr);
                 let child = &self.elements[c as usize];
-                acc += bc * child.area;
+                let w = child.area * child.live;
+                acc += bc * w;
+                weight += w;
                 for (p, q) in power.iter_mut().zip(child.power) {
                     *p += q;
                 }
                 b_max = b_max.max(child.b_max);
+                live_s += child.live_sum_normal;
             }
-            (
-                acc / self.elements[e as usize].area.max(f64::MIN_POSITIVE),
-                power,
-                b_max,
-            )
+            (acc / weight.max(f64::MIN_POSITIVE), power, b_max, live_s)
         };
         let el = &mut self.elements[e as usize];
         el.irradiance = irr;
         el.radiosity = b;
         el.power = power;
         el.b_max = b_max;
+        el.live_sum_normal = live_s;
         b
     }
 
@@ -2061,7 +2198,10 @@ impl<'a> Solver<'a> {
     fn total_power(&self) -> f64 {
         self.roots
             .iter()
-            .map(|&r| self.elements[r as usize].radiosity.element_sum() * self.elements[r as usize].area)
+            .map(|&r| {
+                let el = &self.elements[r as usize];
+                el.radiosity.element_sum() * el.area * el.live
+            })
             .sum()
     }
 
@@ -2429,7 +2569,7 @@ impl<'a> Solver<'a> {
                 let mut sum = [DVec3::ZERO; 3];
                 for k in 0..k_max {
                     let h = crate::sampling::halton4(k as u64);
-                    if let Some((strength, dir, to)) = self.light_sample(light, y, Some(n), h, 0.0) {
+                    if let Some((strength, dir, to)) = self.light_sample(light, y, n, true, h, 0.0) {
                         rays += 1;
                         if vis.visible(y, to) {
                             for c in 0..3 {
@@ -2511,7 +2651,7 @@ impl<'a> Solver<'a> {
         let seen = (0..samples)
             .filter(|&k| {
                 let h = crate::sampling::halton4(k as u64);
-                vis.visible(self.sample_point(src, h[0], h[1]), y)
+                vis.visible(self.sample_point(src, h[0], h[1]).0, y)
             })
             .count();
         seen as f64 / samples as f64
@@ -2539,20 +2679,20 @@ impl<'a> Solver<'a> {
         let (mut m, mut rays) = (DVec3::ZERO, 0u64);
         for k in 0..samples {
             let h = crate::sampling::halton4(k as u64);
-            let x = self.sample_point(src, h[0], h[1]);
+            let (x, nx) = self.sample_point(src, h[0], h[1]);
             let r = y - x;
             let d2 = r.length_squared();
             if d2 == 0.0 {
                 continue;
             }
             let dir = r / d2.sqrt();
-            let cos_s = self.projected_area(src, dir);
+            let cos_s = nx.dot(dir);
             if cos_s <= 0.0 || n.dot(dir) >= 0.0 {
                 continue;
             }
             rays += 1;
             if vis.visible(x, y) {
-                m += -dir * (cos_s / (std::f64::consts::PI * d2 + reg));
+                m += -dir * (s.area * cos_s / (std::f64::consts::PI * d2 + reg));
             }
         }
         (m / samples as f64, rays)

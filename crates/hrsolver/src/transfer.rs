@@ -7,10 +7,29 @@
 //!
 //! Two estimators:
 //! - [`estimate_transfer`]: n sample pairs (x on S, y on R) with ray-cast
-//!   visibility, `m ≈ (1/n) Σ v (S_S · r̂)⁺ (−r̂) / (π r² + a)`, where the
-//!   small area `a = max(A_S, A_R) / n` bounds the 1/r² kernel where the
-//!   elements touch (each sample stands for a disk of that area rather than
-//!   a point) and keeps the estimate symmetric, so reciprocity holds.
+//!   visibility, `m ≈ (1/n) Σ v A_S (n_x · r̂)⁺ (−r̂) / (π r² + a)`, where
+//!   n_x is the normal of the face x lies on and the small area
+//!   `a = max(A_S, A_R) / n` bounds the 1/r² kernel where the elements
+//!   touch (each sample stands for a disk of that area rather than a point)
+//!   and keeps the estimate symmetric, so reciprocity holds. A planar
+//!   receiver takes nothing from behind its plane.
+//!
+//!   The source's faces' own normals, not the cluster's sum normal S: a
+//!   folded cluster (the five faces of a box) sends light its way from
+//!   every face that faces it, while `(S · r̂)⁺` counts only what the faces'
+//!   normals add up to. Below a box, `(S · r̂)⁺` is zero (S points up): a
+//!   floor under the Cornell box's blocks got no light from their sides,
+//!   and the link carrying it looked empty, so it was never refined. For
+//!   planar sources the two are the same.
+//!
+//!   On the receiving side m stays one irradiance vector, which each face
+//!   projects on its own normal (`(n · m)⁺`): right for light from one side,
+//!   lossy where a folded receiver takes light from several sides, whose
+//!   vectors cancel. So each estimate also carries the form factor with
+//!   every receiver sample projected on its own face
+//!   ([`Transfer::form_factor`]), which does not cancel, for the error that
+//!   decides refinement: such links are refined until the receivers are
+//!   flat enough for one vector.
 //! - [`estimate_transfer_from_polygon`]: exact in the source. For each
 //!   receiver sample it takes the polygon's irradiance vector in closed form
 //!   (Lambert / Arvo), times the sampled visibility. Use it where the kernel
@@ -26,6 +45,17 @@ use crate::sampling::{halton4, Polygon};
 pub trait Visibility: Sync {
     /// True when nothing blocks the open segment from `a` to `b`.
     fn visible(&self, a: DVec3, b: DVec3) -> bool;
+
+    /// What the ray from `origin` along unit `dir` meets first within
+    /// `max`: `Some(true)` the back of a surface, `Some(false)` the front
+    /// of one, `None` nothing. The solver uses it to find covered points,
+    /// whose every ray meets the back of something (the floor under a box
+    /// that stands on it, a wall behind a lamp set flush on it): such points
+    /// can neither receive nor send light. Implementations without a notion
+    /// of sides may keep the default, which meets nothing.
+    fn first_hit_is_back(&self, _origin: DVec3, _dir: DVec3, _max: f64) -> Option<bool> {
+        None
+    }
 }
 
 /// Everything sees everything.
@@ -66,33 +96,62 @@ pub struct Transfer {
     /// get through. Error estimates use it where visibility is uncertain,
     /// so that a link whose few rays all hit a blocker is still refined.
     pub unoccluded: DVec3,
+    /// The form factor from R to S, each sample projected on its own face's
+    /// normal (`n_y · ΔE`, ≥ 0): unlike `m`, it does not cancel where light
+    /// reaches a folded receiver from several sides. Visible samples only.
+    pub form_factor: f64,
+    /// [`Transfer::form_factor`] with every sample counted as visible.
+    pub potential: f64,
 }
 
 /// An element that can be sampled uniformly by area.
 pub trait AreaSampler {
-    /// A point for `(s, t)` in the unit square, uniform by area.
-    fn sample(&self, s: f64, t: f64) -> DVec3;
+    /// A point for `(s, t)` in the unit square, uniform by area, and the
+    /// unit front normal of the face it lies on.
+    fn sample(&self, s: f64, t: f64) -> (DVec3, DVec3);
     /// Total area.
     fn area(&self) -> f64;
     /// S: the area-weighted normal sum.
     fn sum_normal(&self) -> DVec3;
-    /// The area this element shows towards unit direction `dir`, as a
-    /// source: `S · dir` (exact for planar elements; non-positive means it
-    /// sends nothing that way). Volume clusters override it.
-    fn projected_area(&self, dir: DVec3) -> f64 {
-        self.sum_normal().dot(dir)
+    /// Whether receiver sample `k` (the point `sample(h[2], h[3])` of Halton
+    /// point k) is covered: enclosed by back faces, so that no light reaches
+    /// it. Estimates average over the other samples only, so that a
+    /// transfer gives the irradiance of the part that can be lit.
+    fn dead(&self, _k: usize) -> bool {
+        false
     }
 }
 
 impl AreaSampler for Polygon {
-    fn sample(&self, s: f64, t: f64) -> DVec3 {
-        Polygon::sample(self, s, t)
+    fn sample(&self, s: f64, t: f64) -> (DVec3, DVec3) {
+        (Polygon::sample(self, s, t), self.normal)
     }
     fn area(&self) -> f64 {
         self.area
     }
     fn sum_normal(&self) -> DVec3 {
         Polygon::sum_normal(self)
+    }
+}
+
+/// Whether an element with sum normal `s` and area `area` is planar: all
+/// its faces face one way.
+pub fn is_planar(s: DVec3, area: f64) -> bool {
+    s.length() >= area * (1.0 - 1e-6) && s.length() > 0.0
+}
+
+/// What polygons `polys` (unit radiosity) give a receiver sample at `y` on
+/// a face with unit normal `ny`: the irradiance vector the link keeps (for
+/// a planar receiver, clipped to its plane; for a folded one, unclipped, so
+/// that each face can project it on its own normal) and the irradiance on
+/// the sample's own face (clipped to it), for the error.
+pub fn receiver_irradiance(y: DVec3, ny: DVec3, planar: bool, polys: &[Polygon]) -> (DVec3, f64) {
+    let clipped: DVec3 = polys.iter().map(|p| clipped_irradiance_vector(y, ny, p)).sum();
+    let on_face = ny.dot(clipped).max(0.0);
+    if planar {
+        (clipped, on_face)
+    } else {
+        (polys.iter().map(|p| polygon_irradiance_vector(y, p)).sum(), on_face)
     }
 }
 
@@ -115,29 +174,34 @@ pub fn estimate_transfer(
     skip_visibility: bool,
 ) -> Transfer {
     let n = n.max(1);
-    // A planar receiver takes no light from behind its plane (a curved one
-    // keeps every direction: its faces face many ways).
+    let area_s = src.area();
+    let reg = area_s.max(rcv.area()) / n as f64;
     let s_rcv = rcv.sum_normal();
-    let rcv_planar = s_rcv.length() >= rcv.area() * (1.0 - 1e-6) && s_rcv.length() > 0.0;
-    let reg = src.area().max(rcv.area()) / n as f64;
+    let rcv_planar = is_planar(s_rcv, rcv.area());
     let mut m = DVec3::ZERO;
     let mut free = DVec3::ZERO;
+    let (mut f, mut f_free) = (0.0, 0.0);
     let mut visible = 0usize;
     let mut rays = 0usize;
+    let mut live = 0usize;
     for k in 0..n {
+        if rcv.dead(k) {
+            continue;
+        }
+        live += 1;
         let h = halton4(k as u64);
-        let x = src.sample(h[0], h[1]);
-        let y = rcv.sample(h[2], h[3]);
+        let (x, nx) = src.sample(h[0], h[1]);
+        let (y, ny) = rcv.sample(h[2], h[3]);
         let r = y - x;
         let d2 = r.length_squared();
         if d2 == 0.0 {
             continue;
         }
         let dir = r / d2.sqrt();
-        let cos_s = src.projected_area(dir);
-        if cos_s <= 0.0 || (rcv_planar && s_rcv.dot(dir) >= 0.0) {
-            // The source faces away, or lies behind a planar receiver: no
-            // light, and no ray needed.
+        let (cos_s, cos_r) = (nx.dot(dir), -ny.dot(dir));
+        if cos_s <= 0.0 || (rcv_planar && cos_r <= 0.0) {
+            // x's face looks away from y, or y's plane is behind: nothing,
+            // and no ray needed.
             continue;
         }
         let v = if skip_visibility {
@@ -146,17 +210,23 @@ pub fn estimate_transfer(
             rays += 1;
             vis.visible(x, y)
         };
-        let contribution = -dir * (cos_s / (std::f64::consts::PI * d2 + reg));
-        free += contribution;
+        let kernel = area_s * cos_s / (std::f64::consts::PI * d2 + reg);
+        let on_face = kernel * cos_r.max(0.0);
+        free -= dir * kernel;
+        f_free += on_face;
         if v {
             visible += 1;
-            m += contribution;
+            m -= dir * kernel;
+            f += on_face;
         }
     }
     let considered = if skip_visibility { visible } else { rays };
+    let per = 1.0 / live.max(1) as f64;
     Transfer {
-        unoccluded: free / n as f64,
-        m: m / n as f64,
+        unoccluded: free * per,
+        m: m * per,
+        form_factor: f * per,
+        potential: f_free * per,
         visible_fraction: if considered == 0 {
             1.0
         } else {
@@ -227,8 +297,9 @@ pub fn clipped_irradiance_vector(y: DVec3, n: DVec3, poly: &Polygon) -> DVec3 {
 }
 
 /// Transfer from a planar polygon, exact in the source: for each of `n`
-/// receiver samples, the polygon's irradiance vector times its visibility
-/// (one ray to a sampled source point).
+/// receiver samples, the polygon's irradiance vector (clipped to the front
+/// of a planar receiver's plane), times its visibility (one ray to a
+/// sampled source point).
 pub fn estimate_transfer_from_polygon(
     src: &Polygon,
     rcv: &impl AreaSampler,
@@ -236,32 +307,37 @@ pub fn estimate_transfer_from_polygon(
     vis: &impl Visibility,
 ) -> Transfer {
     let n = n.max(1);
-    let s_rcv = rcv.sum_normal();
-    let rcv_planar = s_rcv.length() >= rcv.area() * (1.0 - 1e-6) && s_rcv.length() > 0.0;
     let mut m = DVec3::ZERO;
     let mut free = DVec3::ZERO;
-    let (mut visible, mut rays) = (0usize, 0usize);
+    let (mut f, mut f_free) = (0.0, 0.0);
+    let (mut visible, mut rays, mut live) = (0usize, 0usize, 0usize);
+    let rcv_planar = is_planar(rcv.sum_normal(), rcv.area());
     for k in 0..n {
+        if rcv.dead(k) {
+            continue;
+        }
+        live += 1;
         let h = halton4(k as u64);
-        let y = rcv.sample(h[2], h[3]);
-        let phi = if rcv_planar {
-            clipped_irradiance_vector(y, s_rcv.normalize(), src)
-        } else {
-            polygon_irradiance_vector(y, src)
-        };
-        if phi == DVec3::ZERO {
+        let (y, ny) = rcv.sample(h[2], h[3]);
+        let (phi, on_face) = receiver_irradiance(y, ny, rcv_planar, std::slice::from_ref(src));
+        if phi == DVec3::ZERO && on_face == 0.0 {
             continue;
         }
         rays += 1;
         free += phi;
+        f_free += on_face;
         if vis.visible(src.sample(h[0], h[1]), y) {
             visible += 1;
             m += phi;
+            f += on_face;
         }
     }
+    let per = 1.0 / live.max(1) as f64;
     Transfer {
-        unoccluded: free / n as f64,
-        m: m / n as f64,
+        unoccluded: free * per,
+        m: m * per,
+        form_factor: f * per,
+        potential: f_free * per,
         visible_fraction: if rays == 0 { 1.0 } else { visible as f64 / rays as f64 },
         state: state_of(visible, rays.max(1)),
         rays,

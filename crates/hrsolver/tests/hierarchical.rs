@@ -395,12 +395,30 @@ fn power_vectors_carry_a_folded_sources_uneven_light() {
         &NoOcclusion,
     );
     solver.solve(&NoOcclusion, |_| true);
-    // The lit square: b₁ = ρ E₀ = 0.5; the dark one gets only the
-    // receiver's faint light.
-    let want_e = 0.5 * 1.0 / (std::f64::consts::PI * (r as f64 - 0.5).powi(2));
+    // The lit square: b₁ = ρ E₀ = 0.5; the dark one, facing it across the
+    // L's inner corner, gets ρ × 0.2 × 0.5 ≈ 0.05 (perpendicular unit
+    // squares sharing an edge have a form factor of 0.2) and the receiver's
+    // faint light. The receiver's irradiance, exactly: each face's
+    // radiosity times its point-to-polygon form factor at the receiver.
+    let faces = solver.face_radiosity(0);
+    let (lit, dark): (Vec<_>, Vec<_>) = faces.iter().partition(|f| f.1.x > 0.0);
+    let mean = |v: &[&(u32, DVec3, DVec3)]| v.iter().map(|f| f.2.x).sum::<f64>() / v.len() as f64;
+    let (b_lit, b_dark) = (mean(&lit), mean(&dark));
+    assert!((b_lit - 0.5).abs() < 0.02, "lit square {b_lit}");
+    assert!((b_dark - 0.05).abs() < 0.01, "dark square {b_dark}");
+    let y = DVec3::new(r as f64, 0.5, 0.5);
+    let square = |o: DVec3, u: DVec3, v: DVec3| hrsolver::sampling::Polygon::rectangle(o, u, v);
+    let lit_sq = square(DVec3::ZERO, DVec3::Y, DVec3::Z);
+    let dark_sq = square(DVec3::ZERO, DVec3::Z, DVec3::X);
+    let f = |p: &hrsolver::sampling::Polygon| {
+        (-DVec3::X)
+            .dot(hrsolver::transfer::polygon_irradiance_vector(y, p))
+            .max(0.0)
+    };
+    let want_e = b_lit * f(&lit_sq) + b_dark * f(&dark_sq);
     let got_e = solver.surface_radiosity(1).x / 0.5;
     assert!(
-        (got_e - want_e).abs() < 0.05 * want_e,
+        (got_e - want_e).abs() < 0.03 * want_e,
         "receiver irradiance {got_e:.4e}, want {want_e:.4e}"
     );
 }

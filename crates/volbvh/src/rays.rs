@@ -78,6 +78,9 @@ pub struct Hit {
     pub triangle: u32,
     /// Barycentric coordinates of the hit on the triangle (of v1 and v2).
     pub uv: [f32; 2],
+    /// The hit triangle's world-space geometric normal, `(v1 − v0) × (v2 −
+    /// v0)` (not normalized; its front side, by counter-clockwise winding).
+    pub normal: Vec3,
 }
 
 /// One mesh's geometry, object space.
@@ -287,11 +290,13 @@ impl RayScene {
     fn resolve(&self, prim: usize, t: f32, uv: [f32; 2]) -> Hit {
         let g = self.global[prim];
         let inst = self.instance_start.partition_point(|&s| s <= g) - 1;
+        let [a, b, c] = self.tris[prim];
         Hit {
             t,
             instance: inst as u32,
             triangle: g - self.instance_start[inst],
             uv,
+            normal: (b - a).cross(c - a),
         }
     }
 
