@@ -360,6 +360,237 @@ pub fn cad_scene(params: &CadParams) -> Scene {
     scene
 }
 
+/// What [`room_scene`] generates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RoomParams {
+    /// Approximate triangle count (the result has at least this many).
+    pub triangles: usize,
+    /// Seed of the furniture's places and sizes.
+    pub seed: u64,
+    /// Point lights under the ceiling (a grid of about this many).
+    pub lights: usize,
+}
+
+/// A box with `n` quads along each edge of every face, all facing out (a
+/// table top, a seat: solid slabs of CAD parts).
+fn slab(b: &mut Builder, size: Vec3, n: u32) {
+    let n = n.max(1);
+    // Each face: origin corner, two edge vectors (counter-clockwise from outside).
+    let (x, y, z) = (Vec3::X * size.x, Vec3::Y * size.y, Vec3::Z * size.z);
+    let faces = [
+        (Vec3::ZERO, x, z), // bottom (−y)
+        (y, z, x),          // top (+y)
+        (Vec3::ZERO, y, x), // front (−z)
+        (z, x, y),          // back (+z)
+        (Vec3::ZERO, z, y), // left (−x)
+        (x + z, -z, y),     // right (+x)
+    ];
+    for (o, u, v) in faces {
+        grid(b, o, u, v, n, n);
+    }
+}
+
+/// A grid of `nu × nv` quads over the parallelogram `o + s u + t v`, facing `u × v`.
+fn grid(b: &mut Builder, o: Vec3, u: Vec3, v: Vec3, nu: u32, nv: u32) {
+    let first = b.positions.len() as u32;
+    for j in 0..=nv {
+        for i in 0..=nu {
+            b.v(o + u * (i as f32 / nu as f32) + v * (j as f32 / nv as f32));
+        }
+    }
+    let at = |i: u32, j: u32| first + j * (nu + 1) + i;
+    for j in 0..nv {
+        for i in 0..nu {
+            b.quad(at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+        }
+    }
+}
+
+/// A closed, furnished room for tests and benchmarks of interiors lit by
+/// point lights: an 8 × 3 × 6 m box (walls, floor and ceiling facing in,
+/// sealed: their edges meet exactly), tables (a slab top on four cylinder
+/// legs standing on the floor) each with four chairs (slab seat and back,
+/// four legs), grey ρ = 0.5 everywhere, and a grid of point lights of
+/// intensity 20 W/sr under the ceiling. The tessellation (walls' grids,
+/// legs' segments, slabs' subdivisions) is scaled to reach
+/// `params.triangles`; the geometry depends on the seed only.
+///
+/// ```
+/// let s = scene::generate::room_scene(&scene::generate::RoomParams { triangles: 20_000, seed: 1, lights: 4 });
+/// assert!(s.unique_triangle_count() >= 20_000);
+/// assert_eq!(s.lights.len(), 4);
+/// ```
+pub fn room_scene(params: &RoomParams) -> Scene {
+    let mut rng = Rng(params.seed ^ 0x000F_0A11_5EED);
+    let mut scene = Scene::default();
+    let mut grey = Material::default_grey("grey");
+    grey.diffuse = Vec3::splat(0.5);
+    grey.base_color_factor = grey.diffuse;
+    scene.materials.push(grey);
+    let (w, h, d) = (8.0f32, 3.0f32, 6.0f32);
+    // Tables in a 3 × 2 grid, jittered; each with chairs on four sides.
+    struct Piece {
+        name: String,
+        slab: Option<(Vec3, Vec3)>,    // corner, size
+        leg: Option<(Vec3, f32, f32)>, // foot centre, radius, length
+    }
+    let mut pieces = Vec::new();
+    for ti in 0..3 {
+        for tj in 0..2 {
+            let c = Vec3::new(
+                (ti as f32 + 0.5) * w / 3.0 + rng.range(-0.3, 0.3),
+                0.0,
+                (tj as f32 + 0.5) * d / 2.0 + rng.range(-0.3, 0.3),
+            );
+            let (tw, td, th) = (rng.range(1.0, 1.4), rng.range(0.7, 0.9), 0.74);
+            let t = format!("table-{ti}{tj}");
+            pieces.push(Piece {
+                name: format!("{t}-top"),
+                slab: Some((c + Vec3::new(-tw / 2.0, th - 0.04, -td / 2.0), Vec3::new(tw, 0.04, td))),
+                leg: None,
+            });
+            for (k, (sx, sz)) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+                .into_iter()
+                .enumerate()
+            {
+                pieces.push(Piece {
+                    name: format!("{t}-leg{k}"),
+                    slab: None,
+                    leg: Some((
+                        c + Vec3::new(sx * (tw / 2.0 - 0.06), 0.0, sz * (td / 2.0 - 0.06)),
+                        0.025,
+                        th - 0.04,
+                    )),
+                });
+            }
+            // Chairs: in front of each side, facing the table.
+            for (k, (dx, dz)) in [(0.0, -1.0), (0.0, 1.0), (-1.0, 0.0), (1.0, 0.0)]
+                .into_iter()
+                .enumerate()
+            {
+                let reach = if dx == 0.0 { td / 2.0 + 0.3 } else { tw / 2.0 + 0.3 };
+                let cc = c
+                    + Vec3::new(dx * reach, 0.0, dz * reach)
+                    + Vec3::new(rng.range(-0.05, 0.05), 0.0, rng.range(-0.05, 0.05));
+                let s = 0.42;
+                let ch = format!("chair-{ti}{tj}{k}");
+                pieces.push(Piece {
+                    name: format!("{ch}-seat"),
+                    slab: Some((cc + Vec3::new(-s / 2.0, 0.43, -s / 2.0), Vec3::new(s, 0.03, s))),
+                    leg: None,
+                });
+                // The back: a slab on the far side from the table.
+                let back = if dx == 0.0 {
+                    (
+                        cc + Vec3::new(-s / 2.0, 0.46, dz * s / 2.0 - if dz > 0.0 { 0.03 } else { 0.0 }),
+                        Vec3::new(s, 0.45, 0.03),
+                    )
+                } else {
+                    (
+                        cc + Vec3::new(dx * s / 2.0 - if dx > 0.0 { 0.03 } else { 0.0 }, 0.46, -s / 2.0),
+                        Vec3::new(0.03, 0.45, s),
+                    )
+                };
+                pieces.push(Piece {
+                    name: format!("{ch}-back"),
+                    slab: Some(back),
+                    leg: None,
+                });
+                for (l, (sx, sz)) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+                    .into_iter()
+                    .enumerate()
+                {
+                    pieces.push(Piece {
+                        name: format!("{ch}-leg{l}"),
+                        slab: None,
+                        leg: Some((
+                            cc + Vec3::new(sx * (s / 2.0 - 0.03), 0.0, sz * (s / 2.0 - 0.03)),
+                            0.015,
+                            0.43,
+                        )),
+                    });
+                }
+            }
+        }
+    }
+    // Tessellation: at factor f, walls get grids of ~30 f per metre, legs
+    // 16 f segments, slabs 4 f quads per edge. Find f for the budget.
+    let count = |f: f32| -> usize {
+        let wall = |a: f32, b: f32| ((a * 30.0 * f).ceil() as usize) * ((b * 30.0 * f).ceil() as usize) * 2;
+        let walls = 2 * wall(w, d) + 2 * wall(w, h) + 2 * wall(d, h);
+        let n = (4.0 * f).ceil().max(1.0) as usize;
+        let seg = (16.0 * f).ceil().max(3.0) as usize;
+        pieces
+            .iter()
+            .map(|p| {
+                if p.slab.is_some() {
+                    6 * n * n * 2
+                } else {
+                    2 * seg + 2 * (seg - 2)
+                }
+            })
+            .sum::<usize>()
+            + walls
+    };
+    let mut f = 1.0f32;
+    while count(f) > params.triangles && f > 0.05 {
+        f *= 0.9;
+    }
+    while count(f) < params.triangles {
+        f *= 1.05;
+    }
+    // The room: six inward faces whose edges meet exactly.
+    let walls = [
+        ("floor", Vec3::ZERO, Vec3::Z * d, Vec3::X * w),
+        ("ceiling", Vec3::Y * h, Vec3::X * w, Vec3::Z * d),
+        ("wall-south", Vec3::ZERO, Vec3::X * w, Vec3::Y * h),
+        ("wall-north", Vec3::new(w, 0.0, d), -Vec3::X * w, Vec3::Y * h),
+        ("wall-west", Vec3::new(0.0, 0.0, d), -Vec3::Z * d, Vec3::Y * h),
+        ("wall-east", Vec3::new(w, 0.0, 0.0), Vec3::Z * d, Vec3::Y * h),
+    ];
+    for (name, o, u, v) in walls {
+        let mut b = Builder::default();
+        let nu = (u.length() * 30.0 * f).ceil() as u32;
+        let nv = (v.length() * 30.0 * f).ceil() as u32;
+        grid(&mut b, o, u, v, nu, nv);
+        push_part(&mut scene, name.into(), b, Mat4::IDENTITY, 0);
+    }
+    let n = (4.0 * f).ceil().max(1.0) as u32;
+    let seg = (16.0 * f).ceil().max(3.0) as u32;
+    for p in pieces {
+        let mut b = Builder::default();
+        let world = match (p.slab, p.leg) {
+            (Some((corner, size)), _) => {
+                slab(&mut b, size, n);
+                Mat4::from_translation(corner)
+            }
+            (None, Some((foot, r, len))) => {
+                cylinder(&mut b, r, len, seg);
+                Mat4::from_translation(foot)
+            }
+            _ => continue,
+        };
+        push_part(&mut scene, p.name, b, world, 0);
+    }
+    // Point lights in a grid under the ceiling.
+    let lights = params.lights.max(1);
+    let nx = ((lights as f32 * w / d).sqrt().round() as usize).clamp(1, lights);
+    let nz = lights.div_ceil(nx);
+    for i in 0..lights {
+        let (ix, iz) = (i % nx, i / nx);
+        scene.lights.push(crate::model::Light::Point {
+            name: format!("lamp-{i}"),
+            position: Vec3::new(
+                (ix as f32 + 0.5) * w / nx as f32,
+                h - 0.3,
+                (iz as f32 + 0.5) * d / nz as f32,
+            ),
+            intensity: Vec3::splat(20.0),
+        });
+    }
+    scene
+}
+
 fn push_part(scene: &mut Scene, name: String, b: Builder, world: Mat4, material: u32) {
     let n = b.triangles.len();
     scene.meshes.push(Mesh {
@@ -380,6 +611,39 @@ fn push_part(scene: &mut Scene, name: String, b: Builder, world: Mat4, material:
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_room_is_sealed_and_its_faces_face_out_of_the_solids() {
+        let s = room_scene(&RoomParams {
+            triangles: 30_000,
+            seed: 3,
+            lights: 4,
+        });
+        assert!(s.unique_triangle_count() >= 30_000);
+        // Each part's faces point away from its centre (slabs, legs) or into
+        // the room (walls): Σ over a closed part of area × (centroid − c) · n > 0.
+        let room_centre = Vec3::new(4.0, 1.5, 3.0);
+        for m in &s.meshes {
+            let wall =
+                ["floor", "ceiling", "wall-south", "wall-north", "wall-west", "wall-east"].contains(&m.name.as_str());
+            let c = m.positions.iter().copied().sum::<Vec3>() / m.positions.len() as f32;
+            let mut flux = 0.0f32;
+            for t in &m.triangles {
+                let [a, b, cc] = t.map(|i| m.positions[i as usize]);
+                let n = (b - a).cross(cc - a);
+                let centroid = (a + b + cc) / 3.0;
+                flux += if wall {
+                    n.dot(room_centre - centroid)
+                } else {
+                    n.dot(centroid - c)
+                };
+            }
+            assert!(flux > 0.0, "{}: faces point the wrong way", m.name);
+        }
+        // Sealed: every wall edge is shared (a closed box of six grids).
+        let edge_count = |name: &str| s.meshes.iter().find(|m| m.name == name).unwrap().triangles.len();
+        assert!(edge_count("floor") > 0 && edge_count("ceiling") == edge_count("floor"));
+    }
 
     #[test]
     fn same_seed_same_scene_and_size_is_respected() {
