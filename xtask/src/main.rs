@@ -95,8 +95,8 @@ enum Command {
         #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u64).range(1..=1 << 24))]
         cache_max_mib: u64,
     },
-    /// Write a generated CAD-like scene as OBJ + MTL (for other tools, or the
-    /// facecluster example).
+    /// Write a generated scene (`cad:…` or `room:…`) as OBJ + MTL, and a scene
+    /// file with its lights (for other tools, or the facecluster example).
     Gen {
         /// `cad:TRIANGLES[:SEED]`.
         scene: String,
@@ -168,9 +168,9 @@ enum Command {
     Truth {
         /// The bake's folder (with baked.glb and its lightmap-N.exr).
         bake: PathBuf,
-        /// The scene file the bake was made from.
+        /// The scene the bake was made from (a file, or `cad:…` / `room:…`).
         #[arg(long)]
-        scene: PathBuf,
+        scene: String,
         /// Points sampled over the baked surfaces (1 to 1000000).
         #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
         points: u64,
@@ -491,7 +491,7 @@ fn run() -> Result<()> {
                 max_bounces,
                 seed,
             };
-            let report = xtask::truth::run(&bake, &scene, &opts)?;
+            let report = xtask::truth::run(&bake, &SceneSource::parse(&scene)?, &opts)?;
             let path = bake.join("truth.json");
             pipeline::write_atomic(&path, &serde_json::to_vec_pretty(&report)?)?;
             outln!("{}", xtask::truth::summary(&report));
@@ -524,17 +524,40 @@ fn run() -> Result<()> {
             Ok(())
         }
         Command::Gen { scene, out } => {
-            let SceneSource::Cad(params) = SceneSource::parse(&scene)? else {
-                anyhow::bail!("'{scene}': gen takes cad:TRIANGLES[:SEED]");
+            let s = match SceneSource::parse(&scene)? {
+                SceneSource::Cad(params) => scene::generate::cad_scene(&params),
+                SceneSource::Room(params) => scene::generate::room_scene(&params),
+                SceneSource::File(_) => anyhow::bail!("'{scene}': gen takes cad:… or room:…"),
             };
-            let s = scene::generate::cad_scene(&params);
             let (obj, mtl) = write_obj(&s, &out);
             pipeline::write_atomic(&out, obj.as_bytes())?;
             pipeline::write_atomic(&out.with_extension("mtl"), mtl.as_bytes())?;
+            // Lights that OBJ cannot hold go into a scene file beside it.
+            let mut toml = format!(
+                "# {scene}, as `cargo xtask gen` wrote it\n[[model]]\npath = \"{}\"\n",
+                out.file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default()
+            );
+            for l in &s.lights {
+                if let scene::Light::Point {
+                    position: p,
+                    intensity: i,
+                    ..
+                } = l
+                {
+                    toml += &format!(
+                        "\n[[light]]\nkind = \"point\"\nposition = [{}, {}, {}]\nintensity = [{}, {}, {}]\n",
+                        p.x, p.y, p.z, i.x, i.y, i.z
+                    );
+                }
+            }
+            pipeline::write_atomic(&out.with_extension("toml"), toml.as_bytes())?;
             outln!(
-                "wrote {} ({} triangles) and its .mtl",
+                "wrote {} ({} triangles), its .mtl and a scene file {}",
                 out.display(),
-                s.unique_triangle_count()
+                s.unique_triangle_count(),
+                out.with_extension("toml").display()
             );
             Ok(())
         }
@@ -746,6 +769,18 @@ fn print_report(r: &pipeline::Report) {
                 ""
             }
         );
+        let e = &sv.energy;
+        if e.emitted > 0.0 {
+            let pct = |x: f64| 100.0 * x / e.emitted;
+            let _ = writeln!(
+                o,
+                "  energy: of the light put in, {:.1}% absorbed, {:.1}% escaped, {:.1}% to back faces; {:+.2}% unaccounted for",
+                pct(e.absorbed),
+                pct(e.escaped),
+                pct(e.to_back_faces),
+                100.0 * e.imbalance
+            );
+        }
         if sv.interrupted {
             outln!(
                 "  interrupted: the output holds the solution after {} iterations",

@@ -32,13 +32,17 @@ pub enum Stage {
     Output,
 }
 
-/// What to bake: a file, or a generated CAD-like scene (`cad:TRIANGLES[:SEED[:PARTS]]`).
+/// What to bake: a file, a generated CAD-like scene
+/// (`cad:TRIANGLES[:SEED[:PARTS]]`), or a generated furnished room lit by
+/// point lights (`room:TRIANGLES[:SEED[:LIGHTS]]`).
 #[derive(Clone, Debug)]
 pub enum SceneSource {
     /// A `.gltf`, `.glb`, `.obj`, `.obj.gz` or `.toml` file.
     File(PathBuf),
     /// A generated scene.
     Cad(scene::generate::CadParams),
+    /// A generated closed room with tables and chairs.
+    Room(scene::generate::RoomParams),
 }
 
 impl SceneSource {
@@ -62,6 +66,28 @@ impl SceneSource {
                 parts,
             }));
         }
+        if let Some(rest) = arg.strip_prefix("room:") {
+            let mut it = rest.split(':');
+            let tris = parse_count(it.next().unwrap_or(""))
+                .with_context(|| format!("'{arg}': expected room:TRIANGLES[:SEED[:LIGHTS]], e.g. room:200k"))?;
+            let seed = match it.next() {
+                Some(s) => s.parse().with_context(|| format!("'{arg}': bad seed '{s}'"))?,
+                None => 1,
+            };
+            let lights = match it.next() {
+                Some(l) => l.parse().with_context(|| format!("'{arg}': bad light count '{l}'"))?,
+                None => 4,
+            };
+            anyhow::ensure!(
+                (1..=10_000).contains(&lights),
+                "'{arg}': the light count must be 1 to 10000"
+            );
+            return Ok(SceneSource::Room(scene::generate::RoomParams {
+                triangles: tris,
+                seed,
+                lights,
+            }));
+        }
         Ok(SceneSource::File(PathBuf::from(arg)))
     }
 
@@ -73,6 +99,7 @@ impl SceneSource {
                 Some(n) => format!("cad:{}:{}:{}", p.triangles, p.seed, n),
                 None => format!("cad:{}:{}", p.triangles, p.seed),
             },
+            SceneSource::Room(p) => format!("room:{}:{}:{}", p.triangles, p.seed, p.lights),
         }
     }
 }
@@ -244,6 +271,7 @@ pub fn load(src: &SceneSource, quiet: bool) -> Result<(Scene, LoadStats)> {
     let scene = match src {
         SceneSource::File(p) => scene::load(p).context("stage 1 (load) failed")?,
         SceneSource::Cad(params) => scene::validate(scene::generate::cad_scene(params), &src.name())?,
+        SceneSource::Room(params) => scene::validate(scene::generate::room_scene(params), &src.name())?,
     };
     pb.finish_and_clear();
     let stats = LoadStats {

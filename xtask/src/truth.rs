@@ -275,8 +275,9 @@ fn measures(pairs: &[(DVec3, DVec3, DVec3)]) -> Measures {
 }
 
 /// Measures the bake in `out` (its `baked.glb` and `lightmap-N.exr`)
-/// against the reference built from `scene_path`.
-pub fn run(out: &Path, scene_path: &Path, opts: &TruthOptions) -> Result<TruthReport> {
+/// against the reference built from `source` (the scene the bake was made
+/// from: a file, or a generated `cad:` or `room:` scene).
+pub fn run(out: &Path, source: &crate::pipeline::SceneSource, opts: &TruthOptions) -> Result<TruthReport> {
     let glb = out.join("baked.glb");
     let bake = crate::render::read_bake(&glb)?;
     let pages: Vec<Option<Page>> = (0..bake.light_maps.len())
@@ -290,8 +291,8 @@ pub fn run(out: &Path, scene_path: &Path, opts: &TruthOptions) -> Result<TruthRe
             })
         })
         .collect();
-    let scene =
-        scene::load(scene_path).with_context(|| format!("loading {} for the reference", scene_path.display()))?;
+    let (scene, _) =
+        crate::pipeline::load(source, true).with_context(|| format!("loading {} for the reference", source.name()))?;
     let reference = reference::Reference::new(&scene);
     let pts = viewer_points(&bake, &pages, opts.points, opts.seed)?;
     let t = std::time::Instant::now();
@@ -345,7 +346,7 @@ pub fn run(out: &Path, scene_path: &Path, opts: &TruthOptions) -> Result<TruthRe
     worst.truncate(12);
     Ok(TruthReport {
         bake: out.display().to_string(),
-        scene: scene_path.display().to_string(),
+        scene: source.name(),
         sampled: pts.len(),
         dropped: pts.len() - all.len(),
         paths: opts.paths,
