@@ -64,6 +64,10 @@ pub struct IterationRecord {
     pub rays: u64,
 }
 
+/// Rays the energy audit's escape estimate casts: its noise is about
+/// 1/√65536 ≈ 0.4% of the escaping share.
+const AUDIT_RAYS: usize = 1 << 16;
+
 /// Solve statistics.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SolveStats {
@@ -97,6 +101,10 @@ pub struct SolveStats {
     pub final_gather_seconds: f64,
     /// Per-iteration convergence record.
     pub convergence: Vec<IterationRecord>,
+    /// Where the solution's light goes: emitted against absorbed, escaped
+    /// and lost to back faces (`hrsolver::hierarchical::EnergyAudit`).
+    #[serde(default)]
+    pub energy: hrsolver::hierarchical::EnergyAudit,
     /// Wall time, seconds.
     pub seconds: f64,
 }
@@ -499,6 +507,7 @@ pub fn solve(
     };
     let fg_seconds = fg_start.elapsed().as_secs_f64();
     let st = &solver.stats;
+    let energy = solver.energy_audit(&vis, AUDIT_RAYS);
     let stats = SolveStats {
         surfaces: placed.len(),
         lights: n_lights,
@@ -514,6 +523,7 @@ pub fn solve(
         interrupted,
         final_gather_rays: fg_rays,
         final_gather_seconds: fg_seconds,
+        energy,
         convergence: st
             .iterations
             .iter()

@@ -22,14 +22,19 @@
 //!   and the link carrying it looked empty, so it was never refined. For
 //!   planar sources the two are the same.
 //!
-//!   On the receiving side m stays one irradiance vector, which each face
-//!   projects on its own normal (`(n · m)⁺`): right for light from one side,
-//!   lossy where a folded receiver takes light from several sides, whose
-//!   vectors cancel. So each estimate also carries the form factor with
-//!   every receiver sample projected on its own face
-//!   ([`Transfer::form_factor`]), which does not cancel, for the error that
-//!   decides refinement: such links are refined until the receivers are
-//!   flat enough for one vector.
+//!   On the receiving side each sample takes only what reaches the front of
+//!   its own face, `h_k = n_k · ΔE_k`, and the link keeps the one
+//!   irradiance vector that best predicts those per-face irradiances,
+//!   `m = argmin Σ (n_k · m − h_k)²` ([`NormalFit`]), scaled so that
+//!   the faces' clipped projections keep the samples' mean (the power the
+//!   receiver takes). For a planar receiver that is its normal times the
+//!   mean irradiance. A plain average of the arriving vectors, the
+//!   textbook estimate, cancels where a folded receiver takes light from
+//!   several sides (a chair leg between a lit floor and lit walls came out at
+//!   a third of its light) and dilutes where only some of its faces are lit
+//!   (an L under the sun). Where no single vector fits (light from all
+//!   around), the per-face form factor ([`Transfer::form_factor`]), which
+//!   does not cancel, drives refinement until the receivers are flat enough.
 //! - [`estimate_transfer_from_polygon`]: exact in the source. For each
 //!   receiver sample it takes the polygon's irradiance vector in closed form
 //!   (Lambert / Arvo), times the sampled visibility. Use it where the kernel
@@ -102,6 +107,13 @@ pub struct Transfer {
     pub form_factor: f64,
     /// [`Transfer::form_factor`] with every sample counted as visible.
     pub potential: f64,
+    /// The L1 norm of the mean arriving irradiance vector (each sample's
+    /// own, before the fit), visible samples: with the form factor, how
+    /// much the link may carry into faces of any orientation below the
+    /// receiver, for the error.
+    pub spread: f64,
+    /// [`Transfer::spread`] with every sample counted as visible.
+    pub spread_potential: f64,
 }
 
 /// An element that can be sampled uniformly by area.
@@ -140,18 +152,132 @@ pub fn is_planar(s: DVec3, area: f64) -> bool {
     s.length() >= area * (1.0 - 1e-6) && s.length() > 0.0
 }
 
-/// What polygons `polys` (unit radiosity) give a receiver sample at `y` on
-/// a face with unit normal `ny`: the irradiance vector the link keeps (for
-/// a planar receiver, clipped to its plane; for a folded one, unclipped, so
-/// that each face can project it on its own normal) and the irradiance on
-/// the sample's own face (clipped to it), for the error.
-pub fn receiver_irradiance(y: DVec3, ny: DVec3, planar: bool, polys: &[Polygon]) -> (DVec3, f64) {
-    let clipped: DVec3 = polys.iter().map(|p| clipped_irradiance_vector(y, ny, p)).sum();
-    let on_face = ny.dot(clipped).max(0.0);
-    if planar {
-        (clipped, on_face)
-    } else {
-        (polys.iter().map(|p| polygon_irradiance_vector(y, p)).sum(), on_face)
+/// Least-squares fit of one irradiance vector to per-sample irradiances,
+/// accumulated sample by sample: for receiver samples with unit face
+/// normals `n_k` and irradiances on their faces `h_k`, the `m` minimising
+/// `Σ (n_k · m − h_k)²` (ridge-regularised by 1e-3 of the normals' moment,
+/// so that planar receivers, whose normals all agree, get their normal times
+/// the mean), then scaled so that the mean of `(n_k · m)⁺` is the mean of
+/// `h_k`: the power the receiver takes is what its samples take. Several
+/// right-hand sides (`C`: channels, or visible and unoccluded) share the
+/// normals.
+#[derive(Clone)]
+pub struct NormalFit<const C: usize> {
+    moment: glam::DMat3,
+    normal_sum: DVec3,
+    g: [DVec3; C],
+    h: [f64; C],
+    count: usize,
+    /// The normals, for the rescale (on the stack for up to 64 samples).
+    first: [DVec3; 64],
+    more: Vec<DVec3>,
+}
+
+impl<const C: usize> Default for NormalFit<C> {
+    fn default() -> Self {
+        NormalFit {
+            moment: glam::DMat3::ZERO,
+            normal_sum: DVec3::ZERO,
+            g: [DVec3::ZERO; C],
+            h: [0.0; C],
+            count: 0,
+            first: [DVec3::ZERO; 64],
+            more: Vec::new(),
+        }
+    }
+}
+
+impl<const C: usize> NormalFit<C> {
+    /// A sample with unit face normal `n` and irradiances `h` on its face.
+    pub fn push(&mut self, n: DVec3, h: [f64; C]) {
+        self.moment += glam::DMat3::from_cols(n * n.x, n * n.y, n * n.z);
+        self.normal_sum += n;
+        for ((g, sum), &hc) in self.g.iter_mut().zip(self.h.iter_mut()).zip(&h) {
+            *g += n * hc;
+            *sum += hc;
+        }
+        if self.count < self.first.len() {
+            self.first[self.count] = n;
+        } else {
+            self.more.push(n);
+        }
+        self.count += 1;
+    }
+
+    /// Samples pushed.
+    pub fn count(&self) -> usize {
+        self.count
+    }
+
+    /// Mean irradiance per right-hand side.
+    pub fn mean(&self) -> [f64; C] {
+        let n = self.count.max(1) as f64;
+        self.h.map(|h| h / n)
+    }
+
+    /// The fitted vectors.
+    pub fn fit(&self) -> [DVec3; C] {
+        if self.count == 0 {
+            return [DVec3::ZERO; C];
+        }
+        let n = self.count as f64;
+        let moment = self.moment * (1.0 / n);
+        let ridge = 1e-3 * (moment.x_axis.x + moment.y_axis.y + moment.z_axis.z).max(f64::MIN_POSITIVE);
+        let inverse = (moment + glam::DMat3::from_diagonal(DVec3::splat(ridge))).inverse();
+        let normals = self.first[..self.count.min(self.first.len())].iter().chain(&self.more);
+        let mut out = [DVec3::ZERO; C];
+        for ((o, g), h) in out.iter_mut().zip(&self.g).zip(&self.h) {
+            let want = h / n;
+            if !(want > 0.0) {
+                continue;
+            }
+            let m = inverse * (*g / n);
+            let got = normals.clone().map(|v| v.dot(m).max(0.0)).sum::<f64>() / n;
+            *o = if got > 0.0 && m.is_finite() {
+                m * (want / got)
+            } else {
+                // Nothing fits (the samples' faces cancel): the mean normal.
+                self.normal_sum.normalize_or_zero() * want
+            };
+        }
+        out
+    }
+}
+
+/// Per receiver sample, per unit source radiosity: the fit of the light
+/// reaching its face (visible and unoccluded) and the arriving vectors.
+#[derive(Default)]
+struct Samples {
+    fit: NormalFit<2>,
+    /// Σ of the arriving irradiance vectors, visible and all.
+    vec_seen: DVec3,
+    vec_free: DVec3,
+}
+
+impl Samples {
+    /// A sample on a face with normal `n` whose light (per unit source
+    /// radiosity) arrives as `arriving`, visible or not.
+    fn push(&mut self, n: DVec3, arriving: DVec3, visible: bool) {
+        let on_face = n.dot(arriving).max(0.0);
+        self.fit.push(n, [if visible { on_face } else { 0.0 }, on_face]);
+        self.vec_free += arriving;
+        if visible {
+            self.vec_seen += arriving;
+        }
+    }
+
+    /// The transfer's fitted vectors and its scalar measures.
+    fn finish(&self, t: &mut Transfer) {
+        let [m, free] = self.fit.fit();
+        let [seen_mean, free_mean] = self.fit.mean();
+        let live = self.fit.count().max(1) as f64;
+        let l1 = |v: DVec3| (v.x.abs() + v.y.abs() + v.z.abs()) / live;
+        t.m = m;
+        t.unoccluded = free;
+        t.form_factor = seen_mean;
+        t.potential = free_mean;
+        t.spread = l1(self.vec_seen);
+        t.spread_potential = l1(self.vec_free);
     }
 }
 
@@ -176,32 +302,24 @@ pub fn estimate_transfer(
     let n = n.max(1);
     let area_s = src.area();
     let reg = area_s.max(rcv.area()) / n as f64;
-    let s_rcv = rcv.sum_normal();
-    let rcv_planar = is_planar(s_rcv, rcv.area());
-    let mut m = DVec3::ZERO;
-    let mut free = DVec3::ZERO;
-    let (mut f, mut f_free) = (0.0, 0.0);
+    let mut samples = Samples::default();
     let mut visible = 0usize;
     let mut rays = 0usize;
-    let mut live = 0usize;
     for k in 0..n {
         if rcv.dead(k) {
             continue;
         }
-        live += 1;
         let h = halton4(k as u64);
         let (x, nx) = src.sample(h[0], h[1]);
         let (y, ny) = rcv.sample(h[2], h[3]);
         let r = y - x;
         let d2 = r.length_squared();
-        if d2 == 0.0 {
-            continue;
-        }
-        let dir = r / d2.sqrt();
+        let dir = r / d2.sqrt().max(f64::MIN_POSITIVE);
         let (cos_s, cos_r) = (nx.dot(dir), -ny.dot(dir));
-        if cos_s <= 0.0 || (rcv_planar && cos_r <= 0.0) {
-            // x's face looks away from y, or y's plane is behind: nothing,
-            // and no ray needed.
+        if d2 == 0.0 || cos_s <= 0.0 || cos_r <= 0.0 {
+            // x's face looks away from y, or the light would reach the back
+            // of y's face: nothing, and no ray needed.
+            samples.push(ny, DVec3::ZERO, false);
             continue;
         }
         let v = if skip_visibility {
@@ -210,23 +328,19 @@ pub fn estimate_transfer(
             rays += 1;
             vis.visible(x, y)
         };
-        let kernel = area_s * cos_s / (std::f64::consts::PI * d2 + reg);
-        let on_face = kernel * cos_r.max(0.0);
-        free -= dir * kernel;
-        f_free += on_face;
         if v {
             visible += 1;
-            m -= dir * kernel;
-            f += on_face;
         }
+        samples.push(ny, -dir * (area_s * cos_s / (std::f64::consts::PI * d2 + reg)), v);
     }
     let considered = if skip_visibility { visible } else { rays };
-    let per = 1.0 / live.max(1) as f64;
-    Transfer {
-        unoccluded: free * per,
-        m: m * per,
-        form_factor: f * per,
-        potential: f_free * per,
+    let mut t = Transfer {
+        unoccluded: DVec3::ZERO,
+        m: DVec3::ZERO,
+        form_factor: 0.0,
+        potential: 0.0,
+        spread: 0.0,
+        spread_potential: 0.0,
         visible_fraction: if considered == 0 {
             1.0
         } else {
@@ -238,7 +352,9 @@ pub fn estimate_transfer(
             state_of(visible, rays.max(1))
         },
         rays,
-    }
+    };
+    samples.finish(&mut t);
+    t
 }
 
 /// The irradiance vector at `y` from a unit-radiosity Lambertian polygon,
@@ -251,17 +367,23 @@ pub fn polygon_irradiance_vector(y: DVec3, poly: &Polygon) -> DVec3 {
     if (y - poly.vertices[0]).dot(poly.normal) <= 0.0 {
         return DVec3::ZERO;
     }
+    loop_vector(y, &poly.vertices)
+}
+
+/// `Φ` of the closed loop `vertices` at `y` (see
+/// [`polygon_irradiance_vector`]), without the check for y's side.
+fn loop_vector(y: DVec3, vertices: &[DVec3]) -> DVec3 {
     let mut phi = DVec3::ZERO;
-    let k = poly.vertices.len();
+    let k = vertices.len();
     for i in 0..k {
-        let a = poly.vertices[i] - y;
-        let b = poly.vertices[(i + 1) % k] - y;
+        let a = vertices[i] - y;
+        let b = vertices[(i + 1) % k] - y;
         let c = a.cross(b);
         let cl = c.length();
         if cl == 0.0 {
             continue;
         }
-        let theta = cl.atan2(a.dot(b));
+        let theta = angle(cl, a.dot(b));
         phi += c * (theta / cl);
     }
     // Counter-clockwise vertices seen from the front give Σ θ û pointing away
@@ -269,30 +391,95 @@ pub fn polygon_irradiance_vector(y: DVec3, poly: &Polygon) -> DVec3 {
     -phi / std::f64::consts::TAU
 }
 
+/// `atan2(y, x)` for `y ≥ 0` (an angle in [0, π]) to within 1e-8 radians:
+/// a minimax polynomial for atan on [0, 1] with the usual octant
+/// reductions. Half of an exact transfer's time went to libm's atan2.
+fn angle(y: f64, x: f64) -> f64 {
+    let (ax, ay) = (x.abs(), y.abs());
+    if ax == 0.0 && ay == 0.0 {
+        return 0.0;
+    }
+    let (num, den, swap) = if ay > ax { (ax, ay, true) } else { (ay, ax, false) };
+    let t = num / den;
+    let t2 = t * t;
+    // atan(t), t in [0, 1]: t × a degree-8 polynomial in t² (fitted for
+    // the least largest error, 6e-9).
+    let mut r = 0.002_457_762_226_538_165_5;
+    r = r * t2 - 0.014_405_514_936_601_457;
+    r = r * t2 + 0.039_788_044_729_009_14;
+    r = r * t2 - 0.072_354_475_128_943_54;
+    r = r * t2 + 0.104_992_346_374_101_42;
+    r = r * t2 - 0.141_613_084_781_067_88;
+    r = r * t2 + 0.199_859_181_809_148_4;
+    r = r * t2 - 0.333_325_977_546_049;
+    r = r * t2 + 0.999_999_886_515_072_2;
+    let mut a = r * t;
+    if swap {
+        a = std::f64::consts::FRAC_PI_2 - a;
+    }
+    if x < 0.0 {
+        a = std::f64::consts::PI - a;
+    }
+    a
+}
+
 /// The irradiance vector at `y` on a surface with unit normal `n`: the
 /// polygon is first clipped to the half-space in front of that surface, so
 /// the part below its horizon contributes nothing (the exact form factor for
-/// polygons that straddle the receiver's plane).
+/// polygons that straddle the receiver's plane). Allocation-free for
+/// polygons of up to 15 vertices (triangles and the solver's patches).
 pub fn clipped_irradiance_vector(y: DVec3, n: DVec3, poly: &Polygon) -> DVec3 {
+    // In the polygon's plane (its own face, in a cluster's link to itself,
+    // or a coplanar neighbour) y sees it edge-on: nothing, where the loop
+    // formula would give half the normal.
+    let above = (y - poly.vertices[0]).dot(poly.normal);
+    if above <= 1e-9 * (y - poly.vertices[0]).length() {
+        return DVec3::ZERO;
+    }
     let side = |p: DVec3| n.dot(p - y);
     let k = poly.vertices.len();
-    if poly.vertices.iter().all(|&p| side(p) >= 0.0) {
-        return polygon_irradiance_vector(y, poly);
+    let mut behind = 0;
+    for &p in &poly.vertices {
+        if side(p) < 0.0 {
+            behind += 1;
+        }
     }
-    let mut clipped = Vec::with_capacity(k + 1);
+    if behind == 0 {
+        return loop_vector(y, &poly.vertices);
+    }
+    if behind == k {
+        return DVec3::ZERO;
+    }
+    let mut clipped = [DVec3::ZERO; 16];
+    let mut m = 0;
+    if k >= 16 {
+        let mut v = Vec::with_capacity(k + 1);
+        clip_into(&poly.vertices, side, |p| v.push(p));
+        return if v.len() >= 3 { loop_vector(y, &v) } else { DVec3::ZERO };
+    }
+    clip_into(&poly.vertices, side, |p| {
+        clipped[m] = p;
+        m += 1;
+    });
+    if m < 3 {
+        return DVec3::ZERO;
+    }
+    loop_vector(y, &clipped[..m])
+}
+
+/// Sutherland–Hodgman against one plane: the vertices of the part of the
+/// convex loop `vertices` where `side ≥ 0`, in order.
+fn clip_into(vertices: &[DVec3], side: impl Fn(DVec3) -> f64, mut out: impl FnMut(DVec3)) {
+    let k = vertices.len();
     for i in 0..k {
-        let (a, b) = (poly.vertices[i], poly.vertices[(i + 1) % k]);
+        let (a, b) = (vertices[i], vertices[(i + 1) % k]);
         let (da, db) = (side(a), side(b));
         if da >= 0.0 {
-            clipped.push(a);
+            out(a);
         }
         if (da >= 0.0) != (db >= 0.0) {
-            clipped.push(a + (b - a) * (da / (da - db)));
+            out(a + (b - a) * (da / (da - db)));
         }
-    }
-    match Polygon::new(clipped) {
-        Some(c) => polygon_irradiance_vector(y, &c),
-        None => DVec3::ZERO,
     }
 }
 
@@ -306,46 +493,117 @@ pub fn estimate_transfer_from_polygon(
     n: usize,
     vis: &impl Visibility,
 ) -> Transfer {
+    exact_transfer(std::slice::from_ref(src), rcv, n, vis, false)
+}
+
+/// Transfer exact in a source made of planar polygons `polys`: for each
+/// receiver sample, the polygons' irradiance vector clipped to the front of
+/// the sample's face (the exact form factor where a source straddles that
+/// plane), times sampled visibility: one ray to a point on one of the
+/// polygons that light the sample, chosen in proportion to what it gives
+/// (a point anywhere on a folded source would often lie on a face turned
+/// away, its ray blocked by the source itself: the top of a table seemed
+/// half hidden from the ceiling). `skip_visibility` casts none.
+pub fn exact_transfer(
+    polys: &[Polygon],
+    rcv: &impl AreaSampler,
+    n: usize,
+    vis: &impl Visibility,
+    skip_visibility: bool,
+) -> Transfer {
     let n = n.max(1);
-    let mut m = DVec3::ZERO;
-    let mut free = DVec3::ZERO;
-    let (mut f, mut f_free) = (0.0, 0.0);
-    let (mut visible, mut rays, mut live) = (0usize, 0usize, 0usize);
-    let rcv_planar = is_planar(rcv.sum_normal(), rcv.area());
+    let mut samples = Samples::default();
+    let (mut visible, mut rays) = (0usize, 0usize);
     for k in 0..n {
         if rcv.dead(k) {
             continue;
         }
-        live += 1;
         let h = halton4(k as u64);
         let (y, ny) = rcv.sample(h[2], h[3]);
-        let (phi, on_face) = receiver_irradiance(y, ny, rcv_planar, std::slice::from_ref(src));
-        if phi == DVec3::ZERO && on_face == 0.0 {
+        // Each polygon's share, on the stack for the usual few.
+        let mut stack = [0.0f64; 64];
+        let mut heap = Vec::new();
+        let shares: &mut [f64] = if polys.len() <= stack.len() {
+            &mut stack[..polys.len()]
+        } else {
+            heap.resize(polys.len(), 0.0);
+            &mut heap
+        };
+        let mut phi = DVec3::ZERO;
+        for (p, share) in polys.iter().zip(shares.iter_mut()) {
+            let v = clipped_irradiance_vector(y, ny, p);
+            *share = ny.dot(v).max(0.0);
+            phi += v;
+        }
+        let total = ny.dot(phi);
+        if total <= 0.0 {
+            samples.push(ny, DVec3::ZERO, false);
             continue;
         }
-        rays += 1;
-        free += phi;
-        f_free += on_face;
-        if vis.visible(src.sample(h[0], h[1]), y) {
+        let v = skip_visibility || {
+            rays += 1;
+            // The polygon by its share of the irradiance, then a point on it.
+            let pick = h[0] * shares.iter().sum::<f64>();
+            let mut acc = 0.0;
+            let mut chosen = polys.len() - 1;
+            for (i, share) in shares.iter().enumerate() {
+                acc += share;
+                if acc >= pick {
+                    chosen = i;
+                    break;
+                }
+            }
+            vis.visible(
+                polys[chosen].sample(h[1], crate::sampling::radical_inverse(k as u64 + 21, 11)),
+                y,
+            )
+        };
+        if v {
             visible += 1;
-            m += phi;
-            f += on_face;
         }
+        samples.push(ny, phi, v);
     }
-    let per = 1.0 / live.max(1) as f64;
-    Transfer {
-        unoccluded: free * per,
-        m: m * per,
-        form_factor: f * per,
-        potential: f_free * per,
+    let state = if skip_visibility || visible == rays {
+        VisibilityState::Full
+    } else if visible == 0 {
+        VisibilityState::Hidden
+    } else {
+        VisibilityState::Partial
+    };
+    let mut t = Transfer {
+        unoccluded: DVec3::ZERO,
+        m: DVec3::ZERO,
+        form_factor: 0.0,
+        potential: 0.0,
+        spread: 0.0,
+        spread_potential: 0.0,
         visible_fraction: if rays == 0 { 1.0 } else { visible as f64 / rays as f64 },
-        state: state_of(visible, rays.max(1)),
+        state,
         rays,
-    }
+    };
+    samples.finish(&mut t);
+    t
 }
 
 /// The form factor from a planar receiver with unit normal `n` to the
 /// source of transfer `t`: `F_RS = n · m`, clamped at 0.
 pub fn form_factor(n: DVec3, t: &Transfer) -> f64 {
     n.dot(t.m).max(0.0)
+}
+
+#[cfg(test)]
+mod angle_tests {
+    #[test]
+    fn the_fast_angle_matches_atan2() {
+        let mut worst = 0.0f64;
+        for i in 0..=20_000 {
+            let phi = std::f64::consts::PI * i as f64 / 20_000.0;
+            for r in [1e-9, 1.0, 3e7] {
+                let (y, x) = (r * phi.sin(), r * phi.cos());
+                worst = worst.max((super::angle(y.abs(), x) - y.abs().atan2(x)).abs());
+            }
+        }
+        assert!(worst < 1e-8, "{worst}");
+        assert_eq!(super::angle(0.0, 0.0), 0.0);
+    }
 }

@@ -643,6 +643,8 @@ pub struct Solver<'a> {
     total_emitted: f64,
     /// Elements whose cover is not probed yet ([`Solver::probe_pending`]).
     unprobed: Vec<u32>,
+    /// Per surface: the cofactor of its transform (normals to world).
+    cofactors: Vec<DMat3>,
     /// Statistics so far.
     pub stats: SolveStats,
 }
@@ -855,8 +857,10 @@ impl<'a> Solver<'a> {
             settings,
             total_emitted: 0.0,
             unprobed: Vec::new(),
+            cofactors: Vec::new(),
             stats: SolveStats::default(),
         };
+        solver.cofactors = solver.surfaces.iter().map(|s| cofactor(&s.world_from_object)).collect();
         solver.patches = vec![None; solver.surfaces.len()];
         for s in 0..solver.surfaces.len() {
             let surf = solver.surfaces[s];
@@ -1314,7 +1318,7 @@ impl<'a> Solver<'a> {
                 let n = sp.mesh.normal(sp.mesh.patches()[patch as usize].triangle);
                 return (
                     surf.world_from_object.transform_point3(sp.mesh.sample(patch, s, t)),
-                    (cofactor(&surf.world_from_object) * n).normalize_or_zero(),
+                    (self.cofactors[surface as usize] * n).normalize_or_zero(),
                 );
             }
             Kind::Volume(v) => {
@@ -1354,7 +1358,7 @@ impl<'a> Solver<'a> {
         let [a, b, c] = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
         let su = within.sqrt();
         let p = a * (1.0 - su) + b * (su * (1.0 - t)) + c * (su * t);
-        let n = cofactor(&surf.world_from_object) * (b - a).cross(c - a);
+        let n = self.cofactors[surface as usize] * (b - a).cross(c - a);
         (surf.world_from_object.transform_point3(p), n.normalize_or_zero())
     }
 
@@ -1408,8 +1412,7 @@ impl<'a> Solver<'a> {
         let t = match exact {
             Some(polys) => {
                 let r = ElementSampler { solver: self, e: rcv };
-                let s = ElementSampler { solver: self, e: src };
-                crate::transfer::exact_transfer(&polys, &s, &r, self.settings.samples, vis, skip_visibility)
+                crate::transfer::exact_transfer(&polys, &r, self.settings.samples, vis, skip_visibility)
             }
             None => {
                 let s = ElementSampler { solver: self, e: src };
@@ -1422,8 +1425,8 @@ impl<'a> Solver<'a> {
             src,
             rcv,
             m: t.m,
-            strength: l1(t.m).max(t.form_factor),
-            potential: l1(t.unoccluded).max(t.potential),
+            strength: l1(t.m).max(t.form_factor).max(t.spread),
+            potential: l1(t.unoccluded).max(t.potential).max(t.spread_potential),
             state: if proven || !defer {
                 t.state
             } else {
@@ -1576,7 +1579,7 @@ impl<'a> Solver<'a> {
     /// As [`Solver::new_link`], for a light: each open receiver sample takes
     /// what reaches the front of its face, and the link keeps the
     /// irradiance vectors that best predict those per-face irradiances
-    /// ([`crate::transfer::fit_irradiance`]).
+    /// ([`crate::transfer::NormalFit`]).
     fn new_light_link(
         &self,
         light: u32,
@@ -1589,10 +1592,10 @@ impl<'a> Solver<'a> {
         let n = self.settings.samples.max(1);
         let light_input = self.lights[light as usize];
         let area = self.elements[rcv as usize].area;
-        let mut normals = Vec::with_capacity(n);
-        let mut seen: [Vec<f64>; 3] = Default::default();
-        let mut free: [Vec<f64>; 3] = Default::default();
+        let mut seen = crate::transfer::NormalFit::<3>::default();
+        let mut free = crate::transfer::NormalFit::<3>::default();
         let (mut visible, mut rays) = (0usize, 0usize);
+        let (mut arriving_seen, mut arriving_free) = ([DVec3::ZERO; 3], [DVec3::ZERO; 3]);
         let disk = area / (std::f64::consts::PI * n as f64);
         let sampler = ElementSampler { solver: self, e: rcv };
         for k in 0..n {
@@ -1601,7 +1604,6 @@ impl<'a> Solver<'a> {
             }
             let h = crate::sampling::halton4(k as u64);
             let (y, ny) = self.sample_point(rcv, h[2], h[3]);
-            normals.push(ny);
             let mut on_face = DVec3::ZERO;
             let mut is_seen = false;
             if let Some((strength, dir, to)) = self.light_sample(&light_input, y, ny, true, h, disk) {
@@ -1610,22 +1612,37 @@ impl<'a> Solver<'a> {
                     rays += 1;
                     vis.visible(y, to)
                 };
+                for c in 0..3 {
+                    arriving_free[c] += dir * strength[c];
+                    if is_seen {
+                        arriving_seen[c] += dir * strength[c];
+                    }
+                }
                 if is_seen {
                     visible += 1;
                 }
             }
-            for c in 0..3 {
-                free[c].push(on_face[c]);
-                seen[c].push(if is_seen { on_face[c] } else { 0.0 });
-            }
+            free.push(ny, on_face.to_array());
+            seen.push(ny, if is_seen { on_face.to_array() } else { [0.0; 3] });
         }
-        let e = crate::transfer::fit_irradiance(&normals, [&seen[0], &seen[1], &seen[2]]);
-        let e_free = crate::transfer::fit_irradiance(&normals, [&free[0], &free[1], &free[2]]);
-        let live = normals.len().max(1) as f64;
-        let mean = |v: &[Vec<f64>; 3]| v.iter().map(|c| c.iter().sum::<f64>() / live).fold(0.0, f64::max);
+        let e = seen.fit();
+        let e_free = free.fit();
+        let live = seen.count().max(1) as f64;
+        let mean = |v: &crate::transfer::NormalFit<3>| v.mean().into_iter().fold(0.0, f64::max);
         let l1 = |v: &DVec3| v.x.abs() + v.y.abs() + v.z.abs();
-        let strength = e.iter().map(l1).fold(0.0, f64::max).max(mean(&seen));
-        let potential = e_free.iter().map(l1).fold(0.0, f64::max).max(mean(&free));
+        let spread = |v: &[DVec3; 3]| v.iter().map(|x| l1(x) / live).fold(0.0, f64::max);
+        let strength = e
+            .iter()
+            .map(l1)
+            .fold(0.0, f64::max)
+            .max(mean(&seen))
+            .max(spread(&arriving_seen));
+        let potential = e_free
+            .iter()
+            .map(l1)
+            .fold(0.0, f64::max)
+            .max(mean(&free))
+            .max(spread(&arriving_free));
         let state = if defer && !proven {
             VisibilityState::Unknown
         } else if skip_visibility || visible == rays {
@@ -1933,9 +1950,19 @@ impl<'a> Solver<'a> {
                 let proj_s = self.projected_area(l.src, dir).abs().max(s.area * 1e-3);
                 let proj_r = self.projected_area(l.rcv, -dir).abs().max(r.area * 1e-3);
                 // A volume cluster opposite a surface is opened first.
+                // An unreliable link (close, source too big to integrate
+                // exactly) splits its source first, towards sources it can.
+                // A folded receiver splits first: its single irradiance vector
+                // is what is in error there, and splitting the source would
+                // only spread that error over many links each under ε (a
+                // table leg took half its light through 6,000 links to its
+                // unsplit root).
+                let folded_receiver = !r.is_volume() && curvature_weight(r) > 2.0;
                 let first_is_src = match (s.is_volume(), r.is_volume()) {
                     (true, false) => true,
                     (false, true) => false,
+                    _ if l.unreliable => true,
+                    _ if folded_receiver => false,
                     _ => proj_s >= proj_r,
                 };
                 let end_of = |is_src: bool| if is_src { l.src } else { l.rcv };
@@ -1978,12 +2005,17 @@ impl<'a> Solver<'a> {
         }
         // Rays only for the links that stay (most new links are refined at
         // once, and their rays would be wasted).
+        // A curved cluster's self-link that stays carries the light its faces
+        // exchange: its error bound (A − |S|) B ρ is what a concave cluster
+        // sends itself, so dropping it lost up to ε of the power per kept
+        // self-link, always the same way (inside a sphere, 2.4% of the light).
         let unsampled: Vec<usize> = (0..kept.len())
-            .filter(|&i| !kept[i].is_self && kept[i].state == VisibilityState::Unknown)
+            .filter(|&i| kept[i].state == VisibilityState::Unknown)
             .collect();
         let pending: Vec<(u32, u32, bool)> = unsampled.iter().map(|&i| (kept[i].src, kept[i].rcv, false)).collect();
         let sampled = self.new_links(&pending, false, vis);
-        for (i, l) in unsampled.into_iter().zip(sampled) {
+        for (i, mut l) in unsampled.into_iter().zip(sampled) {
+            l.is_self = kept[i].is_self;
             kept[i] = l;
         }
         self.links = kept;
@@ -2001,9 +2033,6 @@ impl<'a> Solver<'a> {
             }
         }
         for l in &self.links {
-            if l.is_self {
-                continue;
-            }
             let b = self.source_radiosity(l.src, l.rcv);
             let g = &mut self.elements[l.rcv as usize].gathered;
             g[0] += l.m * b.x;
@@ -2055,6 +2084,10 @@ impl<'a> Solver<'a> {
                 irr[c] += from_parent[c];
             }
         }
+        if el.live == 0.0 {
+            // Covered all over (inside a closed object): no light reaches it.
+            irr = [DVec3::ZERO; 3];
+        }
         let children = el.children;
         let leaf_surface = if children[0] == NONE { el.surface() } else { None };
         // Radiosity and irradiance are those of the part light can reach
@@ -2062,10 +2095,28 @@ impl<'a> Solver<'a> {
         let (b, power, b_max, live_s) = if let Some(surface) = leaf_surface {
             let surf = self.surfaces[surface as usize];
             let a = el.area.max(f64::MIN_POSITIVE);
-            let h = DVec3::new(s.dot(irr[0]).max(0.0), s.dot(irr[1]).max(0.0), s.dot(irr[2]).max(0.0)) / a;
-            let b = surf.emission + surf.reflectance * h;
             let ls = s * el.live;
-            (b, [0, 1, 2].map(|c| ls * b[c]), b, ls)
+            if self.is_planar(e)
+                || !matches!(
+                    el.kind,
+                    Kind::Face {
+                        node: NodeRef::Cluster(_),
+                        ..
+                    }
+                )
+            {
+                let h = DVec3::new(s.dot(irr[0]).max(0.0), s.dot(irr[1]).max(0.0), s.dot(irr[2]).max(0.0)) / a;
+                let b = surf.emission + surf.reflectance * h;
+                (b, [0, 1, 2].map(|c| ls * b[c]), b, ls)
+            } else {
+                // A folded cluster no refinement went below: each face takes
+                // its own projection `(n · E)⁺` (what the output shows), not
+                // the cluster's `(S · E)⁺`, in which opposite faces cancel.
+                // Its open receiver samples stand for its faces.
+                let (h, p) = self.folded_leaf_light(e, &irr, &surf);
+                let b = surf.emission + surf.reflectance * h;
+                (b, p.map(|v| v * el.live), b, ls)
+            }
         } else {
             let mut acc = DVec3::ZERO;
             let mut weight = 0.0;
@@ -2093,6 +2144,63 @@ impl<'a> Solver<'a> {
         el.b_max = b_max;
         el.live_sum_normal = live_s;
         b
+    }
+
+    /// The mean irradiance over leaf element `e`'s open part, as push-pull
+    /// took it (per face for a folded cluster).
+    fn leaf_irradiance(&self, e: u32) -> DVec3 {
+        let el = &self.elements[e as usize];
+        let Some(surface) = el.surface() else {
+            return DVec3::ZERO;
+        };
+        let surf = self.surfaces[surface as usize];
+        if !self.is_planar(e)
+            && matches!(
+                el.kind,
+                Kind::Face {
+                    node: NodeRef::Cluster(_),
+                    ..
+                }
+            )
+        {
+            return self.folded_leaf_light(e, &el.irradiance, &surf).0;
+        }
+        let s = el.sum_normal;
+        DVec3::new(
+            s.dot(el.irradiance[0]).max(0.0),
+            s.dot(el.irradiance[1]).max(0.0),
+            s.dot(el.irradiance[2]).max(0.0),
+        ) / el.area.max(f64::MIN_POSITIVE)
+    }
+
+    /// The mean irradiance over a folded leaf cluster's faces, each face
+    /// projecting `irr` on its own normal, and its power vectors `Σ b S`
+    /// per channel, both from its open receiver samples.
+    fn folded_leaf_light(&self, e: u32, irr: &[DVec3; 3], surf: &SurfaceInput) -> (DVec3, [DVec3; 3]) {
+        let el = &self.elements[e as usize];
+        let n = self.settings.samples.max(1);
+        let sampler = ElementSampler { solver: self, e };
+        let (mut h, mut p, mut live) = (DVec3::ZERO, [DVec3::ZERO; 3], 0usize);
+        for k in 0..n {
+            if sampler.dead(k) {
+                continue;
+            }
+            live += 1;
+            let q = crate::sampling::halton4(k as u64);
+            let (_, nk) = self.sample_point(e, q[2], q[3]);
+            let hk = DVec3::new(
+                nk.dot(irr[0]).max(0.0),
+                nk.dot(irr[1]).max(0.0),
+                nk.dot(irr[2]).max(0.0),
+            );
+            h += hk;
+            let bk = surf.emission + surf.reflectance * hk;
+            for c in 0..3 {
+                p[c] += nk * bk[c];
+            }
+        }
+        let per = 1.0 / live.max(1) as f64;
+        (h * per, p.map(|v| v * (per * el.area)))
     }
 
     /// Σ of every link's error estimate over `total` power (see
@@ -2573,15 +2681,28 @@ impl<'a> Solver<'a> {
         Some((out, rays))
     }
 
-    /// The share of `samples` Halton points on `src` that `y` sees (one ray each).
+    /// The share of `samples` Halton points on `src` that `y` sees (one ray
+    /// each), among those on faces turned towards y (the others send y
+    /// nothing, and on a folded source their rays would be blocked by the
+    /// source itself).
     fn visible_fraction(&self, src: u32, y: DVec3, samples: usize, vis: &impl Visibility) -> f64 {
-        let seen = (0..samples)
-            .filter(|&k| {
-                let h = crate::sampling::halton4(k as u64);
-                vis.visible(self.sample_point(src, h[0], h[1]).0, y)
-            })
-            .count();
-        seen as f64 / samples as f64
+        let (mut seen, mut facing) = (0usize, 0usize);
+        for k in 0..samples {
+            let h = crate::sampling::halton4(k as u64);
+            let (x, nx) = self.sample_point(src, h[0], h[1]);
+            if nx.dot(y - x) <= 0.0 {
+                continue;
+            }
+            facing += 1;
+            if vis.visible(x, y) {
+                seen += 1;
+            }
+        }
+        if facing == 0 {
+            1.0
+        } else {
+            seen as f64 / facing as f64
+        }
     }
 
     /// The irradiance vector at point `y` (normal `n`) per unit radiosity
