@@ -123,7 +123,7 @@ fn hole_box(scale: f64) {
     std::fs::write(
         dir.join("scene.toml"),
         format!(
-            "[settings]\nrepresentation = \"vertex\"\n\n[[model]]\npath = \"box.obj\"\ntransform = {{ scale = {scale} }}\n\n[[light]]\nkind = \"point\"\nname = \"bulb\"\nposition = [0, 0, 0]\nintensity = [{i}, {i}, {i}]\n",
+            "[settings]\nrepresentation = \"vertex\"\nsolver_epsilon = 1e-5\n\n[[model]]\npath = \"box.obj\"\ntransform = {{ scale = {scale} }}\n\n[[light]]\nkind = \"point\"\nname = \"bulb\"\nposition = [0, 0, 0]\nintensity = [{i}, {i}, {i}]\n",
             i = 10.0 * scale * scale
         ),
     )
@@ -142,7 +142,12 @@ fn hole_box(scale: f64) {
     // Direct light through the hole: ρ I / d² = 0.5 × 10 / 9 at the spot's centre.
     let want = 0.5 * 10.0 / 9.0;
     // (12 cuts below the screen's two triangles, the default, resolve the
-    // spot; 8 leave patches wider than it and give about a third.)
+    // spot; 8 leave patches wider than it and give about a third.) The
+    // spot carries 0.08% of the light, so the error criterion refines it
+    // only at ε = 1e-5: at the default 1e-4 its links stop at patches a
+    // quarter wide and the peak is a third of this (it passed at 1e-4 while
+    // folded receivers' light vectors cancelled, which understated the
+    // scene's power that ε is relative to, tenfold here).
     assert!(
         peak > 0.8 * want && peak < 1.3 * want,
         "the spot's peak {peak} (want about {want})"

@@ -1,0 +1,288 @@
+//! Light transport against exact answers: where the light goes (the energy
+//! audit every bake reports), a sphere's interior (every point sees every
+//! area element with the same form factor, so the exact solution is known
+//! in closed form), and a quad under a uniform sky. The bounds are small
+//! multiples of what is measured (docs/vector-radiosity.md, "Energy").
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use xtask::pipeline::{bake, SceneSource, Stage};
+
+fn out_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("light-transport-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn energy_of(src: &SceneSource, out: &Path) -> hrsolver::hierarchical::EnergyAudit {
+    let (_, report) = bake(src, Stage::Solve, true, None, out).unwrap();
+    report.solve.expect("the solve ran").energy
+}
+
+/// A closed 8 × 3 × 6 room with tables and chairs (ρ 0.5, four point
+/// lights): nothing escapes, so what the surfaces absorb is what the lights
+/// put in. Measured: 1.27% more absorbed than emitted (the light links'
+/// irradiance, +0.8% already with ρ = 0.02, is most of it).
+#[test]
+fn a_sealed_furnished_room_absorbs_what_its_lights_emit() {
+    let src = SceneSource::parse("room:6k").unwrap();
+    let e = energy_of(&src, &out_dir("room"));
+    println!("{e:?}");
+    assert!(
+        e.escaped < 1e-3 * e.emitted,
+        "a sealed room lets {} of {} escape",
+        e.escaped,
+        e.emitted
+    );
+    assert!(e.imbalance.abs() < 0.016, "imbalance {:+.3}%", 100.0 * e.imbalance);
+}
+
+/// The bundled Cornell box is open at the front: absorbed plus escaped is
+/// what the lamp emits. Measured: 66.7% absorbed, 32.6% escaped, 0.76% lost.
+#[test]
+fn an_open_box_accounts_for_the_light_that_escapes() {
+    let src = SceneSource::File(Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/cornell-box/scene.toml"));
+    let e = energy_of(&src, &out_dir("cornell"));
+    println!("{e:?}");
+    let escaped = e.escaped / e.emitted;
+    assert!((0.30..0.35).contains(&escaped), "escaped share {escaped}");
+    assert!(e.imbalance.abs() < 0.011, "imbalance {:+.3}%", 100.0 * e.imbalance);
+}
+
+/// A unit sphere's interior as an icosphere subdivided `levels` times,
+/// faces wound to face inwards, the faces whose centre has z > 0.8 an
+/// emitting cap (`Ke` 1, exitance π). Returns the scene file and the exact
+/// wall radiosity: inside a closed sphere the form factor from any point to
+/// an area element is dA / A_total, so the irradiance is everywhere the
+/// mean radiosity B̄ = Ē / (1 − ρ), Ē = π A_cap / A_total, and an unlit wall
+/// shows ρ B̄ (flat faces lie inside the sphere, but the identity holds for
+/// any closed surface's mean; the areas are the polyhedron's own).
+fn sphere_interior(dir: &Path, levels: u32, rho: f64) -> (PathBuf, f64) {
+    let t = (1.0 + 5f64.sqrt()) / 2.0;
+    let mut v: Vec<[f64; 3]> = [
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
+    ]
+    .map(|p| {
+        let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        [p[0] / l, p[1] / l, p[2] / l]
+    })
+    .to_vec();
+    let mut f: Vec<[usize; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    for _ in 0..levels {
+        let mut mid = std::collections::HashMap::new();
+        let mut next = Vec::with_capacity(f.len() * 4);
+        for [a, b, c] in f {
+            let mut m = |i: usize, j: usize| {
+                *mid.entry((i.min(j), i.max(j))).or_insert_with(|| {
+                    let p = [0, 1, 2].map(|k| (v[i][k] + v[j][k]) / 2.0);
+                    let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+                    v.push([p[0] / l, p[1] / l, p[2] / l]);
+                    v.len() - 1
+                })
+            };
+            let (ab, bc, ca) = (m(a, b), m(b, c), m(c, a));
+            next.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+        }
+        f = next;
+    }
+    let centre_z = |t: &[usize; 3]| t.iter().map(|&i| v[i][2]).sum::<f64>() / 3.0;
+    let area = |t: &[usize; 3]| {
+        let [a, b, c] = t.map(|i| glam::DVec3::from(v[i]));
+        (b - a).cross(c - a).length() / 2.0
+    };
+    let mut obj = String::from("mtllib s.mtl\n");
+    for p in &v {
+        writeln!(obj, "v {:.12} {:.12} {:.12}", p[0], p[1], p[2]).unwrap();
+    }
+    let (mut a_total, mut a_cap) = (0.0, 0.0);
+    for (name, cap) in [("wall", false), ("cap", true)] {
+        writeln!(obj, "o {name}\nusemtl {name}").unwrap();
+        for t in f.iter().filter(|t| (centre_z(t) > 0.8) == cap) {
+            // Reversed: facing the centre.
+            writeln!(obj, "f {} {} {}", t[0] + 1, t[2] + 1, t[1] + 1).unwrap();
+            a_total += area(t);
+            if cap {
+                a_cap += area(t);
+            }
+        }
+    }
+    std::fs::write(dir.join("s.obj"), obj).unwrap();
+    std::fs::write(
+        dir.join("s.mtl"),
+        format!("newmtl wall\nKd {rho} {rho} {rho}\nnewmtl cap\nKd {rho} {rho} {rho}\nKe 1 1 1\n"),
+    )
+    .unwrap();
+    std::fs::write(dir.join("s.toml"), "[[model]]\npath = \"s.obj\"\n").unwrap();
+    let mean_b = std::f64::consts::PI * a_cap / a_total / (1.0 - rho);
+    (dir.join("s.toml"), rho * mean_b)
+}
+
+/// The bake's mean wall radiosity (over the wall's vertices, which an
+/// icosphere spreads evenly) and its energy imbalance.
+fn sphere_wall(levels: u32, rho: f64) -> (f64, f64, f64) {
+    let dir = out_dir(&format!("sphere-{levels}-{rho}"));
+    let (scene, exact) = sphere_interior(&dir, levels, rho);
+    let out = dir.join("out");
+    let (_, report) = bake(&SceneSource::File(scene), Stage::Output, true, None, &out).unwrap();
+    let baked = lightbake::read_scene_glb(&std::fs::read(out.join("baked.glb")).unwrap()).unwrap();
+    let wall = baked
+        .meshes
+        .iter()
+        .find(|m| m.name.starts_with("wall"))
+        .expect("the wall mesh");
+    let mean = wall
+        .radiosity
+        .iter()
+        .map(|b| (b[0] + b[1] + b[2]) as f64 / 3.0)
+        .sum::<f64>()
+        / wall.radiosity.len() as f64;
+    (mean, exact, report.solve.unwrap().energy.imbalance)
+}
+
+/// Inside a sphere every bounce reaches every face, so light a hierarchy
+/// loses shows up multiplied by 1/(1 − ρ). Curved clusters' links to
+/// themselves once carried nothing: the 1,280-face sphere lost 2.4% of the
+/// light per bounce, and the wall came out 1.8% (ρ 0.5) and 4.1% (ρ 0.9)
+/// dark. Measured now: −0.2% and −0.8%, imbalance 0.27% and 0.81%. (ρ 0.99
+/// refines for minutes: not a test.)
+#[test]
+fn a_sphere_interior_with_an_emitting_cap_matches_the_exact_solution() {
+    for (rho, bound) in [(0.5, 0.005), (0.9, 0.012)] {
+        let (got, exact, imbalance) = sphere_wall(3, rho);
+        let rel = got / exact - 1.0;
+        println!(
+            "rho {rho}: wall {got} against {exact} ({:+.3}%), imbalance {:+.3}%",
+            100.0 * rel,
+            100.0 * imbalance
+        );
+        assert!(
+            rel.abs() < bound,
+            "rho {rho}: wall {got} against the exact {exact} ({:+.2}%)",
+            100.0 * rel
+        );
+        assert!(
+            imbalance.abs() < bound,
+            "rho {rho}: {:+.2}% of the light unaccounted for",
+            100.0 * imbalance
+        );
+    }
+}
+
+/// One upward quad under a uniform sky of radiance 1, ρ 0.5: B = ρ π
+/// exactly, vertex-lit and light-mapped, measured by the independent
+/// reference at uniformly sampled points (both within 4e-8: f32 output).
+/// The sky's quadrature once left it 1/128 short.
+#[test]
+fn a_quad_under_a_uniform_sky_is_exact_in_both_representations() {
+    for rep in ["vertex", "lightmap"] {
+        let dir = out_dir(&format!("sky-{rep}"));
+        std::fs::write(
+            dir.join("q.obj"),
+            "mtllib q.mtl\no quad\nusemtl g\nv 0 0 0\nv 1 0 0\nv 1 0 -1\nv 0 0 -1\nf 1 2 3\nf 1 3 4\n",
+        )
+        .unwrap();
+        std::fs::write(dir.join("q.mtl"), "newmtl g\nKd 0.5 0.5 0.5\n").unwrap();
+        std::fs::write(
+            dir.join("scene.toml"),
+            format!("[settings]\nrepresentation = \"{rep}\"\n[[model]]\npath = \"q.obj\"\n[sky]\nkind = \"uniform\"\nradiance = [1, 1, 1]\n"),
+        )
+        .unwrap();
+        let src = SceneSource::File(dir.join("scene.toml"));
+        let out = dir.join("out");
+        bake(&src, Stage::Output, true, None, &out).unwrap();
+        let opts = xtask::truth::TruthOptions {
+            points: 200,
+            paths: 16,
+            ..Default::default()
+        };
+        let t = xtask::truth::run(&out, &src, &opts).unwrap();
+        let want = 0.5 * std::f64::consts::PI;
+        assert!(
+            (t.all.mean_reference[3] - want).abs() < 1e-9,
+            "reference {:?}",
+            t.all.mean_reference
+        );
+        assert_eq!(t.all.points, 200);
+        assert!(
+            t.all.mae[3] < 1e-6 && t.all.bias[3].abs() < 1e-6,
+            "{rep}: mae {} bias {}",
+            t.all.mae[3],
+            t.all.bias[3]
+        );
+    }
+}
+
+/// The same Cornell box at 1×, 4×, 16× and 144× tessellation
+/// (`subdivide`), each measured by the independent reference at the same
+/// 1,000 area-uniform points of what a viewer shows. Face clusters make
+/// the answer independent of the mesh: before, the 144× box was 15% dark
+/// while the 36-triangle box was within 2%. Measured: bias −0.6%, +0.2%,
+/// −0.2%, −0.1%; mean abs. error 4.5%, 4.6%, 4.0%, 3.3% (the reference's
+/// own noise 1.3%).
+#[test]
+fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/cornell-box");
+    let mut biases = Vec::new();
+    for name in ["scene", "split-4", "split-16", "split-144"] {
+        let src = SceneSource::File(fixtures.join(format!("{name}.toml")));
+        let out = out_dir(&format!("tess-{name}"));
+        bake(&src, Stage::Output, true, None, &out).unwrap();
+        let opts = xtask::truth::TruthOptions {
+            points: 1000,
+            paths: 256,
+            ..Default::default()
+        };
+        let t = xtask::truth::run(&out, &src, &opts).unwrap();
+        let (bias, mae, noise) = (t.all.bias[3], t.all.mae[3], t.all.noise[3]);
+        println!(
+            "{name}: bias {:+.2}% mae {:.2}% noise {:.2}%",
+            100.0 * bias,
+            100.0 * mae,
+            100.0 * noise
+        );
+        assert!(bias.abs() < 0.01, "{name}: bias {:+.2}%", 100.0 * bias);
+        assert!(
+            mae < noise + 0.04,
+            "{name}: mean abs. error {:.2}% (noise {:.2}%)",
+            100.0 * mae,
+            100.0 * noise
+        );
+        biases.push(bias);
+    }
+    let spread = biases.iter().cloned().fold(f64::MIN, f64::max) - biases.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(spread < 0.012, "the tessellations disagree by {:.2}%", 100.0 * spread);
+}
