@@ -23,8 +23,10 @@ fn energy_of(src: &SceneSource, out: &Path) -> hrsolver::hierarchical::EnergyAud
 
 /// A closed 8 × 3 × 6 room with tables and chairs (ρ 0.5, four point
 /// lights): nothing escapes, so what the surfaces absorb is what the lights
-/// put in. Measured: 1.27% more absorbed than emitted (the light links'
-/// irradiance, +0.8% already with ρ = 0.02, is most of it).
+/// put in. Measured: 0.90% more absorbed than emitted, all of it from the
+/// light links (the same with ρ = 0.02: 0.93%). Before planar sources were
+/// integrated by their boundary it was 1.27% here, and 10.8% light lost at
+/// 200k triangles.
 #[test]
 fn a_sealed_furnished_room_absorbs_what_its_lights_emit() {
     let src = SceneSource::parse("room:6k").unwrap();
@@ -36,7 +38,7 @@ fn a_sealed_furnished_room_absorbs_what_its_lights_emit() {
         e.escaped,
         e.emitted
     );
-    assert!(e.imbalance.abs() < 0.016, "imbalance {:+.3}%", 100.0 * e.imbalance);
+    assert!(e.imbalance.abs() < 0.012, "imbalance {:+.3}%", 100.0 * e.imbalance);
 }
 
 /// The bundled Cornell box is open at the front: absorbed plus escaped is

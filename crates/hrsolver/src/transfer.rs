@@ -266,18 +266,34 @@ impl Samples {
         }
     }
 
-    /// The transfer's fitted vectors and its scalar measures.
-    fn finish(&self, t: &mut Transfer) {
+    /// The transfer: its fitted vectors, its scalar measures, and its
+    /// visibility from `visible` of `rays` rays (every sample counts as
+    /// visible with `skip_visibility`; no ray at all is `Hidden`, so that
+    /// no child takes the link for proven visible).
+    fn finish(&self, visible: usize, rays: usize, skip_visibility: bool) -> Transfer {
         let [m, free] = self.fit.fit();
         let [seen_mean, free_mean] = self.fit.mean();
         let live = self.fit.count().max(1) as f64;
         let l1 = |v: DVec3| (v.x.abs() + v.y.abs() + v.z.abs()) / live;
-        t.m = m;
-        t.unoccluded = free;
-        t.form_factor = seen_mean;
-        t.potential = free_mean;
-        t.spread = l1(self.vec_seen);
-        t.spread_potential = l1(self.vec_free);
+        Transfer {
+            m,
+            unoccluded: free,
+            form_factor: seen_mean,
+            potential: free_mean,
+            spread: l1(self.vec_seen),
+            spread_potential: l1(self.vec_free),
+            visible_fraction: if skip_visibility || rays == 0 {
+                1.0
+            } else {
+                visible as f64 / rays as f64
+            },
+            state: if skip_visibility {
+                VisibilityState::Full
+            } else {
+                state_of(visible, rays.max(1))
+            },
+            rays,
+        }
     }
 }
 
@@ -333,28 +349,7 @@ pub fn estimate_transfer(
         }
         samples.push(ny, -dir * (area_s * cos_s / (std::f64::consts::PI * d2 + reg)), v);
     }
-    let considered = if skip_visibility { visible } else { rays };
-    let mut t = Transfer {
-        unoccluded: DVec3::ZERO,
-        m: DVec3::ZERO,
-        form_factor: 0.0,
-        potential: 0.0,
-        spread: 0.0,
-        spread_potential: 0.0,
-        visible_fraction: if considered == 0 {
-            1.0
-        } else {
-            visible as f64 / considered as f64
-        },
-        state: if skip_visibility {
-            VisibilityState::Full
-        } else {
-            state_of(visible, rays.max(1))
-        },
-        rays,
-    };
-    samples.finish(&mut t);
-    t
+    samples.finish(visible, rays, skip_visibility)
 }
 
 /// The irradiance vector at `y` from a unit-radiosity Lambertian polygon,
@@ -373,11 +368,19 @@ pub fn polygon_irradiance_vector(y: DVec3, poly: &Polygon) -> DVec3 {
 /// `Φ` of the closed loop `vertices` at `y` (see
 /// [`polygon_irradiance_vector`]), without the check for y's side.
 fn loop_vector(y: DVec3, vertices: &[DVec3]) -> DVec3 {
-    let mut phi = DVec3::ZERO;
     let k = vertices.len();
-    for i in 0..k {
-        let a = vertices[i] - y;
-        let b = vertices[(i + 1) % k] - y;
+    edges_vector(y, (0..k).map(|i| [vertices[i], vertices[(i + 1) % k]]))
+}
+
+/// `Φ` at `y` of a region bounded by `edges` (each from its first to its
+/// second point, counter-clockwise seen from the front): the sum of the
+/// edges' terms, whatever their order. By Stokes' theorem the region may
+/// be any planar set of faces: their shared edges cancel, so only its
+/// boundary counts.
+fn edges_vector(y: DVec3, edges: impl Iterator<Item = [DVec3; 2]>) -> DVec3 {
+    let mut phi = DVec3::ZERO;
+    for [a, b] in edges {
+        let (a, b) = (a - y, b - y);
         let c = a.cross(b);
         let cl = c.length();
         if cl == 0.0 {
@@ -563,26 +566,61 @@ pub fn exact_transfer(
         }
         samples.push(ny, phi, v);
     }
-    let state = if skip_visibility || visible == rays {
-        VisibilityState::Full
-    } else if visible == 0 {
-        VisibilityState::Hidden
-    } else {
-        VisibilityState::Partial
-    };
-    let mut t = Transfer {
-        unoccluded: DVec3::ZERO,
-        m: DVec3::ZERO,
-        form_factor: 0.0,
-        potential: 0.0,
-        spread: 0.0,
-        spread_potential: 0.0,
-        visible_fraction: if rays == 0 { 1.0 } else { visible as f64 / rays as f64 },
-        state,
-        rays,
-    };
-    samples.finish(&mut t);
-    t
+    samples.finish(visible, rays, skip_visibility)
+}
+
+/// The transfer from a planar source region given by its boundary `edges`
+/// (see [`edges_vector`]; `normal` is its unit front normal), exact in the
+/// source at each receiver sample like [`exact_transfer`], at the cost of
+/// its boundary rather than its faces: a wall of 20,000 triangles next to a
+/// floor. Visibility rays start at points of `src` (the same region).
+/// `None` where a receiver sample's tangent plane cuts the region (its
+/// front part would need clipping, which the boundary alone cannot give):
+/// the caller then estimates otherwise.
+#[allow(clippy::too_many_arguments)]
+pub fn boundary_transfer(
+    edges: &[[DVec3; 2]],
+    normal: DVec3,
+    src: &impl AreaSampler,
+    rcv: &impl AreaSampler,
+    n: usize,
+    vis: &impl Visibility,
+    skip_visibility: bool,
+) -> Option<Transfer> {
+    let origin = edges.first()?[0];
+    let n = n.max(1);
+    let mut samples = Samples::default();
+    let (mut visible, mut rays) = (0usize, 0usize);
+    for k in 0..n {
+        if rcv.dead(k) {
+            continue;
+        }
+        let h = halton4(k as u64);
+        let (y, ny) = rcv.sample(h[2], h[3]);
+        let above = (y - origin).dot(normal);
+        if above <= 1e-9 * (y - origin).length() {
+            // Behind the region, or in its plane: nothing arrives.
+            samples.push(ny, DVec3::ZERO, false);
+            continue;
+        }
+        if edges.iter().any(|e| ny.dot(e[0] - y) < -1e-9 * (e[0] - y).length()) {
+            return None;
+        }
+        let phi = edges_vector(y, edges.iter().copied());
+        if ny.dot(phi) <= 0.0 {
+            samples.push(ny, DVec3::ZERO, false);
+            continue;
+        }
+        let v = skip_visibility || {
+            rays += 1;
+            vis.visible(src.sample(h[0], h[1]).0, y)
+        };
+        if v {
+            visible += 1;
+        }
+        samples.push(ny, phi, v);
+    }
+    Some(samples.finish(visible, rays, skip_visibility))
 }
 
 /// The form factor from a planar receiver with unit normal `n` to the

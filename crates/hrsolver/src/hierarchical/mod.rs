@@ -377,6 +377,7 @@ impl Default for SolverSettings {
 
 /// Per-iteration record.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct IterationStats {
     /// ε used for refinement, absolute (power units).
     pub epsilon: f64,
@@ -645,6 +646,9 @@ pub struct Solver<'a> {
     unprobed: Vec<u32>,
     /// Per surface: the cofactor of its transform (normals to world).
     cofactors: Vec<DMat3>,
+    /// Boundary edges of planar face clusters that were sources of close
+    /// links ([`Solver::source_boundary`]), by element.
+    boundaries: std::sync::Mutex<std::collections::HashMap<u32, std::sync::Arc<Vec<[DVec3; 2]>>>>,
     /// Statistics so far.
     pub stats: SolveStats,
 }
@@ -858,6 +862,7 @@ impl<'a> Solver<'a> {
             total_emitted: 0.0,
             unprobed: Vec::new(),
             cofactors: Vec::new(),
+            boundaries: Default::default(),
             stats: SolveStats::default(),
         };
         solver.cofactors = solver.surfaces.iter().map(|s| cofactor(&s.world_from_object)).collect();
@@ -1219,16 +1224,7 @@ impl<'a> Solver<'a> {
         let corners = self.patch_corners(surface, patch);
         let centre = surf.world_from_object.transform_point3(sp.mesh.centroid(patch));
         let radius = corners.iter().map(|c| (*c - centre).length()).fold(0.0, f64::max);
-        self.elements.push(Element::on_surface(
-            Kind::Patch { surface, patch },
-            &surf,
-            area,
-            sum_normal,
-            centre,
-            radius,
-        ));
-        let e = self.elements.len() as u32 - 1;
-        self.unprobed.push(e);
+        let e = self.push_surface_element(Kind::Patch { surface, patch }, area, sum_normal, centre, radius);
         if let Some(sp) = self.patches[surface as usize].as_mut() {
             if sp.element.len() <= patch as usize {
                 sp.element.resize(patch as usize + 1, NONE);
@@ -1291,14 +1287,19 @@ impl<'a> Solver<'a> {
         let corners = obb.corners().map(|c| xf.transform_point3(c.as_dvec3()));
         let centre = corners.iter().copied().sum::<DVec3>() / 8.0;
         let radius = corners.iter().map(|c| (*c - centre).length()).fold(0.0, f64::max);
-        self.elements.push(Element::on_surface(
-            Kind::Face { surface, node },
-            &surf,
-            area,
-            sum_normal,
-            centre,
-            radius,
-        ));
+        self.push_surface_element(Kind::Face { surface, node }, area, sum_normal, centre, radius)
+    }
+
+    /// Adds an element on a surface (a face-cluster node or a patch) and
+    /// queues it for covered-point probing ([`Solver::probe_pending`]).
+    fn push_surface_element(&mut self, kind: Kind, area: f64, sum_normal: DVec3, centre: DVec3, radius: f64) -> u32 {
+        let surface = match kind {
+            Kind::Face { surface, .. } | Kind::Patch { surface, .. } => surface,
+            _ => unreachable!("volume elements are made in make_volume_elements"),
+        };
+        let surf = self.surfaces[surface as usize];
+        self.elements
+            .push(Element::on_surface(kind, &surf, area, sum_normal, centre, radius));
         let e = self.elements.len() as u32 - 1;
         self.unprobed.push(e);
         e
@@ -1394,6 +1395,62 @@ impl<'a> Solver<'a> {
         )
     }
 
+    /// Most boundary edges a planar source may have for
+    /// [`crate::transfer::boundary_transfer`] (its cost per receiver sample).
+    const BOUNDARY_EDGES: usize = 4096;
+
+    /// The boundary of planar face-cluster element `e` in world space, its
+    /// edges counter-clockwise seen from the front (faces' edges that no
+    /// neighbour inside `e` shares in the opposite direction), in a fixed
+    /// order; `None` for other elements or past [`Self::BOUNDARY_EDGES`].
+    fn source_boundary(&self, e: u32) -> Option<std::sync::Arc<Vec<[DVec3; 2]>>> {
+        if !self.is_planar(e) {
+            return None;
+        }
+        let (surface, node) = self.elements[e as usize].face()?;
+        if let Some(b) = self.boundaries.lock().ok()?.get(&e) {
+            return (!b.is_empty()).then(|| b.clone());
+        }
+        let surf = &self.surfaces[surface as usize];
+        let mesh = &self.meshes[surf.mesh as usize];
+        // Each undirected edge with its net direction (+1: low to high index).
+        let mut edges: Vec<((u32, u32), i32)> = Vec::with_capacity(3 * mesh.clusters.faces(node).len());
+        for &f in mesh.clusters.faces(node) {
+            let t = mesh.triangles[f as usize];
+            for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+                edges.push(if a < b { ((a, b), 1) } else { ((b, a), -1) });
+            }
+        }
+        edges.sort_unstable();
+        let xf = surf.world_from_object;
+        let mirrored = DMat3::from_mat4(xf).determinant() < 0.0;
+        let at = |v: u32| xf.transform_point3(mesh.positions[v as usize].as_dvec3());
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < edges.len() {
+            let key = edges[i].0;
+            let mut net = 0;
+            while i < edges.len() && edges[i].0 == key {
+                net += edges[i].1;
+                i += 1;
+            }
+            let (a, b) = if (net > 0) != mirrored {
+                (key.0, key.1)
+            } else {
+                (key.1, key.0)
+            };
+            for _ in 0..net.unsigned_abs() {
+                out.push([at(a), at(b)]);
+            }
+        }
+        let keep = out.len() <= Self::BOUNDARY_EDGES;
+        let b = std::sync::Arc::new(if keep { out } else { Vec::new() });
+        if let Ok(mut cache) = self.boundaries.lock() {
+            cache.insert(e, b.clone());
+        }
+        (keep && !b.is_empty()).then_some(b)
+    }
+
     /// Estimates a link. `proven`: full visibility is known (no rays).
     /// `defer`: no rays yet either, but the visibility is unknown: the link
     /// gets its unoccluded transfer and state `Unknown`, enough to decide
@@ -1408,17 +1465,26 @@ impl<'a> Solver<'a> {
         // larger ones only when close, where point pairs are unreliable.
         let small = mesh_faces(self, src) <= Self::ALWAYS_EXACT_FACES;
         let exact = if close || small { self.source_faces(src) } else { None };
-        let unreliable = close && exact.is_none();
-        let t = match exact {
-            Some(polys) => {
-                let r = ElementSampler { solver: self, e: rcv };
+        let s = ElementSampler { solver: self, e: src };
+        let r = ElementSampler { solver: self, e: rcv };
+        // A close source too big to integrate face by face: exact by its
+        // boundary when it is planar. Point pairs there were biased low
+        // (their regularisation dominates near a shared edge): the
+        // furnished room at 200k triangles lost 10.8% of its light.
+        let by_boundary = match (&exact, close) {
+            (None, true) => self.source_boundary(src).and_then(|edges| {
+                let normal = s_el.sum_normal.normalize_or_zero();
+                crate::transfer::boundary_transfer(&edges, normal, &s, &r, self.settings.samples, vis, skip_visibility)
+            }),
+            _ => None,
+        };
+        let unreliable = close && exact.is_none() && by_boundary.is_none();
+        let t = match (exact, by_boundary) {
+            (Some(polys), _) => {
                 crate::transfer::exact_transfer(&polys, &r, self.settings.samples, vis, skip_visibility)
             }
-            None => {
-                let s = ElementSampler { solver: self, e: src };
-                let r = ElementSampler { solver: self, e: rcv };
-                estimate_transfer(&s, &r, self.settings.samples, vis, skip_visibility)
-            }
+            (None, Some(t)) => t,
+            (None, None) => estimate_transfer(&s, &r, self.settings.samples, vis, skip_visibility),
         };
         let l1 = |v: DVec3| v.x.abs() + v.y.abs() + v.z.abs();
         let link = Link {
