@@ -142,25 +142,14 @@ enum Command {
         #[arg(long)]
         no_cache: bool,
     },
-    /// Open a window that shows the scene while it bakes, then the result.
+    /// Open a window that shows the scene while it bakes, then the result
+    /// (`cargo xtask view --help` lists the viewer's own options).
+    #[command(disable_help_flag = true)]
     View {
-        /// Scene file or `cad:…`; default: the bundled Cornell box.
-        scene: Option<String>,
-        /// Where the bake writes.
-        #[arg(long, default_value = "out")]
-        out: PathBuf,
-        /// Window width (1 to 16384).
-        #[arg(long, default_value_t = 1280, value_parser = clap::value_parser!(u32).range(1..=16384))]
-        width: u32,
-        /// Window height (1 to 16384).
-        #[arg(long, default_value_t = 720, value_parser = clap::value_parser!(u32).range(1..=16384))]
-        height: u32,
-        /// Save the window's image here once the bake is done, then close.
-        #[arg(long)]
-        screenshot: Option<PathBuf>,
-        /// Start with the bake's own exposure instead of one fitted to the view.
-        #[arg(long)]
-        baked_exposure: bool,
+        /// The viewer's arguments, passed on as they are: `[SCENE] [--out
+        /// DIR] [--width N] [--height N] [--screenshot PNG] [--baked-exposure]`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, num_args = 0..)]
+        args: Vec<std::ffi::OsString>,
     },
     /// What a viewer shows of a bake against the independent reference
     /// (crates/reference) at points sampled uniformly over its surfaces:
@@ -183,6 +172,11 @@ enum Command {
         /// Seed of the points and paths.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Also write every point with the reference there, as
+        /// `{"points": [{name, p, n, baked, B, B_se}]}`: the input of
+        /// `mitsuba_points.py --at-points`, which cross-checks the reference.
+        #[arg(long)]
+        points_json: Option<PathBuf>,
     },
     /// The patch-refinement study (docs/patchmesh.md): a fan panel of
     /// slivers under a sharp shadow, BSP / no snapping / regular / none over
@@ -415,28 +409,10 @@ fn run() -> Result<()> {
             }
             Ok(())
         }
-        Command::View {
-            scene,
-            out,
-            width,
-            height,
-            screenshot,
-            baked_exposure,
-        } => {
+        Command::View { args } => {
             // The viewer is a crate of its own (winit, X11 and Wayland are a
             // third of a cold build that a bake does not need): built and
-            // run here, the first time it is asked for.
-            let mut args: Vec<std::ffi::OsString> = Vec::new();
-            args.extend(scene.map(Into::into));
-            args.extend(["--out".into(), out.into_os_string()]);
-            args.extend(["--width".into(), width.to_string().into()]);
-            args.extend(["--height".into(), height.to_string().into()]);
-            if let Some(s) = screenshot {
-                args.extend(["--screenshot".into(), s.into_os_string()]);
-            }
-            if baked_exposure {
-                args.push("--baked-exposure".into());
-            }
+            // run here, the first time it is asked for; its arguments are its own.
             let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
             let status = std::process::Command::new(cargo)
                 .current_dir(workspace_root())
@@ -484,6 +460,7 @@ fn run() -> Result<()> {
             paths,
             max_bounces,
             seed,
+            points_json,
         } => {
             let opts = xtask::truth::TruthOptions {
                 points: points as usize,
@@ -496,6 +473,11 @@ fn run() -> Result<()> {
             pipeline::write_atomic(&path, &serde_json::to_vec_pretty(&report)?)?;
             outln!("{}", xtask::truth::summary(&report));
             outln!("wrote {}", path.display());
+            if let Some(p) = points_json {
+                let body = serde_json::json!({ "points": report.points });
+                pipeline::write_atomic(&p, &serde_json::to_vec(&body)?)?;
+                outln!("wrote {} ({} points)", p.display(), report.points.len());
+            }
             Ok(())
         }
         Command::Patches { out, fan } => {

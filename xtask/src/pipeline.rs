@@ -48,33 +48,27 @@ pub enum SceneSource {
 impl SceneSource {
     /// Parses a command-line scene argument.
     pub fn parse(arg: &str) -> Result<Self> {
-        if let Some(rest) = arg.strip_prefix("cad:") {
+        // `TRIANGLES[:SEED[:THIRD]]` after a generator's prefix.
+        let generated = |rest: &str, usage: &str| -> Result<(usize, u64, Option<String>)> {
             let mut it = rest.split(':');
-            let tris = parse_count(it.next().unwrap_or(""))
-                .with_context(|| format!("'{arg}': expected cad:TRIANGLES[:SEED], e.g. cad:250k"))?;
+            let tris = parse_count(it.next().unwrap_or("")).with_context(|| format!("'{arg}': expected {usage}"))?;
             let seed = match it.next() {
                 Some(s) => s.parse().with_context(|| format!("'{arg}': bad seed '{s}'"))?,
                 None => 1,
             };
-            let parts = match it.next() {
+            Ok((tris, seed, it.next().map(str::to_string)))
+        };
+        if let Some(rest) = arg.strip_prefix("cad:") {
+            let (triangles, seed, parts) = generated(rest, "cad:TRIANGLES[:SEED[:PARTS]], e.g. cad:250k")?;
+            let parts = match parts {
                 Some(p) => Some(p.parse().with_context(|| format!("'{arg}': bad part count '{p}'"))?),
                 None => None,
             };
-            return Ok(SceneSource::Cad(scene::generate::CadParams {
-                triangles: tris,
-                seed,
-                parts,
-            }));
+            return Ok(SceneSource::Cad(scene::generate::CadParams { triangles, seed, parts }));
         }
         if let Some(rest) = arg.strip_prefix("room:") {
-            let mut it = rest.split(':');
-            let tris = parse_count(it.next().unwrap_or(""))
-                .with_context(|| format!("'{arg}': expected room:TRIANGLES[:SEED[:LIGHTS]], e.g. room:200k"))?;
-            let seed = match it.next() {
-                Some(s) => s.parse().with_context(|| format!("'{arg}': bad seed '{s}'"))?,
-                None => 1,
-            };
-            let lights = match it.next() {
+            let (triangles, seed, lights) = generated(rest, "room:TRIANGLES[:SEED[:LIGHTS]], e.g. room:200k")?;
+            let lights = match lights {
                 Some(l) => l.parse().with_context(|| format!("'{arg}': bad light count '{l}'"))?,
                 None => 4,
             };
@@ -83,7 +77,7 @@ impl SceneSource {
                 "'{arg}': the light count must be 1 to 10000"
             );
             return Ok(SceneSource::Room(scene::generate::RoomParams {
-                triangles: tris,
+                triangles,
                 seed,
                 lights,
             }));
@@ -104,7 +98,11 @@ impl SceneSource {
     }
 }
 
-/// Parses `250000`, `250k` or `4M`.
+/// The most triangles a generated (`cad:`, `room:`) scene may ask for: about
+/// 3 GB of mesh before any stage runs.
+pub const MAX_GENERATED_TRIANGLES: usize = 20_000_000;
+
+/// Parses `250000`, `250k` or `4M` (1 to [`MAX_GENERATED_TRIANGLES`]).
 pub fn parse_count(s: &str) -> Result<usize> {
     let s = s.trim();
     let (num, mul) = match s.chars().last() {
@@ -114,7 +112,13 @@ pub fn parse_count(s: &str) -> Result<usize> {
     };
     let n: f64 = num.parse().with_context(|| format!("'{s}' is not a count"))?;
     anyhow::ensure!(n.is_finite() && n >= 1.0, "'{s}' must be at least 1");
-    Ok((n * mul as f64) as usize)
+    let count = n * mul as f64;
+    anyhow::ensure!(
+        count <= MAX_GENERATED_TRIANGLES as f64,
+        "'{s}' is more than {}M triangles, the most a generated scene may have",
+        MAX_GENERATED_TRIANGLES / 1_000_000
+    );
+    Ok(count as usize)
 }
 
 /// Stage 1 statistics.

@@ -38,31 +38,8 @@ impl Visibility for RayVisibility<'_> {
     }
 }
 
-/// One iteration, as recorded in `report.json`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct IterationRecord {
-    /// Absolute ε used for refinement.
-    pub epsilon: f64,
-    /// Links after refinement.
-    pub links: usize,
-    /// Elements after refinement.
-    pub elements: usize,
-    /// Σ b·A over the scene (all channels).
-    pub total_power: f64,
-    /// Relative change of the total power: the residual of this iteration.
-    pub change: f64,
-    /// Largest error of a link that could not be refined (leaf to leaf).
-    pub max_link_error: f64,
-    /// The solver's estimate of its relative error: Σ of every link's BFA
-    /// error estimate over the total power.
-    pub error_estimate: f64,
-    /// Seconds since the solve started.
-    pub seconds: f64,
-    /// Seconds spent refining in this iteration.
-    pub refine_seconds: f64,
-    /// Rays cast so far.
-    pub rays: u64,
-}
+/// One iteration, as recorded in `report.json`: the solver's own record.
+pub type IterationRecord = hrsolver::hierarchical::IterationStats;
 
 /// Rays the energy audit's escape estimate casts: its noise is about
 /// 1/√65536 ≈ 0.4% of the escaping share.
@@ -524,22 +501,7 @@ pub fn solve(
         final_gather_rays: fg_rays,
         final_gather_seconds: fg_seconds,
         energy,
-        convergence: st
-            .iterations
-            .iter()
-            .map(|i| IterationRecord {
-                epsilon: i.epsilon,
-                links: i.links,
-                elements: i.elements,
-                total_power: i.total_power,
-                change: i.change,
-                max_link_error: i.max_link_error,
-                error_estimate: i.error_estimate,
-                seconds: i.seconds,
-                refine_seconds: i.refine_seconds,
-                rays: i.rays,
-            })
-            .collect(),
+        convergence: st.iterations.clone(),
         seconds: t.elapsed().as_secs_f64(),
     };
     Ok((

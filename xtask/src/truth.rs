@@ -125,6 +125,30 @@ pub struct TruthReport {
     pub worst_meshes: Vec<MeshError>,
     /// Seconds the reference took.
     pub seconds: f64,
+    /// Every measured point with the reference there (not in truth.json;
+    /// `cargo xtask truth --points-json` writes them for
+    /// `mitsuba_points.py --at-points`).
+    #[serde(skip)]
+    pub points: Vec<MeasuredPoint>,
+}
+
+/// One measured point: where, what the bake shows, what the reference finds.
+#[derive(Clone, Debug, Serialize)]
+pub struct MeasuredPoint {
+    /// The baked mesh it lies on.
+    pub name: String,
+    /// World position.
+    pub p: [f64; 3],
+    /// Unit front normal.
+    pub n: [f64; 3],
+    /// What a viewer shows (linear radiosity).
+    pub baked: [f64; 3],
+    /// The reference radiosity.
+    #[serde(rename = "B")]
+    pub reference: [f64; 3],
+    /// Its standard error.
+    #[serde(rename = "B_se")]
+    pub reference_se: [f64; 3],
 }
 
 /// A linear light-map page.
@@ -313,8 +337,17 @@ pub fn run(out: &Path, source: &crate::pipeline::SceneSource, opts: &TruthOption
     let mut all = Vec::new();
     let (mut vertex, mut mapped, mut lit) = (Vec::new(), Vec::new(), Vec::new());
     let mut per_mesh: std::collections::BTreeMap<&str, (usize, f64, f64)> = Default::default();
+    let mut points = Vec::with_capacity(pts.len());
     for (p, r) in pts.iter().zip(&refs) {
         let Some(r) = r else { continue };
+        points.push(MeasuredPoint {
+            name: p.mesh.clone(),
+            p: p.p,
+            n: p.n,
+            baked: p.baked,
+            reference: r.radiosity.to_array(),
+            reference_se: r.std_error.to_array(),
+        });
         let pair = (DVec3::from(p.baked), r.radiosity, r.std_error);
         all.push(pair);
         if p.light_mapped {
@@ -357,6 +390,7 @@ pub fn run(out: &Path, source: &crate::pipeline::SceneSource, opts: &TruthOption
         lit_only: measures(&lit),
         worst_meshes: worst,
         seconds,
+        points,
     })
 }
 

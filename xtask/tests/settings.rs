@@ -86,3 +86,34 @@ fn a_bad_setting_exits_2_naming_it_and_leaves_the_output_folder_alone() {
     assert_eq!(snapshot(&out), before, "--ray-chunk 0: the output folder changed");
     let _ = std::fs::remove_dir_all(&base);
 }
+
+/// Generated scenes' sizes have a range too: 0, NaN, huge and junk are an
+/// error at once (a `cad:1e12` once ran until memory ran out).
+#[test]
+fn generated_scene_sizes_are_checked() {
+    use xtask::pipeline::SceneSource;
+    for arg in [
+        "cad:0",
+        "room:0",
+        "cad:nan",
+        "room:1e12",
+        "cad:25M",
+        "room:-5",
+        "cad:x",
+        "room:2k:1:0",
+        "room:2k:z",
+    ] {
+        let t = std::time::Instant::now();
+        let err = match SceneSource::parse(arg) {
+            Ok(_) => panic!("{arg} was accepted"),
+            Err(e) => format!("{e:#}"),
+        };
+        assert!(err.contains(arg), "{arg}: {err}");
+        assert!(t.elapsed().as_secs_f64() < 1.0);
+    }
+    assert!(matches!(SceneSource::parse("room:20M").unwrap(), SceneSource::Room(_)));
+    assert!(matches!(
+        SceneSource::parse("cad:16k:1:40").unwrap(),
+        SceneSource::Cad(_)
+    ));
+}

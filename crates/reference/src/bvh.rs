@@ -182,22 +182,14 @@ impl Bvh {
         (enter <= exit || enter.is_nan() || exit.is_nan()).then_some(enter)
     }
 
-    /// The closest triangle along the ray in `(t_min, t_max)`, skipping
-    /// `skip`: (triangle, distance).
-    pub(crate) fn closest(
-        &self,
-        tris: &[Tri],
-        origin: DVec3,
-        dir: DVec3,
-        t_min: f64,
-        mut t_max: f64,
-        skip: u32,
-    ) -> Option<(u32, f64)> {
+    /// Visits the triangles of every leaf whose box the ray meets before
+    /// `t_max`; `visit(triangle, t_max)` returns the new `t_max` (a closer
+    /// hit shrinks it) or `None` to stop.
+    fn walk(&self, origin: DVec3, dir: DVec3, mut t_max: f64, mut visit: impl FnMut(u32, f64) -> Option<f64>) {
         if self.nodes.is_empty() || self.order.is_empty() {
-            return None;
+            return;
         }
         let inv = DVec3::ONE / dir;
-        let mut best = None;
         let mut stack = vec![0u32];
         while let Some(n) = stack.pop() {
             let node = &self.nodes[n as usize];
@@ -210,15 +202,35 @@ impl Bvh {
                 continue;
             }
             for &t in &self.order[node.start as usize..(node.start + node.count) as usize] {
-                if t == skip {
-                    continue;
-                }
-                if let Some(d) = tris[t as usize].hit(origin, dir, t_min, t_max) {
-                    t_max = d;
-                    best = Some((t, d));
+                match visit(t, t_max) {
+                    Some(m) => t_max = m,
+                    None => return,
                 }
             }
         }
+    }
+
+    /// The closest triangle along the ray in `(t_min, t_max)`, skipping
+    /// `skip`: (triangle, distance).
+    pub(crate) fn closest(
+        &self,
+        tris: &[Tri],
+        origin: DVec3,
+        dir: DVec3,
+        t_min: f64,
+        t_max: f64,
+        skip: u32,
+    ) -> Option<(u32, f64)> {
+        let mut best = None;
+        self.walk(origin, dir, t_max, |t, t_max| {
+            if t != skip {
+                if let Some(d) = tris[t as usize].hit(origin, dir, t_min, t_max) {
+                    best = Some((t, d));
+                    return Some(d);
+                }
+            }
+            Some(t_max)
+        });
         best
     }
 
@@ -238,31 +250,15 @@ impl Bvh {
         t_max: f64,
         counts: impl Fn(u32) -> bool,
     ) -> bool {
-        if self.nodes.is_empty() || self.order.is_empty() {
-            return false;
-        }
-        let inv = DVec3::ONE / dir;
-        let mut stack = vec![0u32];
-        while let Some(n) = stack.pop() {
-            let node = &self.nodes[n as usize];
-            if Self::slab(node, origin, inv, t_max).is_none() {
-                continue;
+        let mut found = false;
+        self.walk(origin, dir, t_max, |t, t_max| {
+            if counts(t) && tris[t as usize].hit(origin, dir, t_min, t_max).is_some() {
+                found = true;
+                return None;
             }
-            if node.count == 0 {
-                stack.push(node.start);
-                stack.push(node.start + 1);
-                continue;
-            }
-            for &t in &self.order[node.start as usize..(node.start + node.count) as usize] {
-                if !counts(t) {
-                    continue;
-                }
-                if tris[t as usize].hit(origin, dir, t_min, t_max).is_some() {
-                    return true;
-                }
-            }
-        }
-        false
+            Some(t_max)
+        });
+        found
     }
 }
 
