@@ -5,8 +5,8 @@ use glam::DVec3;
 use hrsolver::matrix::{form_factors, power_balance, solve_gauss_seidel, solve_shooting, Patch};
 use hrsolver::sampling::Polygon;
 use hrsolver::transfer::{
-    estimate_transfer, estimate_transfer_from_polygon, form_factor, polygon_irradiance_vector, NoOcclusion, Visibility,
-    VisibilityState,
+    boundary_transfer, estimate_transfer, estimate_transfer_from_polygon, exact_transfer, form_factor,
+    polygon_irradiance_vector, NoOcclusion, Visibility, VisibilityState,
 };
 
 fn rel(a: f64, b: f64) -> f64 {
@@ -266,4 +266,54 @@ fn shooting_converges_to_the_gauss_seidel_solution() {
     let early = solve_shooting(&patches, &ff, 0.0, 20);
     let total = |s: &[DVec3]| s.iter().map(|x| x.element_sum()).sum::<f64>();
     assert!(total(&early.radiosity) > 0.6 * total(&gs.radiosity));
+}
+
+/// A wall of 2 × 16 × 16 triangles, facing +x, standing on a unit floor
+/// facing +z along their common edge, given as the wall's boundary alone:
+/// its transfer equals the exact transfer over all 512 triangles (Stokes),
+/// and Howell's F = 0.20004 for the whole configuration.
+#[test]
+fn a_planar_source_by_its_boundary_equals_its_faces() {
+    let floor = Polygon::rectangle(DVec3::ZERO, DVec3::X, DVec3::Y);
+    let k = 16;
+    let at = |i: usize, j: usize| DVec3::new(0.0, i as f64 / k as f64, j as f64 / k as f64);
+    let mut faces = Vec::new();
+    for i in 0..k {
+        for j in 0..k {
+            let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+            faces.extend(Polygon::new(vec![a, b, c]));
+            faces.extend(Polygon::new(vec![a, c, d]));
+        }
+    }
+    assert_eq!(faces.len(), 2 * k * k);
+    assert!(faces.iter().all(|f| f.normal.x > 0.99));
+    // The boundary, counter-clockwise seen from +x, as 4k edges.
+    let mut edges = Vec::new();
+    for i in 0..k {
+        edges.push([at(i, 0), at(i + 1, 0)]);
+        edges.push([at(k, i), at(k, i + 1)]);
+        edges.push([at(k - i, k), at(k - i - 1, k)]);
+        edges.push([at(0, k - i), at(0, k - i - 1)]);
+    }
+    let wall = Polygon::rectangle(DVec3::ZERO, DVec3::Y, DVec3::Z);
+    let by_faces = exact_transfer(&faces, &floor, 256, &NoOcclusion, false);
+    let by_boundary = boundary_transfer(&edges, DVec3::X, &wall, &floor, 256, &NoOcclusion, false)
+        .expect("the floor's plane does not cut the wall");
+    assert!(
+        (by_faces.m - by_boundary.m).length() < 1e-12 * by_faces.m.length(),
+        "{:?} vs {:?}",
+        by_faces.m,
+        by_boundary.m
+    );
+    assert!((by_faces.form_factor - by_boundary.form_factor).abs() < 1e-12);
+    let f = form_factor(floor.normal, &by_boundary);
+    assert!(rel(f, 0.20004) < 0.01, "{f}");
+    // A receiver whose plane cuts the source (a floor at mid-height): the
+    // boundary cannot be clipped, so no estimate.
+    let mid = Polygon::rectangle(DVec3::new(0.0, 0.0, 0.5), DVec3::X, DVec3::Y);
+    assert!(boundary_transfer(&edges, DVec3::X, &wall, &mid, 16, &NoOcclusion, false).is_none());
+    // Behind the source: nothing.
+    let behind = Polygon::rectangle(DVec3::new(-1.0, 0.0, 0.0), DVec3::Y, DVec3::Z);
+    let t = boundary_transfer(&edges, DVec3::X, &wall, &behind, 16, &NoOcclusion, false).unwrap();
+    assert_eq!(t.m, DVec3::ZERO);
 }
