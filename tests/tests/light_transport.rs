@@ -288,3 +288,73 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
     let spread = biases.iter().cloned().fold(f64::MIN, f64::max) - biases.iter().cloned().fold(f64::MAX, f64::min);
     assert!(spread < 0.012, "the tessellations disagree by {:.2}%", 100.0 * spread);
 }
+
+/// A sealed box of six 8 × 8 grids (128 triangles a wall, so that a wall
+/// next to a wall is a close source integrated by its boundary), a point
+/// light inside; and the same box mirrored (x → −x, faces wound the other
+/// way so that they still face in). Both keep their energy: the boundary
+/// of a mirrored cluster once ran the wrong way round and the mirrored box
+/// lost 50% of its light (measured now: +0.46% and +0.56%).
+#[test]
+fn a_sealed_box_of_grids_keeps_its_energy_mirrored_or_not() {
+    let k = 8;
+    let mut obj = String::from("mtllib b.mtl\no box\nusemtl g\n");
+    let mut mirrored = obj.clone();
+    let mut v = 0;
+    // Each wall: origin and two edges; its faces are wound about w × u,
+    // into the box.
+    let walls = [
+        ([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]), // floor
+        ([0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]), // ceiling
+        ([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]), // z = 0
+        ([0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]), // z = 1
+        ([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]), // x = 0
+        ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]), // x = 1
+    ];
+    for (o, u, w) in walls {
+        for j in 0..=k {
+            for i in 0..=k {
+                let (s, t) = (i as f64 / k as f64, j as f64 / k as f64);
+                let p = [0, 1, 2].map(|c| o[c] + u[c] * s + w[c] * t);
+                writeln!(obj, "v {} {} {}", p[0], p[1], p[2]).unwrap();
+                writeln!(mirrored, "v {} {} {}", p[0], p[1], p[2]).unwrap();
+            }
+        }
+        let at = |i: usize, j: usize| v + j * (k + 1) + i + 1;
+        for j in 0..k {
+            for i in 0..k {
+                let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+                writeln!(obj, "f {a} {c} {b}\nf {a} {d} {c}").unwrap();
+                writeln!(mirrored, "f {a} {b} {c}\nf {a} {c} {d}").unwrap();
+            }
+        }
+        v += (k + 1) * (k + 1);
+    }
+    let mut imbalances = Vec::new();
+    for (tag, text, scale, x) in [("plain", &obj, "1", 0.3), ("mirrored", &mirrored, "[-1, 1, 1]", -0.3)] {
+        let dir = out_dir(&format!("grid-box-{tag}"));
+        std::fs::write(dir.join("b.obj"), text).unwrap();
+        std::fs::write(dir.join("b.mtl"), "newmtl g\nKd 0.5 0.5 0.5\n").unwrap();
+        std::fs::write(
+            dir.join("scene.toml"),
+            format!("[[model]]\npath = \"b.obj\"\ntransform = {{ scale = {scale} }}\n\n[[light]]\nkind = \"point\"\nposition = [{x}, 0.6, 0.4]\nintensity = [1, 1, 1]\n"),
+        )
+        .unwrap();
+        let e = energy_of(&SceneSource::File(dir.join("scene.toml")), &dir.join("out"));
+        println!("{tag}: {e:?}");
+        assert!(
+            e.to_back_faces < 1e-3 * e.emitted,
+            "{tag}: {} of {} reaches back faces",
+            e.to_back_faces,
+            e.emitted
+        );
+        imbalances.push(e.imbalance);
+    }
+    for (tag, i) in ["plain", "mirrored"].iter().zip(&imbalances) {
+        assert!(
+            i.abs() < 0.015,
+            "{tag}: {:+.2}% of the light unaccounted for",
+            100.0 * i
+        );
+    }
+}

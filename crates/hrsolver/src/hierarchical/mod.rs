@@ -1422,8 +1422,9 @@ impl<'a> Solver<'a> {
             }
         }
         edges.sort_unstable();
+        // Transformed points keep the faces' winding about the world normal
+        // (the cofactor maps (b − a) × (c − a) exactly), mirrors included.
         let xf = surf.world_from_object;
-        let mirrored = DMat3::from_mat4(xf).determinant() < 0.0;
         let at = |v: u32| xf.transform_point3(mesh.positions[v as usize].as_dvec3());
         let mut out = Vec::new();
         let mut i = 0;
@@ -1434,11 +1435,7 @@ impl<'a> Solver<'a> {
                 net += edges[i].1;
                 i += 1;
             }
-            let (a, b) = if (net > 0) != mirrored {
-                (key.0, key.1)
-            } else {
-                (key.1, key.0)
-            };
+            let (a, b) = if net > 0 { (key.0, key.1) } else { (key.1, key.0) };
             for _ in 0..net.unsigned_abs() {
                 out.push([at(a), at(b)]);
             }
