@@ -244,6 +244,8 @@ fn a_textured_bake_carries_its_base_texture_and_the_renderer_shows_it() {
             target: [0.0, 0.0, 0.0],
             up: [0.0, 0.0, -1.0],
             fov_y: 0.7,
+            znear: None,
+            zfar: None,
         },
         width: 64,
         height: 64,

@@ -52,6 +52,32 @@ fn keep_failure(name: &str, actual: &image::RgbaImage, error: &nv_flip::FlipImag
     (actual_path.display().to_string(), diff_path.display().to_string())
 }
 
+/// What a glTF viewer shows from inside Sponza's nave at the bake's own
+/// exposure must read as a lit interior: mean luminance of the displayed
+/// (sRGB-encoded) pixels 0.3 to 0.6 of white, under 2% of pixels above
+/// 0.95. (The fit over every surface gave a mean pixel of 0.90 when this
+/// was reported, and 0.58 with the solver of commit 12e0b2d.)
+fn a_lit_interior(img: &image::RgbaImage) -> Result<(), String> {
+    let lum: Vec<f32> = img
+        .pixels()
+        .map(|p| (0.2126 * f32::from(p[0]) + 0.7152 * f32::from(p[1]) + 0.0722 * f32::from(p[2])) / 255.0)
+        .collect();
+    let mean = lum.iter().sum::<f32>() / lum.len() as f32;
+    let bright = lum.iter().filter(|l| **l > 0.95).count() as f32 / lum.len() as f32;
+    eprintln!(
+        "sponza-nave: mean luminance {mean:.3} of white, {:.2}% of pixels above 0.95",
+        100.0 * bright
+    );
+    if (0.3..=0.6).contains(&mean) && bright < 0.02 {
+        Ok(())
+    } else {
+        Err(format!(
+            "the mean luminance is {mean:.3} of white (0.3 to 0.6 wanted) and {:.2}% of pixels are above 0.95 (under 2% wanted)",
+            100.0 * bright
+        ))
+    }
+}
+
 #[test]
 fn renders_match_the_golden_images() {
     let Some(r) = render_gl11::expect_renderer(xtask::render::renderer()) else {
@@ -63,6 +89,11 @@ fn renders_match_the_golden_images() {
     let mut failures = Vec::new();
     for g in GOLDENS {
         let actual = render_golden(g, &work, r).unwrap();
+        if g.name == "sponza-nave" {
+            if let Err(e) = a_lit_interior(&actual) {
+                failures.push(format!("{}: at the baked exposure {e}", g.name));
+            }
+        }
         let path = golden_path(g);
         let golden = image::open(&path)
             .unwrap_or_else(|e| panic!("{}: {e} (run `cargo xtask bless` to create it)", path.display()))
@@ -111,8 +142,9 @@ fn gl_renders_match_vulkan_renders() {
     let work = std::env::temp_dir().join(format!("goldens-gl-{}", std::process::id()));
     let mut worst = 0.0f32;
     for g in GOLDENS {
-        let a = render_golden(g, &work.join("vulkan"), &vulkan).unwrap();
-        let b = render_golden(g, &work.join("gl"), &gl).unwrap();
+        // One bake for both: the second render reuses the first's stages.
+        let a = render_golden(g, &work, &vulkan).unwrap();
+        let b = render_golden(g, &work, &gl).unwrap();
         let (mean, p99, error) = flip(&a, &b);
         eprintln!(
             "{}: GL against Vulkan, FLIP mean {mean:.5}, 99th percentile {p99:.5}",

@@ -350,6 +350,8 @@ fn move_camera(s: &mut scene::Scene) {
                 target: (lo + hi) * 0.5,
                 up: Vec3::Y,
                 fov_y_deg: 45.0,
+                znear: None,
+                zfar: None,
             });
         }
     }

@@ -17,6 +17,8 @@ pub struct Golden {
     pub scene: &'static str,
     /// The specular term.
     pub specular: Specular,
+    /// Width and height in pixels.
+    pub size: (u32, u32),
 }
 
 /// Every golden the tests keep.
@@ -25,25 +27,37 @@ pub const GOLDENS: &[Golden] = &[
         name: "cornell-vertex-lit",
         scene: "fixtures/cornell-box/vertex.toml",
         specular: Specular::Off,
+        size: (SIZE, SIZE),
     },
     Golden {
         name: "cornell-light-mapped",
         scene: "fixtures/cornell-box/scene.toml",
         specular: Specular::Off,
+        size: (SIZE, SIZE),
     },
     Golden {
         name: "cornell-specular",
         scene: "fixtures/cornell-box/specular.toml",
         specular: Specular::Pixel,
+        size: (SIZE, SIZE),
     },
     Golden {
         name: "cornell-specular-per-vertex",
         scene: "fixtures/cornell-box/specular.toml",
         specular: Specular::Vertex,
+        size: (SIZE, SIZE),
+    },
+    // Crytek Sponza's nave at the bake's own exposure: what a glTF viewer
+    // shows from inside (read from ../shared/scenes).
+    Golden {
+        name: "sponza-nave",
+        scene: "fixtures/sponza/scene.toml",
+        specular: Specular::Off,
+        size: (256, 192),
     },
 ];
 
-/// Side of every golden image, in pixels.
+/// Side of the square golden images, in pixels.
 pub const SIZE: u32 = 256;
 
 /// Where a golden lives.
@@ -62,8 +76,8 @@ pub fn render_golden(g: &Golden, work: &Path, r: &render_gl11::Renderer) -> Resu
         .with_context(|| format!("baking {}", g.scene))?;
     let bake = crate::render::read_bake(&out.join("baked.glb"))?;
     let opts = RenderOptions {
-        width: SIZE,
-        height: SIZE,
+        width: g.size.0,
+        height: g.size.1,
         camera: None,
         specular: g.specular,
         exposure: Exposure::Baked,

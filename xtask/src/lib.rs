@@ -12,6 +12,7 @@ macro_rules! outln {
 pub mod bench;
 pub mod cache;
 pub mod compare;
+pub mod exposure;
 pub mod goldens;
 pub mod lightmaps;
 pub mod patches;

@@ -147,7 +147,7 @@ enum Command {
     #[command(disable_help_flag = true)]
     View {
         /// The viewer's arguments, passed on as they are: `[SCENE] [--out
-        /// DIR] [--width N] [--height N] [--screenshot PNG] [--baked-exposure]`.
+        /// DIR] [--width N] [--height N] [--screenshot PNG] [--auto-exposure]`.
         #[arg(trailing_var_arg = true, allow_hyphen_values = true, num_args = 0..)]
         args: Vec<std::ffi::OsString>,
     },
@@ -780,6 +780,27 @@ fn print_report(r: &pipeline::Report) {
             mb(x.bytes)
         );
         let _ = writeln!(o, "  previews: {}", x.previews);
+        if let Some(e) = &x.exposure {
+            let _ = writeln!(
+                o,
+                "  exposure: {:+.2} EV, white {:.3}: {}",
+                e.exposure_ev, e.white, e.how
+            );
+        }
+        for c in &x.cameras {
+            let _ = writeln!(
+                o,
+                "  camera '{}': znear {:.4}, zfar {:.4} (far/near {:.0}{})",
+                c.name,
+                c.znear,
+                c.zfar,
+                c.zfar / c.znear,
+                if c.given { ", from the scene" } else { "" }
+            );
+            if let Some(w) = &c.warning {
+                let _ = writeln!(o, "  warning: {w}");
+            }
+        }
         if let Some(l) = &x.light_maps {
             let _ = writeln!(
                 o,

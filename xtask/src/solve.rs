@@ -11,7 +11,7 @@ use hrsolver::hierarchical::{
     IterationStats, LightInput, MeshInput, RefinedSurface, Solver, SolverSettings, SurfaceInput, VolumeChild,
     VolumeTree,
 };
-use hrsolver::tonemap::Reinhard;
+use hrsolver::tonemap::{luminance, Reinhard};
 use hrsolver::transfer::Visibility;
 use indicatif::{ProgressBar, ProgressStyle};
 use scene::{Light, Scene, Sky};
@@ -101,6 +101,12 @@ pub struct OutputStats {
     pub light_maps: Option<crate::lightmaps::LightMapStats>,
     /// What drew the previews: the adapter, or the CPU rasterizer and why.
     pub previews: String,
+    /// How the exposure of `COLOR_0` and the pages was chosen.
+    #[serde(default)]
+    pub exposure: Option<crate::exposure::ExposureChoice>,
+    /// The exported cameras' clipping ranges.
+    #[serde(default)]
+    pub cameras: Vec<crate::exposure::CameraClip>,
 }
 
 /// Placed surfaces in solver order: (instance, surface index in its mesh).
@@ -452,7 +458,8 @@ pub fn solve(
         if let Some(o) = observer {
             let partial = solution_of(&solver, &placed);
             o(crate::pipeline::Update::Solution {
-                scene: Box::new(build_scene(scene, &partial, clusters)),
+                // The viewer shows it at the exposure the bake will choose.
+                scene: Box::new(build_scene_with(scene, &partial, clusters, None, None, true).scene),
                 iteration: solver.stats.iterations.len(),
                 links: it.links,
             });
@@ -527,7 +534,8 @@ pub fn write_output(
     cached_maps: Option<CachedMaps>,
 ) -> Result<(OutputStats, Option<CachedMaps>)> {
     let t = Instant::now();
-    let (baked, maps, _) = build_scene_with(scene, sol, clusters, plan.as_deref_mut(), cached_maps);
+    let built = build_scene_with(scene, sol, clusters, plan.as_deref_mut(), cached_maps, true);
+    let (baked, maps) = (built.scene, built.maps);
     let pages: &[lightbake::lightmap::LightMap] = maps.as_ref().map_or(&[], |m| &m.pages);
     let meshes = &baked.meshes;
     let vertices = meshes.iter().map(|m| m.positions.len()).sum();
@@ -565,6 +573,8 @@ pub fn write_output(
             seconds: t.elapsed().as_secs_f64(),
             light_maps: plan.map(|p| p.stats.clone()),
             previews: crate::render::preview_renderer(),
+            exposure: built.exposure,
+            cameras: built.cameras,
         },
         maps,
     ))
@@ -623,7 +633,21 @@ pub fn build_meshes(scene: &Scene, sol: &Solution) -> Vec<lightbake::BakedMesh> 
 /// and the tone mapping used for `COLOR_0`. `clusters` gives each placed
 /// surface's material; without it (previews) every run uses material 0.
 pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> lightbake::BakedScene {
-    build_scene_with(scene, sol, clusters, None, None).0
+    build_scene_with(scene, sol, clusters, None, None, false).scene
+}
+
+/// What [`build_scene_with`] makes.
+pub struct Built {
+    /// The baked scene.
+    pub scene: lightbake::BakedScene,
+    /// The linear light-map pages (for the EXR files and the cache).
+    pub maps: Option<CachedMaps>,
+    /// The refined triangles drawn into the pages (for measuring the maps).
+    pub map_triangles: Vec<lightbake::lightmap::MapTriangle>,
+    /// How the exposure was chosen (`None`: nothing is lit).
+    pub exposure: Option<crate::exposure::ExposureChoice>,
+    /// The cameras' clipping ranges.
+    pub cameras: Vec<crate::exposure::CameraClip>,
 }
 
 /// [`build_scene`] with light maps for the surfaces `plan` chose: those
@@ -633,17 +657,17 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
 /// Returns the linear pages too (for the EXR files and the cache), and the
 /// refined triangles drawn into them (for measuring the maps); with
 /// `cached` (the same plan's pages from the cache) nothing is drawn again.
+/// With `viewed`, the exposure and the cameras' clipping range are fitted
+/// to what the cameras (or lights) see ([`crate::exposure`]); without
+/// (previews), the exposure is the area-weighted fit over every surface.
 pub fn build_scene_with(
     scene: &Scene,
     sol: &Solution,
     clusters: &[FaceClusters],
     plan: Option<&mut crate::lightmaps::LightMapPlan>,
     cached: Option<CachedMaps>,
-) -> (
-    lightbake::BakedScene,
-    Option<CachedMaps>,
-    Vec<lightbake::lightmap::MapTriangle>,
-) {
+    viewed: bool,
+) -> Built {
     let surface_materials: Vec<u32> = sol
         .placed
         .iter()
@@ -744,7 +768,40 @@ pub fn build_scene_with(
             all_w.push(acc.area / 3.0);
         }
     }
-    let fitted = Reinhard::default().fit(&all_b, Some(&all_w));
+    let (fitted, exposure, clips) = if viewed {
+        // The output triangles in world space, each corner's value.
+        let mut geo = crate::exposure::FitGeometry::default();
+        let mut k = 0u32;
+        for i in &order {
+            let o = &per_instance[i];
+            let inst = &scene.instances[*i];
+            let mesh = &scene.meshes[inst.mesh as usize];
+            let xf = inst.world_from_object;
+            let world: Vec<glam::Vec3> = o
+                .keys
+                .iter()
+                .zip(&o.accs)
+                .map(|(&(_, v), a)| xf.transform_point3(sol.position(a.si, mesh, v).as_vec3()))
+                .collect();
+            let vertex_lit = o.indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]);
+            for ids in vertex_lit.chain(o.mapped.iter().map(|m| m.2)) {
+                let m = surface_materials[o.accs[ids[0] as usize].si];
+                let e = scene
+                    .materials
+                    .get(m as usize)
+                    .map_or(0.0, |m| luminance(m.emission.as_dvec3()) as f32);
+                geo.triangles.push(ids.map(|id| world[id as usize]));
+                geo.corners.push(ids.map(|id| k + id));
+                geo.emission.push(e);
+            }
+            k += o.keys.len() as u32;
+        }
+        let chosen = crate::exposure::choose(scene, &geo, &all_b, &all_w);
+        let clips = crate::exposure::clip_ranges(scene, &geo);
+        (chosen.as_ref().map(|c| c.0), chosen.map(|c| c.1), clips)
+    } else {
+        (Reinhard::default().fit(&all_b, Some(&all_w)), None, Vec::new())
+    };
     let mapped: Vec<DVec3> = all_b
         .iter()
         .map(|&b| fitted.map_or(DVec3::ZERO, |f| f.apply(b)))
@@ -1017,6 +1074,8 @@ pub fn build_scene_with(
             target: v3(c.target),
             up: v3(c.up),
             fov_y: c.fov_y_deg.to_radians(),
+            znear: clips.iter().find(|k| k.name == c.name).map(|k| k.znear).or(c.znear),
+            zfar: clips.iter().find(|k| k.name == c.name).map(|k| k.zfar).or(c.zfar),
         })
         .collect();
     let baked = lightbake::BakedScene {
@@ -1031,5 +1090,11 @@ pub fn build_scene_with(
         textures: if clusters.is_empty() { Vec::new() } else { textures },
         light_maps,
     };
-    (baked, pages_linear, map_triangles)
+    Built {
+        scene: baked,
+        maps: pages_linear,
+        map_triangles,
+        exposure,
+        cameras: clips,
+    }
 }

@@ -531,7 +531,8 @@ fn map_sweep(baked: &mut pipeline::Baked) -> Result<Vec<MapPoint>> {
         else {
             break;
         };
-        let (_, maps, tris) = crate::solve::build_scene_with(scene, &sol, &baked.clusters, Some(&mut plan), None);
+        let built = crate::solve::build_scene_with(scene, &sol, &baked.clusters, Some(&mut plan), None, false);
+        let (maps, tris) = (built.maps, built.map_triangles);
         let seconds = t.elapsed().as_secs_f64();
         let pages = maps.map(|m| m.pages).unwrap_or_default();
         let (rms, mean_abs) = lightbake::lightmap::fidelity(&pages, &tris);

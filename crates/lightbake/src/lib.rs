@@ -12,8 +12,11 @@
 //!
 //! Each [`BakedMesh`] becomes one mesh and one node with its transform, one
 //! primitive per material run. [`write_scene_glb`] also writes materials
-//! (Ks/Ns for the renderer's specular term), lights, cameras and the tone
-//! mapping; [`read_scene_glb`] reads all of it back. The crate knows nothing
+//! (Ks/Ns for the renderer's specular term), lights, cameras (with the
+//! `znear`/`zfar` given) and the tone mapping; [`read_scene_glb`] reads
+//! all of it back. [`viewed`] finds what a person will look at (the points
+//! a camera's pixels show, what the lights see, the depth range in view),
+//! for choosing the exposure and the cameras' clipping range. The crate knows nothing
 //! of the solver: it takes arrays.
 //!
 //! ```
@@ -36,6 +39,7 @@
 #![deny(missing_docs)]
 
 pub mod lightmap;
+pub mod viewed;
 
 use serde_json::{json, Value};
 
@@ -162,6 +166,10 @@ pub struct BakedCamera {
     pub up: [f32; 3],
     /// Vertical field of view, radians.
     pub fov_y: f32,
+    /// Near clipping distance written to the glTF camera (`None`: 1e-3).
+    pub znear: Option<f32>,
+    /// Far clipping distance (`None`: an infinite projection).
+    pub zfar: Option<f32>,
 }
 
 /// The global tone mapping the bake used for `COLOR_0` (Reinhard 2002):
@@ -482,7 +490,12 @@ pub fn write_scene_glb(scene: &BakedScene) -> Result<Vec<u8>, BakeOutputError> {
         } else {
             std::f32::consts::FRAC_PI_3
         };
-        gl_cameras.push(json!({"name": c.name, "type": "perspective", "perspective": {"yfov": fov, "znear": 1e-3}}));
+        let znear = c.znear.filter(|n| n.is_finite() && *n > 0.0).unwrap_or(1e-3);
+        let mut perspective = json!({"yfov": fov, "znear": znear});
+        if let Some(f) = c.zfar.filter(|f| f.is_finite() && *f > znear) {
+            perspective["zfar"] = json!(f);
+        }
+        gl_cameras.push(json!({"name": c.name, "type": "perspective", "perspective": perspective}));
         let dir = (t - p).normalize_or(glam::Vec3::NEG_Z);
         let up = glam::Vec3::from(c.up).normalize_or(glam::Vec3::Y);
         let up = if up.cross(dir).length_squared() < 1e-12 {
@@ -828,6 +841,8 @@ pub fn read_scene_glb(bytes: &[u8]) -> Result<BakedScene, BakeOutputError> {
                 target,
                 up: (quat(node) * glam::Vec3::Y).to_array(),
                 fov_y: c["perspective"]["yfov"].as_f64().unwrap_or(1.0) as f32,
+                znear: c["perspective"]["znear"].as_f64().map(|v| v as f32),
+                zfar: c["perspective"]["zfar"].as_f64().map(|v| v as f32),
             });
             continue;
         }

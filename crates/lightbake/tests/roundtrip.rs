@@ -141,6 +141,8 @@ fn scene() -> BakedScene {
             target: [0.0, 1.0, 0.0],
             up: [0.0, 1.0, 0.0],
             fov_y: 0.8,
+            znear: Some(0.5),
+            zfar: Some(40.0),
         }],
         tone_mapping: Some(ToneMapping {
             scale: 0.25,
@@ -166,6 +168,7 @@ fn a_whole_scene_round_trips_and_other_readers_see_it() {
     let (c, d) = (&back.cameras[0], &s.cameras[0]);
     assert!(c.name == d.name && c.position == d.position && c.target == d.target && c.fov_y == d.fov_y);
     assert!(close(c.up, d.up), "{:?}", c.up);
+    assert_eq!((c.znear, c.zfar), (Some(0.5), Some(40.0)));
     assert_eq!(back.tone_mapping, s.tone_mapping);
     assert_eq!(back.lights.len(), 3);
     for (x, y) in back.lights.iter().zip(&s.lights) {

@@ -304,6 +304,8 @@ pub fn default_camera(scene: &BakedScene) -> BakedCamera {
         target: centre.to_array(),
         up: [0.0, 1.0, 0.0],
         fov_y: fov,
+        znear: None,
+        zfar: None,
     }
 }
 
@@ -638,6 +640,8 @@ impl Renderer {
                 target: [0.0; 3],
                 up: [0.0, 1.0, 0.0],
                 fov_y: 1.5,
+                znear: None,
+                zfar: None,
             },
             width: 8,
             height: 8,
@@ -1488,6 +1492,8 @@ mod tests {
             target: [0.0; 3],
             up: [0.0, 1.0, 0.0],
             fov_y: 1.0,
+            znear: None,
+            zfar: None,
         };
         let bounds = Some((Vec3::splat(-1.0), Vec3::splat(1.0)));
         // Outside the box: just short of its nearest face, 9 away.

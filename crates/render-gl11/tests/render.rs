@@ -63,6 +63,8 @@ fn view(specular: SpecularMode, output: Output) -> View {
             target: [0.0, 0.0, 0.0],
             up: [0.0, 1.0, 0.0],
             fov_y: 0.9,
+            znear: None,
+            zfar: None,
         },
         width: 64,
         height: 48,

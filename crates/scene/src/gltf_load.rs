@@ -273,6 +273,10 @@ fn visit(
                 target: position + forward,
                 up: world.transform_vector3(Vec3::Y).normalize_or(Vec3::Y),
                 fov_y_deg: p.yfov().to_degrees(),
+                // The model's clipping range where it is usable; else the
+                // bake fits one.
+                znear: Some(p.znear()).filter(|n| n.is_finite() && *n > 0.0),
+                zfar: p.zfar().filter(|f| f.is_finite() && *f > p.znear().max(0.0)),
             });
         }
     }

@@ -42,7 +42,8 @@ use std::path::Path;
 pub use error::SceneError;
 pub use gltf_load::blinn_phong_from_pbr;
 pub use model::{
-    Camera, Instance, Light, Material, Mesh, ObjectOverrides, Scene, Sky, Texture, DEFAULT_ALBEDO, MAX_REFLECTANCE,
+    Camera, Instance, Light, Material, Mesh, ObjectOverrides, Scene, Sky, Texture, ToneSettings, DEFAULT_ALBEDO,
+    MAX_REFLECTANCE,
 };
 pub use settings::{
     check_light_map_texels, check_value, BakeSettings, Limit, PatchRefinement, Preset, Representation, SettingError,

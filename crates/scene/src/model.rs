@@ -382,6 +382,56 @@ pub struct Camera {
     /// Vertical field of view in degrees.
     #[serde(default = "default_fov")]
     pub fov_y_deg: f32,
+    /// Near clipping distance for viewers; `None`: the bake fits it to the
+    /// nearest geometry in view.
+    #[serde(default)]
+    pub znear: Option<f32>,
+    /// Far clipping distance for viewers; `None`: the bake fits it just past
+    /// the farthest geometry in view.
+    #[serde(default)]
+    pub zfar: Option<f32>,
+}
+
+/// The `[tonemap]` table: how the bake chooses the exposure of `COLOR_0`
+/// and the light-map pages (Reinhard 2002, see docs/rendering.md).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ToneSettings {
+    /// Exposure in EV: world luminance is scaled by `2^exposure` before the
+    /// operator. Set, it replaces the fit (and `key`); the bake reports the
+    /// value it chose, so that a fitted exposure can be pinned.
+    pub exposure: Option<f64>,
+    /// Reinhard's key: the log-average of what is seen maps to it (0.18).
+    pub key: Option<f64>,
+    /// White point in scaled luminance (what maps to full white); default:
+    /// the 99.5th percentile of what the cameras show (the brightest seen
+    /// surface without cameras).
+    pub white: Option<f64>,
+    /// The camera whose view sets the exposure; default: every camera.
+    pub camera: Option<String>,
+}
+
+impl ToneSettings {
+    /// `(key, range)` of each number, for range checks and the docs.
+    pub const RANGES: [(&'static str, f64, f64); 3] =
+        [("exposure", -64.0, 64.0), ("key", 1e-4, 1.0), ("white", 1e-4, 1e6)];
+
+    /// Checks every number against its range and that `exposure` and
+    /// `key` are not both set; the message names the key and the range.
+    pub fn check(&self) -> Result<(), String> {
+        let values = [self.exposure, self.key, self.white];
+        for ((key, lo, hi), v) in Self::RANGES.iter().zip(values) {
+            if let Some(v) = v {
+                if !(v.is_finite() && (*lo..=*hi).contains(&v)) {
+                    return Err(format!("{key} = {v}: must be a number from {lo} to {hi}"));
+                }
+            }
+        }
+        if self.exposure.is_some() && self.key.is_some() {
+            return Err("exposure and key are both set: exposure fixes the scale the key would fit; set one".into());
+        }
+        Ok(())
+    }
 }
 
 fn default_fov() -> f32 {
@@ -405,6 +455,8 @@ pub struct Scene {
     pub sky: Option<Sky>,
     /// Cameras from the model and the scene file.
     pub cameras: Vec<Camera>,
+    /// How the output's exposure is chosen (the scene file's `[tonemap]`).
+    pub tonemap: ToneSettings,
     /// Bake settings (defaults unless a scene file sets them).
     pub settings: BakeSettings,
     /// What was fixed up or ignored while loading.

@@ -23,6 +23,14 @@
 //! position = [278, 273, -800]
 //! target = [278, 273, 0]
 //! fov_y_deg = 39.3
+//! znear = 500.0                   # optional; default: fitted to the geometry in view
+//! zfar = 1600.0                   # optional; default: just past the farthest geometry in view
+//!
+//! [tonemap]                       # optional: the exposure of COLOR_0 and the light-map pages
+//! exposure = -2.5                 # EV: luminance × 2^exposure (replaces the fit; the bake reports its choice)
+//! key = 0.18                      # or: Reinhard's key for the fit (not with exposure)
+//! white = 4.0                     # scaled luminance that maps to white; default: 99.5th percentile in view
+//! camera = "front"                # fit to this camera's view; default: every camera (none: what the lights see)
 //!
 //! [[object]]                      # per-object overrides; `*` wildcards
 //! name = "floor*"
@@ -57,6 +65,8 @@ struct Doc {
     light: Vec<Light>,
     #[serde(default)]
     camera: Vec<Camera>,
+    #[serde(default)]
+    tonemap: crate::model::ToneSettings,
     #[serde(default)]
     object: Vec<ObjectEntry>,
     #[serde(default)]
@@ -144,6 +154,10 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
             message: "no [[model]] entries: a scene file must reference at least one model".into(),
         });
     }
+    doc.tonemap.check().map_err(|message| SceneError::SceneFile {
+        file: file.clone(),
+        message: format!("[tonemap] {message}"),
+    })?;
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut scene = Scene {
         settings: doc.settings.0,
@@ -210,6 +224,16 @@ pub(crate) fn load_scene_file(path: &Path) -> Result<Scene, SceneError> {
     }
     scene.lights.extend(doc.light);
     scene.cameras.extend(doc.camera);
+    if let Some(c) = &doc.tonemap.camera {
+        if !scene.cameras.iter().any(|k| &k.name == c) {
+            let names: Vec<&str> = scene.cameras.iter().map(|k| k.name.as_str()).collect();
+            return Err(SceneError::SceneFile {
+                file: file.clone(),
+                message: format!("[tonemap] camera = {c:?}: no camera has that name (cameras: {names:?})"),
+            });
+        }
+    }
+    scene.tonemap = doc.tonemap;
     for o in &doc.object {
         let mut matched = 0;
         for inst in scene.instances.iter_mut().filter(|i| wildcard(&o.name, &i.name)) {
@@ -355,6 +379,46 @@ mod tests {
             .err()
             .unwrap();
         assert!(err.to_string().contains("radius"), "{err}");
+    }
+
+    #[test]
+    fn tonemap_values_are_checked_and_the_camera_must_exist() {
+        let dir = std::env::temp_dir().join(format!("tonemap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s.toml");
+        for (body, says) in [
+            ("exposure = 100.0", "exposure = 100"),
+            ("exposure = nan", "exposure = NaN"),
+            ("key = 0.0", "key = 0"),
+            ("key = 2.0", "key = 2"),
+            ("white = -1.0", "white = -1"),
+            ("exposure = 1.0\nkey = 0.2", "both set"),
+            ("shutter = 1.0", "shutter"),
+        ] {
+            std::fs::write(&path, format!("[[model]]\npath = \"x.obj\"\n[tonemap]\n{body}\n")).unwrap();
+            let err = load_scene_file(&path).unwrap_err().to_string();
+            assert!(err.contains(says) && err.contains("s.toml"), "{body}: {err}");
+        }
+        std::fs::write(dir.join("t.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+        let camera = "[[camera]]\nname = \"front\"\nposition = [0, 0, 5]\ntarget = [0, 0, 0]\n";
+        std::fs::write(
+            &path,
+            format!("[[model]]\npath = \"t.obj\"\n{camera}[tonemap]\ncamera = \"back\"\n"),
+        )
+        .unwrap();
+        let err = load_scene_file(&path).unwrap_err().to_string();
+        assert!(err.contains("\"back\"") && err.contains("front"), "{err}");
+        std::fs::write(
+            &path,
+            format!("[[model]]\npath = \"t.obj\"\n{camera}[tonemap]\ncamera = \"front\"\nkey = 0.25\n"),
+        )
+        .unwrap();
+        let s = load_scene_file(&path).unwrap();
+        assert_eq!(
+            (s.tonemap.camera.as_deref(), s.tonemap.key),
+            (Some("front"), Some(0.25))
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -28,6 +28,13 @@ pub fn validate_scene(scene: &mut Scene, file: &str) -> Result<(), SceneError> {
         file: file.to_string(),
         error,
     })?;
+    for c in &scene.cameras {
+        check_camera(c).map_err(|problem| SceneError::InvalidValue {
+            file: file.to_string(),
+            object: format!("camera '{}'", c.name),
+            problem,
+        })?;
+    }
     dedupe_materials(scene);
     dedupe_warnings(scene);
     // Meshes.
@@ -317,6 +324,34 @@ fn dedupe_materials(scene: &mut Scene) {
 }
 
 /// Collapses warnings that repeat across files into one that counts them.
+/// A camera's position, target, field of view and clipping range.
+fn check_camera(c: &crate::Camera) -> Result<(), String> {
+    if !(c.position.is_finite() && c.target.is_finite() && c.up.is_finite()) {
+        return Err(format!(
+            "position {}, target {} and up {} must be finite",
+            c.position, c.target, c.up
+        ));
+    }
+    if c.position == c.target {
+        return Err(format!("target {} is its position: it looks nowhere", c.target));
+    }
+    if !(c.fov_y_deg > 0.0 && c.fov_y_deg < 180.0) {
+        return Err(format!("fov_y_deg = {}: must be above 0 and below 180", c.fov_y_deg));
+    }
+    if let Some(n) = c.znear {
+        if !(n.is_finite() && n > 0.0) {
+            return Err(format!("znear = {n}: must be a positive number"));
+        }
+    }
+    if let Some(f) = c.zfar {
+        let n = c.znear.unwrap_or(0.0);
+        if !(f.is_finite() && f > n) {
+            return Err(format!("zfar = {f}: must be a finite number above znear ({n})"));
+        }
+    }
+    Ok(())
+}
+
 fn dedupe_warnings(scene: &mut Scene) {
     let mut index: HashMap<(String, String), usize> = HashMap::new();
     let mut counts: Vec<usize> = Vec::new();

@@ -14,7 +14,7 @@
 //!     width: 1280,
 //!     height: 720,
 //!     screenshot: None,
-//!     auto_exposure: true,
+//!     auto_exposure: false,
 //! })
 //! .unwrap();
 //! println!("first picture after {:?} s", report.first_picture);
@@ -28,8 +28,8 @@
 //! Shift faster. `P` cycles specular (off, per vertex, per pixel), `L`
 //! baked light / plain local lighting, `M` the bake's light maps / the
 //! solution's vertex colours on the refined mesh (light maps show once the
-//! bake has written them), `F` wireframe, `X` exposure fitted
-//! to the view (default) / the bake's own, `+` `-` exposure in half
+//! bake has written them), `F` wireframe, `X` the bake's own
+//! exposure (default: what glTF viewers show) / one fitted to the view, `+` `-` exposure in half
 //! stops, `C` the next scene camera, `Esc` quits. The title bar shows the bake's progress and the
 //! toggles.
 #![deny(missing_docs)]
@@ -65,7 +65,8 @@ pub struct ViewOptions {
     /// Save the window's last frame here once the bake has finished, then
     /// close (for tests and documentation).
     pub screenshot: Option<PathBuf>,
-    /// Start with the exposure fitted to the view (else the bake's own).
+    /// Start with the exposure fitted to the view (else the bake's own,
+    /// which glTF viewers show).
     pub auto_exposure: bool,
 }
 
@@ -128,6 +129,8 @@ impl Camera {
             target: (eye + self.forward()).to_array(),
             up: [0.0, 1.0, 0.0],
             fov_y: self.fov_y,
+            znear: None,
+            zfar: None,
         }
     }
 

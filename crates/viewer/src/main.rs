@@ -25,9 +25,10 @@ struct Args {
     /// Save the window's image here once the bake is done, then close.
     #[arg(long)]
     screenshot: Option<PathBuf>,
-    /// Start with the bake's own exposure instead of one fitted to the view.
+    /// Start with the exposure fitted to the current view instead of the
+    /// bake's own (the one every glTF viewer shows).
     #[arg(long)]
-    baked_exposure: bool,
+    auto_exposure: bool,
 }
 
 fn main() {
@@ -49,7 +50,7 @@ fn run() -> Result<()> {
         width: args.width,
         height: args.height,
         screenshot: args.screenshot.clone(),
-        auto_exposure: !args.baked_exposure,
+        auto_exposure: args.auto_exposure,
     })?;
     if let Some(t) = report.first_picture {
         println!("first picture of the solution after {t:.2} s");

@@ -142,6 +142,11 @@ impl RayScene {
         Self::from_world_triangles(world, instance_start, chunk)
     }
 
+    /// The box around every triangle (empty for an empty scene).
+    pub fn bounds(&self) -> crate::Aabb {
+        crate::Aabb::from_points(self.tris.iter().flatten().copied())
+    }
+
     /// Builds over world-space triangles directly (one implicit instance).
     pub fn from_triangles(triangles: Vec<[Vec3; 3]>) -> Self {
         let n = triangles.len() as u32;
