@@ -7,11 +7,11 @@
 // Prints one JSON line: the camera's near and far planes as three.js set them.
 import { createServer } from 'node:http';
 import { readFileSync, writeFileSync } from 'node:fs';
-import { join, normalize } from 'node:path';
+import { join, normalize, resolve } from 'node:path';
 import { createRequire } from 'node:module';
 
 const [glb, out, w, h] = process.argv.slice(2);
-const modules = process.env.THREE_NODE_MODULES;
+const modules = resolve(process.env.THREE_NODE_MODULES || 'target/node/node_modules');
 const require = createRequire(join(modules, 'noop.js'));
 const puppeteer = require('puppeteer-core');
 const [width, height] = [Number(w), Number(h)];
