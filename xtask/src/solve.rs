@@ -468,7 +468,8 @@ pub fn solve(
             if last_preview.is_none_or(|t| t.elapsed().as_secs_f64() >= 2.0) {
                 let partial = solution_of(&solver, &placed);
                 let name = format!("iter-{:03}.png", solver.stats.iterations.len());
-                write_preview(scene, &build_scene(scene, &partial, clusters), &dir.join(name))?;
+                let partial = build_scene(scene, &partial, clusters);
+                write_preview(scene, &partial, &dir.join(name), crate::render::Exposure::Auto)?;
                 last_preview = Some(Instant::now());
             }
         }
@@ -564,7 +565,9 @@ pub fn write_output(
     // did not write (fewer pages, or none): removed once the new GLB is in
     // place, so the folder never mixes two bakes.
     remove_stale_light_maps(dir, pages.len(), plan.is_some());
-    write_preview(scene, &baked, &dir.join("preview").join("final.png"))?;
+    // The final preview at the bake's own exposure: what glTF viewers show.
+    let final_png = dir.join("preview").join("final.png");
+    write_preview(scene, &baked, &final_png, crate::render::Exposure::Baked)?;
     Ok((
         OutputStats {
             vertices,
@@ -597,10 +600,15 @@ fn remove_stale_light_maps(dir: &std::path::Path, pages: usize, atlas: bool) {
 }
 
 /// Renders a preview of `baked` to a PNG at `path`: through `render-gl11`
-/// where an adapter renders, with the CPU rasterizer otherwise.
-pub fn write_preview(scene: &Scene, baked: &lightbake::BakedScene, path: &std::path::Path) -> Result<()> {
-    // Through the renderer where there is an adapter, exposed over the
-    // pixels in view; the CPU preview otherwise.
+/// where an adapter renders, at `exposure` (`Auto` for the solve's
+/// previews, whose exposure is not yet chosen), with the CPU rasterizer
+/// (exposed over the pixels in view) otherwise.
+pub fn write_preview(
+    scene: &Scene,
+    baked: &lightbake::BakedScene,
+    path: &std::path::Path,
+    exposure: crate::render::Exposure,
+) -> Result<()> {
     if let Ok(r) = crate::render::renderer() {
         let gpu = r.upload(baked)?;
         let camera = baked
@@ -611,7 +619,7 @@ pub fn write_preview(scene: &Scene, baked: &lightbake::BakedScene, path: &std::p
         let opts = crate::render::RenderOptions {
             width: 640,
             height: 480,
-            exposure: crate::render::Exposure::Auto,
+            exposure,
             ..Default::default()
         };
         crate::render::render_to(r, &gpu, &camera, &opts, &path.with_extension(""))?;
