@@ -547,6 +547,121 @@ fn final_gather_keeps_the_furnace_uniform_up_to_the_corners() {
     assert!(worst < 0.01, "worst vertex off by {worst}");
 }
 
+/// Lambert's form factor from a differential area at `y` (unit normal
+/// `n`) to the convex polygon `poly` wholly above its horizon: written out
+/// here, apart from the solver's own polygon code.
+fn lambert(y: DVec3, n: DVec3, poly: &[DVec3]) -> f64 {
+    let mut sum = 0.0;
+    for i in 0..poly.len() {
+        let (a, b) = ((poly[i] - y).normalize(), (poly[(i + 1) % poly.len()] - y).normalize());
+        let c = a.cross(b);
+        sum += c.length().atan2(a.dot(b)) * n.dot(c.normalize());
+    }
+    sum.abs() / std::f64::consts::TAU
+}
+
+#[test]
+fn final_gather_integrates_a_near_wall_of_many_faces_exactly() {
+    // An emitting wall of 8 × 8 quads (128 faces, more than a near source
+    // is integrated face by face) standing on a grey floor. At points on
+    // the floor the gather must give ρ times the exact form factor to the
+    // wall: the wall's cluster tree is opened towards the point. Four
+    // point samples of the whole wall there were biased low by their
+    // regularisation, by up to a third next to the wall.
+    let k = 8;
+    let mut p: Vec<Vec3> = Vec::new();
+    let mut t: Vec<[u32; 3]> = Vec::new();
+    let mut m: Vec<u32> = Vec::new();
+    for j in 0..=k {
+        for i in 0..=k {
+            p.push(Vec3::new(0.0, i as f32 / k as f32, j as f32 / k as f32));
+        }
+    }
+    let at = |i: usize, j: usize| (j * (k + 1) + i) as u32;
+    for j in 0..k {
+        for i in 0..k {
+            // Facing +x.
+            t.push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
+            t.push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
+            m.extend([0, 0]);
+        }
+    }
+    let f0 = p.len() as u32;
+    // The floor y = 0, x and z in [0, 1], facing +y.
+    p.extend([
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 1.0),
+        Vec3::new(0.0, 0.0, 1.0),
+    ]);
+    t.push([f0, f0 + 3, f0 + 2]);
+    t.push([f0, f0 + 2, f0 + 1]);
+    m.extend([1, 1]);
+    let fc = FaceClusters::build(&p, &t, Some(&m), &ClusterParams::default()).unwrap();
+    assert_eq!(fc.surfaces.len(), 2);
+    let mesh = MeshInput {
+        positions: &p,
+        triangles: &t,
+        clusters: &fc,
+    };
+    let surfs = surfaces(&fc, |mat| {
+        if mat == 0 {
+            (DVec3::ZERO, DVec3::ONE)
+        } else {
+            (DVec3::splat(0.5), DVec3::ZERO)
+        }
+    });
+    let floor = surfs.iter().position(|s| s.emission == DVec3::ZERO).unwrap() as u32;
+    // Coarse on purpose: the wall's one link to the floor stays whole, so
+    // the gather meets all 128 faces as one source.
+    let settings = SolverSettings {
+        epsilon_start: 1.0,
+        epsilon: 1.0,
+        ..Default::default()
+    };
+    let mut solver = Solver::new(vec![mesh], surfs, Vec::new(), 2.0, settings, &NoOcclusion);
+    solver.solve(&NoOcclusion, |_| true);
+    assert!(solver.link_count() <= 4, "{} links", solver.link_count());
+    let wall = [
+        DVec3::ZERO,
+        DVec3::new(0.0, 1.0, 0.0),
+        DVec3::new(0.0, 1.0, 1.0),
+        DVec3::new(0.0, 0.0, 1.0),
+    ];
+    let xs = [0.01, 0.03, 0.1, 0.3, 0.6, 0.9];
+    let points: Vec<GatherPoint> = xs
+        .iter()
+        .map(|&x| GatherPoint {
+            surface: floor,
+            // Either floor triangle holds the line z = 0.5 for x < 0.5.
+            face: if x < 0.5 {
+                t.len() as u32 - 2
+            } else {
+                t.len() as u32 - 1
+            },
+            position: DVec3::new(x, 0.0, 0.5),
+            normal: DVec3::Y,
+        })
+        .collect();
+    for reuse in [false, true] {
+        let (b, _) = solver.final_gather_with(&points, 4, &NoOcclusion, reuse);
+        for (q, got) in points.iter().zip(&b) {
+            let exact = 0.5 * lambert(q.position, DVec3::Y, &wall);
+            let rel = got.x / exact - 1.0;
+            eprintln!(
+                "x {:.2}: gathered {:.5}, exact {exact:.5} ({rel:+.2e})",
+                q.position.x, got.x
+            );
+            assert!(
+                rel.abs() < 2e-3,
+                "reuse {reuse}, x {}: {} against {exact}",
+                q.position.x,
+                got.x
+            );
+        }
+    }
+}
+
 #[test]
 fn budgets_stop_refinement_gracefully_and_say_so() {
     // The coloured box refined to ε = 1e-5 needs thousands of links; with

@@ -2497,6 +2497,22 @@ impl<'a> Solver<'a> {
     /// than the elements). Returns the radiosities in input order and the
     /// rays cast. Points whose surface or face is out of range get zero.
     pub fn final_gather(&self, points: &[GatherPoint], samples: usize, vis: &impl Visibility) -> (Vec<DVec3>, u64) {
+        self.final_gather_with(points, samples, vis, false)
+    }
+
+    /// [`Solver::final_gather`]; with `reuse_visibility`, a link whose rays
+    /// all reached its source (or that a shaft proved open) is evaluated at
+    /// the point without rays, one whose rays were all blocked adds
+    /// nothing, and only partly visible links cast rays: the irradiance
+    /// interpolated at the point from the solution's own links, resolved
+    /// afresh only where a shadow boundary may pass.
+    pub fn final_gather_with(
+        &self,
+        points: &[GatherPoint],
+        samples: usize,
+        vis: &impl Visibility,
+        reuse_visibility: bool,
+    ) -> (Vec<DVec3>, u64) {
         use rayon::prelude::*;
         let samples = samples.max(1);
         // Incoming links and light links per receiver, as CSR lists.
@@ -2599,6 +2615,7 @@ impl<'a> Solver<'a> {
                     links_in: &links_in,
                     link_ids: &link_ids,
                     lights_in: &lights_in,
+                    reuse: reuse_visibility,
                 };
                 let (irr, rays) = self.gather_chain(e, y, n, samples, vis, &index, LOCAL_LEVELS);
                 let h = DVec3::new(n.dot(irr[0]).max(0.0), n.dot(irr[1]).max(0.0), n.dot(irr[2]).max(0.0));
@@ -2639,8 +2656,13 @@ impl<'a> Solver<'a> {
             let (start, list) = index.links_in;
             for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
                 let l = &self.links[index.link_ids[li as usize] as usize];
+                let open = index.reuse && (l.proven || l.state == VisibilityState::Full);
+                if index.reuse && !open && l.state == VisibilityState::Hidden {
+                    continue;
+                }
                 if local > 0 {
-                    if let Some((g, r)) = self.local_source(l.src, y, n, samples, vis, index, local - 1) {
+                    let frac = open.then_some(1.0);
+                    if let Some((g, r)) = self.local_source(l.src, y, n, samples, vis, index, local - 1, frac) {
                         rays += r;
                         for c in 0..3 {
                             irr[c] += g[c];
@@ -2648,7 +2670,11 @@ impl<'a> Solver<'a> {
                         continue;
                     }
                 }
-                let (m, r) = self.point_transfer(l.src, y, n, samples, vis);
+                let (m, r) = if open {
+                    self.point_transfer(l.src, y, n, samples, &Open)
+                } else {
+                    self.point_transfer(l.src, y, n, samples, vis)
+                };
                 rays += r;
                 let b = self.source_radiosity(l.src, e);
                 irr[0] += m * b.x;
@@ -2657,7 +2683,12 @@ impl<'a> Solver<'a> {
             }
             let (start, list) = index.lights_in;
             for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
-                let light = &self.lights[self.light_links[li as usize].light as usize];
+                let ll = &self.light_links[li as usize];
+                let light = &self.lights[ll.light as usize];
+                let open = index.reuse && ll.state == VisibilityState::Full;
+                if index.reuse && ll.state == VisibilityState::Hidden {
+                    continue;
+                }
                 // Only the sky varies between samples.
                 let k_max = if matches!(light, LightInput::Sky { .. }) {
                     samples
@@ -2668,8 +2699,8 @@ impl<'a> Solver<'a> {
                 for k in 0..k_max {
                     let h = crate::sampling::halton4(k as u64);
                     if let Some((strength, dir, to)) = self.light_sample(light, y, n, true, h, 0.0) {
-                        rays += 1;
-                        if vis.visible(y, to) {
+                        rays += u64::from(!open);
+                        if open || vis.visible(y, to) {
                             for c in 0..3 {
                                 sum[c] += dir * strength[c];
                             }
@@ -2702,6 +2733,7 @@ impl<'a> Solver<'a> {
         vis: &impl Visibility,
         index: &GatherIndex,
         local: u32,
+        known_fraction: Option<f64>,
     ) -> Option<([DVec3; 3], u64)> {
         let s = &self.elements[src as usize];
         if s.is_volume() || (s.centre - y).length() >= 2.0 * s.radius {
@@ -2713,8 +2745,10 @@ impl<'a> Solver<'a> {
             return None;
         }
         let surf = &self.surfaces[surface as usize];
-        let frac = self.visible_fraction(src, y, samples, vis);
-        let mut rays = samples as u64;
+        let (frac, mut rays) = match known_fraction {
+            Some(f) => (f, 0),
+            None => (self.visible_fraction(src, y, samples, vis), samples as u64),
+        };
         let mut out = [DVec3::ZERO; 3];
         if frac == 0.0 {
             return Some((out, rays));
@@ -2775,11 +2809,22 @@ impl<'a> Solver<'a> {
     /// otherwise.
     fn point_transfer(&self, src: u32, y: DVec3, n: DVec3, samples: usize, vis: &impl Visibility) -> (DVec3, u64) {
         let s = &self.elements[src as usize];
-        let near = (s.centre - y).length() < 2.0 * s.radius;
+        // Within CLUSTER_FAR radii a few point samples are neither unbiased
+        // (their regularisation) nor steady (the kernel varies across the
+        // source): there the source is integrated exactly, face by face, or
+        // through its cluster tree opened towards y when it has too many
+        // faces. A final gather with 4 samples once left a furnace of
+        // 128-face walls 8% dark at its corners, and took 10–30% off the
+        // 2CylinderEngine's points lit mostly by their neighbours.
+        let near = (s.centre - y).length() < CLUSTER_FAR * s.radius;
         let small = mesh_faces(self, src) <= Self::ALWAYS_EXACT_FACES;
         if near || small {
-            if let Some(polys) = self.source_faces(src) {
-                let phi: DVec3 = polys.iter().map(|p| clipped_irradiance_vector(y, n, p)).sum();
+            let phi = match (self.source_faces(src), s.face()) {
+                (Some(polys), _) => Some(polys.iter().map(|p| clipped_irradiance_vector(y, n, p)).sum()),
+                (None, Some((surface, node))) if near => Some(self.cluster_vector(surface, node, y, n)),
+                _ => None,
+            };
+            if let Some(phi) = phi {
                 if phi == DVec3::ZERO {
                     return (DVec3::ZERO, 0);
                 }
@@ -2807,6 +2852,50 @@ impl<'a> Solver<'a> {
             }
         }
         (m / samples as f64, rays)
+    }
+
+    /// The unoccluded irradiance vector at `y` (normal `n`) per unit
+    /// radiosity of face-cluster node `node` of `surface`: nodes far from
+    /// y (beyond [`CLUSTER_FAR`] times their radius) as a disc of their
+    /// area-weighted normal S, nearer ones opened into their children down
+    /// to [`Solver::EXACT_SOURCE_FACES`] faces, which are integrated
+    /// exactly (clipped to y's horizon).
+    fn cluster_vector(&self, surface: u32, node: NodeRef, y: DVec3, n: DVec3) -> DVec3 {
+        let surf = &self.surfaces[surface as usize];
+        let mesh = &self.meshes[surf.mesh as usize];
+        let xf = &surf.world_from_object;
+        let face = |f: u32| {
+            let [a, b, c] =
+                mesh.triangles[f as usize].map(|v| xf.transform_point3(mesh.positions[v as usize].as_dvec3()));
+            Polygon::new(vec![a, b, c]).map_or(DVec3::ZERO, |p| clipped_irradiance_vector(y, n, &p))
+        };
+        let i = match node {
+            NodeRef::Face(f) => return face(f),
+            NodeRef::Cluster(i) => i as usize,
+        };
+        let c = &mesh.clusters.nodes[i];
+        let m3 = DMat3::from_mat4(*xf);
+        let scale = m3.x_axis.length().max(m3.y_axis.length()).max(m3.z_axis.length());
+        let centre = xf.transform_point3(c.obb.center.as_dvec3());
+        let radius = f64::from(c.obb.half_extents.length()) * scale;
+        let to_y = y - centre;
+        let d = to_y.length();
+        if d > CLUSTER_FAR * radius {
+            // Far: a disc of the projected area S·d̂, if y sees its front
+            // and it lies above y's horizon.
+            let dir = to_y / d;
+            let s_world = cofactor(xf) * c.sum_normal.as_dvec3();
+            let cos_s = s_world.dot(dir);
+            if cos_s <= 0.0 || n.dot(dir) >= 0.0 {
+                return DVec3::ZERO;
+            }
+            return -dir * (cos_s / (std::f64::consts::PI * d * d));
+        }
+        let faces = mesh.clusters.face_range(node);
+        if faces.len() <= Self::EXACT_SOURCE_FACES {
+            return faces.map(|k| face(mesh.clusters.face_order[k as usize])).sum();
+        }
+        c.children.iter().map(|&k| self.cluster_vector(surface, k, y, n)).sum()
     }
 
     /// Area-weighted mean radiosity of surface `s`.
@@ -2862,6 +2951,10 @@ impl<'a> Solver<'a> {
 const LOCAL_LEVELS: u32 = 1;
 
 /// The incoming links and light links per element, for the final gather.
+/// Beyond this many radii a face-cluster node is one disc for
+/// [`Solver::cluster_vector`] (its error there is of order (r/d)², under 2%).
+const CLUSTER_FAR: f64 = 8.0;
+
 struct GatherIndex<'a> {
     /// CSR over elements: (start, link positions).
     links_in: &'a (Vec<u32>, Vec<u32>),
@@ -2869,6 +2962,18 @@ struct GatherIndex<'a> {
     link_ids: &'a [u32],
     /// CSR over elements of light links.
     lights_in: &'a (Vec<u32>, Vec<u32>),
+    /// Reuse each link's visibility where its rays agreed (see
+    /// [`Solver::final_gather_with`]).
+    reuse: bool,
+}
+
+/// Nothing blocks anything: for links whose visibility is known to be full.
+struct Open;
+
+impl Visibility for Open {
+    fn visible(&self, _: DVec3, _: DVec3) -> bool {
+        true
+    }
 }
 
 /// A triangle cut into pieces that shrink towards `y`: a piece whose
