@@ -114,6 +114,11 @@ pub struct Transfer {
     pub spread: f64,
     /// [`Transfer::spread`] with every sample counted as visible.
     pub spread_potential: f64,
+    /// How the irradiance on the receiver's face changes across it: the
+    /// least-squares gradient (world space, per unit source radiosity) of
+    /// the unoccluded per-sample values, scaled by the visible share. Zero
+    /// where the samples are point pairs (too noisy to fit) or too few.
+    pub gradient: DVec3,
 }
 
 /// An element that can be sampled uniformly by area.
@@ -125,6 +130,11 @@ pub trait AreaSampler {
     fn area(&self) -> f64;
     /// S: the area-weighted normal sum.
     fn sum_normal(&self) -> DVec3;
+    /// A central point, for the shape of the light it sends far away (see
+    /// [`Transfer::gradient`]); `None` leaves that out.
+    fn centre(&self) -> Option<DVec3> {
+        None
+    }
     /// Whether receiver sample `k` (the point `sample(h[2], h[3])` of Halton
     /// point k) is covered: enclosed by back faces, so that no light reaches
     /// it. Estimates average over the other samples only, so that a
@@ -252,9 +262,64 @@ struct Samples {
     /// Σ of the arriving irradiance vectors, visible and all.
     vec_seen: DVec3,
     vec_free: DVec3,
+    /// Moments of the positioned samples (see [`Samples::push_at`]) for
+    /// the gradient: count, Σ y, Σ f, Σ y yᵀ, Σ f y, Σ n.
+    at: (usize, DVec3, f64, glam::DMat3, DVec3, DVec3),
+    /// The fit's values are a stand-in of the source's shape (point pairs:
+    /// its disc), to be scaled to the mean of the real ones.
+    stand_in: bool,
 }
 
 impl Samples {
+    /// [`Samples::push`] for a sample at `y`: its unoccluded value on its
+    /// face also enters the gradient fit.
+    fn push_at(&mut self, y: DVec3, n: DVec3, arriving: DVec3, visible: bool) {
+        self.fit_value(y, n, n.dot(arriving).max(0.0));
+        self.push(n, arriving, visible);
+    }
+
+    /// A value `f` at `y` (normal `n`) for the gradient fit alone.
+    fn fit_value(&mut self, y: DVec3, n: DVec3, f: f64) {
+        let a = &mut self.at;
+        a.0 += 1;
+        a.1 += y;
+        a.2 += f;
+        a.3 += glam::DMat3::from_cols(y * y.x, y * y.y, y * y.z);
+        a.4 += y * f;
+        a.5 += n;
+    }
+
+    /// The gradient of the positioned samples' values across the receiver
+    /// (in the plane of their mean normal), zero for fewer than six.
+    fn gradient(&self) -> DVec3 {
+        let (k, sy, sf, syy, syf, sn) = self.at;
+        if k < 6 {
+            return DVec3::ZERO;
+        }
+        let kf = k as f64;
+        let (my, mf) = (sy / kf, sf / kf);
+        let cov = syy * (1.0 / kf) - glam::DMat3::from_cols(my * my.x, my * my.y, my * my.z);
+        let b = syf / kf - my * mf;
+        let n = sn.normalize_or_zero();
+        // The samples lie in (about) a plane: the normal direction is made
+        // stiff so the fit stays within it.
+        let tr = cov.x_axis.x + cov.y_axis.y + cov.z_axis.z;
+        if !(tr > 0.0) {
+            return DVec3::ZERO;
+        }
+        let stiff = cov + glam::DMat3::from_cols(n * n.x, n * n.y, n * n.z) * tr;
+        if stiff.determinant().abs() < 1e-12 * tr * tr * tr {
+            return DVec3::ZERO;
+        }
+        let g = stiff.inverse() * b;
+        let g = g - n * n.dot(g);
+        if g.is_finite() {
+            g
+        } else {
+            DVec3::ZERO
+        }
+    }
+
     /// A sample on a face with normal `n` whose light (per unit source
     /// radiosity) arrives as `arriving`, visible or not.
     fn push(&mut self, n: DVec3, arriving: DVec3, visible: bool) {
@@ -273,6 +338,7 @@ impl Samples {
     fn finish(&self, visible: usize, rays: usize, skip_visibility: bool) -> Transfer {
         let [m, free] = self.fit.fit();
         let [seen_mean, free_mean] = self.fit.mean();
+        let seen_share = if free_mean > 0.0 { seen_mean / free_mean } else { 0.0 };
         let live = self.fit.count().max(1) as f64;
         let l1 = |v: DVec3| (v.x.abs() + v.y.abs() + v.z.abs()) / live;
         Transfer {
@@ -293,6 +359,18 @@ impl Samples {
                 state_of(visible, rays.max(1))
             },
             rays,
+            gradient: self.gradient()
+                * seen_share
+                * if self.stand_in {
+                    let mean = self.at.2 / self.at.0.max(1) as f64;
+                    if mean > 0.0 {
+                        free_mean / mean
+                    } else {
+                        0.0
+                    }
+                } else {
+                    1.0
+                },
         }
     }
 }
@@ -318,7 +396,13 @@ pub fn estimate_transfer(
     let n = n.max(1);
     let area_s = src.area();
     let reg = area_s.max(rcv.area()) / n as f64;
-    let mut samples = Samples::default();
+    let mut samples = Samples {
+        stand_in: true,
+        ..Default::default()
+    };
+    // The source as a disc of its S at its centre: smooth where the pairs
+    // are noisy, it gives the transfer's shape across the receiver.
+    let disc = src.centre().map(|c| (c, src.sum_normal()));
     let mut visible = 0usize;
     let mut rays = 0usize;
     for k in 0..n {
@@ -328,6 +412,17 @@ pub fn estimate_transfer(
         let h = halton4(k as u64);
         let (x, nx) = src.sample(h[0], h[1]);
         let (y, ny) = rcv.sample(h[2], h[3]);
+        if let Some((c, sn)) = disc {
+            let r = y - c;
+            let d2 = r.length_squared();
+            let f = if d2 > 0.0 {
+                let dir = r / d2.sqrt();
+                sn.dot(dir).max(0.0) * (-ny.dot(dir)).max(0.0) / (std::f64::consts::PI * d2)
+            } else {
+                0.0
+            };
+            samples.fit_value(y, ny, f);
+        }
         let r = y - x;
         let d2 = r.length_squared();
         let dir = r / d2.sqrt().max(f64::MIN_POSITIVE);
@@ -540,7 +635,7 @@ pub fn exact_transfer(
         }
         let total = ny.dot(phi);
         if total <= 0.0 {
-            samples.push(ny, DVec3::ZERO, false);
+            samples.push_at(y, ny, DVec3::ZERO, false);
             continue;
         }
         let v = skip_visibility || {
@@ -564,7 +659,7 @@ pub fn exact_transfer(
         if v {
             visible += 1;
         }
-        samples.push(ny, phi, v);
+        samples.push_at(y, ny, phi, v);
     }
     samples.finish(visible, rays, skip_visibility)
 }
@@ -600,7 +695,7 @@ pub fn boundary_transfer(
         let above = (y - origin).dot(normal);
         if above <= 1e-9 * (y - origin).length() {
             // Behind the region, or in its plane: nothing arrives.
-            samples.push(ny, DVec3::ZERO, false);
+            samples.push_at(y, ny, DVec3::ZERO, false);
             continue;
         }
         if edges.iter().any(|e| ny.dot(e[0] - y) < -1e-9 * (e[0] - y).length()) {
@@ -608,7 +703,7 @@ pub fn boundary_transfer(
         }
         let phi = edges_vector(y, edges.iter().copied());
         if ny.dot(phi) <= 0.0 {
-            samples.push(ny, DVec3::ZERO, false);
+            samples.push_at(y, ny, DVec3::ZERO, false);
             continue;
         }
         let v = skip_visibility || {
@@ -618,7 +713,7 @@ pub fn boundary_transfer(
         if v {
             visible += 1;
         }
-        samples.push(ny, phi, v);
+        samples.push_at(y, ny, phi, v);
     }
     Some(samples.finish(visible, rays, skip_visibility))
 }

@@ -663,6 +663,82 @@ fn final_gather_integrates_a_near_wall_of_many_faces_exactly() {
 }
 
 #[test]
+fn a_linear_push_follows_the_fall_off_across_a_coarse_link() {
+    // A floor of 16 × 16 quads under a small emitting square off to one
+    // side, solved coarsely (ε 1e-2) so that few links carry the light:
+    // children that take their parent's linear field (its links' gradient)
+    // follow the fall-off across the floor; the constant push gives every
+    // child its parent's mean. Measured against Lambert's formula at each
+    // face's centroid.
+    let k = 16;
+    let mut p: Vec<Vec3> = Vec::new();
+    let mut t: Vec<[u32; 3]> = Vec::new();
+    let mut m: Vec<u32> = Vec::new();
+    for j in 0..=k {
+        for i in 0..=k {
+            p.push(Vec3::new(i as f32 / k as f32, 0.0, j as f32 / k as f32));
+        }
+    }
+    let at = |i: usize, j: usize| (j * (k + 1) + i) as u32;
+    for j in 0..k {
+        for i in 0..k {
+            // Facing +y.
+            t.push([at(i, j), at(i, j + 1), at(i + 1, j + 1)]);
+            t.push([at(i, j), at(i + 1, j + 1), at(i + 1, j)]);
+            m.extend([0, 0]);
+        }
+    }
+    // The lamp: a 0.1 square at height 1 above the floor's corner, facing down.
+    let l0 = p.len() as u32;
+    let (lo, hi, h) = (-0.05f32, 0.05f32, 1.0f32);
+    p.extend([
+        Vec3::new(lo, h, lo),
+        Vec3::new(hi, h, lo),
+        Vec3::new(hi, h, hi),
+        Vec3::new(lo, h, hi),
+    ]);
+    t.push([l0, l0 + 1, l0 + 2]);
+    t.push([l0, l0 + 2, l0 + 3]);
+    m.extend([1, 1]);
+    let fc = FaceClusters::build(&p, &t, Some(&m), &ClusterParams::default()).unwrap();
+    let floor = fc.surfaces.iter().position(|s| s.material == 0).unwrap();
+    let lamp: Vec<DVec3> = (0..4).map(|i| p[l0 as usize + i].as_dvec3()).collect();
+    let mean_error = |linear: bool| {
+        let mesh = MeshInput {
+            positions: &p,
+            triangles: &t,
+            clusters: &fc,
+        };
+        let surfs = surfaces(&fc, |mat| {
+            if mat == 0 {
+                (DVec3::splat(0.5), DVec3::ZERO)
+            } else {
+                (DVec3::ZERO, DVec3::splat(10.0))
+            }
+        });
+        let settings = SolverSettings {
+            epsilon: 1e-2,
+            linear_push: linear,
+            ..Default::default()
+        };
+        let mut solver = Solver::new(vec![mesh], surfs, Vec::new(), 2.0, settings, &NoOcclusion);
+        solver.solve(&NoOcclusion, |_| true);
+        let (mut err, mut total) = (0.0, 0.0);
+        for (f, _, b) in solver.face_radiosity(floor) {
+            let c = t[f as usize].iter().map(|&v| p[v as usize].as_dvec3()).sum::<DVec3>() / 3.0;
+            let exact = 0.5 * 10.0 * lambert(c, DVec3::Y, &lamp);
+            err += (b.x - exact).abs();
+            total += exact;
+        }
+        err / total
+    };
+    let (lin, constant) = (mean_error(true), mean_error(false));
+    eprintln!("mean face error: linear push {lin:.4}, constant push {constant:.4}");
+    // Measured: 0.121 against 0.161.
+    assert!(lin < 0.8 * constant, "linear {lin} against constant {constant}");
+}
+
+#[test]
 fn budgets_stop_refinement_gracefully_and_say_so() {
     // The coloured box refined to ε = 1e-5 needs thousands of links; with
     // a budget of a few hundred links, or of a few hundred kilobytes,
