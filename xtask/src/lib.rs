@@ -17,6 +17,7 @@ pub mod goldens;
 pub mod lightmaps;
 pub mod patches;
 pub mod pipeline;
+pub mod presets;
 pub mod preview;
 pub mod reference;
 pub mod render;

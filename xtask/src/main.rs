@@ -178,6 +178,31 @@ enum Command {
         #[arg(long)]
         points_json: Option<PathBuf>,
     },
+    /// The accuracy presets as a user meets them: each scene baked whole at
+    /// draft, preview, the default settings and production, each bake
+    /// measured against the independent reference (as `truth` does);
+    /// DIR/presets.md, DIR/presets.json, DIR/presets-error-vs-time.svg.
+    Presets {
+        /// Scene files, or `cad:…` / `room:…`; `SCENE@draft,default` bakes
+        /// only those presets of that scene.
+        #[arg(required_unless_present = "replot")]
+        scenes: Vec<String>,
+        /// Redraw DIR's table and plot from its presets.json instead.
+        #[arg(long)]
+        replot: bool,
+        /// Only these presets (`draft`, `preview`, `default`, `production`; default: all).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        /// Points sampled over each bake's surfaces (1 to 1000000).
+        #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+        points: u64,
+        /// Reference paths per point (1 to 1000000).
+        #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+        paths: u64,
+        /// Output folder.
+        #[arg(long, default_value = "target/presets")]
+        out: PathBuf,
+    },
     /// The patch-refinement study (docs/patchmesh.md): a fan panel of
     /// slivers under a sharp shadow, BSP / no snapping / regular / none over
     /// an ε ladder against the exact radiosity; a table, DIR/patches.json,
@@ -478,6 +503,35 @@ fn run() -> Result<()> {
                 pipeline::write_atomic(&p, &serde_json::to_vec(&body)?)?;
                 outln!("wrote {} ({} points)", p.display(), report.points.len());
             }
+            Ok(())
+        }
+        Command::Presets {
+            scenes,
+            replot,
+            only,
+            points,
+            paths,
+            out,
+        } => {
+            if replot {
+                xtask::presets::replot(&out)?;
+                outln!("wrote {}", out.display());
+                return Ok(());
+            }
+            for o in &only {
+                anyhow::ensure!(
+                    ["draft", "preview", "default", "production"].contains(&o.as_str()),
+                    "--only {o}: not a preset (draft, preview, default, production)"
+                );
+            }
+            let opts = xtask::truth::TruthOptions {
+                points: points as usize,
+                paths: paths as usize,
+                ..Default::default()
+            };
+            let all = xtask::presets::run(&scenes, &only, &opts, &out)?;
+            outln!("{}", xtask::presets::table(&all));
+            outln!("wrote {}", out.display());
             Ok(())
         }
         Command::Patches { out, fan } => {

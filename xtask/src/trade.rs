@@ -354,11 +354,11 @@ fn nice_ticks(a: f64, b: f64) -> Vec<f64> {
 }
 
 /// The charts `trade` draws: log-log, to SVG.
-type LogLogChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>;
+pub(crate) type LogLogChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>;
 
 /// A log-log chart over the data range (x0..x1, y0..y1), padded, with its
 /// mesh, labels and (where plotters draws too few) hand ticks.
-fn log_log_chart<'a, 'b>(
+pub(crate) fn log_log_chart<'a, 'b>(
     root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
     caption: String,
     (x0, x1): (f64, f64),
