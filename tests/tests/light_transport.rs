@@ -39,6 +39,10 @@ fn a_sealed_furnished_room_absorbs_what_its_lights_emit() {
         e.emitted
     );
     assert!(e.imbalance.abs() < 0.012, "imbalance {:+.3}%", 100.0 * e.imbalance);
+    // The lamps' own links: measured 100.97% of their power delivered (the
+    // whole imbalance is there).
+    let direct = e.direct_delivered / e.direct_emitted - 1.0;
+    assert!(direct.abs() < 0.015, "the light links deliver {:+.2}%", 100.0 * direct);
 }
 
 /// The bundled Cornell box is open at the front: absorbed plus escaped is

@@ -816,6 +816,13 @@ fn print_report(r: &pipeline::Report) {
                 pct(e.to_back_faces),
                 100.0 * e.imbalance
             );
+            if e.direct_emitted > 0.0 {
+                let _ = writeln!(
+                    o,
+                    "  direct light: the point and spot lights' links deliver {:.2}% of their power",
+                    100.0 * e.direct_delivered / e.direct_emitted
+                );
+            }
         }
         if sv.interrupted {
             outln!(

@@ -35,6 +35,14 @@ pub struct EnergyAudit {
     pub imbalance: f64,
     /// Rays the escape estimate cast.
     pub rays: u64,
+    /// What the light links of point and spot lights deliver to the
+    /// surfaces (their front sides), against those lights' power in
+    /// `emitted`: the direct light's own balance.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub direct_delivered: f64,
+    /// The power of the point and spot lights.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub direct_emitted: f64,
 }
 
 /// What a ray from a surface or light meets first.
@@ -102,6 +110,7 @@ impl Solver<'_> {
                 LightInput::Point { position, intensity } => {
                     let power = 4.0 * std::f64::consts::PI * intensity.element_sum();
                     audit.emitted += power;
+                    audit.direct_emitted += power;
                     punctual.push((li, position, power));
                 }
                 LightInput::Spot {
@@ -122,6 +131,7 @@ impl Solver<'_> {
                         .sum();
                     let power = solid * intensity.element_sum();
                     audit.emitted += power;
+                    audit.direct_emitted += power;
                     punctual.push((li, position, power));
                 }
                 LightInput::Directional { .. } | LightInput::Sky { .. } => {
@@ -131,6 +141,17 @@ impl Solver<'_> {
                             audit.emitted += r.sum_normal.dot(l.e[c]).max(0.0) * r.live;
                         }
                     }
+                }
+            }
+        }
+        for l in &self.light_links {
+            if matches!(
+                self.lights[l.light as usize],
+                LightInput::Point { .. } | LightInput::Spot { .. }
+            ) {
+                let r = &self.elements[l.rcv as usize];
+                for c in 0..3 {
+                    audit.direct_delivered += r.sum_normal.dot(l.e[c]).max(0.0) * r.live;
                 }
             }
         }
