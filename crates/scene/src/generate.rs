@@ -588,6 +588,18 @@ pub fn room_scene(params: &RoomParams) -> Scene {
             intensity: Vec3::splat(20.0),
         });
     }
+    // A camera inside, at eye height in one corner looking across the
+    // room, so that renders and viewers open on the interior (and the
+    // bake's exposure is fitted to it).
+    scene.cameras.push(crate::model::Camera {
+        name: "inside".into(),
+        position: Vec3::new(0.4, 1.6, 0.4),
+        target: Vec3::new(w - 1.0, 0.8, d - 1.0),
+        up: Vec3::Y,
+        fov_y_deg: 70.0,
+        znear: None,
+        zfar: None,
+    });
     scene
 }
 
