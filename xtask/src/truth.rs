@@ -10,7 +10,11 @@
 //! The reference radiosity comes from the scene file itself, read by the
 //! scene loader and converted by the reference crate, so it shares no code
 //! with the solver. Points that no surface of the reference lies under
-//! (coplanar overlaps, covered faces) are dropped and counted.
+//! (coplanar overlaps, covered faces) are dropped and counted, and so are
+//! points on emitters: their emission would swell the mean that every
+//! error is divided by (the Cornell box's lamp, 0.7% of its area, raised it
+//! from 0.41 to 0.60 and made every relative error a third smaller than
+//! `mitsuba_points.py`'s over the same bake).
 //!
 //! Errors are relative to the mean reference radiosity, as in
 //! `../shared/tools/mitsuba_points.py`: `mae` (mean absolute), `rmse`,
@@ -109,6 +113,8 @@ pub struct TruthReport {
     pub sampled: usize,
     /// Points dropped.
     pub dropped: usize,
+    /// Points on emitting surfaces, left out of every measure.
+    pub on_emitters: usize,
     /// Reference paths per point.
     pub paths: usize,
     /// Path-length limit of the reference (`None`: unlimited).
@@ -338,8 +344,13 @@ pub fn run(out: &Path, source: &crate::pipeline::SceneSource, opts: &TruthOption
     let (mut vertex, mut mapped, mut lit) = (Vec::new(), Vec::new(), Vec::new());
     let mut per_mesh: std::collections::BTreeMap<&str, (usize, f64, f64)> = Default::default();
     let mut points = Vec::with_capacity(pts.len());
+    let mut on_emitters = 0usize;
     for (p, r) in pts.iter().zip(&refs) {
         let Some(r) = r else { continue };
+        if reference.surface(r.triangle).1.max_element() > 0.0 {
+            on_emitters += 1;
+            continue;
+        }
         points.push(MeasuredPoint {
             name: p.mesh.clone(),
             p: p.p,
@@ -381,7 +392,8 @@ pub fn run(out: &Path, source: &crate::pipeline::SceneSource, opts: &TruthOption
         bake: out.display().to_string(),
         scene: source.name(),
         sampled: pts.len(),
-        dropped: pts.len() - all.len(),
+        dropped: pts.len() - all.len() - on_emitters,
+        on_emitters,
         paths: opts.paths,
         max_bounces: opts.max_bounces,
         all: all_m,
@@ -401,9 +413,10 @@ pub fn summary(r: &TruthReport) -> String {
     let pct = |x: f64| format!("{:5.1}%", 100.0 * x);
     let _ = writeln!(
         o,
-        "{} points ({} dropped: no single surface under them), {} reference paths each{}, {:.1} s",
-        r.sampled - r.dropped,
+        "{} points ({} dropped: no single surface under them; {} on emitters, left out), {} reference paths each{}, {:.1} s",
+        r.sampled - r.dropped - r.on_emitters,
         r.dropped,
+        r.on_emitters,
         r.paths,
         r.max_bounces
             .map_or(String::new(), |b| format!(", at most {b} bounces")),

@@ -357,7 +357,8 @@ pub struct SolverSettings {
     /// irradiance field (its links' gradients across the receiver) instead
     /// of its parent's constant mean: on the Cornell box 4.7% → 4.4% mean
     /// abs. error against the independent reference, 144× split 2.9% →
-    /// 2.5%, at no cost. `false` for the constant push.
+    /// 2.4% (over a mean that still included the lamp's points), at 7%
+    /// more solve time on Sponza. `false` for the constant push.
     pub linear_push: bool,
 }
 
