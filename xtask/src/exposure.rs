@@ -268,15 +268,7 @@ fn light_sources(scene: &Scene, geo: &FitGeometry) -> Vec<Source> {
         }
     }
     if scene.sky.is_some() {
-        let n = 26;
-        for i in 0..n {
-            let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
-            let r = (1.0 - z * z).max(0.0).sqrt();
-            let phi = i as f32 * 2.399_963;
-            out.push(Source::Parallel {
-                direction: Vec3::new(r * phi.cos(), z, r * phi.sin()),
-            });
-        }
+        out.extend(Source::all_around(26));
     }
     out
 }

@@ -568,24 +568,10 @@ fn final_gather_integrates_a_near_wall_of_many_faces_exactly() {
     // wall: the wall's cluster tree is opened towards the point. Four
     // point samples of the whole wall there were biased low by their
     // regularisation, by up to a third next to the wall.
-    let k = 8;
-    let mut p: Vec<Vec3> = Vec::new();
-    let mut t: Vec<[u32; 3]> = Vec::new();
-    let mut m: Vec<u32> = Vec::new();
-    for j in 0..=k {
-        for i in 0..=k {
-            p.push(Vec3::new(0.0, i as f32 / k as f32, j as f32 / k as f32));
-        }
-    }
-    let at = |i: usize, j: usize| (j * (k + 1) + i) as u32;
-    for j in 0..k {
-        for i in 0..k {
-            // Facing +x.
-            t.push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
-            t.push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
-            m.extend([0, 0]);
-        }
-    }
+    // The wall: `floor(8)` turned to face +x (x = 0, y and z in [0, 1]).
+    let (p, mut t) = floor(8);
+    let mut p: Vec<Vec3> = p.into_iter().map(|v| Vec3::new(v.z, v.x, v.y)).collect();
+    let mut m: Vec<u32> = vec![0; t.len()];
     let f0 = p.len() as u32;
     // The floor y = 0, x and z in [0, 1], facing +y.
     p.extend([
@@ -670,24 +656,10 @@ fn a_linear_push_follows_the_fall_off_across_a_coarse_link() {
     // follow the fall-off across the floor; the constant push gives every
     // child its parent's mean. Measured against Lambert's formula at each
     // face's centroid.
-    let k = 16;
-    let mut p: Vec<Vec3> = Vec::new();
-    let mut t: Vec<[u32; 3]> = Vec::new();
-    let mut m: Vec<u32> = Vec::new();
-    for j in 0..=k {
-        for i in 0..=k {
-            p.push(Vec3::new(i as f32 / k as f32, 0.0, j as f32 / k as f32));
-        }
-    }
-    let at = |i: usize, j: usize| (j * (k + 1) + i) as u32;
-    for j in 0..k {
-        for i in 0..k {
-            // Facing +y.
-            t.push([at(i, j), at(i, j + 1), at(i + 1, j + 1)]);
-            t.push([at(i, j), at(i + 1, j + 1), at(i + 1, j)]);
-            m.extend([0, 0]);
-        }
-    }
+    // The floor: `floor(16)` turned to face +y (y = 0, x and z in [0, 1]).
+    let (p, mut t) = floor(16);
+    let mut p: Vec<Vec3> = p.into_iter().map(|v| Vec3::new(v.y, v.z, v.x)).collect();
+    let mut m: Vec<u32> = vec![0; t.len()];
     // The lamp: a 0.1 square at height 1 above the floor's corner, facing down.
     let l0 = p.len() as u32;
     let (lo, hi, h) = (-0.05f32, 0.05f32, 1.0f32);
@@ -734,7 +706,7 @@ fn a_linear_push_follows_the_fall_off_across_a_coarse_link() {
     };
     let (lin, constant) = (mean_error(true), mean_error(false));
     eprintln!("mean face error: linear push {lin:.4}, constant push {constant:.4}");
-    // Measured: 0.121 against 0.161.
+    // Measured: 0.147 against 0.203.
     assert!(lin < 0.8 * constant, "linear {lin} against constant {constant}");
 }
 

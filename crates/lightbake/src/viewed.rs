@@ -156,6 +156,18 @@ pub enum Source {
     },
 }
 
+impl Source {
+    /// Light from every side: `n` parallel beams from directions spread
+    /// evenly over the sphere (for a sky).
+    pub fn all_around(n: usize) -> Vec<Source> {
+        (0..n)
+            .map(|i| Source::Parallel {
+                direction: sphere(i, n, -1.0),
+            })
+            .collect()
+    }
+}
+
 /// How many of `per_source` rays from each source first hit each triangle
 /// (indexed as the ray scene's triangles). A triangle with no hit is one no
 /// light source sees directly.

@@ -1407,18 +1407,18 @@ impl<'a> Solver<'a> {
         if faces.len() > Self::EXACT_SOURCE_FACES {
             return None;
         }
-        Some(
-            faces
-                .iter()
-                .filter_map(|&f| {
-                    let [a, b, c] = mesh.triangles[f as usize].map(|v| {
-                        surf.world_from_object
-                            .transform_point3(mesh.positions[v as usize].as_dvec3())
-                    });
-                    Polygon::new(vec![a, b, c])
-                })
-                .collect(),
-        )
+        Some(faces.iter().filter_map(|&f| self.face_polygon(surface, f)).collect())
+    }
+
+    /// Input triangle `f` of surface `surface`, world space (`None` if degenerate).
+    fn face_polygon(&self, surface: u32, f: u32) -> Option<Polygon> {
+        let surf = &self.surfaces[surface as usize];
+        let mesh = &self.meshes[surf.mesh as usize];
+        let corners = mesh.triangles[f as usize].map(|v| {
+            surf.world_from_object
+                .transform_point3(mesh.positions[v as usize].as_dvec3())
+        });
+        Polygon::new(corners.to_vec())
     }
 
     /// Most boundary edges a planar source may have for
@@ -2956,9 +2956,8 @@ impl<'a> Solver<'a> {
         let mesh = &self.meshes[surf.mesh as usize];
         let xf = &surf.world_from_object;
         let face = |f: u32| {
-            let [a, b, c] =
-                mesh.triangles[f as usize].map(|v| xf.transform_point3(mesh.positions[v as usize].as_dvec3()));
-            Polygon::new(vec![a, b, c]).map_or(DVec3::ZERO, |p| clipped_irradiance_vector(y, n, &p))
+            self.face_polygon(surface, f)
+                .map_or(DVec3::ZERO, |p| clipped_irradiance_vector(y, n, &p))
         };
         let i = match node {
             NodeRef::Face(f) => return face(f),
