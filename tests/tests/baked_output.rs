@@ -287,8 +287,9 @@ fn the_trade_sweep_measures_error_falling_with_epsilon() {
     // Against the reference at ε = 1e-5: 1e-2 is far off, 3e-5 close. (The
     // bakes' meshes differ where patches refine the shadows, so they are
     // compared at the input vertices they share, whose values average the
-    // small triangles around them: 2.9% at 3e-5, 0.2% before patches.)
-    assert!(series[0] > 0.2 && series[5] < 0.04, "{series:?}");
+    // corner fields of the small triangles around them: 4.2% at 3e-5; 2.9%
+    // with the triangles' means, 0.2% before patches.)
+    assert!(series[0] > 0.2 && series[5] < 0.05, "{series:?}");
     for w in series.windows(2) {
         assert!(w[1] <= w[0] * 1.05 + 1e-4, "error grew as ε fell: {series:?}");
     }

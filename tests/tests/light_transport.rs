@@ -257,10 +257,10 @@ fn a_quad_under_a_uniform_sky_is_exact_in_both_representations() {
 /// 1,000 area-uniform points of what a viewer shows. Face clusters make
 /// the answer independent of the mesh: before, the 144× box was 15% dark
 /// while the 36-triangle box was within 2%. Measured, with the lamp's own
-/// points left out of the measure (its emission once swelled the mean the
-/// errors are divided by, and the figures here read 4.5%, 4.6%, 4.0%,
-/// 3.3%): bias −1.5%, +0.4%, −0.7%, −0.2%; mean abs. error 10.2%, 10.6%,
-/// 9.0%, 6.3% (the reference's own noise 3.1%).
+/// points and the ceiling it covers left out of the measure: bias −1.25%,
+/// −0.89%, −1.11%, −0.47%; mean abs. error 5.97%, 5.69%, 5.50%, 4.94% (the
+/// reference's own noise 3.1%). Vertices took the mean of the triangles
+/// around them before the corner fields: 10.2%, 10.6%, 9.0%, 6.3%.
 #[test]
 fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
     let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/cornell-box");
@@ -282,9 +282,9 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
             100.0 * mae,
             100.0 * noise
         );
-        assert!(bias.abs() < 0.02, "{name}: bias {:+.2}%", 100.0 * bias);
+        assert!(bias.abs() < 0.016, "{name}: bias {:+.2}%", 100.0 * bias);
         assert!(
-            mae < noise + 0.085,
+            mae < noise + 0.035,
             "{name}: mean abs. error {:.2}% (noise {:.2}%)",
             100.0 * mae,
             100.0 * noise
@@ -292,7 +292,7 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
         biases.push(bias);
     }
     let spread = biases.iter().cloned().fold(f64::MIN, f64::max) - biases.iter().cloned().fold(f64::MAX, f64::min);
-    assert!(spread < 0.025, "the tessellations disagree by {:.2}%", 100.0 * spread);
+    assert!(spread < 0.012, "the tessellations disagree by {:.2}%", 100.0 * spread);
 }
 
 /// A sealed box of six 8 × 8 grids (128 triangles a wall, so that a wall

@@ -192,6 +192,9 @@ pub struct Solution {
     pub placed: Vec<(usize, usize)>,
     /// Face radiosities per solver surface.
     pub faces: Vec<Vec<(u32, DVec3, DVec3)>>,
+    /// The radiosity at each face's corners and its open share, parallel
+    /// to `faces` ([`Solver::face_corners`]).
+    pub face_corners: Vec<Vec<([DVec3; 3], f64)>>,
     /// Per solver surface refined below its input triangles: the output
     /// mesh that replaces its faces.
     pub refined: Vec<Option<RefinedSurface>>,
@@ -209,6 +212,7 @@ type GatheredValue = ((usize, usize, u32), DVec3);
 pub struct CachedSolve {
     placed: Vec<(usize, usize)>,
     faces: Vec<Vec<(u32, DVec3, DVec3)>>,
+    face_corners: Vec<Vec<([DVec3; 3], f64)>>,
     refined: Vec<Option<RefinedSurface>>,
     gathered: Option<Vec<GatheredValue>>,
     /// The statistics of the solve that computed it.
@@ -221,6 +225,7 @@ impl CachedSolve {
         CachedSolve {
             placed: sol.placed.clone(),
             faces: sol.faces.clone(),
+            face_corners: sol.face_corners.clone(),
             refined: sol.refined.clone(),
             gathered: sol.gathered.as_ref().map(|g| {
                 let mut v: Vec<_> = g.iter().map(|(k, b)| (*k, *b)).collect();
@@ -237,6 +242,7 @@ impl CachedSolve {
             Solution {
                 placed: self.placed,
                 faces: self.faces,
+                face_corners: self.face_corners,
                 refined: self.refined,
                 gathered: self.gathered.map(|v| v.into_iter().collect()),
             },
@@ -262,14 +268,24 @@ fn solution_of(solver: &Solver, placed: &[(usize, usize)]) -> Solution {
     Solution {
         placed: placed.to_vec(),
         faces: (0..placed.len()).map(|s| solver.face_radiosity(s)).collect(),
+        face_corners: (0..placed.len())
+            .map(|s| {
+                solver
+                    .face_corners(s)
+                    .into_iter()
+                    .map(|c| (c.corners, c.live))
+                    .collect()
+            })
+            .collect(),
         refined: (0..placed.len()).map(|s| solver.refined_surface(s)).collect(),
         gathered: None,
     }
 }
 
 /// One output triangle: its input face, vertices (mesh indices; from the
-/// mesh's vertex count on, the refined surface's new vertices), S and radiosity.
-type OutTriangle = (u32, [u32; 3], DVec3, DVec3);
+/// mesh's vertex count on, the refined surface's new vertices), S, the
+/// radiosity at its corners, and the share of it light can reach.
+type OutTriangle = (u32, [u32; 3], DVec3, [DVec3; 3], f64);
 
 impl Solution {
     /// The output triangles of solver surface `si`.
@@ -278,11 +294,12 @@ impl Solution {
             Some(r) => r
                 .triangles
                 .iter()
-                .map(|t| (t.face, t.vertices, t.sum_normal, t.radiosity))
+                .map(|t| (t.face, t.vertices, t.sum_normal, t.corners, t.live))
                 .collect(),
             None => self.faces[si]
                 .iter()
-                .map(|&(f, sn, b)| (f, mesh.triangles[f as usize], sn, b))
+                .zip(&self.face_corners[si])
+                .map(|(&(f, sn, _), &(c, live))| (f, mesh.triangles[f as usize], sn, c, live))
                 .collect(),
         }
     }
@@ -294,20 +311,6 @@ impl Solution {
             _ => mesh.positions[v as usize].as_dvec3(),
         }
     }
-}
-
-/// Barycentric coordinates of `p` in triangle `t` (clamped into it).
-fn barycentric(p: DVec3, t: [DVec3; 3]) -> DVec3 {
-    let (e0, e1, d) = (t[1] - t[0], t[2] - t[0], p - t[0]);
-    let (a, b, c) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
-    let (x, y) = (d.dot(e0), d.dot(e1));
-    let den = a * c - b * b;
-    if !(den.abs() > 0.0) {
-        return DVec3::new(1.0, 0.0, 0.0);
-    }
-    let v = ((c * x - b * y) / den).clamp(0.0, 1.0);
-    let w = ((a * y - b * x) / den).clamp(0.0, 1.0 - v);
-    DVec3::new(1.0 - v - w, v, w)
 }
 
 /// Final gather at every output vertex: one point per (surface, vertex),
@@ -329,7 +332,7 @@ fn gather_vertices(
         let mesh = &scene.meshes[instance.mesh as usize];
         let xf = DMat4::from_cols_array(&instance.world_from_object.to_cols_array().map(|x| x as f64));
         let mut index: HashMap<u32, usize> = HashMap::new();
-        for (f, vs, sn, _) in sol.triangles(si, mesh) {
+        for (f, vs, sn, _, _) in sol.triangles(si, mesh) {
             for v in vs {
                 let i = *index.entry(v).or_insert_with(|| {
                     keys.push((inst, surf, v));
@@ -730,8 +733,10 @@ pub fn build_scene_with(
                 }),
             }
         }
-        for (f, vs, sn, b) in tris {
-            let area = sn.length();
+        for (f, vs, sn, b, live) in tris {
+            // Covered parts (under a box standing on the floor) are dark:
+            // they must not darken the open floor that shares their vertices.
+            let area = sn.length() * live;
             let mut ids = [0u32; 3];
             for (k, v) in vs.into_iter().enumerate() {
                 let key = (surf, v);
@@ -748,7 +753,7 @@ pub fn build_scene_with(
                     next
                 });
                 let acc = &mut entry.accs[id as usize];
-                acc.sum_b += b * area;
+                acc.sum_b += b[k] * area;
                 acc.area += area;
                 acc.normal += sn;
                 ids[k] = id;
@@ -837,7 +842,7 @@ pub fn build_scene_with(
                 return attr(v);
             }
             let t = mesh.triangles[a.face as usize];
-            let w = barycentric(
+            let w = hrsolver::sampling::barycentric(
                 sol.position(a.si, mesh, v),
                 t.map(|i| mesh.positions[i as usize].as_dvec3()),
             );
@@ -906,7 +911,7 @@ pub fn build_scene_with(
                 }
                 let t = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
                 let corner = |id: u32| {
-                    let w = barycentric(sol.position(si, mesh, keys[id as usize].1), t);
+                    let w = hrsolver::sampling::barycentric(sol.position(si, mesh, keys[id as usize].1), t);
                     let mut p = [0.0f32; 2];
                     for c in 0..2 {
                         p[c] = (uv[0][c] as f64 * w.x + uv[1][c] as f64 * w.y + uv[2][c] as f64 * w.z) as f32;

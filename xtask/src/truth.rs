@@ -29,6 +29,13 @@ use anyhow::{Context, Result};
 use glam::{DVec3, Vec3};
 use serde::Serialize;
 
+/// A point is hidden when the back of a surface lies within this share of
+/// the scene's size straight above it (the Cornell box's lamp hangs 0.8 mm,
+/// 0.08%, under its ceiling) ...
+const HIDDEN_GAP: f64 = 2e-3;
+/// ... or when all of this many directions over its hemisphere meet backs.
+const HIDDEN_RAYS: usize = 64;
+
 /// How many points, how many paths.
 #[derive(Clone, Copy, Debug)]
 pub struct TruthOptions {
@@ -115,6 +122,16 @@ pub struct TruthReport {
     pub dropped: usize,
     /// Points on emitting surfaces, left out of every measure.
     pub on_emitters: usize,
+    /// Points no viewer can see ([`reference::Reference::hidden`]: inside
+    /// closed objects, or under a surface hung just above them), left out
+    /// of every measure.
+    #[serde(default)]
+    pub hidden: usize,
+    /// The mean luminance the bake gives the hidden points, over the
+    /// measured points' mean reference (light the solver spends where no
+    /// one looks; the reference gives them about none).
+    #[serde(default)]
+    pub hidden_baked: f64,
     /// Reference paths per point.
     pub paths: usize,
     /// Path-length limit of the reference (`None`: unlimited).
@@ -345,10 +362,17 @@ pub fn run(out: &Path, source: &crate::pipeline::SceneSource, opts: &TruthOption
     let mut per_mesh: std::collections::BTreeMap<&str, (usize, f64, f64)> = Default::default();
     let mut points = Vec::with_capacity(pts.len());
     let mut on_emitters = 0usize;
+    let (mut hidden, mut hidden_sum) = (0usize, 0.0);
+    let gap = HIDDEN_GAP * reference.scale();
     for (p, r) in pts.iter().zip(&refs) {
         let Some(r) = r else { continue };
         if reference.surface(r.triangle).1.max_element() > 0.0 {
             on_emitters += 1;
+            continue;
+        }
+        if reference.hidden(r.triangle, DVec3::from(p.p), HIDDEN_RAYS, gap) {
+            hidden += 1;
+            hidden_sum += lum(DVec3::from(p.baked));
             continue;
         }
         points.push(MeasuredPoint {
@@ -392,8 +416,14 @@ pub fn run(out: &Path, source: &crate::pipeline::SceneSource, opts: &TruthOption
         bake: out.display().to_string(),
         scene: source.name(),
         sampled: pts.len(),
-        dropped: pts.len() - all.len() - on_emitters,
+        dropped: pts.len() - all.len() - on_emitters - hidden,
         on_emitters,
+        hidden,
+        hidden_baked: if hidden > 0 {
+            hidden_sum / hidden as f64 / all_m.mean_reference[3].max(f64::MIN_POSITIVE)
+        } else {
+            0.0
+        },
         paths: opts.paths,
         max_bounces: opts.max_bounces,
         all: all_m,
@@ -413,10 +443,11 @@ pub fn summary(r: &TruthReport) -> String {
     let pct = |x: f64| format!("{:5.1}%", 100.0 * x);
     let _ = writeln!(
         o,
-        "{} points ({} dropped: no single surface under them; {} on emitters, left out), {} reference paths each{}, {:.1} s",
-        r.sampled - r.dropped - r.on_emitters,
+        "{} points ({} dropped: no single surface under them; left out: {} on emitters, {} that no viewer sees), {} reference paths each{}, {:.1} s",
+        r.sampled - r.dropped - r.on_emitters - r.hidden,
         r.dropped,
         r.on_emitters,
+        r.hidden,
         r.paths,
         r.max_bounces
             .map_or(String::new(), |b| format!(", at most {b} bounces")),
@@ -460,6 +491,13 @@ pub fn summary(r: &TruthReport) -> String {
                 pct(m.bias)
             );
         }
+    }
+    if r.hidden > 0 {
+        let _ = writeln!(
+            o,
+            "hidden points: the bake gives them {} of the measured mean on average (light spent where no one looks)",
+            pct(r.hidden_baked).trim()
+        );
     }
     let _ = write!(
         o,

@@ -114,3 +114,19 @@ impl Polygon {
         a * (1.0 - su) + b * (su * (1.0 - t)) + c * (su * t)
     }
 }
+
+/// Barycentric coordinates of `p` in triangle `t`, clamped into it (a
+/// point off its plane is projected onto it first; a degenerate triangle
+/// gives its first corner).
+pub fn barycentric(p: DVec3, t: [DVec3; 3]) -> DVec3 {
+    let (e0, e1, d) = (t[1] - t[0], t[2] - t[0], p - t[0]);
+    let (a, b, c) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
+    let (x, y) = (d.dot(e0), d.dot(e1));
+    let den = a * c - b * b;
+    if !(den.abs() > 0.0) {
+        return DVec3::new(1.0, 0.0, 0.0);
+    }
+    let v = ((c * x - b * y) / den).clamp(0.0, 1.0);
+    let w = ((a * y - b * x) / den).clamp(0.0, 1.0 - v);
+    DVec3::new(1.0 - v - w, v, w)
+}

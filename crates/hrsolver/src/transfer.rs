@@ -254,53 +254,48 @@ impl<const C: usize> NormalFit<C> {
     }
 }
 
-/// Per receiver sample, per unit source radiosity: the fit of the light
-/// reaching its face (visible and unoccluded) and the arriving vectors.
-#[derive(Default)]
-struct Samples {
-    fit: NormalFit<2>,
-    /// Σ of the arriving irradiance vectors, visible and all.
-    vec_seen: DVec3,
-    vec_free: DVec3,
-    /// Moments of the positioned samples (see [`Samples::push_at`]) for
-    /// the gradient: count, Σ y, Σ f, Σ y yᵀ, Σ f y, Σ n.
-    at: (usize, DVec3, f64, glam::DMat3, DVec3, DVec3),
-    /// The fit's values are a stand-in of the source's shape (point pairs:
-    /// its disc), to be scaled to the mean of the real ones.
-    stand_in: bool,
+/// The least-squares gradient of values sampled at points of a (nearly)
+/// planar receiver: `f(y) ≈ mean + g · (y − ȳ)`, with g in the plane of the
+/// samples' mean normal.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct GradientFit {
+    /// Moments: count, Σ y, Σ f, Σ y yᵀ, Σ f y, Σ n.
+    k: usize,
+    sy: DVec3,
+    sf: f64,
+    syy: glam::DMat3,
+    syf: DVec3,
+    sn: DVec3,
 }
 
-impl Samples {
-    /// [`Samples::push`] for a sample at `y`: its unoccluded value on its
-    /// face also enters the gradient fit.
-    fn push_at(&mut self, y: DVec3, n: DVec3, arriving: DVec3, visible: bool) {
-        self.fit_value(y, n, n.dot(arriving).max(0.0));
-        self.push(n, arriving, visible);
+impl GradientFit {
+    /// A value `f` at `y`, on a face with normal `n`.
+    pub fn push(&mut self, y: DVec3, n: DVec3, f: f64) {
+        self.k += 1;
+        self.sy += y;
+        self.sf += f;
+        self.syy += glam::DMat3::from_cols(y * y.x, y * y.y, y * y.z);
+        self.syf += y * f;
+        self.sn += n;
     }
 
-    /// A value `f` at `y` (normal `n`) for the gradient fit alone.
-    fn fit_value(&mut self, y: DVec3, n: DVec3, f: f64) {
-        let a = &mut self.at;
-        a.0 += 1;
-        a.1 += y;
-        a.2 += f;
-        a.3 += glam::DMat3::from_cols(y * y.x, y * y.y, y * y.z);
-        a.4 += y * f;
-        a.5 += n;
+    /// The mean of the values (0 without any).
+    pub fn mean(&self) -> f64 {
+        self.sf / self.k.max(1) as f64
     }
 
-    /// The gradient of the positioned samples' values across the receiver
-    /// (in the plane of their mean normal), zero for fewer than six.
-    fn gradient(&self) -> DVec3 {
-        let (k, sy, sf, syy, syf, sn) = self.at;
+    /// The gradient, zero for fewer than six samples or where the points
+    /// do not span the plane.
+    pub fn gradient(&self) -> DVec3 {
+        let k = self.k;
         if k < 6 {
             return DVec3::ZERO;
         }
         let kf = k as f64;
-        let (my, mf) = (sy / kf, sf / kf);
-        let cov = syy * (1.0 / kf) - glam::DMat3::from_cols(my * my.x, my * my.y, my * my.z);
-        let b = syf / kf - my * mf;
-        let n = sn.normalize_or_zero();
+        let (my, mf) = (self.sy / kf, self.sf / kf);
+        let cov = self.syy * (1.0 / kf) - glam::DMat3::from_cols(my * my.x, my * my.y, my * my.z);
+        let b = self.syf / kf - my * mf;
+        let n = self.sn.normalize_or_zero();
         // The samples lie in (about) a plane: the normal direction is made
         // stiff so the fit stays within it.
         let tr = cov.x_axis.x + cov.y_axis.y + cov.z_axis.z;
@@ -318,6 +313,35 @@ impl Samples {
         } else {
             DVec3::ZERO
         }
+    }
+}
+
+/// Per receiver sample, per unit source radiosity: the fit of the light
+/// reaching its face (visible and unoccluded) and the arriving vectors.
+#[derive(Default)]
+struct Samples {
+    fit: NormalFit<2>,
+    /// Σ of the arriving irradiance vectors, visible and all.
+    vec_seen: DVec3,
+    vec_free: DVec3,
+    /// The positioned samples (see [`Samples::push_at`]), for the gradient.
+    at: GradientFit,
+    /// The fit's values are a stand-in of the source's shape (point pairs:
+    /// its disc), to be scaled to the mean of the real ones.
+    stand_in: bool,
+}
+
+impl Samples {
+    /// [`Samples::push`] for a sample at `y`: its unoccluded value on its
+    /// face also enters the gradient fit.
+    fn push_at(&mut self, y: DVec3, n: DVec3, arriving: DVec3, visible: bool) {
+        self.fit_value(y, n, n.dot(arriving).max(0.0));
+        self.push(n, arriving, visible);
+    }
+
+    /// A value `f` at `y` (normal `n`) for the gradient fit alone.
+    fn fit_value(&mut self, y: DVec3, n: DVec3, f: f64) {
+        self.at.push(y, n, f);
     }
 
     /// A sample on a face with normal `n` whose light (per unit source
@@ -359,10 +383,10 @@ impl Samples {
                 state_of(visible, rays.max(1))
             },
             rays,
-            gradient: self.gradient()
+            gradient: self.at.gradient()
                 * seen_share
                 * if self.stand_in {
-                    let mean = self.at.2 / self.at.0.max(1) as f64;
+                    let mean = self.at.mean();
                     if mean > 0.0 {
                         free_mean / mean
                     } else {

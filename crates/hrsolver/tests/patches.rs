@@ -65,6 +65,7 @@ struct Bake {
     bytes: usize,
     refined: Option<RefinedSurface>,
     faces: Vec<(u32, DVec3, DVec3)>,
+    corners: Vec<hrsolver::hierarchical::FaceCorners>,
 }
 
 fn bake(p: &[Vec3], t: &[[u32; 3]], rule: Option<SplitRule>) -> Bake {
@@ -72,6 +73,26 @@ fn bake(p: &[Vec3], t: &[[u32; 3]], rule: Option<SplitRule>) -> Bake {
 }
 
 fn bake_within(p: &[Vec3], t: &[[u32; 3]], rule: Option<SplitRule>, max_bytes: usize) -> Bake {
+    bake_seen(p, t, rule, max_bytes, &HalfBlocker, LIGHT)
+}
+
+/// Nothing between the light and the floor.
+struct Open;
+
+impl Visibility for Open {
+    fn visible(&self, _: DVec3, _: DVec3) -> bool {
+        true
+    }
+}
+
+fn bake_seen(
+    p: &[Vec3],
+    t: &[[u32; 3]],
+    rule: Option<SplitRule>,
+    max_bytes: usize,
+    vis: &impl Visibility,
+    light: DVec3,
+) -> Bake {
     let fc = FaceClusters::build(p, t, None, &ClusterParams::default()).unwrap();
     assert_eq!(fc.surfaces.len(), 1);
     let mesh = MeshInput {
@@ -87,7 +108,7 @@ fn bake_within(p: &[Vec3], t: &[[u32; 3]], rule: Option<SplitRule>, max_bytes: u
         emission: DVec3::ZERO,
     };
     let light = LightInput::Point {
-        position: LIGHT,
+        position: light,
         intensity: DVec3::ONE,
     };
     let settings = SolverSettings {
@@ -96,27 +117,41 @@ fn bake_within(p: &[Vec3], t: &[[u32; 3]], rule: Option<SplitRule>, max_bytes: u
         max_bytes,
         ..Default::default()
     };
-    let mut solver = Solver::new(vec![mesh], vec![surf], vec![light], 1.0, settings, &HalfBlocker);
-    solver.solve(&HalfBlocker, |_| true);
+    let mut solver = Solver::new(vec![mesh], vec![surf], vec![light], 1.0, settings, vis);
+    solver.solve(vis, |_| true);
     Bake {
         patches: solver.stats.patches,
         budget_hit: solver.stats.budget_hit,
         bytes: solver.memory_bytes(),
         refined: solver.refined_surface(0),
         faces: solver.face_radiosity(0),
+        corners: solver.face_corners(0),
     }
 }
 
 /// Output triangles as (positions, radiosity at vertices: the area-weighted
-/// mean of the triangles around each vertex, as the baker outputs).
+/// mean over the triangles around each vertex of their corner values, as
+/// the baker outputs).
 fn output(p: &[Vec3], t: &[[u32; 3]], b: &Bake) -> Vec<([DVec3; 3], [f64; 3])> {
-    let tris: Vec<([u32; 3], DVec3, f64)> = match &b.refined {
+    output_with(p, t, b, true)
+}
+
+/// [`output`]; without `corners`, each triangle counts with its mean (the
+/// baker before corner fields).
+fn output_with(p: &[Vec3], t: &[[u32; 3]], b: &Bake, corners: bool) -> Vec<([DVec3; 3], [f64; 3])> {
+    let pick = |c: [DVec3; 3], mean: DVec3| if corners { c.map(|x| x.x) } else { [mean.x; 3] };
+    let tris: Vec<([u32; 3], DVec3, [f64; 3])> = match &b.refined {
         Some(r) => r
             .triangles
             .iter()
-            .map(|x| (x.vertices, x.sum_normal, x.radiosity.x))
+            .map(|x| (x.vertices, x.sum_normal, pick(x.corners, x.radiosity)))
             .collect(),
-        None => b.faces.iter().map(|&(f, sn, r)| (t[f as usize], sn, r.x)).collect(),
+        None => b
+            .faces
+            .iter()
+            .zip(&b.corners)
+            .map(|(&(f, sn, r), c)| (t[f as usize], sn, pick(c.corners, r)))
+            .collect(),
     };
     let pos = |v: u32| match &b.refined {
         Some(r) if v >= r.first_new_vertex => r.new_positions[(v - r.first_new_vertex) as usize],
@@ -124,7 +159,7 @@ fn output(p: &[Vec3], t: &[[u32; 3]], b: &Bake) -> Vec<([DVec3; 3], [f64; 3])> {
     };
     let mut acc: HashMap<u32, (f64, f64)> = HashMap::new();
     for (vs, sn, r) in &tris {
-        for &v in vs {
+        for (&v, r) in vs.iter().zip(r) {
             let e = acc.entry(v).or_default();
             e.0 += r * sn.length();
             e.1 += sn.length();
@@ -138,6 +173,10 @@ fn output(p: &[Vec3], t: &[[u32; 3]], b: &Bake) -> Vec<([DVec3; 3], [f64; 3])> {
 /// Area-weighted mean absolute error of the interpolated output against the
 /// exact radiosity, sampled on a grid inside every output triangle.
 fn error(out: &[([DVec3; 3], [f64; 3])]) -> f64 {
+    error_against(out, exact)
+}
+
+fn error_against(out: &[([DVec3; 3], [f64; 3])], exact: impl Fn(DVec3) -> f64) -> f64 {
     let (mut err, mut area) = (0.0, 0.0);
     for (x, b) in out {
         let a = (x[1] - x[0]).cross(x[2] - x[0]).length() * 0.5;
@@ -210,6 +249,47 @@ fn shadow_boundaries_are_refined_below_the_triangles() {
         bsp.patches, reg.patches
     );
     assert!(e_bsp < 0.5 * e_off, "BSP {e_bsp} against {e_off} without patches");
+}
+
+#[test]
+fn corner_fields_follow_the_light_across_each_triangle() {
+    // The baker's vertex value is the mean over the triangles around it of
+    // each one's linear field at that corner. Taking each triangle's mean
+    // instead smears the fall-off under the light and the shadow's edge
+    // over the triangles beside each vertex.
+    let (p, t) = sliver_floor(16);
+    // Off to one side, so that the light falls off along each sliver.
+    let side = DVec3::new(-0.25, 0.5, 0.5);
+    let lit = |x: DVec3| {
+        let d = side - x;
+        let r2 = d.length_squared();
+        RHO * (d.z / r2.sqrt()) / r2
+    };
+    let max = SolverSettings::default().max_bytes;
+    // (case, bake, truth, largest ratio of corner to mean error): patches
+    // fine enough to follow the fall-off leave corners little to add.
+    for (name, b, exact, ratio) in [
+        (
+            "unshadowed floor",
+            bake_seen(&p, &t, None, max, &Open, side),
+            &lit as &dyn Fn(DVec3) -> f64,
+            0.65,
+        ),
+        (
+            "unshadowed floor, BSP patches",
+            bake_seen(&p, &t, Some(SplitRule::default()), max, &Open, side),
+            &lit,
+            1.01,
+        ),
+    ] {
+        let means = error_against(&output_with(&p, &t, &b, false), exact);
+        let corners = error_against(&output(&p, &t, &b), exact);
+        println!("{name}: mean abs error {means:.4} with triangle means, {corners:.4} with corner fields");
+        assert!(
+            corners < ratio * means,
+            "{name}: corners {corners} against means {means}"
+        );
+    }
 }
 
 #[test]

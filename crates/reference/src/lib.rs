@@ -388,6 +388,37 @@ impl Reference {
         Some(t)
     }
 
+    /// Whether no viewer can see the point on triangle `t` at `p`: the
+    /// back of another surface lies within `gap` straight above it (a lamp
+    /// hung just under a ceiling covers the ceiling there), or every one of
+    /// `rays` directions spread over its hemisphere meets the back of a
+    /// surface (it lies inside a closed object). Such points are on no
+    /// picture, so a measure of what viewers show leaves them out.
+    pub fn hidden(&self, t: u32, p: DVec3, rays: usize, gap: f64) -> bool {
+        let n = self.normals[t as usize];
+        let back = |dir: DVec3, t_max: f64| {
+            self.bvh
+                .closest(&self.tris, p, dir, 1e-6 * self.scale, t_max, t)
+                .map(|(h, _)| self.normals[h as usize].dot(dir) > 0.0)
+        };
+        if back(n, gap) == Some(true) {
+            return true;
+        }
+        // Directions spread evenly (a Fibonacci spiral) over the hemisphere
+        // around n, by projected solid angle.
+        let (u, v) = {
+            let u = n.any_orthonormal_vector();
+            (u, n.cross(u))
+        };
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        (0..rays.max(1)).all(|k| {
+            let r2 = (k as f64 + 0.5) / rays.max(1) as f64;
+            let (r, phi) = (r2.sqrt(), golden * k as f64);
+            let dir = u * (r * phi.cos()) + v * (r * phi.sin()) + n * (1.0 - r2).max(0.0).sqrt();
+            back(dir, f64::INFINITY) == Some(true)
+        })
+    }
+
     /// The reference radiosity at each point (`None` where [`Reference::locate`]
     /// finds no surface), in parallel, independent of the thread count.
     pub fn radiosity(&self, points: &[Point], settings: &Settings) -> Vec<Option<Estimate>> {

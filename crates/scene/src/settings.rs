@@ -37,7 +37,7 @@
 //! |---|---|---|---|---|
 //! | `draft` | 1e-2 | 4 | 0 | 262144 |
 //! | `preview` | 1e-3 | 16 | 0 | 1048576 |
-//! | `production` | 1e-4 | 16 | 4 | 4194304 |
+//! | `production` | 3e-5 | 16 | 0 | 4194304 |
 //!
 //! Unknown keys are errors that name the key.
 
@@ -396,7 +396,9 @@ pub enum Preset {
     Draft,
     /// ε 1e-3, 16 samples per link: where the curves bend.
     Preview,
-    /// ε 1e-4, 16 samples, a final gather at the vertices, 4M light-map texels.
+    /// ε 3e-5, 16 samples, 4M light-map texels. (A final gather at the
+    /// vertices bought nothing once vertices took their corner fields:
+    /// what is left lies between the vertices, which a finer ε resolves.)
     Production,
 }
 
@@ -406,7 +408,7 @@ impl Preset {
         let (eps, samples, gather, texels) = match self {
             Preset::Draft => (1e-2, 4, 0, 1 << 18),
             Preset::Preview => (1e-3, 16, 0, 1 << 20),
-            Preset::Production => (1e-4, 16, 4, 1 << 22),
+            Preset::Production => (3e-5, 16, 0, 1 << 22),
         };
         s.solver_epsilon = eps;
         s.solver_samples = samples;

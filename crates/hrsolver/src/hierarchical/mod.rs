@@ -268,6 +268,26 @@ pub struct OutputTriangle {
     pub sum_normal: DVec3,
     /// Radiosity of the patch it lies in.
     pub radiosity: DVec3,
+    /// Radiosity at its three vertices, in their order: the linear field
+    /// (mean and gradient) of the patch it lies in, evaluated there.
+    pub corners: [DVec3; 3],
+    /// The share of it that light can reach (the rest is covered: under a
+    /// box standing on it, say). Vertex values should weigh triangles by
+    /// `live` × area, so that the dark covered part does not bleed into
+    /// the open floor beside the box.
+    pub live: f64,
+}
+
+/// The radiosity at one face's corners ([`Solver::face_corners`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct FaceCorners {
+    /// The face (index in its mesh).
+    pub face: u32,
+    /// Radiosity at its vertices, in their order.
+    pub corners: [DVec3; 3],
+    /// The share of it that light can reach (see [`OutputTriangle::live`]).
+    pub live: f64,
 }
 
 /// A surface's output mesh after patch refinement: conforming (no
@@ -570,6 +590,9 @@ struct LightLink {
     /// The same with every sample counted as visible.
     potential: f64,
     state: VisibilityState,
+    /// The gradient across the receiver of the irradiance it brings, per
+    /// channel (see [`Link::grad`]).
+    grad: [DVec3; 3],
 }
 
 /// A node of the solver's own box tree over surfaces, for shaft tests.
@@ -1684,6 +1707,7 @@ impl<'a> Solver<'a> {
         let area = self.elements[rcv as usize].area;
         let mut seen = crate::transfer::NormalFit::<3>::default();
         let mut free = crate::transfer::NormalFit::<3>::default();
+        let mut shape = crate::transfer::GradientFit::default();
         let (mut visible, mut rays) = (0usize, 0usize);
         let (mut arriving_seen, mut arriving_free) = ([DVec3::ZERO; 3], [DVec3::ZERO; 3]);
         let disk = area / (std::f64::consts::PI * n as f64);
@@ -1714,6 +1738,7 @@ impl<'a> Solver<'a> {
             }
             free.push(ny, on_face.to_array());
             seen.push(ny, if is_seen { on_face.to_array() } else { [0.0; 3] });
+            shape.push(y, ny, on_face.element_sum());
         }
         let e = seen.fit();
         let e_free = free.fit();
@@ -1742,6 +1767,20 @@ impl<'a> Solver<'a> {
         } else {
             VisibilityState::Partial
         };
+        // The fall-off of the unoccluded light across the receiver (the
+        // same shape in every channel), scaled per channel to the share the
+        // visible samples carry, as for links. Only a light at a point
+        // falls off: the sun and the sky light a plane evenly where nothing
+        // blocks them, and their samples' spread is noise, not a gradient.
+        let free_sum: f64 = free.mean().iter().sum();
+        let seen_means = seen.mean();
+        let g = shape.gradient();
+        let at_a_point = matches!(light_input, LightInput::Point { .. } | LightInput::Spot { .. });
+        let grad = if free_sum > 0.0 && at_a_point {
+            seen_means.map(|m| g * (m / free_sum))
+        } else {
+            [DVec3::ZERO; 3]
+        };
         (
             LightLink {
                 light,
@@ -1750,6 +1789,7 @@ impl<'a> Solver<'a> {
                 strength,
                 potential,
                 state,
+                grad,
             },
             rays as u64,
         )
@@ -2117,13 +2157,16 @@ impl<'a> Solver<'a> {
             el.gathered = [DVec3::ZERO; 3];
             el.gathered_grad = [DVec3::ZERO; 3];
         }
+        let linear = self.settings.linear_push;
         for l in &self.light_links {
-            let g = &mut self.elements[l.rcv as usize].gathered;
-            for (gc, ec) in g.iter_mut().zip(l.e) {
-                *gc += ec;
+            let el = &mut self.elements[l.rcv as usize];
+            for c in 0..3 {
+                el.gathered[c] += l.e[c];
+                if linear {
+                    el.gathered_grad[c] += l.grad[c];
+                }
             }
         }
-        let linear = self.settings.linear_push;
         for l in &self.links {
             let b = self.source_radiosity(l.src, l.rcv);
             let el = &mut self.elements[l.rcv as usize];
@@ -2474,6 +2517,27 @@ impl<'a> Solver<'a> {
     /// Returned as `(face index, area-weighted normal, radiosity)`, sorted
     /// by face index.
     pub fn face_radiosity(&self, s: usize) -> Vec<(u32, DVec3, DVec3)> {
+        self.face_values(s)
+            .into_iter()
+            .map(|(f, sn, b, _, _)| (f, sn, b))
+            .collect()
+    }
+
+    /// [`Solver::face_radiosity`] with the radiosity at each face's three
+    /// corners too (in the order of its vertices): the leaf's linear field
+    /// (its mean and gradient) evaluated there, with the face's own normal.
+    /// A face refined into patches takes its mean at every corner (its
+    /// patches' own corners are in [`Solver::refined_surface`]).
+    pub fn face_corners(&self, s: usize) -> Vec<FaceCorners> {
+        self.face_values(s)
+            .into_iter()
+            .map(|(face, _, _, corners, live)| FaceCorners { face, corners, live })
+            .collect()
+    }
+
+    /// Per face: index, S, radiosity at its centroid and at its corners,
+    /// and the open share of its leaf.
+    fn face_values(&self, s: usize) -> Vec<(u32, DVec3, DVec3, [DVec3; 3], f64)> {
         let surf = self.surfaces[s];
         let mesh = &self.meshes[surf.mesh as usize];
         let cof = cofactor(&surf.world_from_object);
@@ -2484,7 +2548,7 @@ impl<'a> Solver<'a> {
             let Some((_, node)) = el.face() else { continue };
             if let (NodeRef::Face(f), true) = (node, el.children[0] != NONE) {
                 // Refined into patches: the mean over them (push-pull's).
-                out.push((f, el.sum_normal, el.radiosity));
+                out.push((f, el.sum_normal, el.radiosity, [el.radiosity; 3], el.live));
                 continue;
             }
             if el.children[0] != NONE {
@@ -2494,12 +2558,13 @@ impl<'a> Solver<'a> {
             // Each face takes the leaf's linear field at its centroid (the
             // gradient about the faces' area centroid: their mean is the leaf's).
             let faces = mesh.clusters.faces(node);
-            let geo: Vec<(DVec3, DVec3)> = faces
+            let geo: Vec<(DVec3, DVec3, [DVec3; 3])> = faces
                 .iter()
                 .map(|&f| {
                     let [a, b, c] = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
-                    let centroid = surf.world_from_object.transform_point3((a + b + c) / 3.0);
-                    (cof * ((b - a).cross(c - a) * 0.5), centroid)
+                    let corners = [a, b, c].map(|p| surf.world_from_object.transform_point3(p));
+                    let centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
+                    (cof * ((b - a).cross(c - a) * 0.5), centroid, corners)
                 })
                 .collect();
             let wsum: f64 = geo.iter().map(|g| g.0.length()).sum();
@@ -2513,15 +2578,18 @@ impl<'a> Solver<'a> {
             } else {
                 [DVec3::ZERO; 3]
             };
-            for (&f, &(sn, centroid)) in faces.iter().zip(&geo) {
+            for (&f, &(sn, centroid, corners)) in faces.iter().zip(&geo) {
                 let area = sn.length().max(f64::MIN_POSITIVE);
-                let shift = centroid - mean_centre;
-                let h = DVec3::new(
-                    (sn.dot(el.irradiance[0]) / area + grad[0].dot(shift)).max(0.0),
-                    (sn.dot(el.irradiance[1]) / area + grad[1].dot(shift)).max(0.0),
-                    (sn.dot(el.irradiance[2]) / area + grad[2].dot(shift)).max(0.0),
-                );
-                out.push((f, sn, surf.emission + surf.reflectance * h));
+                let at = |p: DVec3| {
+                    let shift = p - mean_centre;
+                    let h = DVec3::new(
+                        (sn.dot(el.irradiance[0]) / area + grad[0].dot(shift)).max(0.0),
+                        (sn.dot(el.irradiance[1]) / area + grad[1].dot(shift)).max(0.0),
+                        (sn.dot(el.irradiance[2]) / area + grad[2].dot(shift)).max(0.0),
+                    );
+                    surf.emission + surf.reflectance * h
+                };
+                out.push((f, sn, at(centroid), corners.map(at), el.live));
             }
         }
         // In face order, whatever the refinement: outputs built from this
@@ -2540,8 +2608,11 @@ impl<'a> Solver<'a> {
         let surf = self.surfaces[s];
         let mesh = &self.meshes[surf.mesh as usize];
         let cof = cofactor(&surf.world_from_object);
-        let faces: std::collections::HashMap<u32, DVec3> =
-            self.face_radiosity(s).into_iter().map(|(f, _, b)| (f, b)).collect();
+        let faces: std::collections::HashMap<u32, (DVec3, [DVec3; 3], f64)> = self
+            .face_values(s)
+            .into_iter()
+            .map(|(f, _, b, c, l)| (f, (b, c, l)))
+            .collect();
         let first_new = mesh.positions.len() as u32;
         let n_in = sp.mesh.input_vertex_count() as u32;
         let map = |v: u32| sp.mesh.input_vertex(v).unwrap_or(first_new + (v - n_in));
@@ -2554,17 +2625,47 @@ impl<'a> Solver<'a> {
                 let pa = &sp.mesh.patches()[leaf as usize];
                 let face = mesh.clusters.face_order[(sp.first + pa.triangle) as usize];
                 let e = sp.element.get(leaf as usize).copied().unwrap_or(NONE);
-                let radiosity = if e != NONE && leaf >= sp.mesh.triangle_count() as u32 {
-                    self.elements[e as usize].radiosity
-                } else {
-                    faces.get(&face).copied().unwrap_or(surf.emission)
-                };
                 let [a, b, c] = t.map(|v| sp.mesh.position(v));
+                let (radiosity, corners, live) = if e != NONE && leaf >= sp.mesh.triangle_count() as u32 {
+                    let el = &self.elements[e as usize];
+                    let n = el.sum_normal.normalize_or_zero();
+                    let g = if self.settings.linear_push {
+                        el.irradiance_grad
+                    } else {
+                        [DVec3::ZERO; 3]
+                    };
+                    let at = |p: DVec3| {
+                        let shift = surf.world_from_object.transform_point3(p) - el.centre;
+                        let h = DVec3::new(
+                            (n.dot(el.irradiance[0]) + g[0].dot(shift)).max(0.0),
+                            (n.dot(el.irradiance[1]) + g[1].dot(shift)).max(0.0),
+                            (n.dot(el.irradiance[2]) + g[2].dot(shift)).max(0.0),
+                        );
+                        surf.emission + surf.reflectance * h
+                    };
+                    (el.radiosity, [a, b, c].map(at), el.live)
+                } else {
+                    match faces.get(&face) {
+                        Some(&(mean, fc, live)) => {
+                            // The input face's corner field at each vertex
+                            // (t-vertices on its sides included).
+                            let tri = mesh.triangles[face as usize].map(|v| mesh.positions[v as usize].as_dvec3());
+                            let at = |p: DVec3| {
+                                let w = crate::sampling::barycentric(p, tri);
+                                fc[0] * w.x + fc[1] * w.y + fc[2] * w.z
+                            };
+                            (mean, [a, b, c].map(at), live)
+                        }
+                        None => (surf.emission, [surf.emission; 3], 1.0),
+                    }
+                };
                 OutputTriangle {
                     face,
                     vertices: t.map(map),
                     sum_normal: cof * ((b - a).cross(c - a) * 0.5),
                     radiosity,
+                    corners,
+                    live,
                 }
             })
             .collect();
