@@ -27,6 +27,10 @@ pub struct PresetPoint {
     pub solve_seconds: f64,
     /// Links at the end of the solve.
     pub links: usize,
+    /// The solver's own estimate of its relative error after the last
+    /// iteration (`IterationStats::error_estimate`), to set beside `mae`.
+    #[serde(default)]
+    pub error_estimate: f64,
     /// Mean absolute error of luminance against the reference, over the
     /// mean (a fraction).
     pub mae: f64,
@@ -95,6 +99,7 @@ pub fn run(scenes: &[String], only: &[String], truth: &TruthOptions, out: &Path)
                 seconds,
                 solve_seconds: solve.map_or(0.0, |s| s.seconds),
                 links: solve.map_or(0, |s| s.links),
+                error_estimate: solve.map_or(0.0, |s| s.final_error_estimate),
                 mae: t.all.mae[3],
                 bias: t.all.bias[3],
                 noise: t.all.noise[3],
@@ -134,12 +139,12 @@ pub fn replot(out: &Path) -> Result<()> {
 /// The Markdown table of every scene and preset.
 pub fn table(all: &[ScenePresets]) -> String {
     let mut s = String::from(
-        "| scene | preset | bake s | solve s | links | mean abs. error | bias | reference noise |\n|---|---|---|---|---|---|---|---|\n",
+        "| scene | preset | bake s | solve s | links | mean abs. error | bias | reference noise | solver's estimate / error |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for sc in all {
         for p in &sc.points {
             s += &format!(
-                "| {} | {} | {:.2} | {:.2} | {} | {:.2}% | {:+.2}% | {:.2}% |\n",
+                "| {} | {} | {:.2} | {:.2} | {} | {:.2}% | {:+.2}% | {:.2}% | {} |\n",
                 sc.scene,
                 p.preset,
                 p.seconds,
@@ -147,7 +152,12 @@ pub fn table(all: &[ScenePresets]) -> String {
                 p.links,
                 100.0 * p.mae,
                 100.0 * p.bias,
-                100.0 * p.noise
+                100.0 * p.noise,
+                if p.mae > 0.0 && p.error_estimate > 0.0 {
+                    format!("{:.2}", p.error_estimate / p.mae)
+                } else {
+                    "–".to_string()
+                }
             );
         }
     }
@@ -238,6 +248,7 @@ mod tests {
             seconds: 1.5,
             solve_seconds: 1.0,
             links: 10,
+            error_estimate: 0.05,
             mae,
             bias: -0.01,
             noise: 0.005,
