@@ -157,3 +157,151 @@ fn the_bake_builds_without_a_window_system() {
         "the closure walk finds nothing"
     );
 }
+
+/// Per crate, the `Must not reach:` list of docs/architecture.md.
+fn forbidden_from_doc() -> Vec<(String, Vec<String>)> {
+    let doc = std::fs::read_to_string(common::root().join("docs/architecture.md")).unwrap();
+    let mut out = Vec::new();
+    let mut current: Option<String> = None;
+    for line in doc.lines() {
+        if let Some(rest) = line.strip_prefix("## `") {
+            current = rest.split('`').next().map(str::to_string);
+        }
+        if let Some(list) = line.strip_prefix("Must not reach:") {
+            let name = current.clone().expect("a Must not reach line outside a crate section");
+            out.push((
+                name,
+                list.split(',')
+                    .map(|s| s.trim().to_string())
+                    .filter(|s| !s.is_empty())
+                    .collect(),
+            ));
+        }
+    }
+    out
+}
+
+/// Every package in `name`'s normal dependency tree, as a build of that
+/// crate alone resolves it (its default features only), itself included.
+fn tree_of(name: &str) -> BTreeSet<String> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = std::process::Command::new(cargo)
+        .current_dir(common::root())
+        .args([
+            "tree",
+            "--offline",
+            "-p",
+            name,
+            "-e",
+            "normal",
+            "--prefix",
+            "none",
+            "-f",
+            "{p}",
+        ])
+        .output()
+        .expect("running cargo tree");
+    assert!(
+        out.status.success(),
+        "cargo tree -p {name}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .collect()
+}
+
+#[test]
+fn no_crate_reaches_what_it_must_not_through_any_path() {
+    let rules = forbidden_from_doc();
+    for must in ["render-gl11", "lightbake", "bake", "hrsolver", "scene"] {
+        assert!(
+            rules.iter().any(|(n, _)| n == must),
+            "docs/architecture.md has no Must not reach line for {must}"
+        );
+    }
+    let mut bad = Vec::new();
+    for (name, forbidden) in &rules {
+        let tree = tree_of(name);
+        assert!(tree.contains(name.as_str()), "cargo tree -p {name} lists nothing");
+        for f in forbidden {
+            if tree.contains(f.as_str()) {
+                bad.push(format!("{name} reaches {f}"));
+            }
+        }
+    }
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+    // The walk sees through crates: render-gl11 reaches texels only by way
+    // of lightbake, and the bake reaches faer only by way of atlas.
+    assert!(tree_of("render-gl11").contains("texels"));
+    assert!(tree_of("bake").contains("faer"));
+}
+
+#[test]
+fn xtask_holds_the_command_line_benches_and_studies_only() {
+    let doc = std::fs::read_to_string(common::root().join("docs/architecture.md")).unwrap();
+    let files = doc
+        .split("## `xtask`")
+        .nth(1)
+        .and_then(|s| s.lines().find_map(|l| l.strip_prefix("Files:")))
+        .expect("docs/architecture.md lists xtask's Files:");
+    let listed: Vec<(String, String)> = files
+        .split(',')
+        .map(|f| {
+            let (file, role) = f.trim().split_once(' ').expect("FILE (role)");
+            (
+                file.to_string(),
+                role.trim_matches(|c| c == '(' || c == ')').to_string(),
+            )
+        })
+        .collect();
+    let roles = ["cli", "bench", "study", "goldens"];
+    for (file, role) in &listed {
+        assert!(
+            roles.contains(&role.as_str()),
+            "xtask/src/{file}: role {role} is none of {roles:?}"
+        );
+    }
+    let lines = |dir: &str| -> usize {
+        common::files_under(&common::root().join(dir))
+            .iter()
+            .filter(|f| f.extension().is_some_and(|e| e == "rs") && f.components().any(|c| c.as_os_str() == "src"))
+            .map(|f| std::fs::read_to_string(f).unwrap().lines().count())
+            .sum()
+    };
+    for f in common::files_under(&common::root().join("xtask/src")) {
+        let name = f.file_name().unwrap().to_string_lossy().to_string();
+        assert!(
+            listed.iter().any(|(l, _)| *l == name),
+            "xtask/src/{name} has no role in docs/architecture.md's xtask Files: line (stage work belongs in bake or a stage crate)"
+        );
+    }
+    let (x, all) = (lines("xtask"), lines("xtask") + lines("crates"));
+    assert!(
+        x * 100 <= all * 15,
+        "xtask is {x} of {all} source lines ({:.1}%), over 15%: move stage work into bake or the stage crates",
+        100.0 * x as f64 / all as f64
+    );
+    // xtask drives the stages through bake: it never builds a stage's
+    // structure itself outside the studies.
+    for (file, role) in &listed {
+        if role == "study" || role == "bench" {
+            continue;
+        }
+        let text = std::fs::read_to_string(common::root().join("xtask/src").join(file)).unwrap();
+        for call in [
+            "FaceClusters::build",
+            "Solver::new",
+            "RayScene::build",
+            "VolumeHierarchy::build",
+            "atlas::pack",
+            "write_scene_glb",
+        ] {
+            assert!(
+                !text.contains(call),
+                "xtask/src/{file} calls {call}: stage work belongs in bake"
+            );
+        }
+    }
+}

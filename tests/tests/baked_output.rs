@@ -7,7 +7,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use xtask::pipeline::{bake, SceneSource, Stage};
+use bake::pipeline::{bake, SceneSource, Stage};
 
 fn cornell() -> SceneSource {
     SceneSource::File(common::root().join("fixtures/cornell-box/scene.toml"))
@@ -52,7 +52,7 @@ fn read_radiosity(glb: &Path) -> Vec<[f32; 3]> {
 #[test]
 fn cornell_bake_writes_a_plausible_baked_gltf() {
     let dir = out_dir("cornell");
-    let (_, report) = bake(&cornell(), Stage::Output, true, None, &dir).unwrap();
+    let (_, report) = bake(&cornell(), Stage::Output, None, &dir).unwrap();
     let glb = dir.join("baked.glb");
     let rad = read_radiosity(&glb);
     assert_eq!(rad.len(), report.output.as_ref().unwrap().vertices);
@@ -84,7 +84,7 @@ fn cornell_bake_writes_a_plausible_baked_gltf() {
 #[test]
 fn baked_gltf_passes_the_khronos_validator() {
     let dir = out_dir("validator");
-    bake(&cornell(), Stage::Output, true, None, &dir).unwrap();
+    bake(&cornell(), Stage::Output, None, &dir).unwrap();
     validate(&dir.join("baked.glb"));
 }
 
@@ -124,8 +124,7 @@ fn bakes_are_bit_identical_whatever_the_thread_count() {
     let run = |threads: usize| {
         let dir = out_dir(&format!("threads{threads}"));
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| bake(&cornell(), Stage::Output, true, None, &dir))
-            .unwrap();
+        pool.install(|| bake(&cornell(), Stage::Output, None, &dir)).unwrap();
         std::fs::read(dir.join("baked.glb")).unwrap()
     };
     let one = run(1);
@@ -138,14 +137,15 @@ fn cornell_hierarchical_solution_matches_the_matrix_reference() {
     use hrsolver::matrix::{form_factors, solve_gauss_seidel, Patch};
     use hrsolver::sampling::Polygon;
     let dir = out_dir("reference");
-    let (baked, _) = bake(&cornell(), Stage::Bvh, true, None, &dir).unwrap();
+    let (baked, _) = bake(&cornell(), Stage::Bvh, None, &dir).unwrap();
     let rays = baked.rays.as_ref().unwrap();
-    let (sol, _) = xtask::solve::solve(
+    let (sol, _) = bake::solve::solve(
         &baked.scene,
         &baked.clusters,
         rays,
         baked.volumes.as_ref().map(|v| &v.0),
-        true,
+        baked.lights.as_ref(),
+        &bake::progress::Silent,
         None,
         None,
     )
@@ -176,7 +176,7 @@ fn cornell_hierarchical_solution_matches_the_matrix_reference() {
             });
         }
     }
-    let vis = xtask::solve::RayVisibility(rays);
+    let vis = bake::solve::RayVisibility(rays);
     let ff = form_factors(&patches, 256, &vis);
     let reference = solve_gauss_seidel(&patches, &ff, 1e-10, 10_000);
     let (mut num, mut den) = (0.0, 0.0);
@@ -216,14 +216,7 @@ fn a_textured_bake_carries_its_base_texture_and_the_renderer_shows_it() {
     )
     .unwrap();
     let out = dir.join("out");
-    bake(
-        &SceneSource::File(dir.join("floor.obj")),
-        Stage::Output,
-        true,
-        None,
-        &out,
-    )
-    .unwrap();
+    bake(&SceneSource::File(dir.join("floor.obj")), Stage::Output, None, &out).unwrap();
     let glb = out.join("baked.glb");
     let baked = lightbake::read_scene_glb(&std::fs::read(&glb).unwrap()).unwrap();
     assert_eq!(baked.textures.len(), 1);
@@ -233,7 +226,7 @@ fn a_textured_bake_carries_its_base_texture_and_the_renderer_shows_it() {
     assert!(m.base_mean.iter().all(|&c| c > 0.0 && c < 1.0), "{:?}", m.base_mean);
     validate(&glb);
     // Rendered from above, the quad shows both checker colours.
-    let Some(r) = render_gl11::expect_renderer(xtask::render::renderer()) else {
+    let Some(r) = render_gl11::expect_renderer(bake::render::renderer()) else {
         return;
     };
     let gpu = r.upload(&baked).unwrap();

@@ -10,7 +10,7 @@ use volbvh::Ray;
 fn tests_per_ray(rel_or_fixture: &std::path::Path) -> (f64, usize) {
     let s = scene::load(rel_or_fixture).unwrap();
     // The ray BVH exactly as the bake builds it.
-    let (rs, _) = xtask::pipeline::rays(&s, true);
+    let (rs, _) = bake::pipeline::rays(&s, &bake::progress::Silent);
     let (lo, hi) = s.world_bounds().unwrap();
     let mut state = 9u64;
     let mut r = || {

@@ -9,9 +9,9 @@ mod common;
 
 use std::path::PathBuf;
 
+use bake::exposure::{clip_ranges, FitGeometry, CLIP_ASPECT, MAX_DEPTH_RATIO};
+use bake::pipeline::{bake, SceneSource, Stage};
 use glam::Vec3;
-use xtask::exposure::{clip_ranges, FitGeometry, CLIP_ASPECT, MAX_DEPTH_RATIO};
-use xtask::pipeline::{bake, SceneSource, Stage};
 
 fn out_dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("exposure-{tag}-{}", std::process::id()));
@@ -21,7 +21,7 @@ fn out_dir(tag: &str) -> PathBuf {
 
 /// Bakes `src` into `out` and returns its report as `report.json` has it.
 fn bake_report(src: &SceneSource, out: &std::path::Path) -> serde_json::Value {
-    let (_, report) = bake(src, Stage::Output, true, None, out).unwrap();
+    let (_, report) = bake(src, Stage::Output, None, out).unwrap();
     serde_json::to_value(&report).unwrap()
 }
 

@@ -15,7 +15,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use xtask::pipeline::{bake, SceneSource, Stage};
+use bake::pipeline::{bake, SceneSource, Stage};
 
 mod common;
 
@@ -30,14 +30,7 @@ fn out_dir(tag: &str) -> PathBuf {
 /// that folder.
 fn bake_scene(dir: &Path) -> (lightbake::BakedScene, PathBuf) {
     let out = dir.join("out");
-    bake(
-        &SceneSource::File(dir.join("scene.toml")),
-        Stage::Output,
-        true,
-        None,
-        &out,
-    )
-    .unwrap();
+    bake(&SceneSource::File(dir.join("scene.toml")), Stage::Output, None, &out).unwrap();
     let baked = lightbake::read_scene_glb(&std::fs::read(out.join("baked.glb")).unwrap()).unwrap();
     (baked, out)
 }

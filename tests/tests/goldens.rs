@@ -80,7 +80,7 @@ fn a_lit_interior(img: &image::RgbaImage) -> Result<(), String> {
 
 #[test]
 fn renders_match_the_golden_images() {
-    let Some(r) = render_gl11::expect_renderer(xtask::render::renderer()) else {
+    let Some(r) = render_gl11::expect_renderer(bake::render::renderer()) else {
         return;
     };
     let gl = r.backend() == wgpu::Backend::Gl;

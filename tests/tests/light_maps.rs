@@ -7,7 +7,7 @@ mod common;
 use std::collections::HashMap;
 use std::path::PathBuf;
 
-use xtask::pipeline::{bake, bake_with_representation, SceneSource, Stage};
+use bake::pipeline::{bake, bake_with_representation, SceneSource, Stage};
 
 fn out_dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("lightmaps-{tag}-{}", std::process::id()));
@@ -23,7 +23,7 @@ fn cornell(file: &str) -> SceneSource {
 #[test]
 fn the_light_mapped_cornell_box_agrees_with_its_vertex_colours() {
     let mapped_dir = out_dir("auto");
-    let (_, report) = bake(&cornell("scene.toml"), Stage::Output, true, None, &mapped_dir).unwrap();
+    let (_, report) = bake(&cornell("scene.toml"), Stage::Output, None, &mapped_dir).unwrap();
     let stats = report
         .output
         .as_ref()
@@ -45,7 +45,7 @@ fn the_light_mapped_cornell_box_agrees_with_its_vertex_colours() {
     );
 
     let vertex_dir = out_dir("vertex");
-    bake(&cornell("vertex.toml"), Stage::Output, true, None, &vertex_dir).unwrap();
+    bake(&cornell("vertex.toml"), Stage::Output, None, &vertex_dir).unwrap();
     let vertex = lightbake::read_scene_glb(&std::fs::read(vertex_dir.join("baked.glb")).unwrap()).unwrap();
     assert!(vertex.light_maps.is_empty() && !vertex_dir.join("lightmap-0.exr").exists());
 
@@ -93,12 +93,11 @@ fn the_light_mapped_cornell_box_agrees_with_its_vertex_colours() {
 #[test]
 fn representation_vertex_everywhere_writes_no_light_maps_and_the_refined_mesh() {
     let dir = out_dir("forced");
-    bake(&cornell("scene.toml"), Stage::Output, true, None, &dir).unwrap();
+    bake(&cornell("scene.toml"), Stage::Output, None, &dir).unwrap();
     assert!(dir.join("lightmap-0.exr").is_file() && dir.join("atlas.png").is_file());
     let (_, report) = bake_with_representation(
         &cornell("scene.toml"),
         Stage::Output,
-        true,
         None,
         &dir,
         Some(scene::Representation::Vertex),

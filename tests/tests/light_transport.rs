@@ -7,7 +7,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use xtask::pipeline::{bake, SceneSource, Stage};
+use bake::pipeline::{bake, SceneSource, Stage};
 
 fn out_dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("light-transport-{tag}-{}", std::process::id()));
@@ -17,7 +17,7 @@ fn out_dir(tag: &str) -> PathBuf {
 }
 
 fn energy_of(src: &SceneSource, out: &Path) -> hrsolver::hierarchical::EnergyAudit {
-    let (_, report) = bake(src, Stage::Solve, true, None, out).unwrap();
+    let (_, report) = bake(src, Stage::Solve, None, out).unwrap();
     report.solve.expect("the solve ran").energy
 }
 
@@ -163,7 +163,7 @@ fn sphere_wall(levels: u32, rho: f64) -> (f64, f64, f64) {
     let dir = out_dir(&format!("sphere-{levels}-{rho}"));
     let (scene, exact) = sphere_interior(&dir, levels, rho);
     let out = dir.join("out");
-    let (_, report) = bake(&SceneSource::File(scene), Stage::Output, true, None, &out).unwrap();
+    let (_, report) = bake(&SceneSource::File(scene), Stage::Output, None, &out).unwrap();
     let baked = lightbake::read_scene_glb(&std::fs::read(out.join("baked.glb")).unwrap()).unwrap();
     let wall = baked
         .meshes
@@ -229,7 +229,7 @@ fn a_quad_under_a_uniform_sky_is_exact_in_both_representations() {
         .unwrap();
         let src = SceneSource::File(dir.join("scene.toml"));
         let out = dir.join("out");
-        bake(&src, Stage::Output, true, None, &out).unwrap();
+        bake(&src, Stage::Output, None, &out).unwrap();
         let opts = xtask::truth::TruthOptions {
             points: 200,
             paths: 16,
@@ -268,7 +268,7 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
     for name in ["scene", "split-4", "split-16", "split-144"] {
         let src = SceneSource::File(fixtures.join(format!("{name}.toml")));
         let out = out_dir(&format!("tess-{name}"));
-        bake(&src, Stage::Output, true, None, &out).unwrap();
+        bake(&src, Stage::Output, None, &out).unwrap();
         let opts = xtask::truth::TruthOptions {
             points: 1000,
             paths: 256,
@@ -305,7 +305,7 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
 fn a_furnished_room_lit_by_point_lights_agrees_with_the_reference() {
     let src = SceneSource::parse("room:20000").unwrap();
     let out = out_dir("room-truth");
-    bake(&src, Stage::Output, true, None, &out).unwrap();
+    bake(&src, Stage::Output, None, &out).unwrap();
     let opts = xtask::truth::TruthOptions {
         points: 1000,
         paths: 256,

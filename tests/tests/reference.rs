@@ -9,7 +9,7 @@
 
 mod common;
 
-use xtask::pipeline::{bake, SceneSource, Stage};
+use bake::pipeline::{bake, SceneSource, Stage};
 
 #[test]
 fn the_solver_agrees_with_the_monte_carlo_reference_away_from_contact() {
@@ -30,16 +30,9 @@ fn the_solver_agrees_with_the_monte_carlo_reference_away_from_contact() {
     )
     .unwrap();
     let out = dir.join("out");
-    let (b, _) = bake(
-        &SceneSource::File(dir.join("scene.toml")),
-        Stage::Output,
-        true,
-        None,
-        &out,
-    )
-    .unwrap();
+    let (b, _) = bake(&SceneSource::File(dir.join("scene.toml")), Stage::Output, None, &out).unwrap();
     let baked = lightbake::read_scene_glb(&std::fs::read(out.join("baked.glb")).unwrap()).unwrap();
-    let (rays, _) = xtask::pipeline::rays(&b.scene, true);
+    let (rays, _) = bake::pipeline::rays(&b.scene, &bake::progress::Silent);
     let r = xtask::reference::build(&b.scene, &rays, &baked.meshes, 200, 4096).unwrap();
     assert!(
         r.points.len() == 200 && r.noise < 0.01,

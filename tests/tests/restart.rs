@@ -7,8 +7,8 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use xtask::cache::Outcome;
-use xtask::pipeline::{bake_with, BakeOptions, Report, SceneSource};
+use bake::cache::Outcome;
+use bake::pipeline::{bake_with, BakeOptions, Report, SceneSource};
 
 fn dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("restart-{tag}-{}", std::process::id()));

@@ -14,8 +14,8 @@ mod common;
 use std::path::PathBuf;
 use std::process::Command;
 
-use xtask::pipeline::{bake, SceneSource, Stage};
-use xtask::render::{Exposure, LightingChoice, RenderOptions, Specular};
+use bake::pipeline::{bake, SceneSource, Stage};
+use bake::render::{Exposure, LightingChoice, RenderOptions, Specular};
 
 /// Where the npm packages and the browser are, or why they are not.
 fn tools() -> Result<(PathBuf, PathBuf), String> {
@@ -53,17 +53,17 @@ fn three_js_shows_the_bundled_bake_as_render_gl11_does() {
         }
         Err(why) => panic!("CI must install the web client: {why}"),
     };
-    let Some(r) = render_gl11::expect_renderer(xtask::render::renderer()) else {
+    let Some(r) = render_gl11::expect_renderer(bake::render::renderer()) else {
         return;
     };
     let dir = std::env::temp_dir().join(format!("threejs-{}", std::process::id()));
     let src = SceneSource::File(common::root().join("fixtures/cornell-box/scene.toml"));
-    bake(&src, Stage::Output, true, None, &dir).unwrap();
+    bake(&src, Stage::Output, None, &dir).unwrap();
     let glb = dir.join("baked.glb");
     let (w, h) = (512u32, 384u32);
     // render-gl11 without specular: three.js shows the unlit materials'
     // COLOR_0 and light maps only.
-    let bake_scene = xtask::render::read_bake(&glb).unwrap();
+    let bake_scene = bake::render::read_bake(&glb).unwrap();
     let opts = RenderOptions {
         width: w,
         height: h,
@@ -74,7 +74,7 @@ fn three_js_shows_the_bundled_bake_as_render_gl11_does() {
         lighting: LightingChoice::Baked,
         environment: None,
     };
-    let ours = xtask::render::render_bake_with(r, &bake_scene, &dir, &opts).unwrap();
+    let ours = bake::render::render_bake_with(r, &bake_scene, &dir, &opts).unwrap();
     let ours = image::open(&ours[0]).unwrap().into_rgb8();
     let shot = dir.join("three.png");
     let run = Command::new("node")

@@ -17,7 +17,7 @@ fn skip_or_fail(why: &str) {
 
 #[test]
 fn the_viewer_shows_the_bake_in_a_window() {
-    if let Err(e) = xtask::render::renderer() {
+    if let Err(e) = bake::render::renderer() {
         if std::env::var("RENDER_ADAPTER_EXPECT").as_deref() == Ok("none") {
             eprintln!("skipping the viewer test: no adapter, as RENDER_ADAPTER_EXPECT=none says ({e})");
             return;
@@ -44,7 +44,7 @@ fn the_viewer_shows_the_bake_in_a_window() {
     let shot = dir.join("shot.png");
     let scene = xtask::workspace_root().join("fixtures/cornell-box/scene.toml");
     let result = viewer::run(viewer::ViewOptions {
-        scene: xtask::pipeline::SceneSource::File(scene),
+        scene: bake::pipeline::SceneSource::File(scene),
         out: dir.clone(),
         width: 320,
         height: 240,
@@ -63,8 +63,8 @@ fn the_viewer_shows_the_bake_in_a_window() {
     assert_eq!(window.dimensions(), (320, 240), "the window was not the size asked for");
 
     // The same view rendered off screen from the bake the viewer wrote.
-    let bake = xtask::render::read_bake(&dir.join("baked.glb")).unwrap();
-    let r = xtask::render::renderer().unwrap();
+    let bake = bake::render::read_bake(&dir.join("baked.glb")).unwrap();
+    let r = bake::render::renderer().unwrap();
     let gpu = r.upload(&bake).unwrap();
     let view = render_gl11::View {
         camera: bake.cameras[0].clone(),

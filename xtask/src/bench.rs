@@ -10,7 +10,7 @@ use glam::Vec3;
 use serde::Serialize;
 use volbvh::Ray;
 
-use crate::pipeline::{self, SceneSource};
+use bake::pipeline::{self, SceneSource};
 
 /// Which benchmark to run.
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -28,6 +28,10 @@ pub enum Which {
     /// light or the light-map density, against clean bakes of the same
     /// change: time, what was reused, and bit-identity of the output.
     Rebake,
+    /// The solve against the number of point lights (a furnished room with
+    /// 1 to 1,000 lights), with the light tree and with one link per light
+    /// per surface: time, links, and how far apart the two bakes are.
+    Lights,
 }
 
 /// One row of results.
@@ -53,6 +57,7 @@ fn default_scenes(which: Which) -> Vec<String> {
                 .to_string();
             vec![cornell, sponza, "cad:250k:1:40".into()]
         }
+        Which::Lights => [1, 10, 100, 1000].map(|n| format!("room:20000:1:{n}")).to_vec(),
         Which::Solve => {
             let f = |p: &str| crate::workspace_root().join(p).display().to_string();
             let mut v = vec![
@@ -79,6 +84,7 @@ pub fn run(which: Which, scenes: &[String], chunk: Option<usize>) -> Result<Vec<
         Which::Solve => solve(&scenes),
         Which::Render => render(&scenes),
         Which::Rebake => rebake(&scenes),
+        Which::Lights => lights(&scenes),
     }
 }
 
@@ -200,7 +206,7 @@ fn solve(scenes: &[String]) -> Result<Vec<Row>> {
 
 fn render(scenes: &[String]) -> Result<Vec<Row>> {
     use render_gl11::{Lighting, Output, SpecularMode, View};
-    let r = crate::render::renderer().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let r = bake::render::renderer().map_err(|e| anyhow::anyhow!("{e}"))?;
     outln!(
         "adapter: {}; 1280×720, 60 frames after one warm-up, no readback\n",
         r.adapter_name()
@@ -212,9 +218,9 @@ fn render(scenes: &[String]) -> Result<Vec<Row>> {
     for s in scenes {
         let src = SceneSource::parse(s)?;
         let out = tmp.join(rows.len().to_string());
-        let (baked, _) = pipeline::bake(&src, pipeline::Stage::Output, true, None, &out)?;
+        let (baked, _) = pipeline::bake(&src, pipeline::Stage::Output, None, &out)?;
         let input = baked.scene.instanced_triangle_count();
-        let bake = crate::render::read_bake(&out.join("baked.glb"))?;
+        let bake = bake::render::read_bake(&out.join("baked.glb"))?;
         let vertices: usize = bake.meshes.iter().map(|m| m.positions.len()).sum();
         let gpu = r.upload(&bake)?;
         let camera = bake
@@ -276,11 +282,11 @@ fn rays(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
     outln!("|---|---|---|---|---|---|---|---|");
     for s in scenes {
         let src = SceneSource::parse(s)?;
-        let (mut scene, _) = pipeline::load(&src, true)?;
+        let (mut scene, _) = pipeline::load(&src, &bake::progress::Silent)?;
         if let Some(c) = chunk {
             scene.settings.ray_chunk_triangles = c.max(1);
         }
-        let (rs, _) = pipeline::rays(&scene, true);
+        let (rs, _) = pipeline::rays(&scene, &bake::progress::Silent);
         let (lo, hi) = scene.world_bounds().context("empty scene")?;
         let (c, e) = ((lo + hi) * 0.5, (hi - lo) * 0.4);
         let mut rng = Rng(42);
@@ -391,10 +397,10 @@ type RebakeCase = (
 );
 
 fn rebake(scenes: &[String]) -> Result<Vec<Row>> {
-    use crate::cache::Outcome;
+    use bake::cache::Outcome;
     use pipeline::BakeOptions;
     let tmp = std::env::temp_dir().join(format!("xtask-rebake-{}", std::process::id()));
-    let has_renderer = crate::render::renderer().is_ok();
+    let has_renderer = bake::render::renderer().is_ok();
     outln!(
         "machine: {} threads; each time is load + bake + {} (640×480); rebakes read the stage caches the earlier rows filled\n",
         rayon::current_num_threads(),
@@ -425,14 +431,14 @@ fn rebake(scenes: &[String]) -> Result<Vec<Row>> {
             let glb = std::fs::read(out.join("baked.glb"))?;
             if has_renderer {
                 let bake = lightbake::read_scene_glb(&glb)?;
-                let ropts = crate::render::RenderOptions {
+                let ropts = bake::render::RenderOptions {
                     width: 640,
                     height: 480,
                     ..Default::default()
                 };
-                let render_cache = crate::cache::Cache::at(&cache);
-                let key = crate::cache::KeyBuilder::new("bake").bytes("glb", &glb).finish();
-                crate::render::render_bake_cached(&bake, &out, &ropts, cached.then_some((&render_cache, key)))?;
+                let render_cache = bake::cache::Cache::at(&cache);
+                let key = bake::cache::KeyBuilder::new("bake").bytes("glb", &glb).finish();
+                bake::render::render_bake_cached(&bake, &out, &ropts, cached.then_some((&render_cache, key)))?;
             }
             Ok((t.elapsed().as_secs_f64(), glb, report))
         };
@@ -506,4 +512,83 @@ fn rebake(scenes: &[String]) -> Result<Vec<Row>> {
 fn short_name(name: &str) -> String {
     let parts: Vec<&str> = name.rsplit('/').take(2).collect();
     parts.into_iter().rev().collect::<Vec<_>>().join("/")
+}
+
+fn no_light_clusters(s: &mut scene::Scene) {
+    s.settings.solver_light_clusters = false;
+}
+
+fn light_clusters(s: &mut scene::Scene) {
+    s.settings.solver_light_clusters = true;
+}
+
+/// Each scene baked in this process with the light tree and without it
+/// (the default), alternating, at the scene's other settings.
+fn lights(scenes: &[String]) -> Result<Vec<Row>> {
+    let tmp = std::env::temp_dir().join(format!("xtask-bench-lights-{}", std::process::id()));
+    outln!(
+        "machine: {} threads; each scene baked twice in one process, light tree on and off\n",
+        rayon::current_num_threads()
+    );
+    outln!("| scene | point lights | solve s, tree | solve s, per light | ratio | links, tree | links, per light | vertices: mean abs. difference | relative RMS |");
+    outln!("|---|---|---|---|---|---|---|---|---|");
+    let mut rows = Vec::new();
+    for s in scenes {
+        let src = SceneSource::parse(s)?;
+        let run =
+            |edit: Option<fn(&mut scene::Scene)>, name: &str| -> Result<(bake::pipeline::Report, std::path::PathBuf)> {
+                let out = tmp.join(format!("{}-{name}", rows.len()));
+                // Vertex colours everywhere, so that the two bakes compare vertex
+                // by vertex whatever the light-map choice.
+                let opts = pipeline::BakeOptions {
+                    edit,
+                    representation: Some(scene::Representation::Vertex),
+                    ..Default::default()
+                };
+                let (baked, r) = pipeline::bake_with(&src, &opts, &out, None).with_context(|| format!("baking {s}"))?;
+                drop(baked);
+                Ok((r, out.join("baked.glb")))
+            };
+        // Twice each, alternating; the faster of each pair is reported.
+        let (off, off_glb) = run(Some(no_light_clusters), "per-light")?;
+        let (on, on_glb) = run(Some(light_clusters), "tree")?;
+        let (off2, _) = run(Some(no_light_clusters), "per-light-2")?;
+        let (on2, _) = run(Some(light_clusters), "tree-2")?;
+        let faster = |x: bake::pipeline::Report, y: bake::pipeline::Report| {
+            let t = |r: &bake::pipeline::Report| r.solve.as_ref().map_or(f64::INFINITY, |s| s.seconds);
+            if t(&y) < t(&x) {
+                y
+            } else {
+                x
+            }
+        };
+        let (on, off) = (faster(on, on2), faster(off, off2));
+        let (a, b) = (
+            on.solve.as_ref().context("no solve")?,
+            off.solve.as_ref().context("no solve")?,
+        );
+        let c = crate::compare::compare(&on_glb, &off_glb)?;
+        outln!(
+            "| {s} | {} | {:.2} | {:.2} | {:.2} | {} | {} | {:.2}% | {:.2}% |",
+            a.lights,
+            a.seconds,
+            b.seconds,
+            a.seconds / b.seconds.max(1e-9),
+            a.links,
+            b.links,
+            100.0 * c.relative_mean_abs,
+            100.0 * c.relative_rms
+        );
+        rows.push(Row {
+            scene: s.clone(),
+            values: serde_json::json!({
+                "tree": { "solve_seconds": a.seconds, "links": a.links, "rays": a.rays, "iterations": a.iterations },
+                "per_light": { "solve_seconds": b.seconds, "links": b.links, "rays": b.rays, "iterations": b.iterations },
+                "relative_mean_abs": c.relative_mean_abs,
+                "relative_rms": c.relative_rms,
+            }),
+        });
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    Ok(rows)
 }

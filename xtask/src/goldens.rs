@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use crate::render::{Exposure, RenderOptions, Specular};
+use bake::render::{Exposure, RenderOptions, Specular};
 
 /// One golden image.
 #[derive(Clone, Copy, Debug)]
@@ -70,11 +70,11 @@ pub fn golden_path(g: &Golden) -> PathBuf {
 /// Bakes the golden's scene into `work` and renders it on `r` (the bake's
 /// first camera, the bake's own exposure).
 pub fn render_golden(g: &Golden, work: &Path, r: &render_gl11::Renderer) -> Result<image::RgbaImage> {
-    let src = crate::pipeline::SceneSource::File(crate::workspace_root().join(g.scene));
+    let src = bake::pipeline::SceneSource::File(crate::workspace_root().join(g.scene));
     let out = work.join(g.name);
-    crate::pipeline::bake(&src, crate::pipeline::Stage::Output, true, None, &out)
+    bake::pipeline::bake(&src, bake::pipeline::Stage::Output, None, &out)
         .with_context(|| format!("baking {}", g.scene))?;
-    let bake = crate::render::read_bake(&out.join("baked.glb"))?;
+    let bake = bake::render::read_bake(&out.join("baked.glb"))?;
     let opts = RenderOptions {
         width: g.size.0,
         height: g.size.1,
@@ -82,10 +82,10 @@ pub fn render_golden(g: &Golden, work: &Path, r: &render_gl11::Renderer) -> Resu
         specular: g.specular,
         exposure: Exposure::Baked,
         exr: false,
-        lighting: crate::render::LightingChoice::Baked,
+        lighting: bake::render::LightingChoice::Baked,
         environment: None,
     };
-    let written = crate::render::render_bake_with(r, &bake, &out, &opts)?;
+    let written = bake::render::render_bake_with(r, &bake, &out, &opts)?;
     let png = written.first().context("nothing rendered")?;
     Ok(image::open(png)?.into_rgba8())
 }
@@ -109,7 +109,7 @@ pub fn bless() -> Result<Vec<PathBuf>> {
         let path = golden_path(g);
         let mut bytes = Vec::new();
         img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;
-        crate::pipeline::write_atomic(&path, &bytes)?;
+        bake::pipeline::write_atomic(&path, &bytes)?;
         written.push(path);
     }
     let _ = std::fs::remove_dir_all(&work);

@@ -1,5 +1,6 @@
-//! The pipeline behind `cargo xtask`, as a library so that the tests in
-//! `tests/` can run bakes in process. The binary (`main.rs`) is the CLI.
+//! `cargo xtask`: the command line over the `bake` library, with the
+//! benchmarks, studies (trade, truth, presets, patches), goldens and the
+//! viewer's launcher. No stage algorithm lives here (tests/tests/architecture.rs).
 
 /// `println!` that ends the program quietly when stdout is a closed pipe.
 #[macro_export]
@@ -9,44 +10,17 @@ macro_rules! outln {
     };
 }
 
+pub mod bars;
 pub mod bench;
-pub mod cache;
 pub mod compare;
-pub mod exposure;
 pub mod goldens;
-pub mod lightmaps;
 pub mod patches;
-pub mod pipeline;
 pub mod presets;
-pub mod preview;
 pub mod reference;
-pub mod render;
-pub mod solve;
-pub mod stagekeys;
 pub mod trade;
 pub mod truth;
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-
-static STOP: AtomicBool = AtomicBool::new(false);
-
-/// Asks a running solve to stop after its current iteration; the bake then
-/// writes the best solution so far (Ctrl-C does this in `cargo xtask bake`).
-pub fn request_stop() {
-    STOP.store(true, Ordering::SeqCst);
-}
-
-/// Whether a stop was asked for.
-pub fn stop_requested() -> bool {
-    STOP.load(Ordering::SeqCst)
-}
-
-/// Forgets a stop request (before the next bake in the same process).
-pub fn clear_stop() {
-    STOP.store(false, Ordering::SeqCst);
-}
-
 /// The workspace root, so `cargo xtask` works from any folder.
 pub fn workspace_root() -> PathBuf {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");

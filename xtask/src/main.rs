@@ -18,7 +18,8 @@
 //! `cad:TRIANGLES[:SEED]` (e.g. `cad:250k`) for a generated CAD-like scene.
 //! Errors print their whole context chain and exit with status 2.
 
-use xtask::{bench, emit, outln, pipeline, workspace_root};
+use bake::pipeline;
+use xtask::{bench, emit, outln, workspace_root};
 
 use std::path::PathBuf;
 
@@ -122,16 +123,16 @@ enum Command {
         camera: Option<String>,
         /// Specular term.
         #[arg(long, value_enum, default_value = "pixel")]
-        specular: xtask::render::Specular,
+        specular: bake::render::Specular,
         /// Exposure of the PNG.
         #[arg(long, value_enum, default_value = "baked")]
-        exposure: xtask::render::Exposure,
+        exposure: bake::render::Exposure,
         /// Also write linear radiance (W·sr⁻¹·m⁻² per channel) as OpenEXR.
         #[arg(long)]
         exr: bool,
         /// The baked light, or plain local lighting from the scene's lights for comparison.
         #[arg(long, value_enum, default_value = "baked")]
-        lighting: xtask::render::LightingChoice,
+        lighting: bake::render::LightingChoice,
         /// A sphere-map image (mirror ball) applied as decal; its alpha is the coverage.
         #[arg(long)]
         environment: Option<PathBuf>,
@@ -291,12 +292,12 @@ fn run() -> Result<()> {
     // Ctrl-C: the solve stops after its current iteration and the bake
     // writes the best solution so far; a second Ctrl-C quits at once.
     let _ = ctrlc::set_handler(|| {
-        if xtask::stop_requested() {
+        if bake::stop_requested() {
             eprintln!("\ninterrupted again: quitting without writing");
             std::process::exit(130);
         }
         eprintln!("\ninterrupted: finishing this iteration, then writing the solution so far (Ctrl-C again to quit)");
-        xtask::request_stop();
+        bake::request_stop();
     });
     match cli.command {
         Command::Bake {
@@ -320,7 +321,7 @@ fn run() -> Result<()> {
             });
             let opts = pipeline::BakeOptions {
                 until,
-                quiet,
+                progress: xtask::bars::Bars::reporter(quiet),
                 ray_chunk,
                 representation,
                 cache: (!no_cache).then(|| cache.unwrap_or_else(|| out.join("cache"))),
@@ -364,7 +365,7 @@ fn run() -> Result<()> {
         } => {
             // Without an adapter there is nothing to render: say so before
             // any bake is started.
-            let r = xtask::render::renderer_or_explain()?;
+            let r = bake::render::renderer_or_explain()?;
             let cache_dir = (!no_cache).then(|| cache.unwrap_or_else(|| out.join("cache")));
             let mut path = PathBuf::from(&scene);
             // A bake's folder stands for the baked.glb in it.
@@ -382,7 +383,7 @@ fn run() -> Result<()> {
             // A .glb is read as a bake first; anything else (or a .glb that
             // is not a bake) is baked into `out` first.
             let as_bake = if is_glb {
-                Some(xtask::render::read_bake(&path))
+                Some(bake::render::read_bake(&path))
             } else {
                 None
             };
@@ -397,7 +398,7 @@ fn run() -> Result<()> {
                         let (_, report) = pipeline::bake_with(&src, &opts, &out, None)?;
                         print_cache_line(&report);
                         pipeline::write_atomic(&out.join("report.json"), &serde_json::to_vec_pretty(&report)?)?;
-                        xtask::render::read_bake(&out.join("baked.glb"))
+                        bake::render::read_bake(&out.join("baked.glb"))
                     });
                     match (baked, not_a_bake) {
                         (Ok(b), _) => b,
@@ -408,7 +409,7 @@ fn run() -> Result<()> {
                     }
                 }
             };
-            let opts = xtask::render::RenderOptions {
+            let opts = bake::render::RenderOptions {
                 width,
                 height,
                 camera,
@@ -419,12 +420,12 @@ fn run() -> Result<()> {
                 environment,
             };
             let glb_path = if is_glb { path.clone() } else { out.join("baked.glb") };
-            let render_cache = cache_dir.as_ref().map(xtask::cache::Cache::at);
+            let render_cache = cache_dir.as_ref().map(bake::cache::Cache::at);
             let bake_key = std::fs::read(&glb_path)
-                .map(|b| xtask::cache::KeyBuilder::new("bake").bytes("glb", &b).finish())
+                .map(|b| bake::cache::KeyBuilder::new("bake").bytes("glb", &b).finish())
                 .ok();
             let (written, reused) =
-                xtask::render::render_bake_cached(&bake, &out, &opts, render_cache.as_ref().zip(bake_key))?;
+                bake::render::render_bake_cached(&bake, &out, &opts, render_cache.as_ref().zip(bake_key))?;
             if render_cache.is_some() {
                 outln!("renders: {reused} of {} from the cache", written_cameras(&written));
             }
@@ -543,7 +544,7 @@ fn run() -> Result<()> {
             for p in xtask::goldens::bless()? {
                 outln!("blessed {}", p.display());
             }
-            let r = xtask::render::renderer().map_err(|e| anyhow::anyhow!("{e}"))?;
+            let r = bake::render::renderer().map_err(|e| anyhow::anyhow!("{e}"))?;
             outln!("adapter: {}", r.adapter_name());
             Ok(())
         }
@@ -675,7 +676,7 @@ fn print_cache_line(r: &pipeline::Report) {
 fn cache_line(o: &mut String, r: &pipeline::Report) {
     use std::fmt::Write as _;
     if !r.cache.is_empty() {
-        use xtask::cache::Outcome;
+        use bake::cache::Outcome;
         let list = |want: Outcome| {
             r.cache
                 .iter()
@@ -716,7 +717,7 @@ fn print_report(r: &pipeline::Report) {
     let reused = |stage: &str| {
         r.cache
             .iter()
-            .any(|e| e.stage == stage && e.outcome == xtask::cache::Outcome::Reused)
+            .any(|e| e.stage == stage && e.outcome == bake::cache::Outcome::Reused)
     };
     let from_cache = |stage: &str| if reused(stage) { "  (from the cache)" } else { "" };
     if let Some(l) = &r.load {

@@ -296,7 +296,7 @@ fn picture(o: &Output, size: u32, lo: DVec2, span: f64, edges: bool, path: &Path
     }
     let mut png = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
-    crate::pipeline::write_atomic(path, &png)
+    bake::pipeline::write_atomic(path, &png)
 }
 
 /// Runs the study and writes its files under `out`.
@@ -357,7 +357,7 @@ pub fn run(out: &Path, fan: u32) -> Result<Vec<PatchRun>> {
             &out.join(format!("patches-{name}-wire.png")),
         )?;
     }
-    crate::pipeline::write_atomic(
+    bake::pipeline::write_atomic(
         &out.join("patches.json"),
         serde_json::to_string_pretty(&runs)?.as_bytes(),
     )?;

@@ -13,8 +13,8 @@ use anyhow::Result;
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::pipeline::{self, BakeOptions, SceneSource};
 use crate::truth::TruthOptions;
+use bake::pipeline::{self, BakeOptions, SceneSource};
 
 /// One preset's bake of one scene.
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -35,7 +35,7 @@ impl<'a> SceneTracer<'a> {
             let inst = &scene.instances[i];
             let mesh = &scene.meshes[inst.mesh as usize];
             for (t, &m) in mesh.triangles.iter().zip(&mesh.material_ids) {
-                let (_, e) = crate::solve::surface_material(scene, inst, m);
+                let (_, e) = bake::solve::surface_material(scene, inst, m);
                 if e.max_element() > 0.0 {
                     emitters.push(Emitter {
                         corners: t.map(|v| {
@@ -67,7 +67,7 @@ impl<'a> SceneTracer<'a> {
                 .as_dvec3()
         });
         let normal = (w[1] - w[0]).cross(w[2] - w[0]).normalize_or_zero();
-        let (rho, emission) = crate::solve::surface_material(self.scene, inst, mesh.material_ids[triangle as usize]);
+        let (rho, emission) = bake::solve::surface_material(self.scene, inst, mesh.material_ids[triangle as usize]);
         (normal, rho, emission)
     }
 }
@@ -207,7 +207,7 @@ pub fn build(
         seed,
         ..Default::default()
     };
-    let lights = crate::solve::light_inputs(scene);
+    let lights = bake::solve::light_inputs(scene);
     let a = radiosity_at(&points, &lights, &tracer, &settings(1));
     let b = radiosity_at(&points, &lights, &tracer, &settings(2));
     let mean_of = |x: &DVec3| x.element_sum() / 3.0;

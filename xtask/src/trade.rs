@@ -15,7 +15,7 @@ use anyhow::{Context, Result};
 use plotters::prelude::*;
 use serde::Serialize;
 
-use crate::pipeline::{self, SceneSource, Stage};
+use bake::pipeline::{self, SceneSource, Stage};
 
 /// One point of the sweep and what it measured.
 #[derive(Clone, Debug, Serialize, serde::Deserialize)]
@@ -151,7 +151,7 @@ fn solve_once(
     epsilon: f64,
     samples: usize,
     final_gather: usize,
-) -> Result<(Vec<lightbake::BakedMesh>, crate::solve::SolveStats)> {
+) -> Result<(Vec<lightbake::BakedMesh>, bake::solve::SolveStats)> {
     solve_keep(baked, epsilon, samples, final_gather).map(|(m, s, _)| (m, s))
 }
 
@@ -162,17 +162,26 @@ fn solve_keep(
     final_gather: usize,
 ) -> Result<(
     Vec<lightbake::BakedMesh>,
-    crate::solve::SolveStats,
-    crate::solve::Solution,
+    bake::solve::SolveStats,
+    bake::solve::Solution,
 )> {
     baked.scene.settings.solver_epsilon = epsilon;
     baked.scene.settings.solver_samples = samples;
     baked.scene.settings.solver_final_gather_samples = final_gather;
     let rays = baked.rays.as_ref().expect("the ray stage ran");
     let volumes = baked.volumes.as_ref().map(|v| &v.0);
-    let (sol, stats) = crate::solve::solve(&baked.scene, &baked.clusters, rays, volumes, true, None, None)?;
+    let (sol, stats) = bake::solve::solve(
+        &baked.scene,
+        &baked.clusters,
+        rays,
+        volumes,
+        baked.lights.as_ref(),
+        &bake::progress::Silent,
+        None,
+        None,
+    )?;
     Ok((
-        crate::solve::build_scene(&baked.scene, &sol, &baked.clusters).meshes,
+        bake::output::build_scene(&baked.scene, &sol, &baked.clusters).meshes,
         stats,
         sol,
     ))
@@ -190,7 +199,7 @@ pub fn run(scene: &str, o: &TradeOptions, out: &Path) -> Result<Trade> {
         "--monte-carlo-points must be at least 1 (or --monte-carlo-paths 0 for no Monte Carlo reference)"
     );
     let src = SceneSource::parse(scene)?;
-    let (mut baked, _) = pipeline::bake(&src, Stage::Bvh, true, None, &out.join("work"))?;
+    let (mut baked, _) = pipeline::bake(&src, Stage::Bvh, None, &out.join("work"))?;
     let (reference, ref_stats) = solve_once(&mut baked, o.reference_epsilon, 16, o.reference_final_gather)?;
     crate::outln!(
         "fine reference: ε = {:e}, final gather {} rays per link, {:.2} s, {} links",
@@ -505,7 +514,7 @@ fn map_sweep(baked: &mut pipeline::Baked) -> Result<Vec<MapPoint>> {
     let (_, _, sol) = solve_keep(baked, 1e-4, 16, 0)?;
     let scene = &mut baked.scene;
     scene.settings.lightmap_density = None;
-    let base = crate::lightmaps::plan(
+    let base = bake::lightmaps::plan(
         scene,
         &baked.clusters,
         &sol,
@@ -521,7 +530,7 @@ fn map_sweep(baked: &mut pipeline::Baked) -> Result<Vec<MapPoint>> {
     for f in [0.25, 0.5, 1.0, 2.0, 4.0] {
         scene.settings.lightmap_density = Some(base * f);
         let t = std::time::Instant::now();
-        let Some(mut plan) = crate::lightmaps::plan(
+        let Some(mut plan) = bake::lightmaps::plan(
             scene,
             &baked.clusters,
             &sol,
@@ -531,7 +540,7 @@ fn map_sweep(baked: &mut pipeline::Baked) -> Result<Vec<MapPoint>> {
         else {
             break;
         };
-        let built = crate::solve::build_scene_with(scene, &sol, &baked.clusters, Some(&mut plan), None, false);
+        let built = bake::output::build_scene_with(scene, &sol, &baked.clusters, Some(&mut plan), None, false);
         let (maps, tris) = (built.maps, built.map_triangles);
         let seconds = t.elapsed().as_secs_f64();
         let pages = maps.map(|m| m.pages).unwrap_or_default();

@@ -324,9 +324,9 @@ fn measures(pairs: &[(DVec3, DVec3, DVec3)]) -> Measures {
 /// Measures the bake in `out` (its `baked.glb` and `lightmap-N.exr`)
 /// against the reference built from `source` (the scene the bake was made
 /// from: a file, or a generated `cad:` or `room:` scene).
-pub fn run(out: &Path, source: &crate::pipeline::SceneSource, opts: &TruthOptions) -> Result<TruthReport> {
+pub fn run(out: &Path, source: &bake::pipeline::SceneSource, opts: &TruthOptions) -> Result<TruthReport> {
     let glb = out.join("baked.glb");
-    let bake = crate::render::read_bake(&glb)?;
+    let bake = bake::render::read_bake(&glb)?;
     let pages: Vec<Option<Page>> = (0..bake.light_maps.len())
         .map(|i| {
             let path = out.join(format!("lightmap-{i}.exr"));
@@ -338,8 +338,8 @@ pub fn run(out: &Path, source: &crate::pipeline::SceneSource, opts: &TruthOption
             })
         })
         .collect();
-    let (scene, _) =
-        crate::pipeline::load(source, true).with_context(|| format!("loading {} for the reference", source.name()))?;
+    let (scene, _) = bake::pipeline::load(source, &bake::progress::Silent)
+        .with_context(|| format!("loading {} for the reference", source.name()))?;
     let reference = reference::Reference::new(&scene);
     let pts = viewer_points(&bake, &pages, opts.points, opts.seed)?;
     let t = std::time::Instant::now();

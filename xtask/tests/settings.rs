@@ -91,7 +91,7 @@ fn a_bad_setting_exits_2_naming_it_and_leaves_the_output_folder_alone() {
 /// error at once (a `cad:1e12` once ran until memory ran out).
 #[test]
 fn generated_scene_sizes_are_checked() {
-    use xtask::pipeline::SceneSource;
+    use bake::pipeline::SceneSource;
     for arg in [
         "cad:0",
         "room:0",

@@ -2,7 +2,7 @@
 //! §5.2.5–5.2.6).
 //!
 //! - [`rasterize`]: every texel whose square touches a triangle of a chart
-//!   is covered (conservative, `atlas::conservative_texels`); its value is
+//!   is covered (conservative, `texels::conservative_texels`, the rasterizer the atlas packer uses); its value is
 //!   the triangle's linear interpolation at the point of the chart nearest
 //!   the texel centre, so texels half outside a chart hold the value at its
 //!   border rather than an extrapolation past it.
@@ -109,7 +109,7 @@ pub fn rasterize(pages: &[(u32, u32)], triangles: &[MapTriangle]) -> Vec<LightMa
         let (w, h) = (map.width, map.height);
         let t = tri.uv.map(|uv| texel_point(uv, w, h));
         let d = &mut dist[tri.page as usize];
-        atlas::conservative_texels(t, w, h, |x, y| {
+        texels::conservative_texels(t, w, h, |x, y| {
             let i = (y * w + x) as usize;
             let centre = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
             let (l, dd) = nearest_barycentric(t, centre);

@@ -14,6 +14,7 @@
 //! | `solver_epsilon` | float | 1e-9 to 1 | 1e-4 | final refinement threshold: a link is refined while the power it carries exceeds this fraction of the power the scene emits |
 //! | `solver_schedule` | `"interleaved"` or `"scheduled"` | | interleaved | refine every iteration while lowering ε, or converge fully at each ε before lowering it |
 //! | `solver_volume_clusters` | bool | | true | start from the volume-cluster root's self-link (false: one initial link per pair of surfaces, quadratic; for comparison) |
+//! | `solver_light_clusters` | bool | | false | link point lights as a tree of clusters, opened towards single lights only where a cluster may bring more than ε (`cargo xtask bench lights` measures it; false: one link per light per surface) |
 //! | `solver_final_gather_samples` | integer | 0 to 1024 | 0 | rays per link for a final gather at every output vertex after the solve (0: off; 4 is a good start, costs vertices × links reaching them × samples rays) |
 //! | `solver_memory_budget_mib` | integer | 16 to 16777216 | 16384 | refinement stops (and the report says so) once the solver's elements and links would take more |
 //! | `solver_patches` | `"bsp"`, `"regular"` or `"off"` | | bsp | refinement below the input triangles at shadow boundaries and near lights: BSP cuts across each patch's minimum-area rectangle, quadtree midpoints (for comparison), or none |
@@ -63,6 +64,8 @@ pub struct BakeSettings {
     pub solver_schedule: SolverSchedule,
     /// Volume clusters as link end points above the surfaces.
     pub solver_volume_clusters: bool,
+    /// Point lights as a tree of clusters.
+    pub solver_light_clusters: bool,
     /// Rays per link of the final gather at the vertices; 0 turns it off.
     pub solver_final_gather_samples: usize,
     /// The solver's memory budget, MiB.
@@ -139,6 +142,7 @@ impl Default for BakeSettings {
             solver_epsilon: 1e-4,
             solver_schedule: SolverSchedule::Interleaved,
             solver_volume_clusters: true,
+            solver_light_clusters: false,
             solver_final_gather_samples: 0,
             solver_memory_budget_mib: 16 << 10,
             solver_patches: PatchRefinement::Bsp,

@@ -7,7 +7,7 @@
 //! [`ViewReport`] once it closes.
 //!
 //! ```no_run
-//! let scene = xtask::pipeline::SceneSource::parse("fixtures/cornell-box/scene.toml").unwrap();
+//! let scene = bake::pipeline::SceneSource::parse("fixtures/cornell-box/scene.toml").unwrap();
 //! let report = viewer::run(viewer::ViewOptions {
 //!     scene,
 //!     out: "out".into(),
@@ -49,7 +49,7 @@ use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
-use xtask::pipeline::{SceneSource, Stage, Update};
+use bake::pipeline::{SceneSource, Stage, Update};
 
 /// What the viewer opens.
 #[derive(Clone, Debug)]
@@ -337,7 +337,7 @@ impl App {
                 Msg::Done(r) => {
                     // The bake's own output: light maps where it made them.
                     if r.is_ok() {
-                        if let Ok(baked) = xtask::render::read_bake(&self.opts.out.join("baked.glb")) {
+                        if let Ok(baked) = bake::render::read_bake(&self.opts.out.join("baked.glb")) {
                             if !baked.light_maps.is_empty() {
                                 self.mapped_scene = Some(baked.clone());
                                 self.light_maps = true;
@@ -668,7 +668,7 @@ fn save_readback(gpu: &Gpu, buffer: &wgpu::Buffer, row: u32, path: &std::path::P
     buffer.unmap();
     let mut bytes = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;
-    xtask::pipeline::write_atomic(path, &bytes)
+    bake::pipeline::write_atomic(path, &bytes)
 }
 
 impl ApplicationHandler for App {
@@ -774,9 +774,9 @@ pub fn run(opts: ViewOptions) -> Result<ViewReport> {
         let observer = move |u: Update| {
             let _ = tx_updates.lock().map(|t| t.send(Msg::Update(u)));
         };
-        let r = xtask::pipeline::bake_observed(&src, Stage::Output, true, None, &out, Some(&observer), None);
+        let r = bake::pipeline::bake_observed(&src, Stage::Output, None, &out, Some(&observer), None);
         let r = r.and_then(|(_, report)| {
-            xtask::pipeline::write_atomic(&out.join("report.json"), &serde_json::to_vec_pretty(&report)?)
+            bake::pipeline::write_atomic(&out.join("report.json"), &serde_json::to_vec_pretty(&report)?)
         });
         let _ = tx.send(Msg::Done(r.map_err(|e| format!("{e:#}"))));
     });

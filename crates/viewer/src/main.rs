@@ -41,8 +41,10 @@ fn main() {
 fn run() -> Result<()> {
     let args = Args::parse();
     let scene = match args.scene {
-        Some(s) => xtask::pipeline::SceneSource::parse(&s)?,
-        None => xtask::pipeline::SceneSource::File(xtask::workspace_root().join("fixtures/cornell-box/scene.toml")),
+        Some(s) => bake::pipeline::SceneSource::parse(&s)?,
+        None => bake::pipeline::SceneSource::File(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/cornell-box/scene.toml"),
+        ),
     };
     let report = viewer::run(viewer::ViewOptions {
         scene,

@@ -146,7 +146,7 @@ impl Solver<'_> {
         }
         for l in &self.light_links {
             if matches!(
-                self.lights[l.light as usize],
+                self.light_nodes[l.light as usize].input,
                 LightInput::Point { .. } | LightInput::Spot { .. }
             ) {
                 let r = &self.elements[l.rcv as usize];

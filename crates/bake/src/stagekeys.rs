@@ -38,14 +38,7 @@ pub fn mesh_key(mesh: &scene::Mesh, settings: &scene::BakeSettings) -> Key {
         .f32s("positions", mesh.positions.iter().flat_map(|p| p.to_array()))
         .u32s("triangles", mesh.triangles.iter().flatten().copied())
         .u32s("material ids", mesh.material_ids.iter().copied())
-        .debug(
-            "weights",
-            &(
-                settings.cluster_compactness,
-                settings.cluster_orientation,
-                settings.cluster_balance,
-            ),
-        )
+        .debug("weights", &crate::pipeline::cluster_params(settings))
         .finish()
 }
 
@@ -67,19 +60,14 @@ pub fn stage_keys(scene: &Scene, force: Option<scene::Representation>) -> StageK
     for m in &scene.materials {
         s.debug("material", &(m.diffuse, m.emission));
     }
-    s.debug("lights", &scene.lights).debug("sky", &scene.sky).debug(
+    // The lights and settings as the solver receives them (the sky is one
+    // of its lights), so that nothing it reads is left out.
+    s.debug("lights", &crate::solve::light_inputs(scene)).debug(
         "solver",
         &(
+            crate::solve::solver_settings(scene),
             st.ray_chunk_triangles,
-            st.solver_samples,
-            st.solver_epsilon,
-            st.solver_schedule,
-            st.solver_volume_clusters,
             st.solver_final_gather_samples,
-            st.solver_memory_budget_mib,
-            st.solver_patches,
-            st.solver_patch_snap,
-            st.solver_patch_max_depth,
         ),
     );
     let solve = s.finish();

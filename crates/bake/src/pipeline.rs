@@ -6,14 +6,16 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use facecluster::{ClusterParams, FaceClusters};
-use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use scene::Scene;
+
+use crate::progress::{task, Progress};
 use serde::Serialize;
 use volbvh::{Aabb, MeshRef, RayScene, VolumeHierarchy};
 
 /// Where a bake stops.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, clap::ValueEnum, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Stage {
     /// Stage 1: read and validate the scene.
@@ -174,7 +176,8 @@ pub struct BvhStats {
     pub volume_nodes: usize,
     /// Depth of the volume hierarchy.
     pub volume_depth: usize,
-    /// Items in the light hierarchy (emitting surfaces, point and spot lights).
+    /// Items in the light hierarchy: the point lights, which the solver
+    /// clusters.
     pub light_items: usize,
     /// Light-hierarchy nodes.
     pub light_nodes: usize,
@@ -219,7 +222,7 @@ pub struct Report {
     /// Stages 3–4.
     pub solve: Option<crate::solve::SolveStats>,
     /// Stage 5.
-    pub output: Option<crate::solve::OutputStats>,
+    pub output: Option<crate::output::OutputStats>,
     /// Peak resident memory after each stage, bytes: shows which stage set the peak.
     pub stage_peak_bytes: Vec<(Stage, u64)>,
     /// Peak resident memory of the process, bytes (Linux `VmHWM`).
@@ -257,27 +260,16 @@ pub struct SurfaceRef {
     pub surface: u32,
 }
 
-pub(crate) fn spinner(msg: &str, quiet: bool) -> ProgressBar {
-    if quiet {
-        return ProgressBar::hidden();
-    }
-    let pb = ProgressBar::new_spinner();
-    pb.set_style(ProgressStyle::with_template("{spinner} {msg} {elapsed}").unwrap());
-    pb.set_message(msg.to_string());
-    pb.enable_steady_tick(std::time::Duration::from_millis(120));
-    pb
-}
-
 /// Stage 1.
-pub fn load(src: &SceneSource, quiet: bool) -> Result<(Scene, LoadStats)> {
+pub fn load(src: &SceneSource, progress: &dyn Progress) -> Result<(Scene, LoadStats)> {
     let t = Instant::now();
-    let pb = spinner("loading", quiet);
+    let pb = task(progress, "loading", None, "");
     let scene = match src {
         SceneSource::File(p) => scene::load(p).context("stage 1 (load) failed")?,
         SceneSource::Cad(params) => scene::validate(scene::generate::cad_scene(params), &src.name())?,
         SceneSource::Room(params) => scene::validate(scene::generate::room_scene(params), &src.name())?,
     };
-    pb.finish_and_clear();
+    drop(pb);
     let stats = LoadStats {
         scene: src.name(),
         meshes: scene.meshes.len(),
@@ -296,8 +288,19 @@ pub fn load(src: &SceneSource, quiet: bool) -> Result<(Scene, LoadStats)> {
 
 /// Stage 2a: one face-cluster hierarchy set per unique mesh that some
 /// included instance uses (meshes nobody places are not clustered).
-pub fn cluster(scene: &Scene, quiet: bool) -> Result<(Vec<FaceClusters>, ClusterStats)> {
-    cluster_cached(scene, quiet, &crate::cache::Cache::off(), None).map(|(c, s, _)| (c, s))
+pub fn cluster(scene: &Scene, progress: &dyn Progress) -> Result<(Vec<FaceClusters>, ClusterStats)> {
+    cluster_cached(scene, progress, &crate::cache::Cache::off(), None).map(|(c, s, _)| (c, s))
+}
+
+/// The clustering weights for `settings`: the one place where the scene
+/// file's weights become [`ClusterParams`], hashed as they are into each
+/// mesh's cache key ([`crate::stagekeys::mesh_key`]).
+pub fn cluster_params(settings: &scene::BakeSettings) -> ClusterParams {
+    ClusterParams {
+        compactness: settings.cluster_compactness,
+        orientation: settings.cluster_orientation,
+        balance: settings.cluster_balance,
+    }
 }
 
 /// [`cluster`], each mesh's hierarchies read from `cache` under its key in
@@ -305,16 +308,12 @@ pub fn cluster(scene: &Scene, quiet: bool) -> Result<(Vec<FaceClusters>, Cluster
 /// clustered, of which reused).
 pub fn cluster_cached(
     scene: &Scene,
-    quiet: bool,
+    progress: &dyn Progress,
     cache: &crate::cache::Cache,
     mesh_keys: Option<&[crate::cache::Key]>,
 ) -> Result<(Vec<FaceClusters>, ClusterStats, (usize, usize))> {
     let t = Instant::now();
-    let params = ClusterParams {
-        compactness: scene.settings.cluster_compactness,
-        orientation: scene.settings.cluster_orientation,
-        balance: scene.settings.cluster_balance,
-    };
+    let params = cluster_params(&scene.settings);
     let mut used = vec![false; scene.meshes.len()];
     for inst in scene.instances.iter().filter(|i| !i.overrides.exclude) {
         used[inst.mesh as usize] = true;
@@ -326,16 +325,7 @@ pub fn cluster_cached(
         .filter(|(_, u)| **u)
         .map(|(m, _)| m.triangles.len() as u64)
         .sum();
-    let pb = if quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(total)
-    };
-    pb.set_style(
-        ProgressStyle::with_template("clustering [{bar:40}] {human_pos}/{human_len} triangles, ETA {eta}")
-            .unwrap()
-            .progress_chars("=> "),
-    );
+    let pb = task(progress, "clustering", Some(total), "triangles");
     let built: Vec<(FaceClusters, bool)> = scene
         .meshes
         .par_iter()
@@ -348,7 +338,7 @@ pub fn cluster_cached(
             let key = mesh_keys.map(|k| k[m]);
             if let Some(k) = &key {
                 if let crate::cache::Lookup::Hit(fc) = cache.load::<FaceClusters>("cluster", k) {
-                    pb.inc(mesh.triangles.len() as u64);
+                    progress.advance(mesh.triangles.len() as u64);
                     return Ok((fc, true));
                 }
             }
@@ -356,14 +346,14 @@ pub fn cluster_cached(
                 .with_context(|| format!("clustering mesh '{}'", mesh.name))?;
             if let Some(k) = &key {
                 if let Some(w) = cache.store("cluster", k, &fc) {
-                    eprintln!("warning: {w}");
+                    progress.warning(&w);
                 }
             }
-            pb.inc(mesh.triangles.len() as u64);
+            progress.advance(mesh.triangles.len() as u64);
             Ok((fc, false))
         })
         .collect::<Result<_>>()?;
-    pb.finish_and_clear();
+    drop(pb);
     let reuse = (
         used.iter().filter(|u| **u).count(),
         built.iter().filter(|b| b.1).count(),
@@ -399,9 +389,9 @@ fn surface_world_box(scene: &Scene, clusters: &[FaceClusters], s: SurfaceRef) ->
 
 /// Stage 2b, first half: every included instance's triangles in the
 /// ray-casting BVH.
-pub fn rays(scene: &Scene, quiet: bool) -> (RayScene, RayStats) {
+pub fn rays(scene: &Scene, progress: &dyn Progress) -> (RayScene, RayStats) {
     let t = Instant::now();
-    let pb = spinner("ray-casting BVH", quiet);
+    let pb = task(progress, "ray-casting BVH", None, "");
     let meshes: Vec<MeshRef> = scene
         .meshes
         .iter()
@@ -417,7 +407,7 @@ pub fn rays(scene: &Scene, quiet: bool) -> (RayScene, RayStats) {
         .map(|i| (i.mesh, i.world_from_object))
         .collect();
     let rays = RayScene::build_chunked(&meshes, &placed, scene.settings.ray_chunk_triangles);
-    pb.finish_and_clear();
+    drop(pb);
     let stats = RayStats {
         triangles: rays.triangle_count(),
         chunks: rays.chunk_count(),
@@ -428,14 +418,22 @@ pub fn rays(scene: &Scene, quiet: bool) -> (RayScene, RayStats) {
     (rays, stats)
 }
 
+/// The indices in `scene.lights` of the point lights, in order: the items
+/// of the light hierarchy.
+pub fn point_lights(scene: &Scene) -> Vec<u32> {
+    (0..scene.lights.len() as u32)
+        .filter(|&i| matches!(scene.lights[i as usize], scene::Light::Point { .. }))
+        .collect()
+}
+
 /// Stage 2b, second half: the volume hierarchy over all surfaces and the
 /// light hierarchy over the emitters and positional lights.
 pub fn bvh(
     scene: &Scene,
     clusters: &[FaceClusters],
-    quiet: bool,
+    progress: &dyn Progress,
 ) -> ((VolumeHierarchy, Vec<SurfaceRef>), VolumeHierarchy, BvhStats) {
-    bvh_with(scene, clusters, quiet, None)
+    bvh_with(scene, clusters, progress, None)
 }
 
 /// [`bvh`] with the volume hierarchy given (from the cache): only the
@@ -443,11 +441,11 @@ pub fn bvh(
 pub fn bvh_with(
     scene: &Scene,
     clusters: &[FaceClusters],
-    quiet: bool,
+    progress: &dyn Progress,
     cached: Option<(VolumeHierarchy, Vec<SurfaceRef>)>,
 ) -> ((VolumeHierarchy, Vec<SurfaceRef>), VolumeHierarchy, BvhStats) {
     let t = Instant::now();
-    let pb = spinner("volume clusters", quiet);
+    let pb = task(progress, "volume clusters", None, "");
     let mut refs = Vec::new();
     for (i, inst) in scene.instances.iter().enumerate() {
         if inst.overrides.exclude {
@@ -464,26 +462,23 @@ pub fn bvh_with(
         .par_iter()
         .map(|&r| surface_world_box(scene, clusters, r))
         .collect();
-    let emissive = |r: &SurfaceRef| {
-        let inst = &scene.instances[r.instance as usize];
-        let m = clusters[inst.mesh as usize].surfaces[r.surface as usize].material;
-        scene.materials.get(m as usize).is_some_and(|m| m.is_emissive())
-    };
-    let mut light_boxes: Vec<Aabb> = refs
+    // The light hierarchy is over the point lights, which the solver
+    // clusters (its leaves, in order, are `point_lights(scene)`); emitting
+    // surfaces are surfaces of the volume hierarchy, and spot and distant
+    // lights are linked one by one.
+    let light_boxes: Vec<Aabb> = point_lights(scene)
         .iter()
-        .zip(&boxes)
-        .filter(|(r, _)| emissive(r))
-        .map(|(_, b)| *b)
+        .map(|&i| match scene.lights[i as usize] {
+            scene::Light::Point { position, .. } => Aabb::from_points([position]),
+            _ => unreachable!("point lights only"),
+        })
         .collect();
-    let mut distant = usize::from(scene.sky.is_some());
-    for l in &scene.lights {
-        match l {
-            scene::Light::Point { position, .. } | scene::Light::Spot { position, .. } => {
-                light_boxes.push(Aabb::from_points([*position]))
-            }
-            scene::Light::Directional { .. } => distant += 1,
-        }
-    }
+    let distant = usize::from(scene.sky.is_some())
+        + scene
+            .lights
+            .iter()
+            .filter(|l| matches!(l, scene::Light::Directional { .. }))
+            .count();
     let cached = cached.filter(|(v, r)| *r == refs && v.items.len() == boxes.len());
     let (volumes, lights) = match cached {
         Some((v, _)) => (v, VolumeHierarchy::build(&light_boxes)),
@@ -492,7 +487,7 @@ pub fn bvh_with(
             || VolumeHierarchy::build(&light_boxes),
         ),
     };
-    pb.finish_and_clear();
+    drop(pb);
     let vbytes =
         |v: &VolumeHierarchy| v.nodes.capacity() * std::mem::size_of::<volbvh::VolumeNode>() + v.items.capacity() * 24;
     let stats = BvhStats {
@@ -550,26 +545,19 @@ pub fn remove_stale_temporaries(out: &Path) {
 }
 
 /// Runs the stages up to `until` and returns what they built plus the report.
-pub fn bake(
-    src: &SceneSource,
-    until: Stage,
-    quiet: bool,
-    ray_chunk: Option<usize>,
-    out: &Path,
-) -> Result<(Baked, Report)> {
-    bake_observed(src, until, quiet, ray_chunk, out, None, None)
+pub fn bake(src: &SceneSource, until: Stage, ray_chunk: Option<usize>, out: &Path) -> Result<(Baked, Report)> {
+    bake_observed(src, until, ray_chunk, out, None, None)
 }
 
 /// [`bake`] with every object's representation forced (`--representation`).
 pub fn bake_with_representation(
     src: &SceneSource,
     until: Stage,
-    quiet: bool,
     ray_chunk: Option<usize>,
     out: &Path,
     representation: Option<scene::Representation>,
 ) -> Result<(Baked, Report)> {
-    bake_observed(src, until, quiet, ray_chunk, out, None, representation)
+    bake_observed(src, until, ray_chunk, out, None, representation)
 }
 
 /// What a running bake tells an observer (the live viewer).
@@ -595,7 +583,6 @@ pub type Observer = dyn Fn(Update) + Sync;
 pub fn bake_observed(
     src: &SceneSource,
     until: Stage,
-    quiet: bool,
     ray_chunk: Option<usize>,
     out: &Path,
     observer: Option<&Observer>,
@@ -603,7 +590,7 @@ pub fn bake_observed(
 ) -> Result<(Baked, Report)> {
     let opts = BakeOptions {
         until,
-        quiet,
+        progress: Default::default(),
         ray_chunk,
         representation,
         cache: None,
@@ -619,8 +606,8 @@ pub fn bake_observed(
 pub struct BakeOptions {
     /// Last stage.
     pub until: Stage,
-    /// No progress bars.
-    pub quiet: bool,
+    /// Where progress and warnings go (default: nowhere, warnings to stderr).
+    pub progress: crate::progress::Reporter,
     /// Override of `ray_chunk_triangles`.
     pub ray_chunk: Option<usize>,
     /// `--representation`.
@@ -641,7 +628,7 @@ impl Default for BakeOptions {
     fn default() -> Self {
         BakeOptions {
             until: Stage::Output,
-            quiet: true,
+            progress: Default::default(),
             ray_chunk: None,
             representation: None,
             cache: None,
@@ -670,7 +657,8 @@ pub fn bake_with(
         threads: rayon::current_num_threads(),
         ..Default::default()
     };
-    let (until, quiet) = (opts.until, opts.quiet);
+    let until = opts.until;
+    let progress: &dyn Progress = &*opts.progress;
     let tell = |u: Update| {
         if let Some(o) = observer {
             o(u)
@@ -679,7 +667,7 @@ pub fn bake_with(
     let t = Instant::now();
     // The scene and every setting are read and checked before anything in
     // the output folder is touched: a bad value leaves it as it was.
-    let (mut scene, load_stats) = load(src, quiet)?;
+    let (mut scene, load_stats) = load(src, progress)?;
     if let Some(c) = opts.ray_chunk {
         scene::check_value("ray_chunk_triangles", c as f64).context("--ray-chunk")?;
         scene.settings.ray_chunk_triangles = c;
@@ -697,15 +685,15 @@ pub fn bake_with(
         // A cache folder that cannot be made (a file in its place, no
         // permission) turns caching off for this bake, with one warning.
         Some(d) if d.exists() && !d.is_dir() => {
-            eprintln!(
-                "warning: cache {}: a file, not a folder; baking without a cache",
+            progress.warning(&format!(
+                "cache {}: a file, not a folder; baking without a cache",
                 d.display()
-            );
+            ));
             Cache::off()
         }
         Some(d) => match std::fs::create_dir_all(d) {
             Err(e) => {
-                eprintln!("warning: cache {}: {e}; baking without a cache", d.display());
+                progress.warning(&format!("cache {}: {e}; baking without a cache", d.display()));
                 Cache::off()
             }
             Ok(()) => {
@@ -744,14 +732,14 @@ pub fn bake_with(
     };
     if until >= Stage::Rays {
         if cached_solve.is_none() {
-            let (rays, stats) = rays(&baked.scene, quiet);
+            let (rays, stats) = rays(&baked.scene, progress);
             baked.rays = Some(rays);
             report.rays = Some(stats);
             if caching {
-                push_event(&mut report, &cache, "rays", Outcome::Computed, 1, 0);
+                push_event(&mut report, &cache, "rays", Outcome::Computed, 1, 0, progress);
             }
         } else {
-            push_event(&mut report, &cache, "rays", Outcome::Skipped, 0, 0);
+            push_event(&mut report, &cache, "rays", Outcome::Skipped, 0, 0, progress);
         }
         report.stages.push(Stage::Rays);
         tell(Update::Stage(Stage::Rays));
@@ -759,14 +747,14 @@ pub fn bake_with(
     }
     if until >= Stage::Cluster {
         let mesh_keys = keys.as_ref().map(|k| k.meshes.as_slice());
-        let (clusters, stats, reuse) = cluster_cached(&baked.scene, quiet, &cache, mesh_keys)?;
+        let (clusters, stats, reuse) = cluster_cached(&baked.scene, progress, &cache, mesh_keys)?;
         baked.clusters = clusters;
         if caching {
             let outcome = match reuse {
                 (n, r) if r == n && n > 0 => Outcome::Reused,
                 _ => Outcome::Computed,
             };
-            push_event(&mut report, &cache, "cluster", outcome, reuse.0, reuse.1);
+            push_event(&mut report, &cache, "cluster", outcome, reuse.0, reuse.1, progress);
         }
         report.stages.push(Stage::Cluster);
         tell(Update::Stage(Stage::Cluster));
@@ -785,22 +773,30 @@ pub fn bake_with(
                 }
             });
             let reused = cached.is_some();
-            let (volumes, lights, mut stats) = bvh_with(&baked.scene, &baked.clusters, quiet, cached);
+            let (volumes, lights, mut stats) = bvh_with(&baked.scene, &baked.clusters, progress, cached);
             if let (Some(k), false) = (&keys, reused) {
                 if let Some(w) = cache.store("volumes", &k.volumes, &volumes) {
-                    eprintln!("warning: {w}");
+                    progress.warning(&w);
                 }
             }
             stats.seconds = t.elapsed().as_secs_f64();
             if caching {
                 let outcome = if reused { Outcome::Reused } else { Outcome::Computed };
-                push_event(&mut report, &cache, "volumes", outcome, 1, usize::from(reused));
+                push_event(
+                    &mut report,
+                    &cache,
+                    "volumes",
+                    outcome,
+                    1,
+                    usize::from(reused),
+                    progress,
+                );
             }
             baked.volumes = Some(volumes);
             baked.lights = Some(lights);
             report.bvh = Some(stats);
         } else {
-            push_event(&mut report, &cache, "volumes", Outcome::Skipped, 0, 0);
+            push_event(&mut report, &cache, "volumes", Outcome::Skipped, 0, 0, progress);
         }
         report.stages.push(Stage::Bvh);
         tell(Update::Stage(Stage::Bvh));
@@ -809,7 +805,7 @@ pub fn bake_with(
     if until >= Stage::Solve {
         let (solution, stats) = match cached_solve {
             Some(c) => {
-                push_event(&mut report, &cache, "solve", Outcome::Reused, 1, 1);
+                push_event(&mut report, &cache, "solve", Outcome::Reused, 1, 1, progress);
                 c.into_parts()
             }
             None => {
@@ -821,7 +817,8 @@ pub fn bake_with(
                     &baked.clusters,
                     rays,
                     volumes,
-                    quiet,
+                    baked.lights.as_ref(),
+                    progress,
                     previews.as_deref(),
                     observer,
                 )?;
@@ -830,7 +827,7 @@ pub fn bake_with(
                 if let (Some(k), false) = (&keys, stats.interrupted) {
                     let c = crate::solve::CachedSolve::new(&solution, &stats);
                     if let Some(w) = cache.store("solve", &k.solve, &c) {
-                        eprintln!("warning: {w}");
+                        progress.warning(&w);
                     }
                 }
                 if caching {
@@ -857,16 +854,7 @@ pub fn bake_with(
         report.stage_peak_bytes.push((Stage::Solve, peak_memory().unwrap_or(0)));
         report.solve = Some(stats);
         if until >= Stage::Output {
-            let bar = if quiet {
-                ProgressBar::hidden()
-            } else {
-                ProgressBar::new(0)
-            };
-            bar.set_style(
-                ProgressStyle::with_template("charts [{bar:40}] {pos}/{len} surfaces, ETA {eta}")
-                    .unwrap()
-                    .progress_chars("=> "),
-            );
+            let bar = task(progress, "charts", Some(0), "surfaces");
             let chart_cache = keys.as_ref().map(|k| (&cache, k.meshes.as_slice()));
             let mut plan = crate::lightmaps::plan_with_progress(
                 &baked.scene,
@@ -874,14 +862,14 @@ pub fn bake_with(
                 &solution,
                 opts.representation,
                 chart_cache,
-                &bar,
+                progress,
             )?;
-            bar.finish_and_clear();
-            let pb = spinner("output: light maps, baked.glb, preview", quiet);
+            drop(bar);
+            let pb = task(progress, "output: light maps, baked.glb, preview", None, "");
             if let (Some(p), true) = (&plan, caching) {
                 let (n, r) = p.chart_reuse;
                 let outcome = if r == n { Outcome::Reused } else { Outcome::Computed };
-                push_event(&mut report, &cache, "charts", outcome, n, r);
+                push_event(&mut report, &cache, "charts", outcome, n, r, progress);
             }
             let cached_maps = match (&keys, &plan) {
                 (Some(k), Some(_)) => match cache.load::<crate::solve::CachedMaps>("lightmaps", &k.light_maps) {
@@ -891,7 +879,7 @@ pub fn bake_with(
                 _ => None,
             };
             let maps_reused = cached_maps.is_some();
-            let (stats, maps) = crate::solve::write_output(
+            let (stats, maps) = crate::output::write_output(
                 &baked.scene,
                 &baked.clusters,
                 &solution,
@@ -901,7 +889,7 @@ pub fn bake_with(
             )?;
             if let (Some(k), Some(m), false) = (&keys, &maps, maps_reused) {
                 if let Some(w) = cache.store("lightmaps", &k.light_maps, m) {
-                    eprintln!("warning: {w}");
+                    progress.warning(&w);
                 }
             }
             if caching && plan.is_some() {
@@ -910,11 +898,19 @@ pub fn bake_with(
                 } else {
                     Outcome::Computed
                 };
-                push_event(&mut report, &cache, "lightmaps", outcome, 1, usize::from(maps_reused));
+                push_event(
+                    &mut report,
+                    &cache,
+                    "lightmaps",
+                    outcome,
+                    1,
+                    usize::from(maps_reused),
+                    progress,
+                );
             }
-            pb.finish_and_clear();
+            drop(pb);
             if caching {
-                push_event(&mut report, &cache, "output", Outcome::Computed, 1, 0);
+                push_event(&mut report, &cache, "output", Outcome::Computed, 1, 0, progress);
             }
             report.stages.push(Stage::Output);
             tell(Update::Stage(Stage::Output));
@@ -923,12 +919,12 @@ pub fn bake_with(
     }
     if caching {
         let (removed, freed) = cache.prune(opts.cache_max_bytes);
-        if removed > 0 && !quiet {
-            eprintln!(
+        if removed > 0 {
+            progress.info(&format!(
                 "cache: removed {removed} least recently used entries ({:.1} MiB) to stay under {:.0} MiB",
                 freed as f64 / 1048576.0,
                 opts.cache_max_bytes as f64 / 1048576.0
-            );
+            ));
         }
     }
     report.total_seconds = t.elapsed().as_secs_f64();
@@ -947,6 +943,7 @@ fn push_event(
     outcome: crate::cache::Outcome,
     items: usize,
     reused: usize,
+    progress: &dyn Progress,
 ) {
     use crate::cache::Outcome;
     let problems = cache.take_problems();
@@ -955,7 +952,7 @@ fn push_event(
         o => o,
     };
     for p in &problems {
-        eprintln!("warning: cache: {p}");
+        progress.warning(&format!("cache: {p}"));
     }
     report.cache.push(crate::cache::CacheEvent {
         stage: stage.to_string(),

@@ -11,7 +11,8 @@ use lightbake::{BakedCamera, BakedScene};
 use render_gl11::{Output, RenderError, Renderer, SpecularMode, View};
 
 /// How display colours are exposed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Exposure {
     /// The bake's own tone mapping (`COLOR_0`, the GL 1.1 combination as is).
     #[default]
@@ -22,7 +23,8 @@ pub enum Exposure {
 }
 
 /// The specular term, as a command-line choice.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Specular {
     /// None.
     Off,
@@ -44,7 +46,8 @@ impl From<Specular> for SpecularMode {
 }
 
 /// The light shown, as a command-line choice.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum LightingChoice {
     /// The bake (the GL 1.1 combination).
     #[default]

@@ -1,7 +1,7 @@
 //! The representation choice and the atlas stage (thesis §5.3): which
 //! surfaces get light maps, their charts (from each surface's face-cluster
 //! hierarchy, shared by the instances of a mesh) and the packed atlas.
-//! Rasterizing the maps happens with the output (`solve::build_scene`),
+//! Rasterizing the maps happens with the output (`output::build_scene`),
 //! where the vertex radiosity is known.
 
 use std::collections::HashMap;
@@ -97,14 +97,7 @@ pub fn plan(
     force: Option<Representation>,
     chart_cache: Option<ChartCache>,
 ) -> Result<Option<LightMapPlan>> {
-    plan_with_progress(
-        scene,
-        clusters,
-        sol,
-        force,
-        chart_cache,
-        &indicatif::ProgressBar::hidden(),
-    )
+    plan_with_progress(scene, clusters, sol, force, chart_cache, &crate::progress::Silent)
 }
 
 /// [`plan`], counting the charted mesh surfaces on `progress`.
@@ -114,7 +107,7 @@ pub fn plan_with_progress(
     sol: &Solution,
     force: Option<Representation>,
     chart_cache: Option<ChartCache>,
-    progress: &indicatif::ProgressBar,
+    progress: &dyn crate::progress::Progress,
 ) -> Result<Option<LightMapPlan>> {
     let st = &scene.settings;
     let global = force.unwrap_or(st.representation);
@@ -209,7 +202,7 @@ pub fn plan_with_progress(
         }
     }
     use rayon::prelude::*;
-    progress.set_length(keys.len() as u64);
+    progress.set_total(keys.len() as u64);
     let charted: Vec<(Vec<atlas::Chart>, bool)> = keys
         .par_iter()
         .map(|&(m, surf)| {
@@ -230,7 +223,7 @@ pub fn plan_with_progress(
             }
             let c = segment();
             if let Some(w) = cache.store("charts", &key, &c) {
-                eprintln!("warning: {w}");
+                progress.warning(&w);
             }
             (c, false)
         })
@@ -300,11 +293,11 @@ pub fn plan_with_progress(
 }
 
 /// Advances a progress bar by one when dropped (on every return path).
-struct Tick<'a>(&'a indicatif::ProgressBar);
+struct Tick<'a>(&'a dyn crate::progress::Progress);
 
 impl Drop for Tick<'_> {
     fn drop(&mut self) {
-        self.0.inc(1);
+        self.0.advance(1);
     }
 }
 

@@ -1,0 +1,478 @@
+//! The final gather at given points: each point gathers over its leaf's
+//! chain of links, with near sources resolved locally (exact faces,
+//! cluster trees) and rays only where a link's own rays disagreed.
+
+use super::*;
+
+impl<'a> Solver<'a> {
+    /// Final gather: the radiosity at each point, with the light of every
+    /// link that reaches the point's element or any element above it
+    /// evaluated afresh at the point itself, with `samples` visibility rays
+    /// per link, from the converged radiosities (one more bounce, resolved
+    /// at the point instead of per element: shadows and gradients finer
+    /// than the elements). Returns the radiosities in input order and the
+    /// rays cast. Points whose surface or face is out of range get zero.
+    pub fn final_gather(&self, points: &[GatherPoint], samples: usize, vis: &impl Visibility) -> (Vec<DVec3>, u64) {
+        self.final_gather_with(points, samples, vis, false)
+    }
+
+    /// [`Solver::final_gather`]; with `reuse_visibility`, a link whose rays
+    /// all reached its source (or that a shaft proved open) is evaluated at
+    /// the point without rays, one whose rays were all blocked adds
+    /// nothing, and only partly visible links cast rays: the irradiance
+    /// interpolated at the point from the solution's own links, resolved
+    /// afresh only where a shadow boundary may pass.
+    pub fn final_gather_with(
+        &self,
+        points: &[GatherPoint],
+        samples: usize,
+        vis: &impl Visibility,
+        reuse_visibility: bool,
+    ) -> (Vec<DVec3>, u64) {
+        use rayon::prelude::*;
+        let samples = samples.max(1);
+        // Incoming links and light links per receiver, as CSR lists.
+        let csr = |rcvs: &mut dyn Iterator<Item = u32>| {
+            let rcvs: Vec<u32> = rcvs.collect();
+            let mut start = vec![0u32; self.elements.len() + 1];
+            for &r in &rcvs {
+                start[r as usize + 1] += 1;
+            }
+            for i in 0..self.elements.len() {
+                start[i + 1] += start[i];
+            }
+            let mut fill = start.clone();
+            let mut list = vec![0u32; rcvs.len()];
+            for (i, &r) in rcvs.iter().enumerate() {
+                list[fill[r as usize] as usize] = i as u32;
+                fill[r as usize] += 1;
+            }
+            (start, list)
+        };
+        let links_in = csr(&mut self
+            .links
+            .iter()
+            .map(|l| if l.is_self { NONE } else { l.rcv })
+            .filter(|&r| r != NONE));
+        let link_ids: Vec<u32> = (0..self.links.len() as u32)
+            .filter(|&i| !self.links[i as usize].is_self)
+            .collect();
+        let lights_in = csr(&mut self.light_links.iter().map(|l| l.rcv));
+        // Each face's position in its mesh's face order.
+        let face_pos: Vec<Vec<u32>> = self
+            .meshes
+            .iter()
+            .map(|m| {
+                let mut pos = vec![0u32; m.triangles.len()];
+                for (i, &f) in m.clusters.face_order.iter().enumerate() {
+                    pos[f as usize] = i as u32;
+                }
+                pos
+            })
+            .collect();
+        let results: Vec<(DVec3, u64)> = points
+            .par_iter()
+            .with_min_len(16)
+            .map(|p| {
+                let Some(surf) = self.surfaces.get(p.surface as usize) else {
+                    return (DVec3::ZERO, 0);
+                };
+                let mesh = &self.meshes[surf.mesh as usize];
+                let Some(&at) = face_pos[surf.mesh as usize].get(p.face as usize) else {
+                    return (DVec3::ZERO, 0);
+                };
+                // The deepest element holding the face.
+                let mut e = self.roots[p.surface as usize];
+                while self.elements[e as usize].children[0] != NONE {
+                    let kids = self.elements[e as usize].children;
+                    if matches!(self.elements[kids[0] as usize].kind, Kind::Patch { .. }) {
+                        break;
+                    }
+                    e = kids
+                        .into_iter()
+                        .find(|&c| {
+                            self.elements[c as usize]
+                                .face()
+                                .is_some_and(|(_, node)| mesh.clusters.face_range(node).contains(&at))
+                        })
+                        .unwrap_or(kids[0]);
+                }
+                let n = p.normal.normalize_or_zero();
+                // A vertex lies on the planes of its neighbours (a floor's
+                // corner on the walls), where their irradiance is 0/0: gather
+                // a thousandth of the way into the face instead, the limit.
+                let centroid = mesh.triangles[p.face as usize]
+                    .iter()
+                    .map(|&v| {
+                        surf.world_from_object
+                            .transform_point3(mesh.positions[v as usize].as_dvec3())
+                    })
+                    .sum::<DVec3>()
+                    / 3.0;
+                let y = p.position + (centroid - p.position) * 1e-3;
+                // Below the triangle: the patch holding the point.
+                if self.elements[e as usize].children[0] != NONE {
+                    if let Some(sp) = &self.patches[p.surface as usize] {
+                        let root = at - sp.first;
+                        let leaf = sp
+                            .mesh
+                            .locate(root, surf.world_from_object.inverse().transform_point3(y));
+                        // The deepest patch on the way that has an element.
+                        let mut q = leaf;
+                        while q != patchmesh::NONE && sp.element.get(q as usize).is_none_or(|&x| x == NONE) {
+                            q = sp.mesh.patches()[q as usize].parent;
+                        }
+                        if q != patchmesh::NONE {
+                            e = sp.element[q as usize];
+                        }
+                    }
+                }
+                let index = GatherIndex {
+                    links_in: &links_in,
+                    link_ids: &link_ids,
+                    lights_in: &lights_in,
+                    reuse: reuse_visibility,
+                };
+                let (irr, rays) = self.gather_chain(e, y, n, samples, vis, &index, LOCAL_LEVELS);
+                let h = DVec3::new(n.dot(irr[0]).max(0.0), n.dot(irr[1]).max(0.0), n.dot(irr[2]).max(0.0));
+                (surf.emission + surf.reflectance * h, rays)
+            })
+            .collect();
+        let rays = results.iter().map(|r| r.1).sum();
+        (results.into_iter().map(|r| r.0).collect(), rays)
+    }
+
+    /// The irradiance vectors (per channel) at point `y` (normal `n`) from
+    /// every link and light link into `e` and its ancestors. With `local`,
+    /// a source near `y` (closer than twice its radius) of at most
+    /// [`Solver::LOCAL_SOURCE_FACES`] faces is not taken at its mean
+    /// radiosity: each face is cut into pieces that shrink towards `y`, each weighted by its
+    /// exact form factor from `y` and lit by a gather of its own at its
+    /// centre (one level: constant sources there). At a contact edge the
+    /// strip of the neighbour that `y` mostly sees is darker than the
+    /// neighbour's mean, and the mean made such vertices 18–27% too bright
+    /// against the Monte Carlo reference; resolved one level deep they are
+    /// 3–6% bright, two levels 0–2% at about ten times the cost
+    /// (`tests/tests/reference.rs`). One level doubles the final gather's
+    /// time on the Cornell box.
+    #[allow(clippy::too_many_arguments)]
+    fn gather_chain(
+        &self,
+        mut e: u32,
+        y: DVec3,
+        n: DVec3,
+        samples: usize,
+        vis: &impl Visibility,
+        index: &GatherIndex,
+        local: u32,
+    ) -> ([DVec3; 3], u64) {
+        let mut irr = [DVec3::ZERO; 3];
+        let mut rays = 0u64;
+        while e != NONE {
+            let (start, list) = index.links_in;
+            for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
+                let l = &self.links[index.link_ids[li as usize] as usize];
+                let open = index.reuse && (l.proven || l.state == VisibilityState::Full);
+                if index.reuse && !open && l.state == VisibilityState::Hidden {
+                    continue;
+                }
+                if local > 0 {
+                    let frac = open.then_some(1.0);
+                    if let Some((g, r)) = self.local_source(l.src, y, n, samples, vis, index, local - 1, frac) {
+                        rays += r;
+                        for c in 0..3 {
+                            irr[c] += g[c];
+                        }
+                        continue;
+                    }
+                }
+                let (m, r) = if open {
+                    self.point_transfer(l.src, y, n, samples, &Open)
+                } else {
+                    self.point_transfer(l.src, y, n, samples, vis)
+                };
+                rays += r;
+                let b = self.source_radiosity(l.src, e);
+                irr[0] += m * b.x;
+                irr[1] += m * b.y;
+                irr[2] += m * b.z;
+            }
+            let (start, list) = index.lights_in;
+            for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
+                let ll = &self.light_links[li as usize];
+                let light = &self.light_nodes[ll.light as usize].input;
+                let open = index.reuse && ll.state == VisibilityState::Full;
+                if index.reuse && ll.state == VisibilityState::Hidden {
+                    continue;
+                }
+                // Only the sky varies between samples.
+                let k_max = if matches!(light, LightInput::Sky { .. }) {
+                    samples
+                } else {
+                    1
+                };
+                let mut sum = [DVec3::ZERO; 3];
+                for k in 0..k_max {
+                    let h = crate::sampling::halton4(k as u64);
+                    if let Some((strength, dir, to)) = self.light_sample(light, y, n, true, h, 0.0) {
+                        rays += u64::from(!open);
+                        if open || vis.visible(y, to) {
+                            for c in 0..3 {
+                                sum[c] += dir * strength[c];
+                            }
+                        }
+                    }
+                }
+                for c in 0..3 {
+                    irr[c] += sum[c] / k_max as f64;
+                }
+            }
+            e = self.elements[e as usize].parent;
+        }
+        (irr, rays)
+    }
+
+    /// Most faces a near source may have for [`Solver::gather_chain`]'s
+    /// local treatment.
+    pub(super) const LOCAL_SOURCE_FACES: usize = 8;
+
+    /// A near, small source's irradiance vectors at `y` with its radiosity
+    /// resolved locally (see [`Solver::gather_chain`]); `None` when `src`
+    /// is not such a source.
+    #[allow(clippy::too_many_arguments)]
+    fn local_source(
+        &self,
+        src: u32,
+        y: DVec3,
+        n: DVec3,
+        samples: usize,
+        vis: &impl Visibility,
+        index: &GatherIndex,
+        local: u32,
+        known_fraction: Option<f64>,
+    ) -> Option<([DVec3; 3], u64)> {
+        let s = &self.elements[src as usize];
+        if s.is_volume() || (s.centre - y).length() >= 2.0 * s.radius {
+            return None;
+        }
+        let surface = s.surface()?;
+        let polys = self.source_faces(src)?;
+        if polys.len() > Self::LOCAL_SOURCE_FACES {
+            return None;
+        }
+        let surf = &self.surfaces[surface as usize];
+        let (frac, mut rays) = match known_fraction {
+            Some(f) => (f, 0),
+            None => (self.visible_fraction(src, y, samples, vis), samples as u64),
+        };
+        let mut out = [DVec3::ZERO; 3];
+        if frac == 0.0 {
+            return Some((out, rays));
+        }
+        let inner = (samples / 4).max(1);
+        for poly in &polys {
+            for piece in pieces_toward(poly, y) {
+                let phi = clipped_irradiance_vector(y, n, &piece);
+                if phi == DVec3::ZERO {
+                    continue;
+                }
+                let x = piece.vertices.iter().sum::<DVec3>() / piece.vertices.len() as f64;
+                let (irr, r) = self.gather_chain(src, x, piece.normal, inner, vis, index, local);
+                rays += r;
+                let nx = piece.normal;
+                let h = DVec3::new(
+                    nx.dot(irr[0]).max(0.0),
+                    nx.dot(irr[1]).max(0.0),
+                    nx.dot(irr[2]).max(0.0),
+                );
+                let b = surf.emission + surf.reflectance * h;
+                for c in 0..3 {
+                    out[c] += phi * (b[c] * frac);
+                }
+            }
+        }
+        Some((out, rays))
+    }
+
+    /// The share of `samples` Halton points on `src` that `y` sees (one ray
+    /// each), among those on faces turned towards y (the others send y
+    /// nothing, and on a folded source their rays would be blocked by the
+    /// source itself).
+    pub(super) fn visible_fraction(&self, src: u32, y: DVec3, samples: usize, vis: &impl Visibility) -> f64 {
+        let (mut seen, mut facing) = (0usize, 0usize);
+        for k in 0..samples {
+            let h = crate::sampling::halton4(k as u64);
+            let (x, nx) = self.sample_point(src, h[0], h[1]);
+            if nx.dot(y - x) <= 0.0 {
+                continue;
+            }
+            facing += 1;
+            if vis.visible(x, y) {
+                seen += 1;
+            }
+        }
+        if facing == 0 {
+            1.0
+        } else {
+            seen as f64 / facing as f64
+        }
+    }
+
+    /// The irradiance vector at point `y` (normal `n`) per unit radiosity
+    /// of `src`, with `samples` rays: exact in the source (clipped polygon
+    /// irradiance vectors, times the visible fraction) for sources of at
+    /// most [`Solver::EXACT_SOURCE_FACES`] faces near y, point samples
+    /// otherwise.
+    pub(super) fn point_transfer(
+        &self,
+        src: u32,
+        y: DVec3,
+        n: DVec3,
+        samples: usize,
+        vis: &impl Visibility,
+    ) -> (DVec3, u64) {
+        let s = &self.elements[src as usize];
+        // Within CLUSTER_FAR radii a few point samples are neither unbiased
+        // (their regularisation) nor steady (the kernel varies across the
+        // source): there the source is integrated exactly, face by face, or
+        // through its cluster tree opened towards y when it has too many
+        // faces. A final gather with 4 samples once left a furnace of
+        // 128-face walls 8% dark at its corners, and took 10–30% off the
+        // 2CylinderEngine's points lit mostly by their neighbours.
+        let near = (s.centre - y).length() < CLUSTER_FAR * s.radius;
+        let small = mesh_faces(self, src) <= Self::ALWAYS_EXACT_FACES;
+        if near || small {
+            let phi = match (self.source_faces(src), s.face()) {
+                (Some(polys), _) => Some(polys.iter().map(|p| clipped_irradiance_vector(y, n, p)).sum()),
+                (None, Some((surface, node))) if near => Some(self.cluster_vector(surface, node, y, n)),
+                _ => None,
+            };
+            if let Some(phi) = phi {
+                if phi == DVec3::ZERO {
+                    return (DVec3::ZERO, 0);
+                }
+                return (phi * self.visible_fraction(src, y, samples, vis), samples as u64);
+            }
+        }
+        let reg = s.area / samples as f64;
+        let (mut m, mut rays) = (DVec3::ZERO, 0u64);
+        for k in 0..samples {
+            let h = crate::sampling::halton4(k as u64);
+            let (x, nx) = self.sample_point(src, h[0], h[1]);
+            let r = y - x;
+            let d2 = r.length_squared();
+            if d2 == 0.0 {
+                continue;
+            }
+            let dir = r / d2.sqrt();
+            let cos_s = nx.dot(dir);
+            if cos_s <= 0.0 || n.dot(dir) >= 0.0 {
+                continue;
+            }
+            rays += 1;
+            if vis.visible(x, y) {
+                m += -dir * (s.area * cos_s / (std::f64::consts::PI * d2 + reg));
+            }
+        }
+        (m / samples as f64, rays)
+    }
+
+    /// The unoccluded irradiance vector at `y` (normal `n`) per unit
+    /// radiosity of face-cluster node `node` of `surface`: nodes far from
+    /// y (beyond [`CLUSTER_FAR`] times their radius) as a disc of their
+    /// area-weighted normal S, nearer ones opened into their children down
+    /// to [`Solver::EXACT_SOURCE_FACES`] faces, which are integrated
+    /// exactly (clipped to y's horizon).
+    pub(super) fn cluster_vector(&self, surface: u32, node: NodeRef, y: DVec3, n: DVec3) -> DVec3 {
+        let surf = &self.surfaces[surface as usize];
+        let mesh = &self.meshes[surf.mesh as usize];
+        let xf = &surf.world_from_object;
+        let face = |f: u32| {
+            self.face_polygon(surface, f)
+                .map_or(DVec3::ZERO, |p| clipped_irradiance_vector(y, n, &p))
+        };
+        let i = match node {
+            NodeRef::Face(f) => return face(f),
+            NodeRef::Cluster(i) => i as usize,
+        };
+        let c = &mesh.clusters.nodes[i];
+        let m3 = DMat3::from_mat4(*xf);
+        let scale = m3.x_axis.length().max(m3.y_axis.length()).max(m3.z_axis.length());
+        let centre = xf.transform_point3(c.obb.center.as_dvec3());
+        let radius = f64::from(c.obb.half_extents.length()) * scale;
+        let to_y = y - centre;
+        let d = to_y.length();
+        if d > CLUSTER_FAR * radius {
+            // Far: a disc of the projected area S·d̂, if y sees its front
+            // and it lies above y's horizon.
+            let dir = to_y / d;
+            let s_world = cofactor(xf) * c.sum_normal.as_dvec3();
+            let cos_s = s_world.dot(dir);
+            if cos_s <= 0.0 || n.dot(dir) >= 0.0 {
+                return DVec3::ZERO;
+            }
+            return -dir * (cos_s / (std::f64::consts::PI * d * d));
+        }
+        let faces = mesh.clusters.face_range(node);
+        if faces.len() <= Self::EXACT_SOURCE_FACES {
+            return faces.map(|k| face(mesh.clusters.face_order[k as usize])).sum();
+        }
+        c.children.iter().map(|&k| self.cluster_vector(surface, k, y, n)).sum()
+    }
+}
+
+/// Levels of local source treatment in the final gather (see
+/// `Solver::gather_chain`).
+const LOCAL_LEVELS: u32 = 1;
+
+/// The incoming links and light links per element, for the final gather.
+/// Beyond this many radii a face-cluster node is one disc for
+/// [`Solver::cluster_vector`] (its error there is of order (r/d)², under 2%).
+const CLUSTER_FAR: f64 = 8.0;
+
+struct GatherIndex<'a> {
+    /// CSR over elements: (start, link positions).
+    links_in: &'a (Vec<u32>, Vec<u32>),
+    /// Link positions → link indices (self-links left out).
+    link_ids: &'a [u32],
+    /// CSR over elements of light links.
+    lights_in: &'a (Vec<u32>, Vec<u32>),
+    /// Reuse each link's visibility where its rays agreed (see
+    /// [`Solver::final_gather_with`]).
+    reuse: bool,
+}
+
+/// Nothing blocks anything: for links whose visibility is known to be full.
+struct Open;
+
+impl Visibility for Open {
+    fn visible(&self, _: DVec3, _: DVec3) -> bool {
+        true
+    }
+}
+
+/// A triangle cut into pieces that shrink towards `y`: a piece whose
+/// centre is nearer `y` than twice its radius is cut into four by its edge
+/// midpoints, up to six times (at most about 4 + 3·6 pieces near an edge or
+/// corner; other polygons are returned whole).
+fn pieces_toward(p: &Polygon, y: DVec3) -> Vec<Polygon> {
+    fn go(t: [DVec3; 3], y: DVec3, depth: u32, out: &mut Vec<Polygon>) {
+        let c = (t[0] + t[1] + t[2]) / 3.0;
+        let r = t.iter().map(|v| (*v - c).length()).fold(0.0, f64::max);
+        if depth < 6 && (c - y).length() < 2.0 * r {
+            let [a, b, cc] = t;
+            let (ab, bc, ca) = ((a + b) * 0.5, (b + cc) * 0.5, (cc + a) * 0.5);
+            for q in [[a, ab, ca], [ab, b, bc], [ca, bc, cc], [ab, bc, ca]] {
+                go(q, y, depth + 1, out);
+            }
+        } else if let Some(q) = Polygon::new(t.to_vec()) {
+            out.push(q);
+        }
+    }
+    if p.vertices.len() != 3 {
+        return vec![p.clone()];
+    }
+    let mut out = Vec::new();
+    go([p.vertices[0], p.vertices[1], p.vertices[2]], y, 0, &mut out);
+    out
+}

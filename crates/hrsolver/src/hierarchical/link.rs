@@ -1,0 +1,460 @@
+//! Links: sample points on elements, the exact, boundary or sampled
+//! transfer of a new link and its visibility (probed, deferred or cast),
+//! and the links from lights.
+
+use super::*;
+
+impl<'a> Solver<'a> {
+    /// Samples a point uniformly by (object-space) area over an element's
+    /// faces: the world point and the unit world normal of its face.
+    pub(super) fn sample_point(&self, e: u32, s: f64, t: f64) -> (DVec3, DVec3) {
+        let el = &self.elements[e as usize];
+        let (surface, node) = match el.kind {
+            Kind::Face { surface, node } => (surface, node),
+            Kind::Patch { surface, patch } => {
+                let surf = &self.surfaces[surface as usize];
+                let sp = self.patches[surface as usize]
+                    .as_ref()
+                    .expect("a patch element's surface has patches");
+                let n = sp.mesh.normal(sp.mesh.patches()[patch as usize].triangle);
+                return (
+                    surf.world_from_object.transform_point3(sp.mesh.sample(patch, s, t)),
+                    (self.cofactors[surface as usize] * n).normalize_or_zero(),
+                );
+            }
+            Kind::Volume(v) => {
+                // Pick a surface by area, then a point on it.
+                let (lo_i, hi_i) = self.vol_range[v as usize];
+                let at = |i: u32| if i == 0 { 0.0 } else { self.vol_cdf[i as usize - 1] };
+                let (lo, hi) = (at(lo_i), at(hi_i));
+                let target = lo + s * (hi - lo);
+                let slice = &self.vol_cdf[lo_i as usize..hi_i as usize];
+                let k = lo_i + slice.partition_point(|&c| c < target).min(slice.len() - 1) as u32;
+                let within =
+                    ((target - at(k)) / (self.vol_cdf[k as usize] - at(k)).max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+                let surface = self.vol_order[k as usize];
+                return self.sample_point(self.roots[surface as usize], within, t);
+            }
+        };
+        let surf = &self.surfaces[surface as usize];
+        let mesh = &self.meshes[surf.mesh as usize];
+        let range = mesh.clusters.face_range(node);
+        let cdf = &self.cdf[surf.mesh as usize];
+        let lo = if range.start == 0 {
+            0.0
+        } else {
+            cdf[range.start as usize - 1]
+        };
+        let hi = cdf[range.end as usize - 1];
+        let target = lo + s * (hi - lo);
+        let slice = &cdf[range.start as usize..range.end as usize];
+        let k = slice.partition_point(|&c| c < target).min(slice.len() - 1);
+        let prev = if range.start as usize + k == 0 {
+            0.0
+        } else {
+            cdf[range.start as usize + k - 1]
+        };
+        let within = ((target - prev) / (cdf[range.start as usize + k] - prev).max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+        let f = mesh.clusters.face_order[range.start as usize + k];
+        let [a, b, c] = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
+        let su = within.sqrt();
+        let p = a * (1.0 - su) + b * (su * (1.0 - t)) + c * (su * t);
+        let n = self.cofactors[surface as usize] * (b - a).cross(c - a);
+        (surf.world_from_object.transform_point3(p), n.normalize_or_zero())
+    }
+
+    /// Up to this many source faces, a close link's transfer is computed
+    /// exactly in the source (point pairs are unreliable for touching elements).
+    pub(super) const EXACT_SOURCE_FACES: usize = 32;
+    /// Sources with at most this many faces are always integrated exactly.
+    pub(super) const ALWAYS_EXACT_FACES: usize = 2;
+
+    pub(super) fn source_faces(&self, e: u32) -> Option<Vec<Polygon>> {
+        let el = &self.elements[e as usize];
+        if let Kind::Patch { surface, patch } = el.kind {
+            return Some(Polygon::new(self.patch_corners(surface, patch)).into_iter().collect());
+        }
+        let (surface, node) = el.face()?;
+        let surf = &self.surfaces[surface as usize];
+        let mesh = &self.meshes[surf.mesh as usize];
+        let faces = mesh.clusters.faces(node);
+        if faces.len() > Self::EXACT_SOURCE_FACES {
+            return None;
+        }
+        Some(faces.iter().filter_map(|&f| self.face_polygon(surface, f)).collect())
+    }
+
+    /// Input triangle `f` of surface `surface`, world space (`None` if degenerate).
+    pub(super) fn face_polygon(&self, surface: u32, f: u32) -> Option<Polygon> {
+        let surf = &self.surfaces[surface as usize];
+        let mesh = &self.meshes[surf.mesh as usize];
+        let corners = mesh.triangles[f as usize].map(|v| {
+            surf.world_from_object
+                .transform_point3(mesh.positions[v as usize].as_dvec3())
+        });
+        Polygon::new(corners.to_vec())
+    }
+
+    /// Most boundary edges a planar source may have for
+    /// [`crate::transfer::boundary_transfer`] (its cost per receiver sample).
+    pub(super) const BOUNDARY_EDGES: usize = 4096;
+
+    /// The boundary of planar face-cluster element `e` in world space, its
+    /// edges counter-clockwise seen from the front (faces' edges that no
+    /// neighbour inside `e` shares in the opposite direction), in a fixed
+    /// order; `None` for other elements or past [`Self::BOUNDARY_EDGES`].
+    pub(super) fn source_boundary(&self, e: u32) -> Option<std::sync::Arc<Vec<[DVec3; 2]>>> {
+        if !self.is_planar(e) {
+            return None;
+        }
+        let (surface, node) = self.elements[e as usize].face()?;
+        if let Some(b) = self.boundaries.lock().ok()?.get(&e) {
+            return (!b.is_empty()).then(|| b.clone());
+        }
+        let surf = &self.surfaces[surface as usize];
+        let mesh = &self.meshes[surf.mesh as usize];
+        // Each undirected edge with its net direction (+1: low to high index).
+        let mut edges: Vec<((u32, u32), i32)> = Vec::with_capacity(3 * mesh.clusters.faces(node).len());
+        for &f in mesh.clusters.faces(node) {
+            let t = mesh.triangles[f as usize];
+            for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+                edges.push(if a < b { ((a, b), 1) } else { ((b, a), -1) });
+            }
+        }
+        edges.sort_unstable();
+        // Transformed points keep the faces' winding about the world normal
+        // (the cofactor maps (b − a) × (c − a) exactly), mirrors included.
+        let xf = surf.world_from_object;
+        let at = |v: u32| xf.transform_point3(mesh.positions[v as usize].as_dvec3());
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < edges.len() {
+            let key = edges[i].0;
+            let mut net = 0;
+            while i < edges.len() && edges[i].0 == key {
+                net += edges[i].1;
+                i += 1;
+            }
+            let (a, b) = if net > 0 { (key.0, key.1) } else { (key.1, key.0) };
+            for _ in 0..net.unsigned_abs() {
+                out.push([at(a), at(b)]);
+            }
+        }
+        let keep = out.len() <= Self::BOUNDARY_EDGES;
+        let b = std::sync::Arc::new(if keep { out } else { Vec::new() });
+        if let Ok(mut cache) = self.boundaries.lock() {
+            cache.insert(e, b.clone());
+        }
+        (keep && !b.is_empty()).then_some(b)
+    }
+
+    /// Estimates a link. `proven`: full visibility is known (no rays).
+    /// `defer`: no rays yet either, but the visibility is unknown: the link
+    /// gets its unoccluded transfer and state `Unknown`, enough to decide
+    /// whether to refine it (the error does not depend on the rays, see
+    /// [`Solver::link_error`]); only links that are kept are then sampled.
+    pub(super) fn new_link(&self, src: u32, rcv: u32, proven: bool, defer: bool, vis: &impl Visibility) -> (Link, u64) {
+        let skip_visibility = proven || defer;
+        let (s_el, r_el) = (&self.elements[src as usize], &self.elements[rcv as usize]);
+        let close = (s_el.centre - r_el.centre).length() < 2.0 * (s_el.radius + r_el.radius);
+        // Small sources are always integrated exactly (cheap, and it removes
+        // the sampling noise that 1/(1 − ρ) amplifies in bright scenes);
+        // larger ones only when close, where point pairs are unreliable.
+        let small = mesh_faces(self, src) <= Self::ALWAYS_EXACT_FACES;
+        let exact = if close || small { self.source_faces(src) } else { None };
+        let s = ElementSampler { solver: self, e: src };
+        let r = ElementSampler { solver: self, e: rcv };
+        // A close source too big to integrate face by face: exact by its
+        // boundary when it is planar. Point pairs there were biased low
+        // (their regularisation dominates near a shared edge): the
+        // furnished room at 200k triangles lost 10.8% of its light.
+        let by_boundary = match (&exact, close) {
+            (None, true) => self.source_boundary(src).and_then(|edges| {
+                let normal = s_el.sum_normal.normalize_or_zero();
+                crate::transfer::boundary_transfer(&edges, normal, &s, &r, self.settings.samples, vis, skip_visibility)
+            }),
+            _ => None,
+        };
+        let unreliable = close && exact.is_none() && by_boundary.is_none();
+        let t = match (exact, by_boundary) {
+            (Some(polys), _) => {
+                crate::transfer::exact_transfer(&polys, &r, self.settings.samples, vis, skip_visibility)
+            }
+            (None, Some(t)) => t,
+            (None, None) => estimate_transfer(&s, &r, self.settings.samples, vis, skip_visibility),
+        };
+        let l1 = |v: DVec3| v.x.abs() + v.y.abs() + v.z.abs();
+        let link = Link {
+            src,
+            rcv,
+            m: t.m,
+            strength: l1(t.m).max(t.form_factor).max(t.spread),
+            potential: l1(t.unoccluded).max(t.potential).max(t.spread_potential),
+            state: if proven || !defer {
+                t.state
+            } else {
+                VisibilityState::Unknown
+            },
+            proven,
+            is_self: false,
+            unreliable,
+            grad: t.gradient,
+        };
+        (link, t.rays as u64)
+    }
+
+    /// Estimates many links (or light links) in parallel with `estimate`,
+    /// which returns each link and the rays it cast; the result is in input
+    /// order, so it does not depend on the thread count.
+    pub(super) fn estimate_all<T: Send>(
+        &mut self,
+        pending: &[(u32, u32, bool)],
+        estimate: impl Fn(&Self, u32, u32, bool) -> (T, u64) + Sync,
+    ) -> Vec<T> {
+        use rayon::prelude::*;
+        let this = &*self;
+        let made: Vec<(T, u64)> = pending
+            .par_iter()
+            .with_min_len(64)
+            .map(|&(a, b, proven)| estimate(this, a, b, proven))
+            .collect();
+        self.stats.rays += made.iter().map(|m| m.1).sum::<u64>();
+        made.into_iter().map(|m| m.0).collect()
+    }
+
+    /// Probes the cover of every element made since the last call, in
+    /// parallel: each of its first receiver samples is covered when all of
+    /// [`PROBE_RAYS`] cosine-distributed rays from it meet the back of a
+    /// surface first (it lies inside a closed object: under a box standing
+    /// on the floor, behind a lamp set flush on a wall). Transfers then skip
+    /// covered samples, and the element's light and area are those of its
+    /// open part: otherwise light pushed into covered parts is reflected by
+    /// them, yet no link can carry it out (3% of the Cornell box's light).
+    pub(super) fn probe_pending(&mut self, vis: &impl Visibility) {
+        use rayon::prelude::*;
+        if self.unprobed.is_empty() {
+            return;
+        }
+        let pending = std::mem::take(&mut self.unprobed);
+        let n = self.settings.samples.clamp(1, PROBED_SAMPLES);
+        let this = &*self;
+        let probed: Vec<(u64, f64, u64)> = pending
+            .par_iter()
+            .with_min_len(16)
+            .map(|&e| {
+                let mut dead = 0u64;
+                let mut rays = 0u64;
+                for k in 0..n {
+                    let h = crate::sampling::halton4(k as u64);
+                    let (y, ny) = this.sample_point(e, h[2], h[3]);
+                    if ny == DVec3::ZERO {
+                        continue;
+                    }
+                    let u = ny.any_orthonormal_vector();
+                    let v = ny.cross(u);
+                    let covered = (0..PROBE_RAYS).all(|j| {
+                        let i = k as u64 * PROBE_RAYS + j + 1;
+                        let (a, b) = (
+                            crate::sampling::radical_inverse(i, 11),
+                            crate::sampling::radical_inverse(i, 13),
+                        );
+                        let r = a.sqrt();
+                        let phi = std::f64::consts::TAU * b;
+                        let dir =
+                            (u * (r * phi.cos()) + v * (r * phi.sin()) + ny * (1.0 - a).max(0.0).sqrt()).normalize();
+                        rays += 1;
+                        vis.first_hit_is_back(y, dir, this.far) == Some(true)
+                    });
+                    if covered {
+                        dead |= 1 << k;
+                    }
+                }
+                let live = 1.0 - dead.count_ones() as f64 / n as f64;
+                (dead, live, rays)
+            })
+            .collect();
+        for (&e, (dead, live, rays)) in pending.iter().zip(probed) {
+            let el = &mut self.elements[e as usize];
+            el.dead = dead;
+            el.live = live;
+            self.stats.rays += rays;
+        }
+    }
+
+    pub(super) fn new_links(&mut self, pending: &[(u32, u32, bool)], defer: bool, vis: &impl Visibility) -> Vec<Link> {
+        self.probe_pending(vis);
+        self.estimate_all(pending, |s, src, rcv, proven| s.new_link(src, rcv, proven, defer, vis))
+    }
+
+    /// One sample of a light seen from `y` on a face with unit normal `n`:
+    /// (strength per channel, unit direction towards the light, far end of
+    /// the visibility segment), or `None` when it cannot reach y (behind the
+    /// face, for `cull`). `strength · (n · dir)⁺` is the sample's
+    /// irradiance on its face. `disk`:
+    /// the area one sample stands for, which bounds a point light's 1/r² at
+    /// contact. `h`: the sample's Halton point (h[0], h[1] pick the sky
+    /// direction).
+    ///
+    /// The sky is sampled with density cos θ / π over the face's
+    /// hemisphere, so each sample's strength is `π L / cos θ` along its
+    /// direction: its normal component is exactly π L, and a uniform sky
+    /// gives a plane exactly π L whatever the samples (uniform hemisphere
+    /// directions from a Halton sequence starting at 0 left it 1/(2n) short).
+    pub(super) fn light_sample(
+        &self,
+        light: &LightInput,
+        y: DVec3,
+        n: DVec3,
+        cull: bool,
+        h: [f64; 4],
+        disk: f64,
+    ) -> Option<(DVec3, DVec3, DVec3)> {
+        let faces = |dir: DVec3| !cull || n.dot(dir) > 0.0;
+        match *light {
+            LightInput::Point { position, intensity }
+            | LightInput::Spot {
+                position, intensity, ..
+            } => {
+                let d = position - y;
+                let d2 = d.length_squared() + disk;
+                let dir = d.normalize_or_zero();
+                let falloff = light.falloff(dir);
+                (falloff > 0.0 && d2 > 0.0 && faces(dir)).then(|| (intensity * (falloff / d2), dir, position))
+            }
+            LightInput::Directional { direction, irradiance } => {
+                let dir = -direction.normalize_or_zero();
+                faces(dir).then(|| (irradiance, dir, y + dir * self.far))
+            }
+            LightInput::Sky { zenith, horizon, up } => {
+                // Malley: a uniform disk point lifted onto the hemisphere.
+                let r = h[0].sqrt();
+                let phi = std::f64::consts::TAU * h[1];
+                let cos = (1.0 - h[0]).max(0.0).sqrt().max(1e-6);
+                let u = n.any_orthonormal_vector();
+                let v = n.cross(u);
+                let dir = (u * (r * phi.cos()) + v * (r * phi.sin()) + n * cos).normalize();
+                let elevation = dir.dot(up).clamp(0.0, 1.0);
+                let radiance = horizon.lerp(zenith, elevation);
+                Some((radiance * (std::f64::consts::PI / cos), dir, y + dir * self.far))
+            }
+        }
+    }
+
+    /// As [`Solver::new_link`], for a light: each open receiver sample takes
+    /// what reaches the front of its face, and the link keeps the
+    /// irradiance vectors that best predict those per-face irradiances
+    /// ([`crate::transfer::NormalFit`]).
+    pub(super) fn new_light_link(
+        &self,
+        light: u32,
+        rcv: u32,
+        proven: bool,
+        defer: bool,
+        vis: &impl Visibility,
+    ) -> (LightLink, u64) {
+        let skip_visibility = proven || defer;
+        let n = self.settings.samples.max(1);
+        let light_input = self.light_nodes[light as usize].input;
+        let area = self.elements[rcv as usize].area;
+        let mut seen = crate::transfer::NormalFit::<3>::default();
+        let mut free = crate::transfer::NormalFit::<3>::default();
+        let mut shape = crate::transfer::GradientFit::default();
+        let (mut visible, mut rays) = (0usize, 0usize);
+        let (mut arriving_seen, mut arriving_free) = ([DVec3::ZERO; 3], [DVec3::ZERO; 3]);
+        let disk = area / (std::f64::consts::PI * n as f64);
+        let sampler = ElementSampler { solver: self, e: rcv };
+        for k in 0..n {
+            if sampler.dead(k) {
+                continue;
+            }
+            let h = crate::sampling::halton4(k as u64);
+            let (y, ny) = self.sample_point(rcv, h[2], h[3]);
+            let mut on_face = DVec3::ZERO;
+            let mut is_seen = false;
+            if let Some((strength, dir, to)) = self.light_sample(&light_input, y, ny, true, h, disk) {
+                on_face = strength * ny.dot(dir).max(0.0);
+                is_seen = skip_visibility || {
+                    rays += 1;
+                    vis.visible(y, to)
+                };
+                for c in 0..3 {
+                    arriving_free[c] += dir * strength[c];
+                    if is_seen {
+                        arriving_seen[c] += dir * strength[c];
+                    }
+                }
+                if is_seen {
+                    visible += 1;
+                }
+            }
+            free.push(ny, on_face.to_array());
+            seen.push(ny, if is_seen { on_face.to_array() } else { [0.0; 3] });
+            shape.push(y, ny, on_face.element_sum());
+        }
+        let e = seen.fit();
+        let e_free = free.fit();
+        let live = seen.count().max(1) as f64;
+        let mean = |v: &crate::transfer::NormalFit<3>| v.mean().into_iter().fold(0.0, f64::max);
+        let l1 = |v: &DVec3| v.x.abs() + v.y.abs() + v.z.abs();
+        let spread = |v: &[DVec3; 3]| v.iter().map(|x| l1(x) / live).fold(0.0, f64::max);
+        let strength = e
+            .iter()
+            .map(l1)
+            .fold(0.0, f64::max)
+            .max(mean(&seen))
+            .max(spread(&arriving_seen));
+        let potential = e_free
+            .iter()
+            .map(l1)
+            .fold(0.0, f64::max)
+            .max(mean(&free))
+            .max(spread(&arriving_free));
+        let state = if defer && !proven {
+            VisibilityState::Unknown
+        } else if skip_visibility || visible == rays {
+            VisibilityState::Full
+        } else if visible == 0 {
+            VisibilityState::Hidden
+        } else {
+            VisibilityState::Partial
+        };
+        // The fall-off of the unoccluded light across the receiver (the
+        // same shape in every channel), scaled per channel to the share the
+        // visible samples carry, as for links. Only a light at a point
+        // falls off: the sun and the sky light a plane evenly where nothing
+        // blocks them, and their samples' spread is noise, not a gradient.
+        let free_sum: f64 = free.mean().iter().sum();
+        let seen_means = seen.mean();
+        let g = shape.gradient();
+        let at_a_point = matches!(light_input, LightInput::Point { .. } | LightInput::Spot { .. });
+        let grad = if free_sum > 0.0 && at_a_point {
+            seen_means.map(|m| g * (m / free_sum))
+        } else {
+            [DVec3::ZERO; 3]
+        };
+        (
+            LightLink {
+                light,
+                rcv,
+                e,
+                strength,
+                potential,
+                state,
+                grad,
+            },
+            rays as u64,
+        )
+    }
+
+    pub(super) fn new_light_links(
+        &mut self,
+        pending: &[(u32, u32, bool)],
+        defer: bool,
+        vis: &impl Visibility,
+    ) -> Vec<LightLink> {
+        self.probe_pending(vis);
+        self.estimate_all(pending, |s, light, rcv, proven| {
+            s.new_light_link(light, rcv, proven, defer, vis)
+        })
+    }
+}

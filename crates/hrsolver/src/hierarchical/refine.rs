@@ -1,0 +1,402 @@
+//! Refinement: the error of links and light links, which elements can be
+//! subdivided (into face-cluster children or BSP patches), and the
+//! refine pass that replaces links whose error exceeds ε.
+
+use super::*;
+
+impl<'a> Solver<'a> {
+    pub(super) fn light_error(&self, l: &LightLink) -> f64 {
+        let r = &self.elements[l.rcv as usize];
+        let rho = r.rho.max(0.05);
+        if self.light_nodes[l.light as usize].children.is_some() {
+            return self.cluster_bound(l.light, l.rcv) * rho * curvature_weight(r);
+        }
+        self.light_error_at(l)
+    }
+
+    /// [`Solver::light_error`] by what the link itself carries (for a
+    /// cluster: all its lights at its centre).
+    pub(super) fn light_error_at(&self, l: &LightLink) -> f64 {
+        let r = &self.elements[l.rcv as usize];
+        let rho = r.rho.max(0.05);
+        let e1 = if l.state == VisibilityState::Full {
+            l.strength
+        } else {
+            l.potential
+        };
+        r.area * r.live * e1 * rho * curvature_weight(r)
+    }
+
+    /// The most power a light cluster can bring its receiver, whatever the
+    /// arrangement of its lights inside its sphere and whatever blocks them:
+    /// the summed intensity over the nearest distance between the two
+    /// spheres, squared, times the receiver's open area. Infinite when the
+    /// spheres meet. Its own link's value (all lights at the centre) can be
+    /// far lower: a receiver beside one of the lights, or a centre behind
+    /// the receiver's plane while some lights are in front.
+    pub(super) fn cluster_bound(&self, light: u32, rcv: u32) -> f64 {
+        let node = &self.light_nodes[light as usize];
+        let r = &self.elements[rcv as usize];
+        let LightInput::Point { position, intensity } = node.input else {
+            return f64::INFINITY;
+        };
+        let gap = position.distance(r.centre) - r.radius - node.radius;
+        if gap <= 0.0 {
+            return f64::INFINITY;
+        }
+        r.area * r.live * intensity.max_element().max(0.0) / (gap * gap)
+    }
+
+    pub(super) fn refine_lights(&mut self, eps: f64, vis: &impl Visibility) -> f64 {
+        let mut frontier = std::mem::take(&mut self.light_links);
+        let mut kept = Vec::with_capacity(frontier.len());
+        let mut max_unrefined = 0.0f64;
+        // Breadth-first rounds: decide sequentially, estimate in parallel.
+        while !frontier.is_empty() {
+            let mut pending = Vec::new();
+            let n_front = frontier.len();
+            for (i, l) in frontier.drain(..).enumerate() {
+                let later = n_front - i - 1;
+                let err = self.light_error(&l);
+                if err <= eps {
+                    kept.push(l);
+                    continue;
+                }
+                let links = kept.len() + pending.len() + self.links.len() + later + 2;
+                if links > self.settings.max_links || self.over_memory(links) {
+                    self.stats.budget_hit = true;
+                    max_unrefined = max_unrefined.max(self.light_error_at(&l));
+                    kept.push(l);
+                    continue;
+                }
+                let node = self.light_nodes[l.light as usize];
+                // A cluster of lights opens into its two halves when it is
+                // the larger end (by radius), or when the receiver cannot
+                // be split; the halves find their own visibility.
+                // A cluster of lights that may bring more than ε opens into
+                // its two halves, which find their own visibility; receivers
+                // are split by the single lights' links, as without clusters,
+                // so a cluster saves the links of lights too dim to matter
+                // one by one and never costs accuracy where one matters.
+                if let Some([a, b]) = node.children {
+                    pending.push((a, l.rcv, false));
+                    pending.push((b, l.rcv, false));
+                    continue;
+                }
+                let light = node.input;
+                // Below the input triangles: at shadow boundaries, and where
+                // a nearby light's fall-off varies over the receiver.
+                let kids = if self.splits_into_patches(l.rcv)
+                    && self.elements[l.rcv as usize].children[0] == NONE
+                    && l.state != VisibilityState::Partial
+                    && err * self.light_variation(&light, l.rcv) <= eps
+                {
+                    None
+                } else {
+                    self.ensure_children(l.rcv)
+                };
+                match kids {
+                    None => {
+                        if self.refinable(l.rcv) {
+                            max_unrefined = max_unrefined.max(err);
+                        }
+                        kept.push(l);
+                    }
+                    Some(kids) => {
+                        let skip = l.state == VisibilityState::Full;
+                        for c in kids {
+                            pending.push((l.light, c, skip));
+                        }
+                    }
+                }
+            }
+            frontier = self.new_light_links(&pending, true, vis);
+        }
+        // Rays only for the links that stay.
+        let unsampled: Vec<usize> = (0..kept.len())
+            .filter(|&i| kept[i].state == VisibilityState::Unknown)
+            .collect();
+        let pending: Vec<(u32, u32, bool)> = unsampled.iter().map(|&i| (kept[i].light, kept[i].rcv, false)).collect();
+        let sampled = self.new_light_links(&pending, false, vis);
+        for (i, l) in unsampled.into_iter().zip(sampled) {
+            kept[i] = l;
+        }
+        self.light_links = kept;
+        max_unrefined
+    }
+
+    /// Whether splitting `e` makes patches: it is an input triangle or a patch.
+    pub(super) fn splits_into_patches(&self, e: u32) -> bool {
+        matches!(
+            self.elements[e as usize].kind,
+            Kind::Patch { .. }
+                | Kind::Face {
+                    node: NodeRef::Face(_),
+                    ..
+                }
+        )
+    }
+
+    /// Whether `e` could still be split (it is not an input triangle with
+    /// patches off, nor a patch at the size or depth limit).
+    pub(super) fn refinable(&self, e: u32) -> bool {
+        let el = &self.elements[e as usize];
+        if !self.splits_into_patches(e) {
+            return true;
+        }
+        let depth = match el.kind {
+            Kind::Patch { surface, patch } => self.patches[surface as usize]
+                .as_ref()
+                .map_or(0, |sp| sp.mesh.patches()[patch as usize].depth),
+            _ => 0,
+        };
+        self.settings.patches.is_some() && el.area >= 2.0 * self.min_patch_area && depth < self.settings.patch_max_depth
+    }
+
+    /// How much of a fully visible light link's error splitting its
+    /// receiver below the input triangles can remove: point and spot light
+    /// irradiance changes by about 2 r / d over the receiver; distant
+    /// lights and the sky light a plane evenly, so nothing is gained.
+    pub(super) fn light_variation(&self, light: &LightInput, rcv: u32) -> f64 {
+        let r = &self.elements[rcv as usize];
+        match *light {
+            LightInput::Point { position, .. } | LightInput::Spot { position, .. } => {
+                let d = (r.centre - position).length();
+                if d > 0.0 {
+                    (2.0 * r.radius / d).min(1.0)
+                } else {
+                    1.0
+                }
+            }
+            LightInput::Directional { .. } | LightInput::Sky { .. } => 0.0,
+        }
+    }
+
+    /// The children of `e` for refining a link: those it has, else new
+    /// ones, except below the input triangles unless the link's rays
+    /// disagreed (`partial`: a shadow boundary crosses it).
+    /// Patches are for what the input mesh cannot show: shadow boundaries
+    /// (partial visibility) and the fall-off of nearby lights (light links).
+    /// Fully visible transfers between elements vary smoothly and the
+    /// output's vertex interpolation or final gather resolves them; split
+    /// into near-field patches they cost links and, in closed bright rooms,
+    /// accuracy: a ρ = 0.9 furnace came out 5.2% too bright (local
+    /// form-factor sums up to +30% in the smallest corner patches), 0.0%
+    /// without them.
+    pub(super) fn children_for(&mut self, e: u32, partial: bool) -> Option<[u32; 2]> {
+        let el = &self.elements[e as usize];
+        if el.children[0] != NONE {
+            return Some(el.children);
+        }
+        if !partial && self.splits_into_patches(e) {
+            return None;
+        }
+        self.ensure_children(e)
+    }
+
+    pub(super) fn ensure_children(&mut self, e: u32) -> Option<[u32; 2]> {
+        let el = &self.elements[e as usize];
+        if el.children[0] != NONE {
+            return Some(el.children);
+        }
+        // Volume clusters have their children from the start; a face
+        // cluster makes its own from its hierarchy now, an input triangle
+        // or a patch is cut into two patches.
+        let (a, b) = match el.kind {
+            Kind::Volume(_) => return None,
+            Kind::Face {
+                surface,
+                node: node @ NodeRef::Cluster(_),
+            } => {
+                let surf = self.surfaces[surface as usize];
+                let kids = self.meshes[surf.mesh as usize].clusters.children(node)?;
+                (self.make_element(surface, kids[0]), self.make_element(surface, kids[1]))
+            }
+            Kind::Face { .. } | Kind::Patch { .. } => {
+                let [a, b] = self.split_patch(e)?;
+                (a, b)
+            }
+        };
+        let parent_b = self.elements[e as usize].radiosity;
+        for k in [a, b] {
+            let el = &mut self.elements[k as usize];
+            el.radiosity = parent_b;
+            el.power = [0, 1, 2].map(|c| el.sum_normal * parent_b[c]);
+            el.b_max = parent_b;
+            el.parent = e;
+        }
+        self.elements[e as usize].children = [a, b];
+        Some([a, b])
+    }
+
+    /// The BFA error estimate of a link: the power it may carry,
+    /// `A_R · |m|₁ · max(b_S) · max(ρ_R)` (ρ_R ≥ 0.05 so that the light
+    /// reaching dark surfaces is still resolved).
+    pub(super) fn link_error(&self, l: &Link) -> f64 {
+        let r = &self.elements[l.rcv as usize];
+        let s = &self.elements[l.src as usize];
+        // Point pairs cannot estimate a transfer between close elements
+        // (the kernel peaks where they nearly touch), and only surfaces
+        // have an exact estimator: a volume cluster near the other end is
+        // always opened.
+        let rho = r.rho.max(0.05);
+        let volume_end = s.is_volume() || r.is_volume();
+        if l.unreliable || volume_end && (s.centre - r.centre).length() < CLOSE * (s.radius + r.radius) {
+            // Bounded by what could pass at all: no more than S sends, no
+            // more than R can take (F ≤ 1). Zero while S is dark, so dark
+            // clusters stay closed until light reaches them.
+            return r.area.min(s.area) * s.radiosity.max_element() * rho * curvature_weight(r);
+        }
+        // Where rays disagreed or all hit something, the light that could get
+        // through bounds the error: a shadow boundary is refined, and a link
+        // whose few samples were all blocked is not trusted at face value.
+        let m1 = if l.state == VisibilityState::Full {
+            l.strength
+        } else {
+            l.potential
+        };
+        r.area * r.live * m1 * s.radiosity.max_element() * rho * curvature_weight(r)
+    }
+
+    /// Error of ignoring a curved cluster's light onto itself: the power its
+    /// "folded" area `A − |S|` could exchange.
+    pub(super) fn self_error(&self, e: u32) -> f64 {
+        let el = &self.elements[e as usize];
+        let rho = el.rho.max(0.05);
+        (el.area - el.sum_normal.length()).max(0.0) * el.radiosity.max_element() * rho
+    }
+
+    pub(super) fn refine(&mut self, eps: f64, vis: &impl Visibility) -> f64 {
+        let mut frontier: Vec<Link> = std::mem::take(&mut self.links);
+        let mut kept = Vec::with_capacity(frontier.len());
+        let mut max_unrefined = 0.0f64;
+        // Breadth-first rounds: every decision (and element creation) is
+        // sequential and in a fixed order; the transfers of the new links
+        // are estimated in parallel.
+        while !frontier.is_empty() {
+            let mut pending: Vec<(u32, u32, bool)> = Vec::new();
+            let mut next_self: Vec<Link> = Vec::new();
+            let n_front = frontier.len();
+            for (i, l) in frontier.drain(..).enumerate() {
+                // Links that exist or will: the budget counts them all.
+                let later = n_front - i - 1;
+                if l.is_self {
+                    // A volume cluster's self-link always opens (into
+                    // links between its children, which then carry an
+                    // estimate however small): kept, it would drop that light.
+                    if !self.elements[l.src as usize].is_volume() && self.self_error(l.src) <= eps {
+                        kept.push(l);
+                        continue;
+                    }
+                    let links = kept.len() + pending.len() + next_self.len() + self.light_links.len() + later;
+                    if links + 4 > self.settings.max_links || self.over_memory(links + 4) {
+                        self.stats.budget_hit = true;
+                        max_unrefined = max_unrefined.max(self.self_error(l.src));
+                        kept.push(l);
+                        continue;
+                    }
+                    // A face cannot see itself; a curved cluster's self-link
+                    // becomes links between its children and their own self-links.
+                    if let Some([a, b]) = self.ensure_children(l.src) {
+                        for (s, r) in [(a, b), (b, a)] {
+                            if self.may_exchange(s, r) {
+                                pending.push((s, r, false));
+                            }
+                        }
+                        for c in [a, b] {
+                            if self.is_curved(c) {
+                                next_self.push(Link::self_link(c));
+                            }
+                        }
+                    }
+                    continue;
+                }
+                let err = self.link_error(&l);
+                let links = kept.len() + pending.len() + next_self.len() + self.light_links.len() + later + 1;
+                let over_budget = links >= self.settings.max_links || self.over_memory(links);
+                if err <= eps || over_budget {
+                    if over_budget && err > eps {
+                        self.stats.budget_hit = true;
+                        max_unrefined = max_unrefined.max(err);
+                    }
+                    kept.push(l);
+                    continue;
+                }
+                // Split the end with the larger projected area along the link.
+                let (s, r) = (&self.elements[l.src as usize], &self.elements[l.rcv as usize]);
+                let dir = (r.centre - s.centre).normalize_or_zero();
+                let proj_s = self.projected_area(l.src, dir).abs().max(s.area * 1e-3);
+                let proj_r = self.projected_area(l.rcv, -dir).abs().max(r.area * 1e-3);
+                // A volume cluster opposite a surface is opened first.
+                // An unreliable link (close, source too big to integrate
+                // exactly) splits its source first, towards sources it can.
+                // A folded receiver splits first: its single irradiance vector
+                // is what is in error there, and splitting the source would
+                // only spread that error over many links each under ε (a
+                // table leg took half its light through 6,000 links to its
+                // unsplit root).
+                let folded_receiver = !r.is_volume() && curvature_weight(r) > 2.0;
+                let first_is_src = match (s.is_volume(), r.is_volume()) {
+                    (true, false) => true,
+                    (false, true) => false,
+                    _ if l.unreliable => true,
+                    _ if folded_receiver => false,
+                    _ => proj_s >= proj_r,
+                };
+                let end_of = |is_src: bool| if is_src { l.src } else { l.rcv };
+                let partial = l.state == VisibilityState::Partial;
+                let (kids, splitting_src) = match self.children_for(end_of(first_is_src), partial) {
+                    Some(k) => (Some(k), first_is_src),
+                    None => (self.children_for(end_of(!first_is_src), partial), !first_is_src),
+                };
+                match kids {
+                    None => {
+                        // Neither end can be split (or, below the input
+                        // triangles, a split would not pay): the link stays.
+                        if self.refinable(l.src) || self.refinable(l.rcv) {
+                            max_unrefined = max_unrefined.max(err);
+                        }
+                        kept.push(l);
+                    }
+                    Some(k) => {
+                        // Every sample ray got through: that is only a
+                        // sample. Its children skip rays only when the
+                        // shaft, capped by the element planes, provably holds
+                        // no other geometry (tested here, lazily: only links
+                        // that are refined need the proof).
+                        let maybe_clear = matches!(l.state, VisibilityState::Full | VisibilityState::Unknown);
+                        let skip = l.proven || (maybe_clear && self.shaft_clear(l.src, l.rcv));
+                        if skip {
+                            self.stats.shafts_proven += 1;
+                        }
+                        for c in k {
+                            let (ns, nr) = if splitting_src { (c, l.rcv) } else { (l.src, c) };
+                            if self.may_exchange(ns, nr) {
+                                pending.push((ns, nr, skip));
+                            }
+                        }
+                    }
+                }
+            }
+            frontier = self.new_links(&pending, true, vis);
+            frontier.extend(next_self);
+        }
+        // Rays only for the links that stay (most new links are refined at
+        // once, and their rays would be wasted).
+        // A curved cluster's self-link that stays carries the light its faces
+        // exchange: its error bound (A − |S|) B ρ is what a concave cluster
+        // sends itself, so dropping it lost up to ε of the power per kept
+        // self-link, always the same way (inside a sphere, 2.4% of the light).
+        let unsampled: Vec<usize> = (0..kept.len())
+            .filter(|&i| kept[i].state == VisibilityState::Unknown)
+            .collect();
+        let pending: Vec<(u32, u32, bool)> = unsampled.iter().map(|&i| (kept[i].src, kept[i].rcv, false)).collect();
+        let sampled = self.new_links(&pending, false, vis);
+        for (i, mut l) in unsampled.into_iter().zip(sampled) {
+            l.is_self = kept[i].is_self;
+            kept[i] = l;
+        }
+        self.links = kept;
+        max_unrefined
+    }
+}
