@@ -297,10 +297,11 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
 
 /// The generated furnished room (20,000 triangles, tables and chairs,
 /// ρ 0.5, four point lights: occlusion everywhere) against the independent
-/// reference at 1,000 area-uniform points. Measured: mean abs. error 6.84%
-/// against a noise of 3.49%, bias +0.54%; most of the excess is the floor's
-/// shadows under the tables, too bright between vertices. (Issue 18 asks
-/// for the noise plus 2%.)
+/// reference at 1,000 area-uniform points. Measured: mean abs. error 6.79%
+/// against a noise of 3.48%, bias −0.40% (6.84% and +0.54% before the
+/// point lights' exact power); most of the excess is the floor's shadows
+/// under the tables, too bright between vertices. (Issue 18 asks for the
+/// noise plus 2%.)
 #[test]
 fn a_furnished_room_lit_by_point_lights_agrees_with_the_reference() {
     let src = SceneSource::parse("room:20000").unwrap();

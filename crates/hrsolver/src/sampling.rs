@@ -130,3 +130,33 @@ pub fn barycentric(p: DVec3, t: [DVec3; 3]) -> DVec3 {
     let w = ((a * y - b * x) / den).clamp(0.0, 1.0 - v);
     DVec3::new(1.0 - v - w, v, w)
 }
+
+/// The signed solid angle of triangle `a b c` seen from `p` (van Oosterom
+/// and Strackee): positive when `p` is in front of it (the triangle runs
+/// counter-clockwise seen from `p`), negative behind.
+pub fn signed_solid_angle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> f64 {
+    let (a, b, c) = (a - p, b - p, c - p);
+    let (la, lb, lc) = (a.length(), b.length(), c.length());
+    let num = -a.dot(b.cross(c));
+    let den = la * lb * lc + a.dot(b) * lc + a.dot(c) * lb + b.dot(c) * la;
+    2.0 * num.atan2(den)
+}
+
+/// The signed solid angle of a planar polygon seen from `p` (its fan).
+pub fn polygon_solid_angle(p: DVec3, poly: &Polygon) -> f64 {
+    let v = &poly.vertices;
+    (1..v.len().saturating_sub(1))
+        .map(|i| signed_solid_angle(p, v[0], v[i], v[i + 1]))
+        .sum()
+}
+
+/// The signed solid angle of a planar region seen from `p`, from its
+/// boundary edges (counter-clockwise seen from its front, holes the other
+/// way): the sum over the edges of the triangles each makes with one point
+/// of the plane.
+pub fn region_solid_angle(p: DVec3, edges: &[[DVec3; 2]]) -> f64 {
+    let Some(q) = edges.first().map(|e| e[0]) else {
+        return 0.0;
+    };
+    edges.iter().map(|&[a, b]| signed_solid_angle(p, q, a, b)).sum()
+}

@@ -317,3 +317,48 @@ fn a_planar_source_by_its_boundary_equals_its_faces() {
     let t = boundary_transfer(&edges, DVec3::X, &wall, &behind, 16, &NoOcclusion, false).unwrap();
     assert_eq!(t.m, DVec3::ZERO);
 }
+
+#[test]
+fn solid_angles_of_a_square_and_of_a_square_with_a_hole() {
+    use hrsolver::sampling::{polygon_solid_angle, region_solid_angle};
+    // The unit square from (x, y, h): four rectangles with a corner under the
+    // point, each atan(ab / (h √(a² + b² + h²))).
+    let (x, y, h) = (0.3, 0.6, 0.4);
+    let f = |a: f64, b: f64| (a * b / (h * (a * a + b * b + h * h).sqrt())).atan();
+    let want = f(x, y) + f(1.0 - x, y) + f(x, 1.0 - y) + f(1.0 - x, 1.0 - y);
+    let sq = |lo: f64, hi: f64| {
+        Polygon::new(vec![
+            DVec3::new(lo, lo, 0.0),
+            DVec3::new(hi, lo, 0.0),
+            DVec3::new(hi, hi, 0.0),
+            DVec3::new(lo, hi, 0.0),
+        ])
+        .unwrap()
+    };
+    let p = DVec3::new(x, y, h);
+    let got = polygon_solid_angle(p, &sq(0.0, 1.0));
+    assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+    // Behind the square the sign turns.
+    let behind = polygon_solid_angle(DVec3::new(x, y, -h), &sq(0.0, 1.0));
+    assert!((behind + want).abs() < 1e-12, "{behind}");
+    // A region by its boundary: the outer square counter-clockwise, a
+    // hole clockwise, gives the square's angle less the hole's.
+    let edges = |poly: &Polygon, reverse: bool| -> Vec<[DVec3; 2]> {
+        let v = &poly.vertices;
+        (0..v.len())
+            .map(|i| {
+                let (a, b) = (v[i], v[(i + 1) % v.len()]);
+                if reverse {
+                    [b, a]
+                } else {
+                    [a, b]
+                }
+            })
+            .collect()
+    };
+    let mut ring = edges(&sq(0.0, 1.0), false);
+    ring.extend(edges(&sq(0.4, 0.7), true));
+    let hole = polygon_solid_angle(p, &sq(0.4, 0.7));
+    let got = region_solid_angle(p, &ring);
+    assert!((got - (want - hole)).abs() < 1e-12, "{got} vs {}", want - hole);
+}

@@ -1,6 +1,8 @@
-//! Point lights as a tree of clusters: the same light as one link per
-//! light, at a fraction of the links where the lights are far, and no
-//! light lost where a cluster's centre hides what some of its lights see.
+//! Point lights: as a tree of clusters, the same light as one link per
+//! light at a fraction of the links where the lights are dim, and no light
+//! lost where a cluster's centre hides what some of its lights see; and
+//! many lights just above a surface deliver all their light (each link's
+//! unoccluded power exact by its solid angle).
 
 use facecluster::{ClusterParams, FaceClusters};
 use glam::{DMat4, DVec3, Vec3};
@@ -219,5 +221,52 @@ fn a_given_light_tree_is_used_and_a_wrong_one_refused() {
         );
         let msg = r.err().map(|e| e.to_string()).unwrap_or_default();
         assert!(msg.contains(why), "expected '{why}', got '{msg}'");
+    }
+}
+
+/// Mean radiosity over the floor of 1,024 point lights just above it,
+/// against ρ Σ I Ω / A with Ω each light's solid angle of the unit square
+/// (the closed form of `point_light_over_a_square_gives_intensity_times_solid_angle`).
+fn lights_just_above(clusters: bool) -> (f64, f64) {
+    let h = 0.02;
+    let lights: Vec<LightInput> = (0..1024)
+        .map(|k| point((k % 32) as f64 / 31.0, (k / 32) as f64 / 31.0, h, 1.0))
+        .collect();
+    let omega = |x: f64, y: f64| {
+        // The square [0,1]² from (x, y, h): four rectangles with a corner
+        // under the light, each atan(ab / (h √(a² + b² + h²))).
+        let f = |a: f64, b: f64| {
+            if a > 0.0 && b > 0.0 {
+                (a * b / (h * (a * a + b * b + h * h).sqrt())).atan()
+            } else {
+                0.0
+            }
+        };
+        f(x, y) + f(1.0 - x, y) + f(x, 1.0 - y) + f(1.0 - x, 1.0 - y)
+    };
+    let want: f64 = RHO
+        * lights
+            .iter()
+            .map(|l| match *l {
+                LightInput::Point { position, intensity } => intensity.x * omega(position.x, position.y),
+                _ => 0.0,
+            })
+            .sum::<f64>();
+    let (faces, _) = solve(&lights, clusters, None, 1e-3);
+    let got = faces.iter().map(|f| f.1).sum::<f64>() / faces.len() as f64;
+    (got, want)
+}
+
+#[test]
+fn lights_just_above_a_surface_deliver_all_their_light() {
+    // Each light brings 1/1024 of the light, so its links stay coarse; the
+    // peak under each (1/d³ at 0.02) is what their samples miss.
+    for clusters in [false, true] {
+        let (got, want) = lights_just_above(clusters);
+        assert!(
+            (got - want).abs() / want < 0.01,
+            "light tree {clusters}: mean radiosity {got}, exact {want} ({:+.2}%)",
+            100.0 * (got / want - 1.0)
+        );
     }
 }

@@ -95,6 +95,38 @@ impl<'a> Solver<'a> {
         Polygon::new(corners.to_vec())
     }
 
+    /// Most faces whose solid angles a light link sums for its receiver's
+    /// exact unoccluded power ([`Solver::solid_angle_from`]).
+    pub(super) const LIGHT_EXACT_FACES: usize = 256;
+
+    /// The solid angle the front of element `e` subtends at `x` (faces
+    /// turned away count nothing): exact for patches, face clusters of at
+    /// most [`Self::LIGHT_EXACT_FACES`] faces and planar clusters (by their
+    /// boundary); `None` for larger curved clusters.
+    pub(super) fn solid_angle_from(&self, e: u32, x: DVec3) -> Option<f64> {
+        use crate::sampling::{polygon_solid_angle, region_solid_angle};
+        let el = &self.elements[e as usize];
+        if let Kind::Patch { surface, patch } = el.kind {
+            return Some(
+                Polygon::new(self.patch_corners(surface, patch)).map_or(0.0, |p| polygon_solid_angle(x, &p).max(0.0)),
+            );
+        }
+        let (surface, node) = el.face()?;
+        let surf = &self.surfaces[surface as usize];
+        let faces = self.meshes[surf.mesh as usize].clusters.faces(node);
+        if faces.len() <= Self::LIGHT_EXACT_FACES {
+            return Some(
+                faces
+                    .iter()
+                    .filter_map(|&f| self.face_polygon(surface, f))
+                    .map(|p| polygon_solid_angle(x, &p).max(0.0))
+                    .sum(),
+            );
+        }
+        let b = self.source_boundary(e)?;
+        Some(region_solid_angle(x, &b).max(0.0))
+    }
+
     /// Most boundary edges a planar source may have for
     /// [`crate::transfer::boundary_transfer`] (its cost per receiver sample).
     pub(super) const BOUNDARY_EDGES: usize = 4096;
@@ -391,8 +423,8 @@ impl<'a> Solver<'a> {
             seen.push(ny, if is_seen { on_face.to_array() } else { [0.0; 3] });
             shape.push(y, ny, on_face.element_sum());
         }
-        let e = seen.fit();
-        let e_free = free.fit();
+        let mut e = seen.fit();
+        let mut e_free = free.fit();
         let live = seen.count().max(1) as f64;
         let mean = |v: &crate::transfer::NormalFit<3>| v.mean().into_iter().fold(0.0, f64::max);
         let l1 = |v: &DVec3| v.x.abs() + v.y.abs() + v.z.abs();
@@ -409,6 +441,38 @@ impl<'a> Solver<'a> {
             .fold(0.0, f64::max)
             .max(mean(&free))
             .max(spread(&arriving_free));
+        // A point light: the receiver's unoccluded power is exact by the
+        // solid angle it subtends (I Ω; a spot's cone would need the
+        // solid angle inside it, and keeps its samples). The samples keep the shape and the share
+        // that is visible; scaled to the exact power, a light close to a
+        // large receiver is no longer judged and carried by the few samples
+        // that miss the peak under it (1,000 ceiling lights 0.1 under the
+        // ceiling delivered 89% of their power with the samples alone).
+        let mut strength = strength;
+        let mut potential = potential;
+        let mut scale = 1.0;
+        if let LightInput::Point { position, intensity } = light_input {
+            if let Some(omega) = self.solid_angle_from(rcv, position) {
+                let exact = intensity * (omega / area.max(f64::MIN_POSITIVE));
+                let sampled: f64 = free.mean().iter().sum();
+                if sampled > 0.0 {
+                    scale = exact.element_sum() / sampled;
+                } else if exact.element_sum() > 0.0 {
+                    // Every sample missed what faces the light: its power
+                    // bounds the error, so the link is refined.
+                    strength = strength.max(exact.max_element());
+                    potential = potential.max(exact.max_element());
+                }
+            }
+        }
+        if scale.is_finite() && scale != 1.0 {
+            for c in 0..3 {
+                e[c] *= scale;
+                e_free[c] *= scale;
+            }
+            strength *= scale;
+            potential *= scale;
+        }
         let state = if defer && !proven {
             VisibilityState::Unknown
         } else if skip_visibility || visible == rays {
@@ -428,7 +492,8 @@ impl<'a> Solver<'a> {
         let g = shape.gradient();
         let at_a_point = matches!(light_input, LightInput::Point { .. } | LightInput::Spot { .. });
         let grad = if free_sum > 0.0 && at_a_point {
-            seen_means.map(|m| g * (m / free_sum))
+            let scale = if scale.is_finite() { scale } else { 1.0 };
+            seen_means.map(|m| g * (m * scale / free_sum))
         } else {
             [DVec3::ZERO; 3]
         };

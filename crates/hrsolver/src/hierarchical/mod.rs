@@ -390,9 +390,9 @@ pub struct SolverSettings {
     /// tree's root and open towards single lights only where the power a
     /// cluster may bring (a bound over its sphere) exceeds ε, so groups of
     /// lights too dim to matter one by one share a link. Off by default:
-    /// in a furnished room with 10 to 1,000 ceiling lights it saved 2–4%
-    /// of the links and no time at the default ε, since nearly every light
-    /// brings more than ε to the surfaces it sees (docs/benchmarks.md).
+    /// in a furnished room with 10 to 1,000 ceiling lights it saved up to
+    /// 6% of the links and no time at the default ε, since nearly every
+    /// light brings more than ε to the surfaces it sees (docs/benchmarks.md).
     pub light_clusters: bool,
 }
 
