@@ -5,7 +5,9 @@ mod common;
 
 use std::collections::BTreeSet;
 
-fn allowed_from_doc() -> Vec<(String, BTreeSet<String>)> {
+/// Per crate section of docs/architecture.md, the comma-separated list on
+/// its line starting with `prefix`.
+fn lists_from_doc(prefix: &str) -> Vec<(String, Vec<String>)> {
     let doc = std::fs::read_to_string(common::root().join("docs/architecture.md")).unwrap();
     let mut out = Vec::new();
     let mut current: Option<String> = None;
@@ -13,19 +15,26 @@ fn allowed_from_doc() -> Vec<(String, BTreeSet<String>)> {
         if let Some(rest) = line.strip_prefix("## `") {
             current = rest.split('`').next().map(str::to_string);
         }
-        if let Some(list) = line.strip_prefix("Allowed dependencies:") {
+        if let Some(list) = line.strip_prefix(prefix) {
             let name = current
                 .clone()
-                .expect("an Allowed dependencies line outside a crate section");
-            let set = list
+                .unwrap_or_else(|| panic!("a '{prefix}' line outside a crate section"));
+            let items = list
                 .split(',')
                 .map(|s| s.trim().to_string())
                 .filter(|s| !s.is_empty())
                 .collect();
-            out.push((name, set));
+            out.push((name, items));
         }
     }
     out
+}
+
+fn allowed_from_doc() -> Vec<(String, BTreeSet<String>)> {
+    lists_from_doc("Allowed dependencies:")
+        .into_iter()
+        .map(|(n, l)| (n, l.into_iter().collect()))
+        .collect()
 }
 
 fn manifest_of(name: &str) -> std::path::PathBuf {
@@ -160,25 +169,7 @@ fn the_bake_builds_without_a_window_system() {
 
 /// Per crate, the `Must not reach:` list of docs/architecture.md.
 fn forbidden_from_doc() -> Vec<(String, Vec<String>)> {
-    let doc = std::fs::read_to_string(common::root().join("docs/architecture.md")).unwrap();
-    let mut out = Vec::new();
-    let mut current: Option<String> = None;
-    for line in doc.lines() {
-        if let Some(rest) = line.strip_prefix("## `") {
-            current = rest.split('`').next().map(str::to_string);
-        }
-        if let Some(list) = line.strip_prefix("Must not reach:") {
-            let name = current.clone().expect("a Must not reach line outside a crate section");
-            out.push((
-                name,
-                list.split(',')
-                    .map(|s| s.trim().to_string())
-                    .filter(|s| !s.is_empty())
-                    .collect(),
-            ));
-        }
-    }
-    out
+    lists_from_doc("Must not reach:")
 }
 
 /// Every package in `name`'s normal dependency tree, as a build of that

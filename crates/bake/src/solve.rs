@@ -423,16 +423,9 @@ pub fn solve(
     let vis = RayVisibility(rays);
     let n_lights = lights.len();
     let point_lights = crate::pipeline::point_lights(scene);
-    let light_tree = light_tree.filter(|t| t.items.len() == point_lights.len()).map(|t| {
-        let mut tree = volume_tree(t);
-        let map = |c: VolumeChild| match c {
-            VolumeChild::Surface(k) => VolumeChild::Surface(point_lights[k as usize]),
-            v => v,
-        };
-        tree.nodes.iter_mut().for_each(|n| *n = n.map(map));
-        tree.root = tree.root.map(map);
-        tree
-    });
+    let light_tree = light_tree
+        .filter(|t| t.items.len() == point_lights.len())
+        .map(|t| volume_tree(t).relabel(|k| point_lights[k as usize]));
     let mut solver = Solver::with_trees(
         meshes,
         surfaces,

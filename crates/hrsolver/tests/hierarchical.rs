@@ -155,23 +155,7 @@ fn cornell_like_box_matches_the_matrix_reference() {
 
 use hrsolver::hierarchical::LightInput;
 
-/// A single upward-facing unit square made of a k×k grid, as one surface.
-fn floor(k: usize) -> (Vec<Vec3>, Vec<[u32; 3]>) {
-    let (mut p, mut t) = (Vec::new(), Vec::new());
-    for j in 0..=k {
-        for i in 0..=k {
-            p.push(Vec3::new(i as f32 / k as f32, j as f32 / k as f32, 0.0));
-        }
-    }
-    let id = |i: usize, j: usize| (j * (k + 1) + i) as u32;
-    for j in 0..k {
-        for i in 0..k {
-            t.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
-            t.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
-        }
-    }
-    (p, t)
-}
+use common::floor;
 
 fn lit_floor_radiosity(light: LightInput, samples: usize) -> f64 {
     let (p, t) = floor(8);

@@ -5,27 +5,13 @@
 //! unoccluded power exact by its solid angle).
 
 use facecluster::{ClusterParams, FaceClusters};
-use glam::{DMat4, DVec3, Vec3};
+use glam::{DMat4, DVec3};
 use hrsolver::hierarchical::{LightInput, MeshInput, Solver, SolverSettings, SurfaceInput, VolumeChild, VolumeTree};
 use hrsolver::transfer::NoOcclusion;
 
-/// An upward-facing unit square, a k×k grid, as one surface.
-fn floor(k: usize) -> (Vec<Vec3>, Vec<[u32; 3]>) {
-    let (mut p, mut t) = (Vec::new(), Vec::new());
-    for j in 0..=k {
-        for i in 0..=k {
-            p.push(Vec3::new(i as f32 / k as f32, j as f32 / k as f32, 0.0));
-        }
-    }
-    let id = |i: usize, j: usize| (j * (k + 1) + i) as u32;
-    for j in 0..k {
-        for i in 0..k {
-            t.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
-            t.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
-        }
-    }
-    (p, t)
-}
+mod common;
+
+use common::floor;
 
 const RHO: f64 = 0.5;
 

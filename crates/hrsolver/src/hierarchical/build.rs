@@ -645,14 +645,7 @@ impl<'a> Solver<'a> {
                         _ => unreachable!("only point lights"),
                     })
                     .collect();
-                let mut t = VolumeTree::median_split(&boxes);
-                let map = |c: VolumeChild| match c {
-                    VolumeChild::Surface(k) => VolumeChild::Surface(points[k as usize]),
-                    v => v,
-                };
-                t.nodes.iter_mut().for_each(|n| *n = n.map(map));
-                t.root = t.root.map(map);
-                Some(t)
+                Some(VolumeTree::median_split(&boxes).relabel(|k| points[k as usize]))
             })
         } else {
             None

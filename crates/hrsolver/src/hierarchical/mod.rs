@@ -206,6 +206,18 @@ impl VolumeTree {
         tree
     }
 
+    /// The same tree with every leaf `Surface(i)` renamed `Surface(f(i))`
+    /// (a tree built over a subset of items, given the items' own indices).
+    pub fn relabel(mut self, f: impl Fn(u32) -> u32) -> Self {
+        let map = |c: VolumeChild| match c {
+            VolumeChild::Surface(i) => VolumeChild::Surface(f(i)),
+            v => v,
+        };
+        self.nodes.iter_mut().for_each(|n| *n = n.map(map));
+        self.root = self.root.map(map);
+        self
+    }
+
     /// Checks that the tree covers `surfaces` surfaces exactly once each and
     /// every node exactly once, with no cycles.
     pub fn check(&self, surfaces: usize) -> Result<(), SolverError> {
