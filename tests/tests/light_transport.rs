@@ -252,6 +252,27 @@ fn a_quad_under_a_uniform_sky_is_exact_in_both_representations() {
     }
 }
 
+/// Bakes `src` into `out` and measures it by the independent reference at
+/// 1,000 area-uniform points, 256 paths each: the report and its luminance
+/// bias, mean abs. error and the reference's noise (printed as `name`).
+fn measured(src: &SceneSource, out: &Path, name: &str) -> (xtask::truth::TruthReport, f64, f64, f64) {
+    bake(src, Stage::Output, None, out).unwrap();
+    let opts = xtask::truth::TruthOptions {
+        points: 1000,
+        paths: 256,
+        ..Default::default()
+    };
+    let t = xtask::truth::run(out, src, &opts).unwrap();
+    let (bias, mae, noise) = (t.all.bias[3], t.all.mae[3], t.all.noise[3]);
+    println!(
+        "{name}: bias {:+.2}% mae {:.2}% noise {:.2}%",
+        100.0 * bias,
+        100.0 * mae,
+        100.0 * noise
+    );
+    (t, bias, mae, noise)
+}
+
 /// The same Cornell box at 1×, 4×, 16× and 144× tessellation
 /// (`subdivide`), each measured by the independent reference at the same
 /// 1,000 area-uniform points of what a viewer shows. Face clusters make
@@ -268,20 +289,7 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
     for name in ["scene", "split-4", "split-16", "split-144"] {
         let src = SceneSource::File(fixtures.join(format!("{name}.toml")));
         let out = out_dir(&format!("tess-{name}"));
-        bake(&src, Stage::Output, None, &out).unwrap();
-        let opts = xtask::truth::TruthOptions {
-            points: 1000,
-            paths: 256,
-            ..Default::default()
-        };
-        let t = xtask::truth::run(&out, &src, &opts).unwrap();
-        let (bias, mae, noise) = (t.all.bias[3], t.all.mae[3], t.all.noise[3]);
-        println!(
-            "{name}: bias {:+.2}% mae {:.2}% noise {:.2}%",
-            100.0 * bias,
-            100.0 * mae,
-            100.0 * noise
-        );
+        let (_, bias, mae, noise) = measured(&src, &out, name);
         assert!(bias.abs() < 0.016, "{name}: bias {:+.2}%", 100.0 * bias);
         assert!(
             mae < noise + 0.035,
@@ -306,20 +314,7 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
 fn a_furnished_room_lit_by_point_lights_agrees_with_the_reference() {
     let src = SceneSource::parse("room:20000").unwrap();
     let out = out_dir("room-truth");
-    bake(&src, Stage::Output, None, &out).unwrap();
-    let opts = xtask::truth::TruthOptions {
-        points: 1000,
-        paths: 256,
-        ..Default::default()
-    };
-    let t = xtask::truth::run(&out, &src, &opts).unwrap();
-    let (bias, mae, noise) = (t.all.bias[3], t.all.mae[3], t.all.noise[3]);
-    println!(
-        "room: bias {:+.2}% mae {:.2}% noise {:.2}%",
-        100.0 * bias,
-        100.0 * mae,
-        100.0 * noise
-    );
+    let (t, bias, mae, noise) = measured(&src, &out, "room");
     assert!(t.all.points > 950, "{} points measured", t.all.points);
     assert!(bias.abs() < 0.015, "bias {:+.2}%", 100.0 * bias);
     assert!(

@@ -19,12 +19,15 @@
 //! `atlas`, `lightbake`, `render-gl11`). `cargo xtask` is the command line
 //! over this crate; `examples/bake_scene.rs` is the same in about 30 lines.
 //!
-//! ```no_run
+//! ```
 //! use bake::pipeline::{bake_with, BakeOptions, SceneSource};
-//! let src = SceneSource::parse("fixtures/cornell-box/scene.toml").unwrap();
-//! let opts = BakeOptions { cache: Some("out/cache".into()), ..Default::default() };
-//! let (_baked, report) = bake_with(&src, &opts, "out".as_ref(), None).unwrap();
+//! let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/cornell-box/scene.toml");
+//! let out = std::env::temp_dir().join(format!("bake-doc-{}", std::process::id()));
+//! let opts = BakeOptions { cache: Some(out.join("cache")), ..Default::default() };
+//! let (_baked, report) = bake_with(&SceneSource::parse(scene).unwrap(), &opts, &out, None).unwrap();
+//! assert!(out.join("baked.glb").is_file());
 //! println!("solved in {:.2} s", report.solve.unwrap().seconds);
+//! # std::fs::remove_dir_all(&out).ok();
 //! ```
 
 pub mod cache;

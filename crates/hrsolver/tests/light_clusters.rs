@@ -140,7 +140,7 @@ fn a_cluster_whose_centre_is_below_the_floor_still_lights_it() {
 }
 
 #[test]
-fn a_given_light_tree_is_used_and_a_wrong_one_refused() {
+fn a_given_light_tree_lights_the_floor_and_a_wrong_one_is_refused() {
     let lights = vec![
         point(0.0, 0.0, 3.0, 1.0),
         LightInput::Directional {

@@ -573,14 +573,8 @@ impl<'a> Solver<'a> {
         let mesh = self.meshes[surf.mesh as usize];
         let xf = surf.world_from_object;
         let cof = cofactor(&xf);
-        let range = mesh.clusters.face_range(node);
-        let cdf = &self.cdf[surf.mesh as usize];
-        let lo = if range.start == 0 {
-            0.0
-        } else {
-            cdf[range.start as usize - 1]
-        };
-        let obj_area = cdf[range.end as usize - 1] - lo;
+        let (lo, hi) = self.area_run(surf.mesh, node);
+        let obj_area = hi - lo;
         let (obj_s, obb) = match node {
             NodeRef::Cluster(i) => {
                 let n = &mesh.clusters.nodes[i as usize];
@@ -650,12 +644,10 @@ impl<'a> Solver<'a> {
         } else {
             None
         };
-        let in_tree = tree
-            .as_ref()
-            .and_then(|t| t.root)
-            .map(|root| self.add_light_cluster(tree.as_ref().unwrap(), root));
+        let in_tree = tree.and_then(|t| t.root.map(|root| self.add_light_cluster(&t, root)));
+        let clustered = |i: u32| in_tree.is_some() && matches!(self.lights[i as usize], LightInput::Point { .. });
         self.light_roots = (0..self.lights.len() as u32)
-            .filter(|i| in_tree.is_none() || !points.contains(i))
+            .filter(|&i| !clustered(i))
             .chain(in_tree)
             .collect();
     }

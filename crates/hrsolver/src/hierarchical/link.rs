@@ -7,6 +7,20 @@ use super::*;
 impl<'a> Solver<'a> {
     /// Samples a point uniformly by (object-space) area over an element's
     /// faces: the world point and the unit world normal of its face.
+    /// The cumulative object-space face areas of `mesh` (in `face_order`)
+    /// just before and at the end of `node`'s run of faces: its area is the
+    /// difference, and a uniform pick between them is an area-uniform face.
+    pub(super) fn area_run(&self, mesh: u32, node: NodeRef) -> (f64, f64) {
+        let range = self.meshes[mesh as usize].clusters.face_range(node);
+        let cdf = &self.cdf[mesh as usize];
+        let lo = if range.start == 0 {
+            0.0
+        } else {
+            cdf[range.start as usize - 1]
+        };
+        (lo, cdf[range.end as usize - 1])
+    }
+
     pub(super) fn sample_point(&self, e: u32, s: f64, t: f64) -> (DVec3, DVec3) {
         let el = &self.elements[e as usize];
         let (surface, node) = match el.kind {
@@ -40,12 +54,7 @@ impl<'a> Solver<'a> {
         let mesh = &self.meshes[surf.mesh as usize];
         let range = mesh.clusters.face_range(node);
         let cdf = &self.cdf[surf.mesh as usize];
-        let lo = if range.start == 0 {
-            0.0
-        } else {
-            cdf[range.start as usize - 1]
-        };
-        let hi = cdf[range.end as usize - 1];
+        let (lo, hi) = self.area_run(surf.mesh, node);
         let target = lo + s * (hi - lo);
         let slice = &cdf[range.start as usize..range.end as usize];
         let k = slice.partition_point(|&c| c < target).min(slice.len() - 1);
