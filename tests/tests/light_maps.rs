@@ -32,7 +32,15 @@ fn the_light_mapped_cornell_box_agrees_with_its_vertex_colours() {
         .clone()
         .expect("auto light-maps the refined box");
     assert_eq!(stats.light_mapped, stats.surfaces.min(stats.light_mapped));
-    assert!(stats.light_mapped > 0 && stats.added_remaining < stats.threshold.max(1));
+    // Of the box's 10 surfaces, two are not refined and the lamp is an
+    // emitter: `auto` leaves emitters vertex-lit (their light barely
+    // varies, and a light-mapped lamp bleeds into its atlas neighbours at
+    // coarse mip levels). The other seven carry the refinement.
+    assert_eq!((stats.surfaces, stats.light_mapped), (10, 7));
+    assert!(
+        stats.added_remaining > 0,
+        "the lamp's refinement stays in vertex colours"
+    );
     for f in ["baked.glb", "lightmap-0.exr", "lightmap-0.png", "atlas.png"] {
         assert!(mapped_dir.join(f).is_file(), "{f} written");
     }
@@ -40,8 +48,9 @@ fn the_light_mapped_cornell_box_agrees_with_its_vertex_colours() {
     assert_eq!(mapped.light_maps.len(), stats.pages.len());
     let triangles: usize = mapped.meshes.iter().map(|m| m.indices.len() / 3).sum();
     assert_eq!(
-        triangles, 36,
-        "light maps carry the refinement at the input's triangle count"
+        triangles,
+        36 + stats.added_remaining,
+        "light maps carry the refinement at the input's triangle count (the lamp its own)"
     );
 
     let vertex_dir = out_dir("vertex");

@@ -3,6 +3,7 @@
 //! Each preprocessing run is a fresh child process (`xtask bake --until bvh`)
 //! so that its peak memory is its own.
 
+use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -32,13 +33,16 @@ pub enum Which {
     /// 1 to 1,000 lights), with the light tree and with one link per light
     /// per surface: time, links, and how far apart the two bakes are.
     Lights,
+    /// The light-map atlas of every surface: charts, pages and coverage,
+    /// with xatlas side by side on the same input given `--xatlas`.
+    Atlas,
 }
 
 /// One row of results.
 #[derive(Debug, Serialize)]
 pub struct Row {
-    scene: String,
-    values: serde_json::Value,
+    pub(crate) scene: String,
+    pub(crate) values: serde_json::Value,
 }
 
 fn default_scenes(which: Which) -> Vec<String> {
@@ -58,6 +62,17 @@ fn default_scenes(which: Which) -> Vec<String> {
             vec![cornell, sponza, "cad:250k:1:40".into()]
         }
         Which::Lights => [1, 10, 100, 1000].map(|n| format!("room:20000:1:{n}")).to_vec(),
+        Which::Atlas => {
+            let shared = crate::workspace_root().join("../shared/scenes");
+            vec![
+                sponza,
+                shared.join("stanford-bunny/stanford-bunny.obj").display().to_string(),
+                shared
+                    .join("cad-2cylinder-engine-gltf/2CylinderEngine.glb")
+                    .display()
+                    .to_string(),
+            ]
+        }
         Which::Solve => {
             let f = |p: &str| crate::workspace_root().join(p).display().to_string();
             let mut v = vec![
@@ -72,7 +87,7 @@ fn default_scenes(which: Which) -> Vec<String> {
 }
 
 /// Runs a benchmark and prints a Markdown table.
-pub fn run(which: Which, scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
+pub fn run(which: Which, scenes: &[String], chunk: Option<usize>, xatlas: Option<&Path>) -> Result<Vec<Row>> {
     let scenes = if scenes.is_empty() {
         default_scenes(which)
     } else {
@@ -85,6 +100,7 @@ pub fn run(which: Which, scenes: &[String], chunk: Option<usize>) -> Result<Vec<
         Which::Render => render(&scenes),
         Which::Rebake => rebake(&scenes),
         Which::Lights => lights(&scenes),
+        Which::Atlas => crate::bench_atlas::atlas(&scenes, xatlas),
     }
 }
 

@@ -12,6 +12,7 @@ macro_rules! outln {
 
 pub mod bars;
 pub mod bench;
+pub mod bench_atlas;
 pub mod compare;
 pub mod goldens;
 pub mod patches;

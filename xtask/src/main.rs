@@ -269,6 +269,10 @@ enum Command {
         /// Triangles per bottom-level ray BVH (default: the scene's setting).
         #[arg(long)]
         chunk: Option<usize>,
+        /// `bench atlas`: a Python with the `xatlas` package, to run xatlas
+        /// on the same input (see xtask/scripts/xatlas_pack.py).
+        #[arg(long)]
+        xatlas: Option<PathBuf>,
     },
 }
 
@@ -603,8 +607,9 @@ fn run() -> Result<()> {
             scenes,
             json,
             chunk,
+            xatlas,
         } => {
-            let results = bench::run(what, &scenes, chunk).context("benchmark failed")?;
+            let results = bench::run(what, &scenes, chunk, xatlas.as_deref()).context("benchmark failed")?;
             if let Some(p) = json {
                 pipeline::write_atomic(&p, &serde_json::to_vec_pretty(&results)?)?;
             }
@@ -866,7 +871,7 @@ fn print_report(r: &pipeline::Report) {
         if let Some(l) = &x.light_maps {
             let _ = writeln!(
                 o,
-                "  light maps: {} of {} surfaces ({} added triangles left vertex-lit, threshold {}), {} charts on {} page(s) {}, {:.1} texels/unit, utilization {:.0}%, stretch L2 {:.3}, seams {:.2}% → {:.2}% after stitching; atlas {:.2} s, maps {:.2} s",
+                "  light maps: {} of {} surfaces ({} added triangles left vertex-lit, threshold {}), {} charts on {} page(s) {}, {:.1} texels/unit, utilization {:.0}% ({:.0}% with half gutters, as xatlas counts), stretch L2 {:.3}, seams {:.2}% → {:.2}% after stitching; atlas {:.2} s, maps {:.2} s",
                 l.light_mapped,
                 l.surfaces,
                 l.added_remaining,
@@ -876,6 +881,7 @@ fn print_report(r: &pipeline::Report) {
                 l.pages.iter().map(|(w, h)| format!("{w}×{h}")).collect::<Vec<_>>().join(" "),
                 l.density,
                 100.0 * l.utilization,
+                100.0 * l.padded_utilization,
                 l.stretch_l2,
                 100.0 * l.seam_before.0,
                 100.0 * l.seam_after.0,

@@ -12,12 +12,17 @@
 //! - **Validity**, exact (Shewchuk's `orient2d`): no flipped or collapsed
 //!   triangle, no two triangles of a chart overlapping, L2 stretch and mean
 //!   angle distortion under the limits ([`validate`]).
+//! - **Merging**: a chart of one triangle joins a neighbouring chart
+//!   where it can be unfolded across their shared edge without overlap or
+//!   crossing a crease (Sponza: 731 single-triangle charts to 22).
 //! - **Packing** ([`pack`]): charts turned to their minimum-area rectangle,
-//!   rasterized conservatively into texel masks grown by half the gutter and
-//!   dropped onto each page's horizon at the lowest place, both quarter turns
-//!   tried ([`Packing::Shapes`]; [`Packing::Rectangles`] packs bounding
-//!   rectangles, for comparison); a new page when one would exceed
-//!   [`AtlasSettings::max_page_size`].
+//!   rasterized conservatively into texel masks grown by half the gutter,
+//!   and placed by bottom-left fill at each of four quarter turns (holes
+//!   between and inside charts are used); large charts among few also try
+//!   angles between ([`ROTATIONS_LARGE`]). Several page widths are packed
+//!   in parallel and the layout with the fewest texels kept; a new page
+//!   when one would exceed [`AtlasSettings::max_page_size`].
+//!   [`Packing::Rectangles`] packs bounding rectangles, for comparison.
 //! - **Checks** ([`Atlas::check`]): every UV inside its page, no two
 //!   triangles of a page overlapping (exactly, on the final `f32` UVs, but
 //!   for slivers of at most [`ROUNDED_FLAT_AREA`] that rounding may move by
@@ -54,6 +59,7 @@
 #![deny(missing_docs)]
 
 mod lscm;
+mod merge;
 mod pack;
 pub mod validate;
 
@@ -394,7 +400,7 @@ pub fn segment_nodes(
         .map(|&r| {
             let mut out = Vec::new();
             recurse(positions, triangles, clusters, r, limits, &mut out);
-            out
+            merge::merge_single_triangles(positions, triangles, out, limits)
         })
         .collect();
     parts.into_iter().flatten().collect()
@@ -403,9 +409,9 @@ pub fn segment_nodes(
 /// How charts are packed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Packing {
-    /// Chart shapes dropped onto the page horizon (default).
+    /// Chart shapes, by bottom-left fill (default).
     Shapes,
-    /// Bounding rectangles (skyline), for comparison.
+    /// Bounding rectangles, for comparison.
     Rectangles,
 }
 
@@ -452,8 +458,9 @@ pub struct PlacedChart {
     /// Per face, its corners' UVs, normalized to the page: (0, 0) is the
     /// first texel's corner, (1, 1) the far corner; v grows with rows.
     pub uvs: Vec<[[f32; 2]; 3]>,
-    /// Whether it was given a quarter turn.
-    pub turned: bool,
+    /// The angle it was turned by from its own UVs, radians
+    /// (counter-clockwise).
+    pub rotation: f64,
     /// Its distortion (as parameterized).
     pub distortion: Distortion,
 }
@@ -467,6 +474,8 @@ pub struct Atlas {
     pub charts: Vec<PlacedChart>,
     /// The density used, texels per world unit.
     pub texels_per_unit: f64,
+    /// Empty texels kept between charts.
+    pub gutter: u32,
 }
 
 /// Summary numbers of an atlas.
@@ -482,6 +491,10 @@ pub struct AtlasStats {
     pub texels: u64,
     /// Share of the pages' texels that some chart's triangle touches.
     pub utilization: f64,
+    /// The same with each chart grown by half the gutter: the texels the
+    /// packer reserved for it, as xatlas counts utilization (its chart
+    /// images include their padding, `gutter / 2`).
+    pub padded_utilization: f64,
     /// Area-weighted L2 stretch over all charts.
     pub stretch_l2: f64,
     /// Largest L∞ stretch of any chart.
@@ -501,6 +514,19 @@ pub struct AtlasStats {
 pub const ROUNDED_FLAT_AREA: f64 = 1e-4;
 
 pub use texels::{conservative_texels, conservative_texels_widened};
+
+/// Charts whose minimum-area rectangle covers at least this many texels
+/// are also tried at [`ROTATIONS_LARGE`] angles per quarter turn, when the
+/// charts are [`FEW_CHARTS`] or fewer.
+pub const LARGE_CHART_TEXELS: f64 = 4096.0;
+
+/// Up to this many charts, more page widths are tried, and the horizon
+/// packer beside bottom-left fill.
+pub const FEW_CHARTS: usize = 256;
+
+/// Angles tried per quarter turn for large charts (evenly spaced from the
+/// minimum-area rectangle's axes).
+pub const ROTATIONS_LARGE: usize = 4;
 
 /// Packs charts (world-unit UVs) at `settings.texels_per_unit`.
 pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, AtlasError> {
@@ -524,12 +550,17 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
     }
     let grow = settings.gutter.div_ceil(2);
     let max = settings.max_page_size;
-    // Each chart, turned to its minimum-area rectangle, in texels, at both
-    // quarter turns; a chart larger than a page is scaled down to fit.
+    // Each chart, turned to its minimum-area rectangle, in texels, at its
+    // four quarter turns; a chart larger than a page is scaled down to fit.
+    // Large charts also try angles between (ROTATIONS_LARGE), whose irregular
+    // outlines nest better at some of them.
     struct Prepared {
-        tris: [Vec<[DVec2; 3]>; 2],
-        masks: [pack::Mask; 2],
+        tris: Vec<Vec<[DVec2; 3]>>,
+        masks: Vec<pack::Mask>,
+        /// Per orientation, its angle from the chart's own UVs (radians).
+        angles: Vec<f64>,
     }
+    let few = charts.len() <= FEW_CHARTS;
     let prepared: Vec<Prepared> = charts
         .par_iter()
         .map(|c| {
@@ -542,22 +573,39 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
             if w.max(h) * s > room {
                 s = room / w.max(h);
             }
-            let turn = |p: DVec2, q: bool| {
-                let r = DVec2::new(p.dot(dir), -p.perp_dot(dir)) * s;
-                if q {
-                    DVec2::new(-r.y, r.x)
-                } else {
-                    r
-                }
+            // Only where charts are few: among many, small charts fill
+            // the gaps the angles would close (measured: no gain on Sponza
+            // or the 2CylinderEngine, at twice the time).
+            let large = few && w * h * s * s >= LARGE_CHART_TEXELS;
+            let base = (-dir.y).atan2(dir.x);
+            let mut out = Prepared {
+                tris: Vec::new(),
+                masks: Vec::new(),
+                angles: Vec::new(),
             };
-            let t0: Vec<[DVec2; 3]> = c.uvs.iter().map(|t| t.map(|p| turn(p, false))).collect();
-            let t1: Vec<[DVec2; 3]> = c.uvs.iter().map(|t| t.map(|p| turn(p, true))).collect();
-            let m0 = pack::mask(&t0, grow, settings.packing);
-            let m1 = pack::mask(&t1, grow, settings.packing);
-            Prepared {
-                tris: [t0, t1],
-                masks: [m0, m1],
+            let steps = if large { ROTATIONS_LARGE } else { 1 };
+            for k in 0..steps {
+                for q in 0..4 {
+                    let angle = base + std::f64::consts::FRAC_PI_2 * (q as f64 + k as f64 / steps as f64);
+                    let rot = DVec2::from_angle(angle);
+                    let t: Vec<[DVec2; 3]> = c.uvs.iter().map(|t| t.map(|p| rot.rotate(p) * s)).collect();
+                    if k > 0 {
+                        // Off the rectangle's axes the chart is wider: it
+                        // must still fit a page.
+                        let (lo, hi) = t.iter().flatten().fold(
+                            (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+                            |(l, h), p| (l.min(*p), h.max(*p)),
+                        );
+                        if (hi - lo).max_element() > room {
+                            continue;
+                        }
+                    }
+                    out.masks.push(pack::mask(&t, grow, settings.packing));
+                    out.tris.push(t);
+                    out.angles.push(angle);
+                }
             }
+            out
         })
         .collect();
     // Tallest first (then the original order, for determinism).
@@ -572,38 +620,75 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
         .map(|p| p.masks[0].width.min(p.masks[1].width))
         .max()
         .unwrap_or(1);
-    let base = ((total as f64 / 0.85).sqrt().ceil() as u32).max(widest).min(max);
+    let base = ((total as f64 / 0.9).sqrt().ceil() as u32).max(widest).min(max);
+    let base_horizon = ((total as f64 / 0.85).sqrt().ceil() as u32).max(widest).min(max);
     // A few page widths; keep the one with the fewest texels in all.
-    // (page, x, y, quarter turn) per chart.
+    // (page, x, y, quarter turns) per chart.
     type Places = Vec<(u32, u32, u32, usize)>;
-    let mut best: Option<(u64, Vec<Page>, Places)> = None;
-    for factor in [1.0, 0.8, 1.25] {
+    // The widths are packed in parallel; the first with the fewest texels
+    // wins, whatever the thread count.
+    struct Input<'a> {
+        prepared: &'a [Prepared],
+        order: &'a [usize],
+        widest: u32,
+        max: u32,
+    }
+    fn try_width<P: pack::Packer>(
+        factor: f64,
+        base: u32,
+        new_page: impl Fn(u32) -> P,
+        turns: usize,
+        input: &Input,
+    ) -> Result<(u64, Vec<Page>, Places), AtlasError> {
+        let Input {
+            prepared,
+            order,
+            widest,
+            max,
+        } = *input;
         let width = (((base as f64 * factor).ceil() as u32).max(widest).min(max)).div_ceil(4) * 4;
         let width = width.min(max);
-        let mut pages: Vec<pack::Horizon> = vec![pack::Horizon::new(width)];
-        let mut places = vec![(0u32, 0u32, 0u32, 0usize); charts.len()];
-        for &i in &order {
+        let mut pages: Vec<P> = vec![new_page(width)];
+        let mut places = vec![(0u32, 0u32, 0u32, 0usize); prepared.len()];
+        // Per chart size (its mask's shorter and longer side, on a 1.25×
+        // scale), the row the last chart of that size went to on the
+        // current page: the search for the next starts there (as xatlas's
+        // brute-force packer keeps start positions per size bucket).
+        let mut from: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
+        let bucket = |m: &pack::Mask| {
+            let b = |v: u32| ((v.max(1) as f64).ln() / 1.25f64.ln()).floor() as u32;
+            (b(m.width.min(m.height)), b(m.width.max(m.height)))
+        };
+        for &i in order {
             let p = &prepared[i];
+            let key = bucket(&p.masks[0]);
             let mut placed = false;
             // The current (last) page first, then a fresh one.
             for attempt in 0..2 {
                 let page = pages.len() - 1;
-                let mut choice: Option<(u32, u32, u32, usize)> = None;
-                for (q, m) in p.masks.iter().enumerate() {
-                    if let Some((x, y, top)) = pages[page].best(m, max) {
-                        if choice.is_none_or(|c| top < c.2) {
-                            choice = Some((x, y, top, q));
+                // The turn whose top ends lowest, then the lowest, then the
+                // leftmost place; turns that cannot end lower are not searched.
+                let mut choice: Option<(u32, u32, u32, usize)> = None; // (top, y, x, turns)
+                for (q, m) in p.masks.iter().enumerate().take(turns) {
+                    let limit = choice.map_or(max, |c| c.0);
+                    let start = from.get(&key).copied().unwrap_or(0);
+                    if let Some((x, y)) = pages[page].find(m, start, limit) {
+                        let c = (y + m.height, y, x, q);
+                        if choice.is_none_or(|b| c < b) {
+                            choice = Some(c);
                         }
                     }
                 }
-                if let Some((x, y, _, q)) = choice {
-                    pages[page].place(&p.masks[q], x, y);
+                if let Some((_, y, x, q)) = choice {
+                    pages[page].put(&p.masks[q], x, y);
                     places[i] = (page as u32, x, y, q);
+                    from.insert(key, y);
                     placed = true;
                     break;
                 }
                 if attempt == 0 {
-                    pages.push(pack::Horizon::new(width));
+                    pages.push(new_page(width));
+                    from.clear();
                 }
             }
             if !placed {
@@ -617,12 +702,48 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
             .iter()
             .map(|h| Page {
                 width,
-                height: (h.height().div_ceil(4) * 4).clamp(4, max),
+                height: (h.rows().div_ceil(4) * 4).clamp(4, max),
             })
             .collect();
         let texels: u64 = sizes.iter().map(|p| p.width as u64 * p.height as u64).sum();
-        if best.as_ref().is_none_or(|b| texels < b.0) {
-            best = Some((texels, sizes, places));
+        Ok((texels, sizes, places))
+    }
+    // Bottom-left fill at four widths, every orientation. Where charts are
+    // few, the width decides more (a few large charts fill a row or not):
+    // twelve widths, and the horizon packer beside, with the quarter turns
+    // (on rectangles it is sometimes tighter). The first layout with the
+    // fewest texels wins.
+    let mut jobs: Vec<(f64, bool)> = Vec::new();
+    if few {
+        for k in 0..12 {
+            let f = 0.6 + k as f64 / 11.0;
+            jobs.extend([(f, true), (f, false)]);
+        }
+    } else {
+        // (Six widths measured within 0.2% of these four on Sponza and
+        // the 2CylinderEngine.)
+        jobs.extend([1.0, 0.8, 1.25, 0.9].map(|f| (f, true)));
+    }
+    let input = Input {
+        prepared: &prepared,
+        order: &order,
+        widest,
+        max,
+    };
+    let tried = jobs
+        .into_par_iter()
+        .map(|(factor, fill)| {
+            if fill {
+                try_width(factor, base, |w| pack::Page::new(w, max), usize::MAX, &input)
+            } else {
+                try_width(factor, base_horizon, pack::Horizon::new, 2, &input)
+            }
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut best = None;
+    for t in tried {
+        if best.as_ref().is_none_or(|b: &(u64, Vec<Page>, Places)| t.0 < b.0) {
+            best = Some(t);
         }
     }
     let (_, pages, places) = best.expect("at least one width tried");
@@ -647,7 +768,7 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
                 page,
                 faces: c.faces,
                 uvs,
-                turned: q == 1,
+                rotation: p.angles[q],
                 distortion: c.distortion,
             }
         })
@@ -656,6 +777,7 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
         pages,
         charts: placed,
         texels_per_unit: settings.texels_per_unit,
+        gutter: settings.gutter,
     })
 }
 
@@ -800,11 +922,15 @@ impl Atlas {
 
     /// Charts, pages, utilization and distortion.
     pub fn stats(&self) -> AtlasStats {
-        let texels: u64 = self.pages.iter().map(|p| p.width as u64 * p.height as u64).sum();
-        let covered: u64 = self
-            .owners()
-            .map(|o| o.iter().flatten().filter(|&&c| c != u32::MAX).count() as u64)
-            .unwrap_or(0);
+        let sizes: Vec<(u32, u32)> = self.pages.iter().map(|p| (p.width, p.height)).collect();
+        let (texels, covered, padded) = coverage(
+            &sizes,
+            (0..self.charts.len()).flat_map(|ci| {
+                let page = self.charts[ci].page as usize;
+                self.texel_triangles(ci).into_iter().map(move |t| (page, t))
+            }),
+            self.gutter.div_ceil(2),
+        );
         let area: f64 = self.charts.iter().map(|c| c.distortion.area_3d).sum();
         let (mut l2, mut angle, mut inf) = (0.0, 0.0, 0.0f64);
         for c in &self.charts {
@@ -825,6 +951,7 @@ impl Atlas {
             } else {
                 0.0
             },
+            padded_utilization: if texels > 0 { padded as f64 / texels as f64 } else { 0.0 },
             stretch_l2: if area > 0.0 { (l2 / area).sqrt() } else { 1.0 },
             stretch_inf: inf,
             angle: if area > 0.0 { angle / area } else { 1.0 },
@@ -834,6 +961,55 @@ impl Atlas {
                 .count(),
         }
     }
+}
+
+/// How much of some pages triangles cover: page texels, the texels some
+/// triangle touches (conservatively), and those grown by `grow` texels on
+/// every side (a square dilation; the way xatlas counts utilization, its
+/// chart images including their padding). Triangles are (page, texel-space
+/// corners); a page index out of range is skipped.
+pub fn coverage(pages: &[(u32, u32)], tris: impl Iterator<Item = (usize, [DVec2; 3])>, grow: u32) -> (u64, u64, u64) {
+    let mut grids: Vec<Vec<bool>> = pages
+        .iter()
+        .map(|&(w, h)| vec![false; w as usize * h as usize])
+        .collect();
+    for (p, t) in tris {
+        let Some(&(w, h)) = pages.get(p) else { continue };
+        let g = &mut grids[p];
+        conservative_texels(t, w, h, |x, y| g[(y * w + x) as usize] = true);
+    }
+    let texels = pages.iter().map(|&(w, h)| w as u64 * h as u64).sum();
+    let covered = grids.iter().flatten().filter(|&&b| b).count() as u64;
+    let g = grow as usize;
+    let mut grown = 0u64;
+    for (grid, &(w, h)) in grids.iter().zip(pages) {
+        let (w, h) = (w as usize, h as usize);
+        let mut rows = vec![false; grid.len()];
+        for y in 0..h {
+            for x in 0..w {
+                if grid[y * w + x] {
+                    rows[y * w + x.saturating_sub(g)..=y * w + (x + g).min(w - 1)].fill(true);
+                }
+            }
+        }
+        for x in 0..w {
+            let mut last_set: Option<usize> = None;
+            for y in 0..h + g {
+                if y < h && rows[y * w + x] {
+                    last_set = Some(y);
+                }
+                // Row y - g is covered when a set row lies within g of it.
+                if y >= g {
+                    let r = y - g;
+                    let near = last_set.is_some_and(|l| l + g >= r);
+                    if near && r < h {
+                        grown += 1;
+                    }
+                }
+            }
+        }
+    }
+    (texels, covered, grown)
 }
 
 /// The density that spreads a budget of `texels` evenly over `area` world

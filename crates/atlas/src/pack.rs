@@ -1,10 +1,14 @@
-//! Packing charts into pages: each chart is turned to its minimum-area
-//! rectangle, rasterized conservatively into a texel mask grown by half the
-//! gutter, and dropped onto the page's horizon where it rests lowest
-//! ("Tetris" packing of shapes, Lévy et al. 2002 §6), trying both quarter
-//! turns. [`Packing::Rectangles`] drops the chart's rectangle instead, the
-//! skyline packing of bounding rectangles that shape packing is measured
-//! against.
+//! Packing charts into pages. Each chart is turned to its minimum-area
+//! rectangle (and its quarter turns; large charts, where charts are few,
+//! also angles between), rasterized conservatively into a texel mask grown
+//! by half the gutter, and placed by bottom-left fill ([`Page`]): the
+//! lowest row where the mask fits between what is already there, holes
+//! under overhangs and inside rings included, then the leftmost place.
+//! Each page row keeps its occupied runs, so a test jumps past whole runs.
+//! [`Horizon`], the "Tetris" packer of Lévy et al. 2002 §6 (each chart
+//! resting on the page's skyline), is kept for layouts of few charts, where
+//! it sometimes wins. [`Packing::Rectangles`] packs bounding rectangles,
+//! for comparison.
 
 use glam::DVec2;
 
@@ -14,14 +18,19 @@ use crate::{conservative_texels_widened, Packing};
 pub(crate) struct Mask {
     pub width: u32,
     pub height: u32,
+    /// Texel units added to the turned UVs to place them in the mask.
+    pub shift: DVec2,
     /// Per column: first occupied row (u32::MAX when empty).
     pub bottom: Vec<u32>,
     /// Per column: one past the last occupied row (0 when empty).
     pub top: Vec<u32>,
-    /// Texel units added to the turned UVs to place them in the mask.
-    pub shift: DVec2,
     /// Occupied texels (for utilization).
     pub texels: u64,
+    /// Per row, its occupied runs `[start, end)` (grown), left to right:
+    /// `runs[row_start[r]..row_start[r + 1]]`.
+    pub runs: Vec<(u32, u32)>,
+    /// Where each row's runs start in `runs` (height + 1 entries).
+    pub row_start: Vec<u32>,
 }
 
 /// Builds the mask of triangles (texel units, already turned) grown by
@@ -42,20 +51,20 @@ pub(crate) fn mask(tris: &[[DVec2; 3]], grow: u32, packing: Packing) -> Mask {
     // far side within 1/256 texel of a texel edge reaches the next texel.
     let width = (grow as f64 + 0.5 + ext.x).floor() as u32 + 2 + grow;
     let height = (grow as f64 + 0.5 + ext.y).floor() as u32 + 2 + grow;
-    let mut bottom = vec![u32::MAX; width as usize];
-    let mut top = vec![0u32; width as usize];
     if packing == Packing::Rectangles {
-        bottom.fill(0);
-        top.fill(height);
         return Mask {
             width,
             height,
-            bottom,
-            top,
+            bottom: vec![0; width as usize],
+            top: vec![height; width as usize],
             shift,
             texels: width as u64 * height as u64,
+            runs: vec![(0, width); height as usize],
+            row_start: (0..=height).collect(),
         };
     }
+    let mut bottom = vec![u32::MAX; width as usize];
+    let mut top = vec![0u32; width as usize];
     let mut grid = vec![false; width as usize * height as usize];
     for t in tris {
         let s = t.map(|p| p + shift);
@@ -75,6 +84,8 @@ pub(crate) fn mask(tris: &[[DVec2; 3]], grow: u32, packing: Packing) -> Mask {
             }
         }
     }
+    // The grown mask, row by row (the column dilation of `rows`).
+    let mut full = vec![false; grid.len()];
     let mut texels = 0u64;
     for x in 0..width as usize {
         for y in 0..height as usize {
@@ -85,12 +96,32 @@ pub(crate) fn mask(tris: &[[DVec2; 3]], grow: u32, packing: Packing) -> Mask {
                 );
                 bottom[x] = bottom[x].min(a);
                 top[x] = top[x].max(b);
+                for yy in a..b {
+                    full[yy as usize * width as usize + x] = true;
+                }
             }
         }
-        if top[x] > 0 {
-            texels += (top[x] - bottom[x]) as u64;
+    }
+    let mut runs = Vec::new();
+    let mut row_start = Vec::with_capacity(height as usize + 1);
+    for y in 0..height as usize {
+        row_start.push(runs.len() as u32);
+        let row = &full[y * width as usize..(y + 1) * width as usize];
+        let mut x = 0;
+        while x < row.len() {
+            if row[x] {
+                let s = x;
+                while x < row.len() && row[x] {
+                    x += 1;
+                }
+                runs.push((s as u32, x as u32));
+                texels += (x - s) as u64;
+            } else {
+                x += 1;
+            }
         }
     }
+    row_start.push(runs.len() as u32);
     Mask {
         width,
         height,
@@ -98,10 +129,138 @@ pub(crate) fn mask(tris: &[[DVec2; 3]], grow: u32, packing: Packing) -> Mask {
         top,
         shift,
         texels,
+        runs,
+        row_start,
     }
 }
 
-/// One page's horizon.
+/// One page's occupied texels, per row as sorted, disjoint runs
+/// `[start, end)`, placed by bottom-left fill: a chart goes to the lowest
+/// row where its grown mask fits between what is already there (holes
+/// under overhangs included), then the leftmost place in that row.
+pub(crate) struct Page {
+    width: u32,
+    rows: Vec<Vec<(u32, u32)>>,
+    /// Per row, its widest free gap (texels).
+    widest_gap: Vec<u32>,
+    height: u32,
+}
+
+impl Page {
+    pub fn new(width: u32, max_height: u32) -> Self {
+        Page {
+            width,
+            rows: vec![Vec::new(); max_height as usize],
+            widest_gap: vec![width; max_height as usize],
+            height: 0,
+        }
+    }
+
+    /// The first x ≥ `x` where the run `[x + lo, x + hi)` is free in row
+    /// `y`, or `None` when it is free at `x`: `Some(next)` is the next x
+    /// worth trying (past the blocking run).
+    fn blocked(&self, y: usize, x: u32, lo: u32, hi: u32) -> Option<u32> {
+        let row = &self.rows[y];
+        let (a, b) = (x + lo, x + hi);
+        // The first occupied run ending after a.
+        let i = row.partition_point(|r| r.1 <= a);
+        match row.get(i) {
+            Some(&(s, e)) if s < b => Some(e - lo),
+            _ => None,
+        }
+    }
+
+    /// The lowest, then leftmost, place of a mask whose top stays within
+    /// `limit` rows: (x, y).
+    pub fn best(&self, m: &Mask, from: u32, limit: u32) -> Option<(u32, u32)> {
+        if m.width > self.width || m.height > limit {
+            return None;
+        }
+        // Per mask row, its widest run: a row of the page whose widest gap
+        // is narrower rules the place out without a scan.
+        let need: Vec<u32> = (0..m.height as usize)
+            .map(|r| {
+                m.runs[m.row_start[r] as usize..m.row_start[r + 1] as usize]
+                    .iter()
+                    .map(|&(a, b)| b - a)
+                    .max()
+                    .unwrap_or(0)
+            })
+            .collect();
+        // The widest row is tested first: it rejects most.
+        let probe = (0..need.len())
+            .max_by_key(|&r| (need[r], std::cmp::Reverse(r)))
+            .unwrap_or(0);
+        let last_x = self.width - m.width;
+        let mut y = from;
+        'rows: while y <= limit - m.height {
+            // A row too full for the mask row over it moves the mask past it.
+            for r in std::iter::once(probe).chain(0..need.len()) {
+                if self.widest_gap[y as usize + r] < need[r] {
+                    y += 1;
+                    continue 'rows;
+                }
+            }
+            let mut x = 0u32;
+            'scan: while x <= last_x {
+                let order = std::iter::once(probe).chain((0..m.height as usize).filter(|&r| r != probe));
+                for r in order {
+                    let yy = y as usize + r;
+                    for &(lo, hi) in &m.runs[m.row_start[r] as usize..m.row_start[r + 1] as usize] {
+                        if let Some(next) = self.blocked(yy, x, lo, hi) {
+                            x = next;
+                            continue 'scan;
+                        }
+                    }
+                }
+                return Some((x, y));
+            }
+            y += 1;
+        }
+        None
+    }
+
+    pub fn place(&mut self, m: &Mask, x: u32, y: u32) {
+        for r in 0..m.height as usize {
+            let runs = &m.runs[m.row_start[r] as usize..m.row_start[r + 1] as usize];
+            if runs.is_empty() {
+                continue;
+            }
+            let yy = y as usize + r;
+            let row = &mut self.rows[yy];
+            for &(lo, hi) in runs {
+                let (a, b) = (x + lo, x + hi);
+                let i = row.partition_point(|q| q.1 < a);
+                // Merge with touching neighbours (they cannot overlap).
+                let mut s = a;
+                let mut e = b;
+                let mut j = i;
+                while j < row.len() && row[j].0 <= e {
+                    s = s.min(row[j].0);
+                    e = e.max(row[j].1);
+                    j += 1;
+                }
+                row.splice(i..j, std::iter::once((s, e)));
+            }
+            let mut gap = 0;
+            let mut at = 0;
+            for &(s, e) in row.iter() {
+                gap = gap.max(s - at);
+                at = e;
+            }
+            self.widest_gap[yy] = gap.max(self.width - at);
+            self.height = self.height.max(yy as u32 + 1);
+        }
+    }
+
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+}
+
+/// One page's horizon (the "Tetris" packer): a chart rests on the
+/// highest texel below it in each of its columns, so holes under overhangs
+/// stay empty. Fast, and on rectangles often as tight as [`Page`].
 pub(crate) struct Horizon {
     pub heights: Vec<u32>,
 }
@@ -169,5 +328,38 @@ impl Horizon {
 
     pub fn height(&self) -> u32 {
         self.heights.iter().copied().max().unwrap_or(0)
+    }
+}
+
+/// A page being packed: [`Page`] (bottom-left fill) or [`Horizon`].
+pub(crate) trait Packer {
+    /// The place for a mask whose top stays within `limit` rows, searching
+    /// rows from `from` (a hint the packer may ignore): (x, y).
+    fn find(&self, m: &Mask, from: u32, limit: u32) -> Option<(u32, u32)>;
+    fn put(&mut self, m: &Mask, x: u32, y: u32);
+    fn rows(&self) -> u32;
+}
+
+impl Packer for Page {
+    fn find(&self, m: &Mask, from: u32, limit: u32) -> Option<(u32, u32)> {
+        self.best(m, from, limit)
+    }
+    fn put(&mut self, m: &Mask, x: u32, y: u32) {
+        self.place(m, x, y)
+    }
+    fn rows(&self) -> u32 {
+        self.height()
+    }
+}
+
+impl Packer for Horizon {
+    fn find(&self, m: &Mask, _from: u32, limit: u32) -> Option<(u32, u32)> {
+        self.best(m, limit).map(|(x, y, _)| (x, y))
+    }
+    fn put(&mut self, m: &Mask, x: u32, y: u32) {
+        self.place(m, x, y)
+    }
+    fn rows(&self) -> u32 {
+        self.height()
     }
 }

@@ -312,13 +312,14 @@ fn the_page_check_tolerates_only_ulp_size_slivers() {
             [uv(10.0, 10.0), uv(50.0, 10.0), uv(10.0, 50.0)],
             [uv(20.0, 10.0 + h), uv(21.0, 10.0 - 0.1 * h), uv(22.0, 10.0 + h)],
         ],
-        turned: false,
+        rotation: 0.0,
         distortion: Default::default(),
     };
     let atlas_with = |h: f32| atlas::Atlas {
         pages: vec![atlas::Page { width: 64, height: 64 }],
         charts: vec![chart(h)],
         texels_per_unit: 1.0,
+        gutter: 2,
     };
     let s = AtlasSettings::default();
     // Area about h texels²: 1e-5 is an ulp-size sliver, 0.5 a real overlap.
@@ -381,4 +382,109 @@ proptest::proptest! {
         let a = pack(charts, &s).unwrap();
         a.check(&s).unwrap();
     }
+}
+
+#[test]
+fn small_charts_fill_the_hole_of_a_ring() {
+    // A square ring 10 wide with a 6 × 6 hole, and sixteen unit squares:
+    // bottom-left fill puts squares in the hole, which a horizon (each
+    // chart resting on the highest texel below it) cannot reach.
+    let o = [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)].map(|(x, y)| DVec2::new(x, y));
+    let i = [(2.0, 2.0), (8.0, 2.0), (8.0, 8.0), (2.0, 8.0)].map(|(x, y)| DVec2::new(x, y));
+    let mut uvs = Vec::new();
+    for k in 0..4 {
+        let n = (k + 1) % 4;
+        uvs.push([o[k], o[n], i[n]]);
+        uvs.push([o[k], i[n], i[k]]);
+    }
+    let mut charts = vec![Chart {
+        faces: (0..8).collect(),
+        uvs,
+        distortion: Default::default(),
+    }];
+    for k in 0..16u32 {
+        let q = |x: f64, y: f64| DVec2::new(x, y);
+        charts.push(Chart {
+            faces: vec![8 + 2 * k, 9 + 2 * k],
+            uvs: vec![
+                [q(0.0, 0.0), q(1.0, 0.0), q(1.0, 1.0)],
+                [q(0.0, 0.0), q(1.0, 1.0), q(0.0, 1.0)],
+            ],
+            distortion: Default::default(),
+        });
+    }
+    let s = AtlasSettings {
+        texels_per_unit: 4.0,
+        gutter: 2,
+        ..Default::default()
+    };
+    let a = pack(charts.clone(), &s).unwrap();
+    a.check(&s).unwrap();
+    let bounds = |ci: usize| {
+        a.texel_triangles(ci).iter().flatten().fold(
+            (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+            |(l, h), p| (l.min(*p), h.max(*p)),
+        )
+    };
+    let (lo, hi) = bounds(0);
+    // The hole, in texels: the ring's middle 60% on each axis.
+    let (hole_lo, hole_hi) = (lo + (hi - lo) * 0.2, lo + (hi - lo) * 0.8);
+    let inside = (1..17)
+        .filter(|&ci| {
+            let (l, h) = bounds(ci);
+            a.charts[ci].page == a.charts[0].page && l.cmpge(hole_lo).all() && h.cmple(hole_hi).all()
+        })
+        .count();
+    assert!(inside >= 4, "{inside} squares in the ring's hole");
+    // Packed as rectangles, nothing goes in the hole.
+    let rect = AtlasSettings {
+        packing: Packing::Rectangles,
+        ..s
+    };
+    let r = pack(charts, &rect).unwrap();
+    r.check(&rect).unwrap();
+    assert!(
+        a.stats().texels < r.stats().texels,
+        "shapes {} texels, rectangles {}",
+        a.stats().texels,
+        r.stats().texels
+    );
+}
+
+#[test]
+fn padded_utilization_counts_half_the_gutter_around_each_chart() {
+    // One 8 × 8-texel square on a page: its texels, then grown by 2.
+    let q = |x: f64, y: f64| DVec2::new(x, y);
+    let chart = Chart {
+        faces: vec![0, 1],
+        uvs: vec![
+            [q(0.0, 0.0), q(1.0, 0.0), q(1.0, 1.0)],
+            [q(0.0, 0.0), q(1.0, 1.0), q(0.0, 1.0)],
+        ],
+        distortion: Default::default(),
+    };
+    let s = AtlasSettings {
+        texels_per_unit: 8.0,
+        gutter: 4,
+        ..Default::default()
+    };
+    let a = pack(vec![chart], &s).unwrap();
+    let st = a.stats();
+    let texels = st.texels as f64;
+    let covered = (st.utilization * texels).round();
+    let padded = (st.padded_utilization * texels).round();
+    // A square of side n (conservative coverage) grown by 2 on every side.
+    let n = covered.sqrt();
+    assert_eq!(n * n, covered, "covered {covered}");
+    assert_eq!(padded, (n + 4.0) * (n + 4.0), "covered {covered}, padded {padded}");
+    let (t, c, p) = atlas::coverage(
+        &[(16, 16)],
+        [
+            (0, [q(4.0, 4.0), q(8.0, 4.0), q(8.0, 8.0)]),
+            (0, [q(4.0, 4.0), q(8.0, 8.0), q(4.0, 8.0)]),
+        ]
+        .into_iter(),
+        0,
+    );
+    assert_eq!((t, c, p), (256, c, c), "grown by 0 is the coverage itself");
 }

@@ -62,6 +62,9 @@ pub struct LightMapStats {
     pub texels: u64,
     /// Share of texels a chart touches.
     pub utilization: f64,
+    /// The same with each chart grown by half the gutter (the texels the
+    /// packer reserved for it; xatlas's way of counting utilization).
+    pub padded_utilization: f64,
     /// Area-weighted L2 stretch.
     pub stretch_l2: f64,
     /// Largest L∞ stretch.
@@ -145,7 +148,20 @@ pub fn plan_with_progress(
         }
     }
     let mut remaining: usize = (0..n).filter(|&si| !chosen[si]).map(|si| added[si]).sum();
-    let mut order: Vec<usize> = (0..n).filter(|&si| !fixed[si] && added[si] > 0).collect();
+    // Emitters stay vertex-lit under `auto`: their exitance is their
+    // emission and barely varies, and a light-mapped lamp, far brighter
+    // than anything beside it on the page, bleeds into its neighbours'
+    // texels at coarse mip levels.
+    let emits: Vec<bool> = sol
+        .placed
+        .iter()
+        .map(|&(inst, surf)| {
+            let i = &scene.instances[inst];
+            let material = clusters[i.mesh as usize].surfaces[surf].material;
+            crate::solve::surface_material(scene, i, material).1.max_element() > 0.0
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..n).filter(|&si| !fixed[si] && added[si] > 0 && !emits[si]).collect();
     order.sort_by_key(|&si| (std::cmp::Reverse(added[si]), si));
     for si in order {
         if remaining < threshold.max(1) {
@@ -159,9 +175,80 @@ pub fn plan_with_progress(
         return Ok(None);
     }
     let t = Instant::now();
+    let set = charts(scene, clusters, &sol.placed, &chosen, chart_cache, progress);
+    let (chart_reuse, owner, settings, density) = (set.reuse, set.owner, set.settings, set.density);
+    let atlas = atlas::pack(set.charts, &settings)?;
+    // The page validators on every bake: UVs inside their pages, no two
+    // triangles overlapping (exactly), gutters kept.
+    atlas
+        .check(&settings)
+        .map_err(|e| anyhow::anyhow!("the light-map atlas failed its checks: {e}"))?;
+    let mut face_uv: FaceUvs = vec![HashMap::new(); n];
+    for (ci, c) in atlas.charts.iter().enumerate() {
+        for (k, &f) in c.faces.iter().enumerate() {
+            face_uv[owner[ci]].insert(f, (ci as u32, c.uvs[k]));
+        }
+    }
+    let a = atlas.stats();
+    let stats = LightMapStats {
+        representation: format!("{global:?}").to_lowercase(),
+        surfaces: n,
+        light_mapped,
+        added_triangles: total_added,
+        added_remaining: remaining,
+        threshold,
+        density,
+        charts: a.charts,
+        single_triangle_charts: a.single_triangle_charts,
+        pages: atlas.pages.iter().map(|p| (p.width, p.height)).collect(),
+        texels: a.texels,
+        utilization: a.utilization,
+        padded_utilization: a.padded_utilization,
+        stretch_l2: a.stretch_l2,
+        stretch_inf: a.stretch_inf,
+        angle: a.angle,
+        rounded_flat: a.rounded_flat,
+        atlas_seconds: t.elapsed().as_secs_f64(),
+        ..Default::default()
+    };
+    Ok(Some(LightMapPlan {
+        chosen,
+        atlas,
+        face_uv,
+        stats,
+        chart_reuse,
+    }))
+}
+
+/// The light-mapped surfaces' charts, ready for [`atlas::pack`].
+pub struct ChartSet {
+    /// Every chart, scaled for its instance (world units at the atlas density).
+    pub charts: Vec<atlas::Chart>,
+    /// Per chart, its solver surface (index into `placed`).
+    pub owner: Vec<usize>,
+    /// The packing settings the scene asks for.
+    pub settings: atlas::AtlasSettings,
+    /// Texels per metre (before per-object overrides).
+    pub density: f64,
+    /// Mesh surfaces charted, and of those how many came from the cache.
+    pub reuse: (usize, usize),
+}
+
+/// Charts of the `chosen` placed surfaces (`placed` as in
+/// [`crate::solve::Solution::placed`]; [`crate::solve::placed_surfaces`]
+/// without a solve), at the density the scene's light-map settings give.
+pub fn charts(
+    scene: &Scene,
+    clusters: &[FaceClusters],
+    placed: &[(usize, usize)],
+    chosen: &[bool],
+    chart_cache: Option<ChartCache>,
+    progress: &dyn crate::progress::Progress,
+) -> ChartSet {
+    let st = &scene.settings;
     // World area of the light-mapped surfaces, for the budget density.
     let mut area = 0.0;
-    for (si, &(inst, surf)) in sol.placed.iter().enumerate() {
+    for (si, &(inst, surf)) in placed.iter().enumerate() {
         if chosen[si] {
             let i = &scene.instances[inst];
             let s = linear_scale(i.world_from_object);
@@ -190,7 +277,7 @@ pub fn plan_with_progress(
     };
     let mut keys: Vec<(u32, usize)> = Vec::new();
     let mut scale_of: HashMap<(u32, usize), f64> = HashMap::new();
-    for (si, &(inst, surf)) in sol.placed.iter().enumerate() {
+    for (si, &(inst, surf)) in placed.iter().enumerate() {
         if chosen[si] {
             let i = &scene.instances[inst];
             let s = chart_scale(i);
@@ -233,7 +320,7 @@ pub fn plan_with_progress(
     let index_of: HashMap<(u32, usize), usize> = keys.iter().enumerate().map(|(k, &key)| (key, k)).collect();
     let mut all = Vec::new();
     let mut owner = Vec::new();
-    for (si, &(inst, surf)) in sol.placed.iter().enumerate() {
+    for (si, &(inst, surf)) in placed.iter().enumerate() {
         if !chosen[si] {
             continue;
         }
@@ -250,46 +337,13 @@ pub fn plan_with_progress(
         max_page_size: st.lightmap_max_page,
         packing: atlas::Packing::Shapes,
     };
-    let atlas = atlas::pack(all, &settings)?;
-    // The page validators on every bake: UVs inside their pages, no two
-    // triangles overlapping (exactly), gutters kept.
-    atlas
-        .check(&settings)
-        .map_err(|e| anyhow::anyhow!("the light-map atlas failed its checks: {e}"))?;
-    let mut face_uv: FaceUvs = vec![HashMap::new(); n];
-    for (ci, c) in atlas.charts.iter().enumerate() {
-        for (k, &f) in c.faces.iter().enumerate() {
-            face_uv[owner[ci]].insert(f, (ci as u32, c.uvs[k]));
-        }
-    }
-    let a = atlas.stats();
-    let stats = LightMapStats {
-        representation: format!("{global:?}").to_lowercase(),
-        surfaces: n,
-        light_mapped,
-        added_triangles: total_added,
-        added_remaining: remaining,
-        threshold,
+    ChartSet {
+        charts: all,
+        owner,
+        settings,
         density,
-        charts: a.charts,
-        single_triangle_charts: a.single_triangle_charts,
-        pages: atlas.pages.iter().map(|p| (p.width, p.height)).collect(),
-        texels: a.texels,
-        utilization: a.utilization,
-        stretch_l2: a.stretch_l2,
-        stretch_inf: a.stretch_inf,
-        angle: a.angle,
-        rounded_flat: a.rounded_flat,
-        atlas_seconds: t.elapsed().as_secs_f64(),
-        ..Default::default()
-    };
-    Ok(Some(LightMapPlan {
-        chosen,
-        atlas,
-        face_uv,
-        stats,
-        chart_reuse,
-    }))
+        reuse: chart_reuse,
+    }
 }
 
 /// Advances a progress bar by one when dropped (on every return path).

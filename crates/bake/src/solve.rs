@@ -89,7 +89,7 @@ pub struct SolveStats {
 }
 
 /// Placed surfaces in solver order: (instance, surface index in its mesh).
-fn placed_surfaces(scene: &Scene, clusters: &[FaceClusters]) -> Vec<(usize, usize)> {
+pub fn placed_surfaces(scene: &Scene, clusters: &[FaceClusters]) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
     for (i, inst) in scene.instances.iter().enumerate() {
         if inst.overrides.exclude {
