@@ -193,11 +193,18 @@ impl Page {
             .unwrap_or(0);
         let last_x = self.width - m.width;
         let mut y = from;
+        // A page row narrower than every mask row's need rules out every
+        // place that puts one of the mask's rows over it (a chart's rows
+        // are occupied from its first to its last: it is connected): the
+        // search jumps past it.
+        let least = need.iter().copied().filter(|&n| n > 0).min().unwrap_or(0);
+        let first = need.iter().position(|&n| n > 0).unwrap_or(0) as u32;
         'rows: while y <= limit - m.height {
-            // A row too full for the mask row over it moves the mask past it.
+            // A row too full for the mask row over it moves the mask on.
             for r in std::iter::once(probe).chain(0..need.len()) {
-                if self.widest_gap[y as usize + r] < need[r] {
-                    y += 1;
+                let gap = self.widest_gap[y as usize + r];
+                if gap < need[r] {
+                    y = if gap < least { y + r as u32 + 1 - first } else { y + 1 };
                     continue 'rows;
                 }
             }
