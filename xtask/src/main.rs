@@ -409,7 +409,7 @@ fn run() -> Result<()> {
                         (Err(scene_err), Some(Err(bake_err))) => anyhow::bail!(
                             "{scene}: neither a readable bake ({bake_err:#}) nor a scene that bakes ({scene_err:#})"
                         ),
-                        (Err(e), _) => return Err(e),
+                        (Err(e), _) => return Err(e.into()),
                     }
                 }
             };

@@ -296,7 +296,7 @@ fn picture(o: &Output, size: u32, lo: DVec2, span: f64, edges: bool, path: &Path
     }
     let mut png = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
-    bake::pipeline::write_atomic(path, &png)
+    Ok(bake::pipeline::write_atomic(path, &png)?)
 }
 
 /// Runs the study and writes its files under `out`.

@@ -223,7 +223,7 @@ fn plot(all: &[ScenePresets], path: &Path) -> Result<()> {
             .draw()?;
         root.present()?;
     }
-    pipeline::write_atomic(path, svg.as_bytes())
+    Ok(pipeline::write_atomic(path, svg.as_bytes())?)
 }
 
 #[cfg(test)]

@@ -601,7 +601,7 @@ fn plot_maps(trade: &Trade, path: &Path) -> Result<()> {
         chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 4, c.filled())))?;
         root.present()?;
     }
-    pipeline::write_atomic(path, s.as_bytes())
+    Ok(pipeline::write_atomic(path, s.as_bytes())?)
 }
 
 #[derive(Clone, Copy)]
@@ -691,5 +691,5 @@ fn plot(trade: &Trade, what: Plot, path: &Path) -> Result<()> {
         }
         s
     };
-    pipeline::write_atomic(path, svg.as_bytes())
+    Ok(pipeline::write_atomic(path, svg.as_bytes())?)
 }

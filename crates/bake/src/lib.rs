@@ -12,6 +12,9 @@
 //! - [`solve::Solution`]: the solved radiosity per placed surface, as the
 //!   output stage reads it; [`output::build_scene`] turns it into a
 //!   [`lightbake::BakedScene`].
+//! - [`error::BakeError`]: every failure, typed by the stage library that
+//!   refused (`SceneError`, `SolverError`, `AtlasError`, …) under the
+//!   context that names the file, mesh or setting; `{:#}` prints the chain.
 //!
 //! The scene-to-stage adapters live here ([`solve::surface_material`],
 //! [`solve::light_inputs`], [`solve::RayVisibility`]); the algorithms live
@@ -31,6 +34,7 @@
 //! ```
 
 pub mod cache;
+pub mod error;
 pub mod exposure;
 pub mod lightmaps;
 pub mod output;

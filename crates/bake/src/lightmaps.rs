@@ -7,7 +7,7 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use anyhow::Result;
+use crate::error::{Context, Result};
 use facecluster::FaceClusters;
 use scene::{Representation, Scene};
 use serde::Serialize;
@@ -182,7 +182,7 @@ pub fn plan_with_progress(
     // triangles overlapping (exactly), gutters kept.
     atlas
         .check(&settings)
-        .map_err(|e| anyhow::anyhow!("the light-map atlas failed its checks: {e}"))?;
+        .context("the light-map atlas failed its checks")?;
     let mut face_uv: FaceUvs = vec![HashMap::new(); n];
     for (ci, c) in atlas.charts.iter().enumerate() {
         for (k, &f) in c.faces.iter().enumerate() {

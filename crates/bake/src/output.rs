@@ -6,7 +6,7 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use anyhow::Result;
+use crate::error::Result;
 use facecluster::FaceClusters;
 use glam::DVec3;
 use hrsolver::tonemap::{luminance, Reinhard};

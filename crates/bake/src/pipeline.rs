@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use crate::error::{Context, Result};
 use facecluster::{ClusterParams, FaceClusters};
 use rayon::prelude::*;
 use scene::Scene;
@@ -74,7 +74,7 @@ impl SceneSource {
                 Some(l) => l.parse().with_context(|| format!("'{arg}': bad light count '{l}'"))?,
                 None => 4,
             };
-            anyhow::ensure!(
+            crate::error::ensure!(
                 (1..=10_000).contains(&lights),
                 "'{arg}': the light count must be 1 to 10000"
             );
@@ -113,9 +113,9 @@ pub fn parse_count(s: &str) -> Result<usize> {
         _ => (s, 1),
     };
     let n: f64 = num.parse().with_context(|| format!("'{s}' is not a count"))?;
-    anyhow::ensure!(n.is_finite() && n >= 1.0, "'{s}' must be at least 1");
+    crate::error::ensure!(n.is_finite() && n >= 1.0, "'{s}' must be at least 1");
     let count = n * mul as f64;
-    anyhow::ensure!(
+    crate::error::ensure!(
         count <= MAX_GENERATED_TRIANGLES as f64,
         "'{s}' is more than {}M triangles, the most a generated scene may have",
         MAX_GENERATED_TRIANGLES / 1_000_000
@@ -971,15 +971,15 @@ pub fn check_well_formed(b: &Baked) -> Result<()> {
             continue;
         }
         fc.check_well_formed(&mesh.positions, &mesh.triangles, Some(&mesh.material_ids))
-            .map_err(|e| anyhow::anyhow!("mesh '{}': {e}", mesh.name))?;
+            .map_err(|e| crate::error::BakeError::Check(format!("mesh '{}': {e}", mesh.name)))?;
     }
     if let Some((v, _)) = &b.volumes {
         v.check_well_formed()
-            .map_err(|e| anyhow::anyhow!("volume hierarchy: {e}"))?;
+            .map_err(|e| crate::error::BakeError::Check(format!("volume hierarchy: {e}")))?;
     }
     if let Some(l) = &b.lights {
         l.check_well_formed()
-            .map_err(|e| anyhow::anyhow!("light hierarchy: {e}"))?;
+            .map_err(|e| crate::error::BakeError::Check(format!("light hierarchy: {e}")))?;
     }
     Ok(())
 }

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use anyhow::{Context, Result};
+use crate::error::{Context, Result};
 use lightbake::{BakedCamera, BakedScene};
 use render_gl11::{Output, RenderError, Renderer, SpecularMode, View};
 
@@ -110,11 +110,11 @@ pub fn preview_renderer() -> String {
 /// [`renderer`], or the error `cargo xtask render` reports without one.
 pub fn renderer_or_explain() -> Result<&'static Renderer> {
     renderer().map_err(|e| {
-        anyhow::anyhow!(
+        crate::error::BakeError::Usage(format!(
             "cannot render: {e}\n(a bake works without a graphics adapter: `cargo xtask bake` \
              writes baked.glb and CPU previews; for renders install a GPU driver or \
              Mesa's software one: apt-get install mesa-vulkan-drivers)"
-        )
+        ))
     })
 }
 

@@ -6,7 +6,7 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use crate::error::{Context, Result};
 use facecluster::FaceClusters;
 use glam::{DMat4, DVec3};
 use hrsolver::hierarchical::{

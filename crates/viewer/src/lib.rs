@@ -668,7 +668,7 @@ fn save_readback(gpu: &Gpu, buffer: &wgpu::Buffer, row: u32, path: &std::path::P
     buffer.unmap();
     let mut bytes = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;
-    bake::pipeline::write_atomic(path, &bytes)
+    Ok(bake::pipeline::write_atomic(path, &bytes)?)
 }
 
 impl ApplicationHandler for App {
