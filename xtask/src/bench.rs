@@ -3,7 +3,6 @@
 //! Each preprocessing run is a fresh child process (`xtask bake --until bvh`)
 //! so that its peak memory is its own.
 
-use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -86,8 +85,30 @@ fn default_scenes(which: Which) -> Vec<String> {
     }
 }
 
+/// Where `bench rays` starts its rays.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Origins {
+    /// Uniform in the middle 80% of the scene's bounding box.
+    #[default]
+    Middle,
+    /// Uniform in the whole bounding box, as Embree's benchmark does.
+    Bbox,
+}
+
+/// Options of the benchmarks that take them.
+#[derive(Clone, Debug, Default)]
+pub struct BenchOptions {
+    /// Triangles per bottom-level ray BVH (default: the scene's setting).
+    pub chunk: Option<usize>,
+    /// `bench atlas`: a Python with xatlas, to run it beside.
+    pub xatlas: Option<std::path::PathBuf>,
+    /// `bench rays`: where rays start.
+    pub origins: Origins,
+}
+
 /// Runs a benchmark and prints a Markdown table.
-pub fn run(which: Which, scenes: &[String], chunk: Option<usize>, xatlas: Option<&Path>) -> Result<Vec<Row>> {
+pub fn run(which: Which, scenes: &[String], opts: &BenchOptions) -> Result<Vec<Row>> {
+    let (chunk, xatlas) = (opts.chunk, opts.xatlas.as_deref());
     let scenes = if scenes.is_empty() {
         default_scenes(which)
     } else {
@@ -95,7 +116,7 @@ pub fn run(which: Which, scenes: &[String], chunk: Option<usize>, xatlas: Option
     };
     match which {
         Which::Preprocess => preprocess(&scenes, chunk),
-        Which::Rays => rays(&scenes, chunk),
+        Which::Rays => rays(&scenes, chunk, opts.origins),
         Which::Solve => solve(&scenes),
         Which::Render => render(&scenes),
         Which::Rebake => rebake(&scenes),
@@ -292,7 +313,7 @@ impl Rng {
     }
 }
 
-fn rays(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
+fn rays(scenes: &[String], chunk: Option<usize>, origins: Origins) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
     outln!("| scene | triangles | chunks | query | threads | Mrays/s | hit rate | tests/ray |");
     outln!("|---|---|---|---|---|---|---|---|");
@@ -304,7 +325,11 @@ fn rays(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
         }
         let (rs, _) = pipeline::rays(&scene, &bake::progress::Silent);
         let (lo, hi) = scene.world_bounds().context("empty scene")?;
-        let (c, e) = ((lo + hi) * 0.5, (hi - lo) * 0.4);
+        let share = match origins {
+            Origins::Middle => 0.4,
+            Origins::Bbox => 0.5,
+        };
+        let (c, e) = ((lo + hi) * 0.5, (hi - lo) * share);
         let mut rng = Rng(42);
         let n = 2_000_000;
         let rays: Vec<Ray> = (0..n)
@@ -352,7 +377,7 @@ fn rays(scenes: &[String], chunk: Option<usize>) -> Result<Vec<Row>> {
             );
             rows.push(Row {
                 scene: s.clone(),
-                values: serde_json::json!({"threads": threads, "closest_mrays": closest, "any_mrays": any, "tests_per_ray": per_ray}),
+                values: serde_json::json!({"threads": threads, "origins": format!("{origins:?}").to_lowercase(), "closest_mrays": closest, "any_mrays": any, "tests_per_ray": per_ray}),
             });
         }
     }

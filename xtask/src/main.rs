@@ -273,6 +273,10 @@ enum Command {
         /// on the same input (see xtask/scripts/xatlas_pack.py).
         #[arg(long)]
         xatlas: Option<PathBuf>,
+        /// `bench rays`: where rays start (`bbox`: uniform in the whole
+        /// bounding box, Embree's protocol).
+        #[arg(long, value_enum, default_value = "middle")]
+        origins: bench::Origins,
     },
 }
 
@@ -608,8 +612,10 @@ fn run() -> Result<()> {
             json,
             chunk,
             xatlas,
+            origins,
         } => {
-            let results = bench::run(what, &scenes, chunk, xatlas.as_deref()).context("benchmark failed")?;
+            let opts = bench::BenchOptions { chunk, xatlas, origins };
+            let results = bench::run(what, &scenes, &opts).context("benchmark failed")?;
             if let Some(p) = json {
                 pipeline::write_atomic(&p, &serde_json::to_vec_pretty(&results)?)?;
             }
