@@ -211,6 +211,53 @@ pub fn atlas(scenes: &[String], xatlas: Option<&Path>) -> Result<Vec<Row>> {
             } else {
                 String::new()
             };
+            // On this project's charts, the page checks this project's
+            // layouts pass (UVs inside, no overlaps, the gutter kept), run
+            // on xatlas's layout.
+            let checked = (mode == "pack").then(|| {
+                let mut charts: Vec<atlas::PlacedChart> = (0..n_charts)
+                    .map(|_| atlas::PlacedChart {
+                        page: 0,
+                        faces: Vec::new(),
+                        uvs: Vec::new(),
+                        rotation: 0.0,
+                        distortion: Default::default(),
+                    })
+                    .collect();
+                for (t, c) in run.corners.chunks_exact(3).enumerate() {
+                    let ch = &mut charts[uv_chart[t] as usize];
+                    let Some(&(w, h)) = run.pages.get(c[0].0 as usize) else {
+                        continue;
+                    };
+                    ch.page = c[0].0;
+                    ch.faces.push(t as u32);
+                    // xatlas turns a chart by swapping u and v, a mirror:
+                    // its triangles are put back in counter-clockwise order
+                    // for the overlap test.
+                    let mut tri = [0, 1, 2].map(|k| [(c[k].1.x / w as f64) as f32, (c[k].1.y / h as f64) as f32]);
+                    if (c[1].1 - c[0].1).perp_dot(c[2].1 - c[0].1) < 0.0 {
+                        tri.swap(1, 2);
+                    }
+                    ch.uvs.push(tri);
+                }
+                let laid = atlas::Atlas {
+                    pages: run
+                        .pages
+                        .iter()
+                        .map(|&(width, height)| atlas::Page { width, height })
+                        .collect(),
+                    charts,
+                    texels_per_unit: set.density,
+                    gutter: settings.gutter,
+                };
+                match laid.check(&settings) {
+                    Ok(()) => "passes".to_string(),
+                    Err(e) => format!("fails: {e}"),
+                }
+            });
+            if let Some(c) = &checked {
+                outln!("  (xatlas's layout of these charts against this project's page checks: {c})");
+            }
             outln!(
                 "| {name} | {label} | {} | {singles} | {} | {texels} | {:.1}% | {:.1}% | {:.1}% | | {:.2} |",
                 run.charts,
@@ -225,7 +272,7 @@ pub fn atlas(scenes: &[String], xatlas: Option<&Path>) -> Result<Vec<Row>> {
                 values: serde_json::json!({"packer": label, "charts": run.charts, "pages": run.pages, "texels": texels,
                     "coverage": covered as f64 / texels as f64,
                     "coverage_padded": grown as f64 / texels as f64, "reported": run.reported, "seconds": run.seconds,
-                    "padding": padding}),
+                    "padding": padding, "page_checks": checked}),
             });
         }
     }
