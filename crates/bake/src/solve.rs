@@ -519,3 +519,20 @@ pub fn solve(
         stats,
     ))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The scene file's defaults and the solver's are written in two
+    /// crates (`scene` may not depend on the solver): a scene with every
+    /// setting left out solves with exactly `SolverSettings::default()`.
+    #[test]
+    fn the_scene_files_solver_defaults_are_the_solvers() {
+        let mut scene = Scene::default();
+        assert_eq!(solver_settings(&scene), SolverSettings::default());
+        // And a setting that differs is seen.
+        scene.settings.solver_epsilon *= 2.0;
+        assert_ne!(solver_settings(&scene), SolverSettings::default());
+    }
+}
