@@ -623,7 +623,7 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
     let base = ((total as f64 / 0.9).sqrt().ceil() as u32).max(widest).min(max);
     let base_horizon = ((total as f64 / 0.85).sqrt().ceil() as u32).max(widest).min(max);
     // A few page widths; keep the one with the fewest texels in all.
-    // (page, x, y, quarter turns) per chart.
+    // (page, x, y, orientation index into `Prepared::masks`) per chart.
     type Places = Vec<(u32, u32, u32, usize)>;
     // The widths are packed in parallel; the first with the fewest texels
     // wins, whatever the thread count.
@@ -668,7 +668,7 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
                 let page = pages.len() - 1;
                 // The turn whose top ends lowest, then the lowest, then the
                 // leftmost place; turns that cannot end lower are not searched.
-                let mut choice: Option<(u32, u32, u32, usize)> = None; // (top, y, x, turns)
+                let mut choice: Option<(u32, u32, u32, usize)> = None; // (top, y, x, orientation)
                 for (q, m) in p.masks.iter().enumerate().take(turns) {
                     let limit = choice.map_or(max, |c| c.0);
                     let start = from.get(&key).copied().unwrap_or(0);
