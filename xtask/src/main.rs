@@ -898,13 +898,20 @@ fn print_report(r: &pipeline::Report) {
     }
     cache_line(&mut o, r);
     if let Some(p) = r.peak_memory_bytes {
+        // Per triangle only where triangles dominate: below 100,000 the
+        // process's own fixed memory (code, the renderer) does, and the
+        // figure reads as millions of bytes per triangle.
+        let triangles = r.load.as_ref().map_or(0, |l| l.instanced_triangles);
+        let per = match r.peak_bytes_per_triangle {
+            Some(b) if triangles >= 100_000 => format!(" ({b:.0} bytes/triangle)"),
+            _ => String::new(),
+        };
         let _ = writeln!(
             o,
-            "total {:.3} s on {} threads, peak memory {:.1} MiB ({:.0} bytes/triangle)",
+            "total {:.3} s on {} threads, peak memory {:.1} MiB{per}",
             r.total_seconds,
             r.threads,
-            mb(p as usize),
-            r.peak_bytes_per_triangle.unwrap_or(0.0)
+            mb(p as usize)
         );
     }
     emit(&o);
