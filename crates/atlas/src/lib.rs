@@ -520,8 +520,8 @@ pub use texels::{conservative_texels, conservative_texels_widened};
 /// charts are [`FEW_CHARTS`] or fewer.
 pub const LARGE_CHART_TEXELS: f64 = 4096.0;
 
-/// Up to this many charts, more page widths are tried, and the horizon
-/// packer beside bottom-left fill.
+/// Up to this many charts, more page widths are tried, and large charts
+/// at more angles.
 pub const FEW_CHARTS: usize = 256;
 
 /// Angles tried per quarter turn for large charts (evenly spaced from the
@@ -621,7 +621,6 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
         .max()
         .unwrap_or(1);
     let base = ((total as f64 / 0.9).sqrt().ceil() as u32).max(widest).min(max);
-    let base_horizon = ((total as f64 / 0.85).sqrt().ceil() as u32).max(widest).min(max);
     // A few page widths; keep the one with the fewest texels in all.
     // (page, x, y, orientation index into `Prepared::masks`) per chart.
     type Places = Vec<(u32, u32, u32, usize)>;
@@ -633,13 +632,7 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
         widest: u32,
         max: u32,
     }
-    fn try_width<P: pack::Packer>(
-        factor: f64,
-        base: u32,
-        new_page: impl Fn(u32) -> P,
-        turns: usize,
-        input: &Input,
-    ) -> Result<(u64, Vec<Page>, Places), AtlasError> {
+    fn try_width(factor: f64, base: u32, input: &Input) -> Result<(u64, Vec<Page>, Places), AtlasError> {
         let Input {
             prepared,
             order,
@@ -648,7 +641,7 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
         } = *input;
         let width = (((base as f64 * factor).ceil() as u32).max(widest).min(max)).div_ceil(4) * 4;
         let width = width.min(max);
-        let mut pages: Vec<P> = vec![new_page(width)];
+        let mut pages: Vec<pack::Page> = vec![pack::Page::new(width, max)];
         let mut places = vec![(0u32, 0u32, 0u32, 0usize); prepared.len()];
         // Per chart size (its mask's shorter and longer side, on a 1.25×
         // scale), the row the last chart of that size went to on the
@@ -669,10 +662,10 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
                 // The turn whose top ends lowest, then the lowest, then the
                 // leftmost place; turns that cannot end lower are not searched.
                 let mut choice: Option<(u32, u32, u32, usize)> = None; // (top, y, x, orientation)
-                for (q, m) in p.masks.iter().enumerate().take(turns) {
+                for (q, m) in p.masks.iter().enumerate() {
                     let limit = choice.map_or(max, |c| c.0);
                     let start = from.get(&key).copied().unwrap_or(0);
-                    if let Some((x, y)) = pages[page].find(m, start, limit) {
+                    if let Some((x, y)) = pages[page].best(m, start, limit) {
                         let c = (y + m.height, y, x, q);
                         if choice.is_none_or(|b| c < b) {
                             choice = Some(c);
@@ -680,14 +673,14 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
                     }
                 }
                 if let Some((_, y, x, q)) = choice {
-                    pages[page].put(&p.masks[q], x, y);
+                    pages[page].place(&p.masks[q], x, y);
                     places[i] = (page as u32, x, y, q);
                     from.insert(key, y);
                     placed = true;
                     break;
                 }
                 if attempt == 0 {
-                    pages.push(new_page(width));
+                    pages.push(pack::Page::new(width, max));
                     from.clear();
                 }
             }
@@ -702,7 +695,7 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
             .iter()
             .map(|h| Page {
                 width,
-                height: (h.rows().div_ceil(4) * 4).clamp(4, max),
+                height: (h.height().div_ceil(4) * 4).clamp(4, max),
             })
             .collect();
         let texels: u64 = sizes.iter().map(|p| p.width as u64 * p.height as u64).sum();
@@ -710,19 +703,17 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
     }
     // Bottom-left fill at four widths, every orientation. Where charts are
     // few, the width decides more (a few large charts fill a row or not):
-    // twelve widths, and the horizon packer beside, with the quarter turns
-    // (on rectangles it is sometimes tighter). The first layout with the
-    // fewest texels wins.
-    let mut jobs: Vec<(f64, bool)> = Vec::new();
+    // twelve widths. The first layout with the fewest texels wins.
+    let mut jobs: Vec<f64> = Vec::new();
     if few {
         for k in 0..12 {
             let f = 0.6 + k as f64 / 11.0;
-            jobs.extend([(f, true), (f, false)]);
+            jobs.push(f);
         }
     } else {
         // (Six widths measured within 0.2% of these four on Sponza and
         // the 2CylinderEngine.)
-        jobs.extend([1.0, 0.8, 1.25, 0.9].map(|f| (f, true)));
+        jobs.extend([1.0, 0.8, 1.25, 0.9]);
     }
     let input = Input {
         prepared: &prepared,
@@ -732,13 +723,7 @@ pub fn pack(charts: Vec<Chart>, settings: &AtlasSettings) -> Result<Atlas, Atlas
     };
     let tried = jobs
         .into_par_iter()
-        .map(|(factor, fill)| {
-            if fill {
-                try_width(factor, base, |w| pack::Page::new(w, max), usize::MAX, &input)
-            } else {
-                try_width(factor, base_horizon, pack::Horizon::new, 2, &input)
-            }
-        })
+        .map(|factor| try_width(factor, base, &input))
         .collect::<Result<Vec<_>, _>>()?;
     let mut best = None;
     for t in tried {

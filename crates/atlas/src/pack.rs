@@ -5,10 +5,10 @@
 //! lowest row where the mask fits between what is already there, holes
 //! under overhangs and inside rings included, then the leftmost place.
 //! Each page row keeps its occupied runs, so a test jumps past whole runs.
-//! [`Horizon`], the "Tetris" packer of Lévy et al. 2002 §6 (each chart
-//! resting on the page's skyline), is kept for layouts of few charts, where
-//! it sometimes wins. [`Packing::Rectangles`] packs bounding rectangles,
-//! for comparison.
+//! It replaced the "Tetris" skyline of Lévy et al. 2002 §6 (each chart
+//! resting on the highest texel below it in each column), which never gave
+//! the smaller page on the scenes measured. [`Packing::Rectangles`] packs
+//! bounding rectangles, for comparison.
 
 use glam::DVec2;
 
@@ -20,10 +20,6 @@ pub(crate) struct Mask {
     pub height: u32,
     /// Texel units added to the turned UVs to place them in the mask.
     pub shift: DVec2,
-    /// Per column: first occupied row (u32::MAX when empty).
-    pub bottom: Vec<u32>,
-    /// Per column: one past the last occupied row (0 when empty).
-    pub top: Vec<u32>,
     /// Occupied texels (for utilization).
     pub texels: u64,
     /// Per row, its occupied runs `[start, end)` (grown), left to right:
@@ -55,16 +51,12 @@ pub(crate) fn mask(tris: &[[DVec2; 3]], grow: u32, packing: Packing) -> Mask {
         return Mask {
             width,
             height,
-            bottom: vec![0; width as usize],
-            top: vec![height; width as usize],
             shift,
             texels: width as u64 * height as u64,
             runs: vec![(0, width); height as usize],
             row_start: (0..=height).collect(),
         };
     }
-    let mut bottom = vec![u32::MAX; width as usize];
-    let mut top = vec![0u32; width as usize];
     let mut grid = vec![false; width as usize * height as usize];
     for t in tris {
         let s = t.map(|p| p + shift);
@@ -94,8 +86,6 @@ pub(crate) fn mask(tris: &[[DVec2; 3]], grow: u32, packing: Packing) -> Mask {
                     (y as i64 - g).max(0) as u32,
                     (y as i64 + g + 1).min(height as i64) as u32,
                 );
-                bottom[x] = bottom[x].min(a);
-                top[x] = top[x].max(b);
                 for yy in a..b {
                     full[yy as usize * width as usize + x] = true;
                 }
@@ -125,8 +115,6 @@ pub(crate) fn mask(tris: &[[DVec2; 3]], grow: u32, packing: Packing) -> Mask {
     Mask {
         width,
         height,
-        bottom,
-        top,
         shift,
         texels,
         runs,
@@ -262,111 +250,5 @@ impl Page {
 
     pub fn height(&self) -> u32 {
         self.height
-    }
-}
-
-/// One page's horizon (the "Tetris" packer): a chart rests on the
-/// highest texel below it in each of its columns, so holes under overhangs
-/// stay empty. Fast, and on rectangles often as tight as [`Page`].
-pub(crate) struct Horizon {
-    pub heights: Vec<u32>,
-}
-
-impl Horizon {
-    pub fn new(width: u32) -> Self {
-        Horizon {
-            heights: vec![0; width as usize],
-        }
-    }
-
-    /// The lowest resting place of a mask: (x, y, top) with the least top,
-    /// then the least wasted area under the mask, then the least x.
-    pub fn best(&self, m: &Mask, max_height: u32) -> Option<(u32, u32, u32)> {
-        let w = self.heights.len() as u32;
-        if m.width > w {
-            return None;
-        }
-        let mut best: Option<(u32, u64, u32, u32)> = None; // (top, waste, x, y)
-        for x in 0..=(w - m.width) {
-            let bound = best.map_or(u32::MAX, |b| b.0);
-            let mut y = 0u32;
-            let mut over = false;
-            for c in 0..m.width as usize {
-                if m.top[c] == 0 {
-                    continue;
-                }
-                let need = self.heights[x as usize + c].saturating_sub(m.bottom[c]);
-                y = y.max(need);
-                if y + m.height > bound {
-                    over = true;
-                    break;
-                }
-            }
-            if over {
-                continue;
-            }
-            let top = y + m.height;
-            if top > max_height {
-                continue;
-            }
-            let waste: u64 = (0..m.width as usize)
-                .filter(|&c| m.top[c] > 0)
-                .map(|c| (y + m.bottom[c] - self.heights[x as usize + c].min(y + m.bottom[c])) as u64)
-                .sum();
-            let better = match best {
-                None => true,
-                Some(b) => (top, waste) < (b.0, b.1),
-            };
-            if better {
-                best = Some((top, waste, x, y));
-            }
-        }
-        best.map(|b| (b.2, b.3, b.0))
-    }
-
-    pub fn place(&mut self, m: &Mask, x: u32, y: u32) {
-        for c in 0..m.width as usize {
-            if m.top[c] > 0 {
-                let h = &mut self.heights[x as usize + c];
-                *h = (*h).max(y + m.top[c]);
-            }
-        }
-    }
-
-    pub fn height(&self) -> u32 {
-        self.heights.iter().copied().max().unwrap_or(0)
-    }
-}
-
-/// A page being packed: [`Page`] (bottom-left fill) or [`Horizon`].
-pub(crate) trait Packer {
-    /// The place for a mask whose top stays within `limit` rows, searching
-    /// rows from `from` (a hint the packer may ignore): (x, y).
-    fn find(&self, m: &Mask, from: u32, limit: u32) -> Option<(u32, u32)>;
-    fn put(&mut self, m: &Mask, x: u32, y: u32);
-    fn rows(&self) -> u32;
-}
-
-impl Packer for Page {
-    fn find(&self, m: &Mask, from: u32, limit: u32) -> Option<(u32, u32)> {
-        self.best(m, from, limit)
-    }
-    fn put(&mut self, m: &Mask, x: u32, y: u32) {
-        self.place(m, x, y)
-    }
-    fn rows(&self) -> u32 {
-        self.height()
-    }
-}
-
-impl Packer for Horizon {
-    fn find(&self, m: &Mask, _from: u32, limit: u32) -> Option<(u32, u32)> {
-        self.best(m, limit).map(|(x, y, _)| (x, y))
-    }
-    fn put(&mut self, m: &Mask, x: u32, y: u32) {
-        self.place(m, x, y)
-    }
-    fn rows(&self) -> u32 {
-        self.height()
     }
 }
