@@ -162,8 +162,14 @@ fn sphere_interior(dir: &Path, levels: u32, rho: f64) -> (PathBuf, f64) {
 fn sphere_wall(levels: u32, rho: f64) -> (f64, f64, f64) {
     let dir = out_dir(&format!("sphere-{levels}-{rho}"));
     let (scene, exact) = sphere_interior(&dir, levels, rho);
-    let out = dir.join("out");
-    let (_, report) = bake(&SceneSource::File(scene), Stage::Output, None, &out).unwrap();
+    let (mean, imbalance) = wall_mean(&scene, &dir.join("out"));
+    (mean, exact, imbalance)
+}
+
+/// Bakes the sphere `scene` into `out`: the wall's mean vertex radiosity
+/// and the energy imbalance.
+fn wall_mean(scene: &Path, out: &Path) -> (f64, f64) {
+    let (_, report) = bake(&SceneSource::File(scene.to_path_buf()), Stage::Output, None, out).unwrap();
     let baked = lightbake::read_scene_glb(&std::fs::read(out.join("baked.glb")).unwrap()).unwrap();
     let wall = baked
         .meshes
@@ -176,7 +182,7 @@ fn sphere_wall(levels: u32, rho: f64) -> (f64, f64, f64) {
         .map(|b| (b[0] + b[1] + b[2]) as f64 / 3.0)
         .sum::<f64>()
         / wall.radiosity.len() as f64;
-    (mean, exact, report.solve.unwrap().energy.imbalance)
+    (mean, report.solve.unwrap().energy.imbalance)
 }
 
 /// Inside a sphere every bounce reaches every face, so light a hierarchy
@@ -198,6 +204,40 @@ fn a_sphere_interior_with_an_emitting_cap_matches_the_exact_solution() {
         assert!(
             rel.abs() < bound,
             "rho {rho}: wall {got} against the exact {exact} ({:+.2}%)",
+            100.0 * rel
+        );
+        assert!(
+            imbalance.abs() < bound,
+            "rho {rho}: {:+.2}% of the light unaccounted for",
+            100.0 * imbalance
+        );
+    }
+}
+
+/// The same sphere at the `draft` preset (ε 1e-2, 4 samples per link),
+/// where refinement stops early and keeps links of large curved clusters
+/// to themselves. Such a link was once estimated from 4 point pairs, whose
+/// regularisation (a disc of a quarter of the cluster's area at every
+/// sample) took most of the light the cluster sends itself: the wall came
+/// out 9.0% (ρ 0.5) and 17.0% (ρ 0.9) dark. By the cluster's own tree
+/// (faces near each receiver sample exact, far nodes as discs) it measures
+/// −0.37% and −3.07%, imbalance +0.33% and +3.0%.
+#[test]
+fn a_sphere_interior_at_the_draft_preset_keeps_its_light() {
+    for (rho, bound) in [(0.5, 0.006), (0.9, 0.045)] {
+        let dir = out_dir(&format!("sphere-draft-{rho}"));
+        let (scene, exact) = sphere_interior(&dir, 3, rho);
+        std::fs::write(&scene, "[settings]\npreset = \"draft\"\n[[model]]\npath = \"s.obj\"\n").unwrap();
+        let (got, imbalance) = wall_mean(&scene, &dir.join("out"));
+        let rel = got / exact - 1.0;
+        println!(
+            "draft, rho {rho}: wall {got} against {exact} ({:+.3}%), imbalance {:+.3}%",
+            100.0 * rel,
+            100.0 * imbalance
+        );
+        assert!(
+            rel.abs() < bound,
+            "rho {rho}: wall {:+.2}% off the exact solution",
             100.0 * rel
         );
         assert!(

@@ -618,6 +618,45 @@ pub fn estimate_transfer_from_polygon(
     exact_transfer(std::slice::from_ref(src), rcv, n, vis, false)
 }
 
+/// A transfer from a source given as a field: `field(y, n, h)` returns
+/// the unoccluded irradiance vector at receiver point `y` (normal `n`) per
+/// unit source radiosity, and a point of the source to test visibility
+/// against, picked with the sample's Halton numbers `h` (and a fifth
+/// number) by each piece's share of the light. One ray per receiver sample, as in
+/// [`exact_transfer`].
+pub fn field_transfer(
+    rcv: &impl AreaSampler,
+    n: usize,
+    vis: &impl Visibility,
+    skip_visibility: bool,
+    field: impl Fn(DVec3, DVec3, [f64; 4], f64) -> (DVec3, Option<DVec3>),
+) -> Transfer {
+    let n = n.max(1);
+    let mut samples = Samples::default();
+    let (mut visible, mut rays) = (0usize, 0usize);
+    for k in 0..n {
+        if rcv.dead(k) {
+            continue;
+        }
+        let h = halton4(k as u64);
+        let (y, ny) = rcv.sample(h[2], h[3]);
+        let (phi, target) = field(y, ny, h, crate::sampling::radical_inverse(k as u64 + 21, 11));
+        let Some(target) = target.filter(|_| ny.dot(phi) > 0.0) else {
+            samples.push_at(y, ny, DVec3::ZERO, false);
+            continue;
+        };
+        let v = skip_visibility || {
+            rays += 1;
+            vis.visible(target, y)
+        };
+        if v {
+            visible += 1;
+        }
+        samples.push_at(y, ny, phi, v);
+    }
+    samples.finish(visible, rays, skip_visibility)
+}
+
 /// Transfer exact in a source made of planar polygons `polys`: for each
 /// receiver sample, the polygons' irradiance vector clipped to the front of
 /// the sample's face (the exact form factor where a source straddles that

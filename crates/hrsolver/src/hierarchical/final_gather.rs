@@ -384,12 +384,28 @@ impl<'a> Solver<'a> {
     /// to [`Solver::EXACT_SOURCE_FACES`] faces, which are integrated
     /// exactly (clipped to y's horizon).
     pub(super) fn cluster_vector(&self, surface: u32, node: NodeRef, y: DVec3, n: DVec3) -> DVec3 {
+        let mut sum = DVec3::ZERO;
+        self.cluster_field(surface, node, y, n, &mut |v, _| sum += v);
+        sum
+    }
+
+    /// [`Solver::cluster_vector`] piece by piece: `each` gets every face's
+    /// and every far disc's irradiance vector at `y`, with where it is.
+    pub(super) fn cluster_field(
+        &self,
+        surface: u32,
+        node: NodeRef,
+        y: DVec3,
+        n: DVec3,
+        each: &mut impl FnMut(DVec3, FieldPiece),
+    ) {
         let surf = &self.surfaces[surface as usize];
         let mesh = &self.meshes[surf.mesh as usize];
         let xf = &surf.world_from_object;
-        let face = |f: u32| {
-            self.face_polygon(surface, f)
-                .map_or(DVec3::ZERO, |p| clipped_irradiance_vector(y, n, &p))
+        let mut face = |f: u32| {
+            if let Some(p) = self.face_polygon(surface, f) {
+                each(clipped_irradiance_vector(y, n, &p), FieldPiece::Face(f));
+            }
         };
         let i = match node {
             NodeRef::Face(f) => return face(f),
@@ -408,17 +424,34 @@ impl<'a> Solver<'a> {
             let dir = to_y / d;
             let s_world = cofactor(xf) * c.sum_normal.as_dvec3();
             let cos_s = s_world.dot(dir);
-            if cos_s <= 0.0 || n.dot(dir) >= 0.0 {
-                return DVec3::ZERO;
+            if cos_s > 0.0 && n.dot(dir) < 0.0 {
+                each(
+                    -dir * (cos_s / (std::f64::consts::PI * d * d)),
+                    FieldPiece::Disc(centre),
+                );
             }
-            return -dir * (cos_s / (std::f64::consts::PI * d * d));
+            return;
         }
         let faces = mesh.clusters.face_range(node);
         if faces.len() <= Self::EXACT_SOURCE_FACES {
-            return faces.map(|k| face(mesh.clusters.face_order[k as usize])).sum();
+            for k in faces {
+                face(mesh.clusters.face_order[k as usize]);
+            }
+            return;
         }
-        c.children.iter().map(|&k| self.cluster_vector(surface, k, y, n)).sum()
+        for &k in &c.children {
+            self.cluster_field(surface, k, y, n, each);
+        }
     }
+}
+
+/// Where a piece of [`Solver::cluster_field`] lies.
+#[derive(Clone, Copy, Debug)]
+pub(super) enum FieldPiece {
+    /// An input face of the surface.
+    Face(u32),
+    /// A far node, as a disc at this centre.
+    Disc(DVec3),
 }
 
 /// Levels of local source treatment in the final gather (see

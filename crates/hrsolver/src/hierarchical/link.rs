@@ -217,7 +217,15 @@ impl<'a> Solver<'a> {
             _ => None,
         };
         let unreliable = close && exact.is_none() && by_boundary.is_none();
-        let t = match (exact, by_boundary) {
+        // A folded cluster's light onto itself: near each receiver sample
+        // the cluster's own faces, integrated exactly, far parts as discs.
+        let by_field = if unreliable && src == rcv {
+            self.self_field_transfer(src, &r, vis, skip_visibility)
+        } else {
+            None
+        };
+        let unreliable = unreliable && by_field.is_none();
+        let t = match (exact, by_boundary.or(by_field)) {
             (Some(polys), _) => {
                 crate::transfer::exact_transfer(&polys, &r, self.settings.samples, vis, skip_visibility)
             }
@@ -242,6 +250,56 @@ impl<'a> Solver<'a> {
             grad: t.gradient,
         };
         (link, t.rays as u64)
+    }
+
+    /// The transfer of face cluster `e` onto itself by its cluster tree
+    /// ([`Solver::cluster_field`]); `None` for other elements.
+    fn self_field_transfer(
+        &self,
+        e: u32,
+        r: &ElementSampler,
+        vis: &impl Visibility,
+        skip_visibility: bool,
+    ) -> Option<crate::transfer::Transfer> {
+        let (surface, node) = self.elements[e as usize].face()?;
+        Some(crate::transfer::field_transfer(
+            r,
+            self.settings.samples,
+            vis,
+            skip_visibility,
+            |y, ny, h, h5| {
+                let mut pieces: Vec<(f64, super::final_gather::FieldPiece)> = Vec::new();
+                let mut phi = DVec3::ZERO;
+                self.cluster_field(surface, node, y, ny, &mut |v, piece| {
+                    let share = ny.dot(v);
+                    if share > 0.0 {
+                        pieces.push((share, piece));
+                    }
+                    phi += v;
+                });
+                let total: f64 = pieces.iter().map(|p| p.0).sum();
+                if !(total > 0.0) {
+                    return (phi, None);
+                }
+                let pick = h[0] * total;
+                let mut acc = 0.0;
+                let mut chosen = pieces[pieces.len() - 1].1;
+                for (share, piece) in &pieces {
+                    acc += share;
+                    if acc >= pick {
+                        chosen = *piece;
+                        break;
+                    }
+                }
+                let target = match chosen {
+                    super::final_gather::FieldPiece::Face(f) => {
+                        self.face_polygon(surface, f).map(|p| p.sample(h[1], h5))
+                    }
+                    super::final_gather::FieldPiece::Disc(c) => Some(c),
+                };
+                (phi, target)
+            },
+        ))
     }
 
     /// Estimates many links (or light links) in parallel with `estimate`,
