@@ -7,6 +7,8 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+mod common;
+
 use bake::pipeline::{bake, SceneSource, Stage};
 
 fn out_dir(tag: &str) -> PathBuf {
@@ -246,6 +248,30 @@ fn a_sphere_interior_at_the_draft_preset_keeps_its_light() {
             100.0 * imbalance
         );
     }
+}
+
+/// The 2CylinderEngine (the thesis's kind of model: CAD parts of many
+/// folded, badly shaped faces) under the default sky at the `preview`
+/// preset: what it absorbs and lets escape is what the sky puts in.
+/// Measured 0.84% unaccounted. Before, kept links of folded clusters to
+/// themselves lost most of their light (15.8%; point pairs), and then, by
+/// their cluster trees but summed into the same irradiance vector as the
+/// light from outside, lost it where the two cancelled (7.1%).
+#[test]
+fn the_engine_at_the_preview_preset_keeps_its_light() {
+    let path = common::scenes_dir().join("cad-2cylinder-engine-gltf/2CylinderEngine.glb");
+    let dir = out_dir("engine-preview");
+    std::fs::write(
+        dir.join("scene.toml"),
+        format!(
+            "[settings]\npreset = \"preview\"\n[[model]]\npath = {:?}\n",
+            path.display().to_string()
+        ),
+    )
+    .unwrap();
+    let e = energy_of(&SceneSource::File(dir.join("scene.toml")), &dir.join("out"));
+    println!("{e:?}");
+    assert!(e.imbalance.abs() < 0.02, "imbalance {:+.2}%", 100.0 * e.imbalance);
 }
 
 /// One upward quad under a uniform sky of radiance 1, ρ 0.5: B = ρ π

@@ -294,6 +294,8 @@ impl<'a> Solver<'a> {
                 gathered_grad: [DVec3::ZERO; 3],
                 irradiance: [DVec3::ZERO; 3],
                 irradiance_grad: [DVec3::ZERO; 3],
+                gathered_self: [DVec3::ZERO; 3],
+                irradiance_self: [DVec3::ZERO; 3],
                 radiosity: (a.radiosity * a.area + b.radiosity * b.area) / area.max(f64::MIN_POSITIVE),
                 power: [0, 1, 2].map(|c| a.power[c] + b.power[c]),
                 b_max: a.b_max.max(b.b_max),

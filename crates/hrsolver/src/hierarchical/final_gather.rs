@@ -134,7 +134,10 @@ impl<'a> Solver<'a> {
                     reuse: reuse_visibility,
                 };
                 let (irr, rays) = self.gather_chain(e, y, n, samples, vis, &index, LOCAL_LEVELS);
-                let h = DVec3::new(n.dot(irr[0]).max(0.0), n.dot(irr[1]).max(0.0), n.dot(irr[2]).max(0.0));
+                // A fold's link to itself (left out of the chain) as
+                // push-pull left its light.
+                let h = DVec3::new(n.dot(irr[0]).max(0.0), n.dot(irr[1]).max(0.0), n.dot(irr[2]).max(0.0))
+                    + super::output::self_light(&self.elements[e as usize], n);
                 (surf.emission + surf.reflectance * h, rays)
             })
             .collect();

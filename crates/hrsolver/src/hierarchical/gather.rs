@@ -9,6 +9,7 @@ impl<'a> Solver<'a> {
         for el in &mut self.elements {
             el.gathered = [DVec3::ZERO; 3];
             el.gathered_grad = [DVec3::ZERO; 3];
+            el.gathered_self = [DVec3::ZERO; 3];
         }
         let linear = self.settings.linear_push;
         for l in &self.light_links {
@@ -23,6 +24,12 @@ impl<'a> Solver<'a> {
         for l in &self.links {
             let b = self.source_radiosity(l.src, l.rcv);
             let el = &mut self.elements[l.rcv as usize];
+            if l.is_self {
+                for c in 0..3 {
+                    el.gathered_self[c] += l.m * b[c];
+                }
+                continue;
+            }
             let g = &mut el.gathered;
             g[0] += l.m * b.x;
             g[1] += l.m * b.y;
@@ -59,24 +66,32 @@ impl<'a> Solver<'a> {
     pub(super) fn push_pull(&mut self) {
         let zero = [DVec3::ZERO; 3];
         if self.top != NONE {
-            self.push_pull_element(self.top, zero, zero);
+            self.push_pull_element(self.top, zero, zero, zero);
             return;
         }
         for r in 0..self.roots.len() {
             let root = self.roots[r];
-            self.push_pull_element(root, zero, zero);
+            self.push_pull_element(root, zero, zero, zero);
         }
     }
 
     /// Push-pull below `e`, which inherits the irradiance vectors
     /// `from_parent` and, for its offset from its siblings, the gradient
     /// share already folded into them; `grad` is the parent's gradient,
-    /// passed on to `e`'s own children.
-    pub(super) fn push_pull_element(&mut self, e: u32, from_parent: [DVec3; 3], grad: [DVec3; 3]) -> DVec3 {
+    /// passed on to `e`'s own children; `from_self` the light of an
+    /// ancestor's link to itself (see [`Element::irradiance_self`]).
+    pub(super) fn push_pull_element(
+        &mut self,
+        e: u32,
+        from_parent: [DVec3; 3],
+        grad: [DVec3; 3],
+        from_self: [DVec3; 3],
+    ) -> DVec3 {
         let el = &self.elements[e as usize];
         let s = el.sum_normal;
         let mut irr = el.gathered;
         let mut irr_grad = el.gathered_grad;
+        let mut own = [0, 1, 2].map(|c| el.gathered_self[c] + from_self[c]);
         for c in 0..3 {
             // δ: light arriving from behind this element is dropped. A
             // volume cluster passes everything on: its surfaces face every way.
@@ -90,6 +105,7 @@ impl<'a> Solver<'a> {
         if el.live == 0.0 {
             // Covered all over (inside a closed object): no light reaches it.
             irr = [DVec3::ZERO; 3];
+            own = [DVec3::ZERO; 3];
         }
         let children = el.children;
         let leaf_surface = if children[0] == NONE { el.surface() } else { None };
@@ -108,7 +124,11 @@ impl<'a> Solver<'a> {
                     }
                 )
             {
-                let h = DVec3::new(s.dot(irr[0]).max(0.0), s.dot(irr[1]).max(0.0), s.dot(irr[2]).max(0.0)) / a;
+                let h = DVec3::new(
+                    s.dot(irr[0]).max(0.0) + s.dot(own[0]).max(0.0),
+                    s.dot(irr[1]).max(0.0) + s.dot(own[1]).max(0.0),
+                    s.dot(irr[2]).max(0.0) + s.dot(own[2]).max(0.0),
+                ) / a;
                 let b = surf.emission + surf.reflectance * h;
                 (b, [0, 1, 2].map(|c| ls * b[c]), b, ls)
             } else {
@@ -116,7 +136,7 @@ impl<'a> Solver<'a> {
                 // its own projection `(n · E)⁺` (what the output shows), not
                 // the cluster's `(S · E)⁺`, in which opposite faces cancel.
                 // Its open receiver samples stand for its faces.
-                let (h, p) = self.folded_leaf_light(e, &irr, &surf);
+                let (h, p) = self.folded_leaf_light(e, &irr, &own, &surf);
                 let b = surf.emission + surf.reflectance * h;
                 (b, p.map(|v| v * el.live), b, ls)
             }
@@ -152,7 +172,7 @@ impl<'a> Solver<'a> {
                     }
                 }
                 let pass = if planar_pair { irr_grad } else { [DVec3::ZERO; 3] };
-                let bc = self.push_pull_element(c, down, pass);
+                let bc = self.push_pull_element(c, down, pass, own);
                 let child = &self.elements[c as usize];
                 let w = child.area * child.live;
                 acc += bc * w;
@@ -168,6 +188,7 @@ impl<'a> Solver<'a> {
         let el = &mut self.elements[e as usize];
         el.irradiance = irr;
         el.irradiance_grad = irr_grad;
+        el.irradiance_self = own;
         el.radiosity = b;
         el.power = power;
         el.b_max = b_max;
@@ -192,20 +213,27 @@ impl<'a> Solver<'a> {
                 }
             )
         {
-            return self.folded_leaf_light(e, &el.irradiance, &surf).0;
+            return self.folded_leaf_light(e, &el.irradiance, &el.irradiance_self, &surf).0;
         }
         let s = el.sum_normal;
+        let own = &el.irradiance_self;
         DVec3::new(
-            s.dot(el.irradiance[0]).max(0.0),
-            s.dot(el.irradiance[1]).max(0.0),
-            s.dot(el.irradiance[2]).max(0.0),
+            s.dot(el.irradiance[0]).max(0.0) + s.dot(own[0]).max(0.0),
+            s.dot(el.irradiance[1]).max(0.0) + s.dot(own[1]).max(0.0),
+            s.dot(el.irradiance[2]).max(0.0) + s.dot(own[2]).max(0.0),
         ) / el.area.max(f64::MIN_POSITIVE)
     }
 
     /// The mean irradiance over a folded leaf cluster's faces, each face
     /// projecting `irr` on its own normal, and its power vectors `Σ b S`
     /// per channel, both from its open receiver samples.
-    pub(super) fn folded_leaf_light(&self, e: u32, irr: &[DVec3; 3], surf: &SurfaceInput) -> (DVec3, [DVec3; 3]) {
+    pub(super) fn folded_leaf_light(
+        &self,
+        e: u32,
+        irr: &[DVec3; 3],
+        own: &[DVec3; 3],
+        surf: &SurfaceInput,
+    ) -> (DVec3, [DVec3; 3]) {
         let el = &self.elements[e as usize];
         let n = self.settings.samples.max(1);
         let sampler = ElementSampler { solver: self, e };
@@ -218,9 +246,9 @@ impl<'a> Solver<'a> {
             let q = crate::sampling::halton4(k as u64);
             let (_, nk) = self.sample_point(e, q[2], q[3]);
             let hk = DVec3::new(
-                nk.dot(irr[0]).max(0.0),
-                nk.dot(irr[1]).max(0.0),
-                nk.dot(irr[2]).max(0.0),
+                nk.dot(irr[0]).max(0.0) + nk.dot(own[0]).max(0.0),
+                nk.dot(irr[1]).max(0.0) + nk.dot(own[1]).max(0.0),
+                nk.dot(irr[2]).max(0.0) + nk.dot(own[2]).max(0.0),
             );
             h += hk;
             let bk = surf.emission + surf.reflectance * hk;

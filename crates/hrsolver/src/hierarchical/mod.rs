@@ -531,6 +531,15 @@ struct Element {
     /// The gradient of the irradiance push-pull left here: its ancestors'
     /// and its own links'. Children take their share of the mean from it.
     irradiance_grad: [DVec3; 3],
+    /// The irradiance vectors (per channel) of the element's own link to
+    /// itself, kept apart from `gathered`: a fold's light onto itself
+    /// arrives from its other side, and summed with the light from outside
+    /// the two would cancel where each lights other faces.
+    gathered_self: [DVec3; 3],
+    /// The self-link light push-pull left here (an ancestor's or its own;
+    /// at most one element on a chain keeps a link to itself), projected on
+    /// each face on its own.
+    irradiance_self: [DVec3; 3],
     radiosity: DVec3,
     /// Power vector per channel, `P = Σ b S` over the children (eq. 4.18):
     /// `b S` at an element without children.
@@ -755,6 +764,8 @@ impl Element {
             gathered_grad: [DVec3::ZERO; 3],
             irradiance: [DVec3::ZERO; 3],
             irradiance_grad: [DVec3::ZERO; 3],
+            gathered_self: [DVec3::ZERO; 3],
+            irradiance_self: [DVec3::ZERO; 3],
             radiosity: surf.emission,
             power: [0, 1, 2].map(|c| sum_normal * surf.emission[c]),
             b_max: surf.emission,

@@ -79,7 +79,7 @@ impl<'a> Solver<'a> {
                         (sn.dot(el.irradiance[0]) / area + grad[0].dot(shift)).max(0.0),
                         (sn.dot(el.irradiance[1]) / area + grad[1].dot(shift)).max(0.0),
                         (sn.dot(el.irradiance[2]) / area + grad[2].dot(shift)).max(0.0),
-                    );
+                    ) + self_light(el, sn / area);
                     surf.emission + surf.reflectance * h
                 };
                 out.push((f, sn, at(centroid), corners.map(at), el.live));
@@ -133,7 +133,7 @@ impl<'a> Solver<'a> {
                             (n.dot(el.irradiance[0]) + g[0].dot(shift)).max(0.0),
                             (n.dot(el.irradiance[1]) + g[1].dot(shift)).max(0.0),
                             (n.dot(el.irradiance[2]) + g[2].dot(shift)).max(0.0),
-                        );
+                        ) + self_light(el, n);
                         surf.emission + surf.reflectance * h
                     };
                     (el.radiosity, [a, b, c].map(at), el.live)
@@ -272,4 +272,11 @@ impl<'a> Solver<'a> {
     pub fn element_count(&self) -> usize {
         self.elements.len()
     }
+}
+
+/// The light of a fold's link to itself at `el` on a face of unit normal `n`
+/// ([`Element::irradiance_self`]), per channel.
+pub(super) fn self_light(el: &Element, n: DVec3) -> DVec3 {
+    let own = &el.irradiance_self;
+    DVec3::new(n.dot(own[0]).max(0.0), n.dot(own[1]).max(0.0), n.dot(own[2]).max(0.0))
 }
