@@ -57,8 +57,9 @@ fn keep_failure(name: &str, actual: &image::RgbaImage, error: &nv_flip::FlipImag
 /// (sRGB-encoded) pixels 0.3 to 0.6 of white, under 4% of pixels above
 /// 0.95. (The fit over every surface gave a mean pixel of 0.90 when this
 /// was reported, and 0.58 with the solver of commit 12e0b2d. Measured
-/// now: 0.47 and 2.5%. It read 1.5% while curved clusters lost most of
-/// the light they send themselves; since then the folded curtains are
+/// now: 0.45 and 2.3%, with the sun on the court's floor. It read 1.5%
+/// while curved clusters lost most of the light they send themselves and
+/// the floor's sun was missing; since then the folded curtains are
 /// brighter, closer to the independent reference.)
 fn a_lit_interior(img: &image::RgbaImage) -> Result<(), String> {
     let lum: Vec<f32> = img

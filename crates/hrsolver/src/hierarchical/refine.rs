@@ -4,6 +4,19 @@
 
 use super::*;
 
+/// How much further than ε a light link whose rays disagreed (a shadow
+/// boundary crosses its receiver) is refined: until its error bound is
+/// under ε / 16. The bound is the power such a link could carry, but what
+/// a viewer sees is the visibility the link cannot resolve, and the
+/// boundary's links add up along it. Measured against the independent
+/// reference at the default ε (docs/vector-radiosity.md): the
+/// 2CylinderEngine under the sky 20.0% → 14.5% mean abs. error for 23%
+/// more solve time (×4: 17.1%), Sponza 8.5% → 7.9% and the furnished
+/// room 6.5% → 6.3% at the same time. The engine's direct light alone:
+/// 19.2% → 10.6% at 1.6 times the time, where ε 1e-5 everywhere gives
+/// 11.8% at 3.5 times.
+const SHADOW_REFINEMENT: f64 = 16.0;
+
 impl<'a> Solver<'a> {
     pub(super) fn light_error(&self, l: &LightLink) -> f64 {
         let r = &self.elements[l.rcv as usize];
@@ -57,7 +70,12 @@ impl<'a> Solver<'a> {
             let n_front = frontier.len();
             for (i, l) in frontier.drain(..).enumerate() {
                 let later = n_front - i - 1;
-                let err = self.light_error(&l);
+                let err = self.light_error(&l)
+                    * if l.state == VisibilityState::Partial {
+                        SHADOW_REFINEMENT
+                    } else {
+                        1.0
+                    };
                 if err <= eps {
                     kept.push(l);
                     continue;
@@ -85,10 +103,14 @@ impl<'a> Solver<'a> {
                 }
                 let light = node.input;
                 // Below the input triangles: at shadow boundaries, and where
-                // a nearby light's fall-off varies over the receiver.
+                // a nearby light's fall-off varies over the receiver. A link
+                // whose rays were all blocked is not taken for a uniform
+                // shadow: Sponza's floor is a few triangles of up to 2,000
+                // square units, and one whose 16 rays missed the sunlit
+                // court (a fifth of it) stayed dark, 13% of the reference.
                 let kids = if self.splits_into_patches(l.rcv)
                     && self.elements[l.rcv as usize].children[0] == NONE
-                    && l.state != VisibilityState::Partial
+                    && !matches!(l.state, VisibilityState::Partial | VisibilityState::Hidden)
                     && err * self.light_variation(&light, l.rcv) <= eps
                 {
                     None
