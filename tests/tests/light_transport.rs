@@ -197,23 +197,29 @@ fn wall_mean(scene: &Path, out: &Path) -> (f64, f64) {
 fn a_sphere_interior_with_an_emitting_cap_matches_the_exact_solution() {
     for (rho, bound) in [(0.5, 0.005), (0.9, 0.012)] {
         let (got, exact, imbalance) = sphere_wall(3, rho);
-        let rel = got / exact - 1.0;
-        println!(
-            "rho {rho}: wall {got} against {exact} ({:+.3}%), imbalance {:+.3}%",
-            100.0 * rel,
-            100.0 * imbalance
-        );
-        assert!(
-            rel.abs() < bound,
-            "rho {rho}: wall {got} against the exact {exact} ({:+.2}%)",
-            100.0 * rel
-        );
-        assert!(
-            imbalance.abs() < bound,
-            "rho {rho}: {:+.2}% of the light unaccounted for",
-            100.0 * imbalance
-        );
+        check_wall("default", rho, bound, got, exact, imbalance);
     }
+}
+
+/// Prints and checks a sphere wall's radiosity `got` against `exact`, and
+/// the energy imbalance, both within `bound`.
+fn check_wall(preset: &str, rho: f64, bound: f64, got: f64, exact: f64, imbalance: f64) {
+    let rel = got / exact - 1.0;
+    println!(
+        "{preset}, rho {rho}: wall {got} against {exact} ({:+.3}%), imbalance {:+.3}%",
+        100.0 * rel,
+        100.0 * imbalance
+    );
+    assert!(
+        rel.abs() < bound,
+        "{preset}, rho {rho}: wall {got} against the exact {exact} ({:+.2}%)",
+        100.0 * rel
+    );
+    assert!(
+        imbalance.abs() < bound,
+        "{preset}, rho {rho}: {:+.2}% of the light unaccounted for",
+        100.0 * imbalance
+    );
 }
 
 /// The same sphere at the `draft` preset (ε 1e-2, 4 samples per link),
@@ -231,22 +237,7 @@ fn a_sphere_interior_at_the_draft_preset_keeps_its_light() {
         let (scene, exact) = sphere_interior(&dir, 3, rho);
         std::fs::write(&scene, "[settings]\npreset = \"draft\"\n[[model]]\npath = \"s.obj\"\n").unwrap();
         let (got, imbalance) = wall_mean(&scene, &dir.join("out"));
-        let rel = got / exact - 1.0;
-        println!(
-            "draft, rho {rho}: wall {got} against {exact} ({:+.3}%), imbalance {:+.3}%",
-            100.0 * rel,
-            100.0 * imbalance
-        );
-        assert!(
-            rel.abs() < bound,
-            "rho {rho}: wall {:+.2}% off the exact solution",
-            100.0 * rel
-        );
-        assert!(
-            imbalance.abs() < bound,
-            "rho {rho}: {:+.2}% of the light unaccounted for",
-            100.0 * imbalance
-        );
+        check_wall("draft", rho, bound, got, exact, imbalance);
     }
 }
 

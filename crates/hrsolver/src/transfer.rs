@@ -672,15 +672,7 @@ pub fn exact_transfer(
     vis: &impl Visibility,
     skip_visibility: bool,
 ) -> Transfer {
-    let n = n.max(1);
-    let mut samples = Samples::default();
-    let (mut visible, mut rays) = (0usize, 0usize);
-    for k in 0..n {
-        if rcv.dead(k) {
-            continue;
-        }
-        let h = halton4(k as u64);
-        let (y, ny) = rcv.sample(h[2], h[3]);
+    field_transfer(rcv, n, vis, skip_visibility, |y, ny, h, h5| {
         // Each polygon's share, on the stack for the usual few.
         let mut stack = [0.0f64; 64];
         let mut heap = Vec::new();
@@ -696,35 +688,22 @@ pub fn exact_transfer(
             *share = ny.dot(v).max(0.0);
             phi += v;
         }
-        let total = ny.dot(phi);
-        if total <= 0.0 {
-            samples.push_at(y, ny, DVec3::ZERO, false);
-            continue;
+        if polys.is_empty() {
+            return (phi, None);
         }
-        let v = skip_visibility || {
-            rays += 1;
-            // The polygon by its share of the irradiance, then a point on it.
-            let pick = h[0] * shares.iter().sum::<f64>();
-            let mut acc = 0.0;
-            let mut chosen = polys.len() - 1;
-            for (i, share) in shares.iter().enumerate() {
-                acc += share;
-                if acc >= pick {
-                    chosen = i;
-                    break;
-                }
+        // The polygon by its share of the irradiance, then a point on it.
+        let pick = h[0] * shares.iter().sum::<f64>();
+        let mut acc = 0.0;
+        let mut chosen = polys.len() - 1;
+        for (i, share) in shares.iter().enumerate() {
+            acc += share;
+            if acc >= pick {
+                chosen = i;
+                break;
             }
-            vis.visible(
-                polys[chosen].sample(h[1], crate::sampling::radical_inverse(k as u64 + 21, 11)),
-                y,
-            )
-        };
-        if v {
-            visible += 1;
         }
-        samples.push_at(y, ny, phi, v);
-    }
-    samples.finish(visible, rays, skip_visibility)
+        (phi, Some(polys[chosen].sample(h[1], h5)))
+    })
 }
 
 /// The transfer from a planar source region given by its boundary `edges`
