@@ -282,7 +282,9 @@ fn the_trade_sweep_measures_error_falling_with_epsilon() {
     // compared at the input vertices they share, whose values average the
     // corner fields of the small triangles around them: 4.2% at 3e-5; 2.9%
     // with the triangles' means, 0.2% before patches.)
-    assert!(series[0] > 0.2 && series[5] < 0.05, "{series:?}");
+    // Measured: 18.4% at 1e-2 (over 20% before the error bound took the
+    // source's brightest part instead of its mean), 4.2% at 3e-5.
+    assert!(series[0] > 0.15 && series[5] < 0.05, "{series:?}");
     for w in series.windows(2) {
         assert!(w[1] <= w[0] * 1.05 + 1e-4, "error grew as ε fell: {series:?}");
     }

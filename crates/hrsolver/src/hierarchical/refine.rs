@@ -252,8 +252,9 @@ impl<'a> Solver<'a> {
     }
 
     /// The BFA error estimate of a link: the power it may carry,
-    /// `A_R · |m|₁ · max(b_S) · max(ρ_R)` (ρ_R ≥ 0.05 so that the light
-    /// reaching dark surfaces is still resolved).
+    /// `A_R · |m|₁ · b_max(S) · max(ρ_R)`, with b_max the largest radiosity
+    /// below the source (ρ_R ≥ 0.05 so that the light reaching dark surfaces
+    /// is still resolved).
     pub(super) fn link_error(&self, l: &Link) -> f64 {
         let r = &self.elements[l.rcv as usize];
         let s = &self.elements[l.src as usize];
@@ -277,7 +278,16 @@ impl<'a> Solver<'a> {
         } else {
             l.potential
         };
-        r.area * r.live * m1 * s.radiosity.max_element() * rho * curvature_weight(r)
+        // The source's brightest part, not its mean: a cluster lit on one
+        // side and dark on the other sends its mean from whichever faces the
+        // receiver sees. Sponza's outer walls (one closed surface, sunlit
+        // outside) lit the enclosed spaces behind them that way, through
+        // links whose receivers saw only the dark inner faces: the points
+        // the reference finds unlit got 12.6% of the scene's mean, and
+        // Sponza's error over all points went from 9.7% to 6.8% with this
+        // (20% more links; the engine, the room and the Cornell box within
+        // their noise).
+        r.area * r.live * m1 * s.b_max.max_element() * rho * curvature_weight(r)
     }
 
     /// Error of ignoring a curved cluster's light onto itself: the power its
