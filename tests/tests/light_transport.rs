@@ -246,7 +246,8 @@ fn a_sphere_interior_at_the_draft_preset_keeps_its_light() {
 /// The 2CylinderEngine (the thesis's kind of model: CAD parts of many
 /// folded, badly shaped faces) under the default sky at the `preview`
 /// preset: what it absorbs and lets escape is what the sky puts in.
-/// Measured 0.84% unaccounted. Before, kept links of folded clusters to
+/// Measured 0.33% unaccounted (0.84% before the error bound took each
+/// source's brightest part). Before, kept links of folded clusters to
 /// themselves lost most of their light (15.8%; point pairs), and then, by
 /// their cluster trees but summed into the same irradiance vector as the
 /// light from outside, lost it where the two cancelled (7.1%).

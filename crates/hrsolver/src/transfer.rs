@@ -618,6 +618,23 @@ pub fn estimate_transfer_from_polygon(
     exact_transfer(std::slice::from_ref(src), rcv, n, vis, false)
 }
 
+/// The index whose share (of `shares`, each ≥ 0) holds the fraction `u`
+/// of their sum: the first whose running sum reaches `u × sum`, else the
+/// last. For picking which piece of a source a visibility ray aims at.
+pub fn pick_by_share(shares: impl Iterator<Item = f64> + Clone, u: f64) -> usize {
+    let pick = u * shares.clone().sum::<f64>();
+    let mut acc = 0.0;
+    let mut last = 0;
+    for (i, share) in shares.enumerate() {
+        acc += share;
+        last = i;
+        if acc >= pick {
+            return i;
+        }
+    }
+    last
+}
+
 /// A transfer from a source given as a field: `field(y, n, h)` returns
 /// the unoccluded irradiance vector at receiver point `y` (normal `n`) per
 /// unit source radiosity, and a point of the source to test visibility
@@ -692,16 +709,7 @@ pub fn exact_transfer(
             return (phi, None);
         }
         // The polygon by its share of the irradiance, then a point on it.
-        let pick = h[0] * shares.iter().sum::<f64>();
-        let mut acc = 0.0;
-        let mut chosen = polys.len() - 1;
-        for (i, share) in shares.iter().enumerate() {
-            acc += share;
-            if acc >= pick {
-                chosen = i;
-                break;
-            }
-        }
+        let chosen = pick_by_share(shares.iter().copied(), h[0]);
         (phi, Some(polys[chosen].sample(h[1], h5)))
     })
 }

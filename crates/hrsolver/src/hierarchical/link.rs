@@ -277,20 +277,10 @@ impl<'a> Solver<'a> {
                     }
                     phi += v;
                 });
-                let total: f64 = pieces.iter().map(|p| p.0).sum();
-                if !(total > 0.0) {
+                if pieces.is_empty() {
                     return (phi, None);
                 }
-                let pick = h[0] * total;
-                let mut acc = 0.0;
-                let mut chosen = pieces[pieces.len() - 1].1;
-                for (share, piece) in &pieces {
-                    acc += share;
-                    if acc >= pick {
-                        chosen = *piece;
-                        break;
-                    }
-                }
+                let chosen = pieces[crate::transfer::pick_by_share(pieces.iter().map(|p| p.0), h[0])].1;
                 let target = match chosen {
                     super::final_gather::FieldPiece::Face(f) => {
                         self.face_polygon(surface, f).map(|p| p.sample(h[1], h5))
