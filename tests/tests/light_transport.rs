@@ -268,6 +268,63 @@ fn the_engine_at_the_preview_preset_keeps_its_light() {
     assert!(e.imbalance.abs() < 0.02, "imbalance {:+.2}%", 100.0 * e.imbalance);
 }
 
+/// A 100 × 100 floor of two triangles under a black roof with a 20 × 20
+/// hole, the sun straight down (irradiance 1, floor ρ 0.5): the floor is
+/// 0.5 under the hole and 0 elsewhere, and the hole is 4% of it, so a
+/// triangle's 16 sun rays can all be blocked although its corner is lit.
+/// Such a link was once taken for a uniform shadow and never split: the
+/// floor came out black. Measured against the independent reference at
+/// points over the floor and roof: bias −100%, mae 100% before; now
+/// bias +7.1%, mae 20.9% (the square's edges are vertex-lit patches).
+#[test]
+fn a_sunlit_square_on_a_floor_of_two_triangles_is_found() {
+    let dir = out_dir("sun-hole");
+    let quad = |o: &mut String, v: &mut usize, x0: f64, x1: f64, z0: f64, z1: f64, y: f64| {
+        for (x, z) in [(x0, z0), (x1, z0), (x1, z1), (x0, z1)] {
+            writeln!(o, "v {x} {y} {z}").unwrap();
+        }
+        writeln!(
+            o,
+            "f {} {} {}\nf {} {} {}",
+            *v + 1,
+            *v + 2,
+            *v + 3,
+            *v + 1,
+            *v + 3,
+            *v + 4
+        )
+        .unwrap();
+        *v += 4;
+    };
+    let mut obj = String::from("mtllib s.mtl\no floor\nusemtl grey\n");
+    let mut v = 0;
+    quad(&mut obj, &mut v, 0.0, 100.0, 0.0, -100.0, 0.0);
+    obj.push_str("o roof\nusemtl black\n");
+    quad(&mut obj, &mut v, 0.0, 100.0, 0.0, -40.0, 10.0);
+    quad(&mut obj, &mut v, 0.0, 100.0, -60.0, -100.0, 10.0);
+    quad(&mut obj, &mut v, 0.0, 40.0, -40.0, -60.0, 10.0);
+    quad(&mut obj, &mut v, 60.0, 100.0, -40.0, -60.0, 10.0);
+    std::fs::write(dir.join("s.obj"), obj).unwrap();
+    std::fs::write(
+        dir.join("s.mtl"),
+        "newmtl grey\nKd 0.5 0.5 0.5\nnewmtl black\nKd 0 0 0\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("scene.toml"),
+        "[[model]]\npath = \"s.obj\"\n[[light]]\nkind = \"directional\"\ndirection = [0, -1, 0]\nirradiance = [1, 1, 1]\n",
+    )
+    .unwrap();
+    let src = SceneSource::File(dir.join("scene.toml"));
+    let (_, bias, mae, _) = measured(&src, &dir.join("out"), "sunlit square");
+    assert!(
+        bias.abs() < 0.1 && mae < 0.3,
+        "bias {:+.1}%, mae {:.1}%",
+        100.0 * bias,
+        100.0 * mae
+    );
+}
+
 /// One upward quad under a uniform sky of radiance 1, ρ 0.5: B = ρ π
 /// exactly, vertex-lit and light-mapped, measured by the independent
 /// reference at uniformly sampled points (both within 4e-8: f32 output).
