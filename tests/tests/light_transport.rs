@@ -373,10 +373,21 @@ fn a_quad_under_a_uniform_sky_is_exact_in_both_representations() {
 /// 1,000 area-uniform points, 256 paths each: the report and its luminance
 /// bias, mean abs. error and the reference's noise (printed as `name`).
 fn measured(src: &SceneSource, out: &Path, name: &str) -> (xtask::truth::TruthReport, f64, f64, f64) {
-    bake(src, Stage::Output, None, out).unwrap();
+    let (t, bias, mae, noise, _) = measured_with(src, out, name, 256);
+    (t, bias, mae, noise)
+}
+
+/// [`measured`] with `paths` paths per point, and the bake's report.
+fn measured_with(
+    src: &SceneSource,
+    out: &Path,
+    name: &str,
+    paths: usize,
+) -> (xtask::truth::TruthReport, f64, f64, f64, bake::pipeline::Report) {
+    let (_, report) = bake(src, Stage::Output, None, out).unwrap();
     let opts = xtask::truth::TruthOptions {
         points: 1000,
-        paths: 256,
+        paths,
         ..Default::default()
     };
     let t = xtask::truth::run(out, src, &opts).unwrap();
@@ -387,7 +398,47 @@ fn measured(src: &SceneSource, out: &Path, name: &str) -> (xtask::truth::TruthRe
         100.0 * mae,
         100.0 * noise
     );
-    (t, bias, mae, noise)
+    (t, bias, mae, noise, report)
+}
+
+/// The solver's error estimate (from the residual at uniform surface
+/// points, `Solver::residual_estimate`) against the error the independent
+/// reference measures, on the Cornell box from `draft` to the default. The
+/// reference's own noise is taken out of its measure in quadrature (1,024
+/// paths: 1.5%). Measured: estimate over error 1.22 at `draft` (36.9%
+/// against 30.2%), 1.10 at `preview`, 1.04 at the default (4.3% against
+/// 4.2%); issue 18 asks for 0.5–3. The sum of the links' error bounds, the
+/// estimate before, was 3.4, 8.6 and 9.9 times the error.
+#[test]
+fn the_solvers_error_estimate_follows_the_measured_error() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/cornell-box");
+    let obj = fixtures.join("cornell_box.obj");
+    for preset in ["draft", "preview", "default"] {
+        let dir = out_dir(&format!("estimate-{preset}"));
+        let settings = if preset == "default" {
+            String::new()
+        } else {
+            format!("[settings]\npreset = {preset:?}\n")
+        };
+        std::fs::write(
+            dir.join("scene.toml"),
+            format!("{settings}[[model]]\npath = {:?}\n", obj.display().to_string()),
+        )
+        .unwrap();
+        let src = SceneSource::File(dir.join("scene.toml"));
+        let out = dir.join("out");
+        let (_, _, mae, noise, report) = measured_with(&src, &out, preset, 1024);
+        let estimate = report.solve.expect("the solve ran").final_error_estimate;
+        let error = xtask::presets::without_noise(mae, noise);
+        let ratio = estimate / error;
+        println!(
+            "{preset}: estimate {:.2}% error {:.2}% (noise {:.2}%): {ratio:.2}",
+            100.0 * estimate,
+            100.0 * error,
+            100.0 * noise
+        );
+        assert!((0.6..=2.0).contains(&ratio), "{preset}: estimate / error {ratio:.2}");
+    }
 }
 
 /// The same Cornell box at 1×, 4×, 16× and 144× tessellation

@@ -817,6 +817,15 @@ fn print_report(r: &pipeline::Report) {
                 ""
             }
         );
+        if sv.residual.points > 0 {
+            let _ = writeln!(
+                o,
+                "  estimated error: {:.1}% mean abs. over the mean radiosity (the residual at {} surface points, {:.2} s)",
+                100.0 * sv.final_error_estimate,
+                sv.residual.points,
+                sv.residual.seconds
+            );
+        }
         let e = &sv.energy;
         if e.emitted > 0.0 {
             let pct = |x: f64| 100.0 * x / e.emitted;

@@ -139,7 +139,7 @@ pub fn replot(out: &Path) -> Result<()> {
 /// The Markdown table of every scene and preset.
 pub fn table(all: &[ScenePresets]) -> String {
     let mut s = String::from(
-        "| scene | preset | bake s | solve s | links | mean abs. error | bias | reference noise | solver's estimate / error |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| scene | preset | bake s | solve s | links | mean abs. error | bias | reference noise | solver's estimate / error less noise |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for sc in all {
         for p in &sc.points {
@@ -153,8 +153,8 @@ pub fn table(all: &[ScenePresets]) -> String {
                 100.0 * p.mae,
                 100.0 * p.bias,
                 100.0 * p.noise,
-                if p.mae > 0.0 && p.error_estimate > 0.0 {
-                    format!("{:.2}", p.error_estimate / p.mae)
+                if p.mae > p.noise && p.error_estimate > 0.0 {
+                    format!("{:.2}", p.error_estimate / without_noise(p.mae, p.noise))
                 } else {
                     "–".to_string()
                 }
@@ -162,6 +162,13 @@ pub fn table(all: &[ScenePresets]) -> String {
         }
     }
     s
+}
+
+/// The measured error with the reference's own noise taken out in
+/// quadrature (the two are independent): what the solver's estimate is to
+/// be set against.
+pub fn without_noise(mae: f64, noise: f64) -> f64 {
+    (mae * mae - noise * noise).max(0.0).sqrt()
 }
 
 /// Mean abs. error against bake time, log-log, one line per scene.

@@ -46,6 +46,12 @@ pub type IterationRecord = hrsolver::hierarchical::IterationStats;
 /// Rays the energy audit's escape estimate casts: its noise is about
 /// 1/√65536 ≈ 0.4% of the escaping share.
 const AUDIT_RAYS: usize = 1 << 16;
+/// Points the solve's error estimate measures its residual at, and rays
+/// per partly visible link there (`Solver::residual_estimate`). Sponza
+/// takes 0.4 s for 256 points and 1.5 s for 1,024, whose estimate is
+/// within 3% of 256's (the Cornell box within 1%, the 2CylinderEngine 5%).
+const RESIDUAL_POINTS: usize = 512;
+const RESIDUAL_SAMPLES: usize = 4;
 
 /// Solve statistics.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -64,8 +70,18 @@ pub struct SolveStats {
     pub iterations: usize,
     /// Relative change of total power in the last iteration (the residual).
     pub final_residual: f64,
-    /// The solver's error estimate after the last iteration.
+    /// The solver's estimate of the mean absolute error over the mean
+    /// radiosity, from the solution's residual at uniform surface points
+    /// (`residual.estimate`).
     pub final_error_estimate: f64,
+    /// Every link's error bound summed, over the total power, after the
+    /// last iteration (`IterationStats::error_estimate`): a worst case, not
+    /// an estimate of what a viewer sees.
+    #[serde(default)]
+    pub final_error_bound: f64,
+    /// The residual behind `final_error_estimate`.
+    #[serde(default)]
+    pub residual: hrsolver::hierarchical::ResidualEstimate,
     /// Whether the link budget stopped refinement.
     pub budget_hit: bool,
     /// Refined links proven fully visible by a shaft test (their children cast no rays).
@@ -492,6 +508,7 @@ pub fn solve(
     let fg_seconds = fg_start.elapsed().as_secs_f64();
     let st = &solver.stats;
     let energy = solver.energy_audit(&vis, AUDIT_RAYS);
+    let residual = solver.residual_estimate(RESIDUAL_POINTS, RESIDUAL_SAMPLES, &vis);
     let stats = SolveStats {
         surfaces: placed.len(),
         lights: n_lights,
@@ -500,7 +517,9 @@ pub fn solve(
         rays: st.rays,
         iterations: st.iterations.len(),
         final_residual: st.iterations.last().map_or(0.0, |i| i.change),
-        final_error_estimate: st.iterations.last().map_or(0.0, |i| i.error_estimate),
+        final_error_estimate: residual.estimate,
+        final_error_bound: st.iterations.last().map_or(0.0, |i| i.error_estimate),
+        residual,
         budget_hit: st.budget_hit,
         shafts_proven: st.shafts_proven,
         solver_bytes: solver.memory_bytes(),

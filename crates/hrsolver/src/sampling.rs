@@ -97,6 +97,17 @@ impl Polygon {
         Self::new(pts).expect("non-degenerate disk")
     }
 
+    /// Its fan triangles `(v0, vk+1, vk+2)` with their areas.
+    pub(crate) fn fan(&self) -> impl Iterator<Item = ([DVec3; 3], f64)> + '_ {
+        (0..self.cdf.len()).map(|k| {
+            let lo = if k == 0 { 0.0 } else { self.cdf[k - 1] };
+            (
+                [self.vertices[0], self.vertices[k + 1], self.vertices[k + 2]],
+                self.cdf[k] - lo,
+            )
+        })
+    }
+
     /// The area-weighted normal S = area × normal.
     pub fn sum_normal(&self) -> DVec3 {
         self.normal * self.area

@@ -142,6 +142,13 @@ pub trait AreaSampler {
     fn dead(&self, _k: usize) -> bool {
         false
     }
+    /// Receiver sample `k`: the point for Halton point k's last two
+    /// coordinates, `sample(h[2], h[3])`. Implementations may answer from a
+    /// table (an element that receives many new links at once).
+    fn receiver_sample(&self, k: usize) -> (DVec3, DVec3) {
+        let h = halton4(k as u64);
+        self.sample(h[2], h[3])
+    }
 }
 
 impl AreaSampler for Polygon {
@@ -435,7 +442,7 @@ pub fn estimate_transfer(
         }
         let h = halton4(k as u64);
         let (x, nx) = src.sample(h[0], h[1]);
-        let (y, ny) = rcv.sample(h[2], h[3]);
+        let (y, ny) = rcv.receiver_sample(k);
         if let Some((c, sn)) = disc {
             let r = y - c;
             let d2 = r.length_squared();
@@ -567,7 +574,7 @@ pub fn clipped_irradiance_vector(y: DVec3, n: DVec3, poly: &Polygon) -> DVec3 {
         }
     }
     if behind == 0 {
-        return loop_vector(y, &poly.vertices);
+        return far_vector(y, poly).unwrap_or_else(|| loop_vector(y, &poly.vertices));
     }
     if behind == k {
         return DVec3::ZERO;
@@ -587,6 +594,43 @@ pub fn clipped_irradiance_vector(y: DVec3, n: DVec3, poly: &Polygon) -> DVec3 {
         return DVec3::ZERO;
     }
     loop_vector(y, &clipped[..m])
+}
+
+/// How far, in the polygon's radii (from its vertex centroid to its
+/// farthest vertex), [`far_vector`] takes over from the loop formula. On
+/// 2,000 random triangles seen from random directions at 8 radii the
+/// quadrature is within 0.19% of the loop formula (mean 0.05%; 0.44% at 6
+/// radii, 1.6% at 4); see `far_triangles_by_quadrature_match_the_loop_formula`.
+pub(crate) const FAR_RADII: f64 = 8.0;
+
+/// `Φ` at `y` of a polygon wholly in front of `y`'s tangent plane and at
+/// least [`FAR_RADII`] of its radii away, by the edge-midpoint rule on each
+/// fan triangle (exact for a quadratic kernel): Σ (A/3) (x − y) cos θ_x /
+/// (π |x − y|³) over the midpoints x. `None` when nearer. The loop formula
+/// costs three cross products, square roots and arctangents per edge; a
+/// quarter of a Sponza solve went to it, mostly for small sources far
+/// from their receivers.
+fn far_vector(y: DVec3, poly: &Polygon) -> Option<DVec3> {
+    let k = poly.vertices.len() as f64;
+    let c = poly.vertices.iter().sum::<DVec3>() / k;
+    let r2 = poly
+        .vertices
+        .iter()
+        .map(|&v| (v - c).length_squared())
+        .fold(0.0, f64::max);
+    if (c - y).length_squared() < FAR_RADII * FAR_RADII * r2 {
+        return None;
+    }
+    let mut phi = DVec3::ZERO;
+    for ([a, b, d], area) in poly.fan() {
+        for x in [(a + b) * 0.5, (b + d) * 0.5, (d + a) * 0.5] {
+            let r = x - y;
+            let d2 = r.length_squared();
+            // cos θ_x |x − y| = n · (y − x).
+            phi += r * (area * poly.normal.dot(-r) / (3.0 * std::f64::consts::PI * d2 * d2));
+        }
+    }
+    Some(phi)
 }
 
 /// Sutherland–Hodgman against one plane: the vertices of the part of the
@@ -656,7 +700,7 @@ pub fn field_transfer(
             continue;
         }
         let h = halton4(k as u64);
-        let (y, ny) = rcv.sample(h[2], h[3]);
+        let (y, ny) = rcv.receiver_sample(k);
         let (phi, target) = field(y, ny, h, crate::sampling::radical_inverse(k as u64 + 21, 11));
         let Some(target) = target.filter(|_| ny.dot(phi) > 0.0) else {
             samples.push_at(y, ny, DVec3::ZERO, false);
@@ -741,7 +785,7 @@ pub fn boundary_transfer(
             continue;
         }
         let h = halton4(k as u64);
-        let (y, ny) = rcv.sample(h[2], h[3]);
+        let (y, ny) = rcv.receiver_sample(k);
         let above = (y - origin).dot(normal);
         if above <= 1e-9 * (y - origin).length() {
             // Behind the region, or in its plane: nothing arrives.
@@ -788,5 +832,51 @@ mod angle_tests {
         }
         assert!(worst < 1e-8, "{worst}");
         assert_eq!(super::angle(0.0, 0.0), 0.0);
+    }
+}
+
+#[cfg(test)]
+mod far_tests {
+    use super::*;
+
+    /// Triangles and a quad at [`FAR_RADII`] and beyond, seen from
+    /// directions all over their front: the quadrature against the loop
+    /// formula, within 0.3% (measured 0.19% worst at 8 radii).
+    #[test]
+    fn far_triangles_by_quadrature_match_the_loop_formula() {
+        let mut worst = 0.0f64;
+        let mut taken = 0;
+        for i in 0..2000u64 {
+            let h = |b: u64| crate::sampling::radical_inverse(i + 1, b) * 2.0 - 1.0;
+            let verts = vec![
+                DVec3::new(h(2), h(3), h(5)),
+                DVec3::new(h(7), h(11), h(13)),
+                DVec3::new(h(17), h(19), h(23)),
+            ];
+            let quad = Polygon::rectangle(DVec3::ZERO, DVec3::new(h(29), 0.3, 0.0), DVec3::new(0.0, 0.2, h(31)));
+            for poly in Polygon::new(verts).into_iter().chain([quad]) {
+                let c = poly.vertices.iter().sum::<DVec3>() / poly.vertices.len() as f64;
+                let r = poly.vertices.iter().map(|&v| v.distance(c)).fold(0.0, f64::max);
+                let mut d = DVec3::new(h(37), h(41), h(43)).normalize_or_zero();
+                if d.dot(poly.normal) < 0.0 {
+                    d = -d;
+                }
+                if d.dot(poly.normal) < 0.05 {
+                    continue;
+                }
+                for ratio in [FAR_RADII * 1.0001, 20.0] {
+                    let y = c + d * (ratio * r);
+                    // A receiver facing the polygon: nothing clipped.
+                    let n = -d;
+                    let got = clipped_irradiance_vector(y, n, &poly);
+                    let want = loop_vector(y, &poly.vertices);
+                    assert!(far_vector(y, &poly).is_some());
+                    worst = worst.max((got - want).length() / want.length());
+                    taken += 1;
+                }
+            }
+        }
+        assert!(taken > 3000, "{taken}");
+        assert!(worst < 3e-3, "worst relative difference {worst:.2e}");
     }
 }

@@ -271,7 +271,9 @@ fn shooting_converges_to_the_gauss_seidel_solution() {
 /// A wall of 2 × 16 × 16 triangles, facing +x, standing on a unit floor
 /// facing +z along their common edge, given as the wall's boundary alone:
 /// its transfer equals the exact transfer over all 512 triangles (Stokes),
-/// and Howell's F = 0.20004 for the whole configuration.
+/// and Howell's F = 0.20004 for the whole configuration. Triangles beyond
+/// eight of their radii from a floor sample go by quadrature (within 0.19%
+/// each): the two agree to 1.6e-6 (1e-16 with the loop formula everywhere).
 #[test]
 fn a_planar_source_by_its_boundary_equals_its_faces() {
     let floor = Polygon::rectangle(DVec3::ZERO, DVec3::X, DVec3::Y);
@@ -300,12 +302,12 @@ fn a_planar_source_by_its_boundary_equals_its_faces() {
     let by_boundary = boundary_transfer(&edges, DVec3::X, &wall, &floor, 256, &NoOcclusion, false)
         .expect("the floor's plane does not cut the wall");
     assert!(
-        (by_faces.m - by_boundary.m).length() < 1e-12 * by_faces.m.length(),
+        (by_faces.m - by_boundary.m).length() < 1e-5 * by_faces.m.length(),
         "{:?} vs {:?}",
         by_faces.m,
         by_boundary.m
     );
-    assert!((by_faces.form_factor - by_boundary.form_factor).abs() < 1e-12);
+    assert!((by_faces.form_factor - by_boundary.form_factor).abs() < 1e-5);
     let f = form_factor(floor.normal, &by_boundary);
     assert!(rel(f, 0.20004) < 0.01, "{f}");
     // A receiver whose plane cuts the source (a floor at mid-height): the

@@ -31,118 +31,93 @@ impl<'a> Solver<'a> {
     ) -> (Vec<DVec3>, u64) {
         use rayon::prelude::*;
         let samples = samples.max(1);
-        // Incoming links and light links per receiver, as CSR lists.
-        let csr = |rcvs: &mut dyn Iterator<Item = u32>| {
-            let rcvs: Vec<u32> = rcvs.collect();
-            let mut start = vec![0u32; self.elements.len() + 1];
-            for &r in &rcvs {
-                start[r as usize + 1] += 1;
-            }
-            for i in 0..self.elements.len() {
-                start[i + 1] += start[i];
-            }
-            let mut fill = start.clone();
-            let mut list = vec![0u32; rcvs.len()];
-            for (i, &r) in rcvs.iter().enumerate() {
-                list[fill[r as usize] as usize] = i as u32;
-                fill[r as usize] += 1;
-            }
-            (start, list)
-        };
-        let links_in = csr(&mut self
-            .links
-            .iter()
-            .map(|l| if l.is_self { NONE } else { l.rcv })
-            .filter(|&r| r != NONE));
-        let link_ids: Vec<u32> = (0..self.links.len() as u32)
-            .filter(|&i| !self.links[i as usize].is_self)
-            .collect();
-        let lights_in = csr(&mut self.light_links.iter().map(|l| l.rcv));
-        // Each face's position in its mesh's face order.
-        let face_pos: Vec<Vec<u32>> = self
-            .meshes
-            .iter()
-            .map(|m| {
-                let mut pos = vec![0u32; m.triangles.len()];
-                for (i, &f) in m.clusters.face_order.iter().enumerate() {
-                    pos[f as usize] = i as u32;
-                }
-                pos
-            })
-            .collect();
+        let tables = GatherTables::new(self);
         let results: Vec<(DVec3, u64)> = points
             .par_iter()
             .with_min_len(16)
             .map(|p| {
-                let Some(surf) = self.surfaces.get(p.surface as usize) else {
-                    return (DVec3::ZERO, 0);
-                };
-                let mesh = &self.meshes[surf.mesh as usize];
-                let Some(&at) = face_pos[surf.mesh as usize].get(p.face as usize) else {
-                    return (DVec3::ZERO, 0);
-                };
-                // The deepest element holding the face.
-                let mut e = self.roots[p.surface as usize];
-                while self.elements[e as usize].children[0] != NONE {
-                    let kids = self.elements[e as usize].children;
-                    if matches!(self.elements[kids[0] as usize].kind, Kind::Patch { .. }) {
-                        break;
-                    }
-                    e = kids
-                        .into_iter()
-                        .find(|&c| {
-                            self.elements[c as usize]
-                                .face()
-                                .is_some_and(|(_, node)| mesh.clusters.face_range(node).contains(&at))
-                        })
-                        .unwrap_or(kids[0]);
-                }
-                let n = p.normal.normalize_or_zero();
-                // A vertex lies on the planes of its neighbours (a floor's
-                // corner on the walls), where their irradiance is 0/0: gather
-                // a thousandth of the way into the face instead, the limit.
-                let centroid = mesh.triangles[p.face as usize]
-                    .iter()
-                    .map(|&v| {
-                        surf.world_from_object
-                            .transform_point3(mesh.positions[v as usize].as_dvec3())
-                    })
-                    .sum::<DVec3>()
-                    / 3.0;
-                let y = p.position + (centroid - p.position) * 1e-3;
-                // Below the triangle: the patch holding the point.
-                if self.elements[e as usize].children[0] != NONE {
-                    if let Some(sp) = &self.patches[p.surface as usize] {
-                        let root = at - sp.first;
-                        let leaf = sp
-                            .mesh
-                            .locate(root, surf.world_from_object.inverse().transform_point3(y));
-                        // The deepest patch on the way that has an element.
-                        let mut q = leaf;
-                        while q != patchmesh::NONE && sp.element.get(q as usize).is_none_or(|&x| x == NONE) {
-                            q = sp.mesh.patches()[q as usize].parent;
-                        }
-                        if q != patchmesh::NONE {
-                            e = sp.element[q as usize];
-                        }
-                    }
-                }
-                let index = GatherIndex {
-                    links_in: &links_in,
-                    link_ids: &link_ids,
-                    lights_in: &lights_in,
-                    reuse: reuse_visibility,
-                };
-                let (irr, rays) = self.gather_chain(e, y, n, samples, vis, &index, LOCAL_LEVELS);
-                // A fold's link to itself (left out of the chain) as
-                // push-pull left its light.
-                let h = DVec3::new(n.dot(irr[0]).max(0.0), n.dot(irr[1]).max(0.0), n.dot(irr[2]).max(0.0))
-                    + super::output::self_light(&self.elements[e as usize], n);
-                (surf.emission + surf.reflectance * h, rays)
+                self.gather_point(p, samples, vis, &tables, reuse_visibility, LOCAL_LEVELS)
+                    .map_or((DVec3::ZERO, 0), |g| (g.0, g.3))
             })
             .collect();
         let rays = results.iter().map(|r| r.1).sum();
         (results.into_iter().map(|r| r.0).collect(), rays)
+    }
+
+    /// One point's final gather ([`Solver::final_gather_with`]): its
+    /// radiosity, the deepest element holding it (a patch where the face
+    /// was refined), the position gathered at, and the rays cast. `None`
+    /// when its surface or face is out of range.
+    pub(super) fn gather_point(
+        &self,
+        p: &GatherPoint,
+        samples: usize,
+        vis: &impl Visibility,
+        tables: &GatherTables,
+        reuse_visibility: bool,
+        local: u32,
+    ) -> Option<(DVec3, u32, DVec3, u64)> {
+        let surf = self.surfaces.get(p.surface as usize)?;
+        let mesh = &self.meshes[surf.mesh as usize];
+        let &at = tables.face_pos[surf.mesh as usize].get(p.face as usize)?;
+        // The deepest element holding the face.
+        let mut e = self.roots[p.surface as usize];
+        while self.elements[e as usize].children[0] != NONE {
+            let kids = self.elements[e as usize].children;
+            if matches!(self.elements[kids[0] as usize].kind, Kind::Patch { .. }) {
+                break;
+            }
+            e = kids
+                .into_iter()
+                .find(|&c| {
+                    self.elements[c as usize]
+                        .face()
+                        .is_some_and(|(_, node)| mesh.clusters.face_range(node).contains(&at))
+                })
+                .unwrap_or(kids[0]);
+        }
+        let n = p.normal.normalize_or_zero();
+        // A vertex lies on the planes of its neighbours (a floor's
+        // corner on the walls), where their irradiance is 0/0: gather
+        // a thousandth of the way into the face instead, the limit.
+        let centroid = mesh.triangles[p.face as usize]
+            .iter()
+            .map(|&v| {
+                surf.world_from_object
+                    .transform_point3(mesh.positions[v as usize].as_dvec3())
+            })
+            .sum::<DVec3>()
+            / 3.0;
+        let y = p.position + (centroid - p.position) * 1e-3;
+        // Below the triangle: the patch holding the point.
+        if self.elements[e as usize].children[0] != NONE {
+            if let Some(sp) = &self.patches[p.surface as usize] {
+                let root = at - sp.first;
+                let leaf = sp
+                    .mesh
+                    .locate(root, surf.world_from_object.inverse().transform_point3(y));
+                // The deepest patch on the way that has an element.
+                let mut q = leaf;
+                while q != patchmesh::NONE && sp.element.get(q as usize).is_none_or(|&x| x == NONE) {
+                    q = sp.mesh.patches()[q as usize].parent;
+                }
+                if q != patchmesh::NONE {
+                    e = sp.element[q as usize];
+                }
+            }
+        }
+        let index = GatherIndex {
+            links_in: &tables.links_in,
+            link_ids: &tables.link_ids,
+            lights_in: &tables.lights_in,
+            reuse: reuse_visibility,
+        };
+        let (irr, rays) = self.gather_chain(e, y, n, samples, vis, &index, local);
+        // A fold's link to itself (left out of the chain) as
+        // push-pull left its light.
+        let h = DVec3::new(n.dot(irr[0]).max(0.0), n.dot(irr[1]).max(0.0), n.dot(irr[2]).max(0.0))
+            + super::output::self_light(&self.elements[e as usize], n);
+        Some((surf.emission + surf.reflectance * h, e, y, rays))
     }
 
     /// The irradiance vectors (per channel) at point `y` (normal `n`) from
@@ -459,12 +434,70 @@ pub(super) enum FieldPiece {
 
 /// Levels of local source treatment in the final gather (see
 /// `Solver::gather_chain`).
-const LOCAL_LEVELS: u32 = 1;
+pub(super) const LOCAL_LEVELS: u32 = 1;
 
 /// The incoming links and light links per element, for the final gather.
 /// Beyond this many radii a face-cluster node is one disc for
 /// [`Solver::cluster_vector`] (its error there is of order (r/d)², under 2%).
 const CLUSTER_FAR: f64 = 8.0;
+
+/// What every point's gather looks up: incoming links and light links per
+/// receiver (CSR lists), and each face's position in its mesh's face order.
+pub(super) struct GatherTables {
+    links_in: (Vec<u32>, Vec<u32>),
+    link_ids: Vec<u32>,
+    lights_in: (Vec<u32>, Vec<u32>),
+    face_pos: Vec<Vec<u32>>,
+}
+
+impl GatherTables {
+    pub(super) fn new(solver: &Solver) -> Self {
+        let n_el = solver.elements.len();
+        let csr = |rcvs: &mut dyn Iterator<Item = u32>| {
+            let rcvs: Vec<u32> = rcvs.collect();
+            let mut start = vec![0u32; n_el + 1];
+            for &r in &rcvs {
+                start[r as usize + 1] += 1;
+            }
+            for i in 0..n_el {
+                start[i + 1] += start[i];
+            }
+            let mut fill = start.clone();
+            let mut list = vec![0u32; rcvs.len()];
+            for (i, &r) in rcvs.iter().enumerate() {
+                list[fill[r as usize] as usize] = i as u32;
+                fill[r as usize] += 1;
+            }
+            (start, list)
+        };
+        let links_in = csr(&mut solver
+            .links
+            .iter()
+            .map(|l| if l.is_self { NONE } else { l.rcv })
+            .filter(|&r| r != NONE));
+        let link_ids: Vec<u32> = (0..solver.links.len() as u32)
+            .filter(|&i| !solver.links[i as usize].is_self)
+            .collect();
+        let lights_in = csr(&mut solver.light_links.iter().map(|l| l.rcv));
+        let face_pos: Vec<Vec<u32>> = solver
+            .meshes
+            .iter()
+            .map(|m| {
+                let mut pos = vec![0u32; m.triangles.len()];
+                for (i, &f) in m.clusters.face_order.iter().enumerate() {
+                    pos[f as usize] = i as u32;
+                }
+                pos
+            })
+            .collect();
+        GatherTables {
+            links_in,
+            link_ids,
+            lights_in,
+            face_pos,
+        }
+    }
+}
 
 struct GatherIndex<'a> {
     /// CSR over elements: (start, link positions).

@@ -236,7 +236,7 @@ impl<'a> Solver<'a> {
     ) -> (DVec3, [DVec3; 3]) {
         let el = &self.elements[e as usize];
         let n = self.settings.samples.max(1);
-        let sampler = ElementSampler { solver: self, e };
+        let sampler = ElementSampler::new(self, e);
         let (mut h, mut p, mut live) = (DVec3::ZERO, [DVec3::ZERO; 3], 0usize);
         for k in 0..n {
             if sampler.dead(k) {

@@ -194,7 +194,16 @@ impl<'a> Solver<'a> {
     /// gets its unoccluded transfer and state `Unknown`, enough to decide
     /// whether to refine it (the error does not depend on the rays, see
     /// [`Solver::link_error`]); only links that are kept are then sampled.
-    pub(super) fn new_link(&self, src: u32, rcv: u32, proven: bool, defer: bool, vis: &impl Visibility) -> (Link, u64) {
+    /// `table`: the receiver's first samples, where computed already.
+    pub(super) fn new_link(
+        &self,
+        src: u32,
+        rcv: u32,
+        proven: bool,
+        defer: bool,
+        vis: &impl Visibility,
+        table: Option<&[(DVec3, DVec3)]>,
+    ) -> (Link, u64) {
         let skip_visibility = proven || defer;
         let (s_el, r_el) = (&self.elements[src as usize], &self.elements[rcv as usize]);
         let close = (s_el.centre - r_el.centre).length() < 2.0 * (s_el.radius + r_el.radius);
@@ -203,8 +212,11 @@ impl<'a> Solver<'a> {
         // larger ones only when close, where point pairs are unreliable.
         let small = mesh_faces(self, src) <= Self::ALWAYS_EXACT_FACES;
         let exact = if close || small { self.source_faces(src) } else { None };
-        let s = ElementSampler { solver: self, e: src };
-        let r = ElementSampler { solver: self, e: rcv };
+        let s = ElementSampler::new(self, src);
+        let r = ElementSampler {
+            table,
+            ..ElementSampler::new(self, rcv)
+        };
         // A close source too big to integrate face by face: exact by its
         // boundary when it is planar. Point pairs there were biased low
         // (their regularisation dominates near a shared edge): the
@@ -298,17 +310,64 @@ impl<'a> Solver<'a> {
     pub(super) fn estimate_all<T: Send>(
         &mut self,
         pending: &[(u32, u32, bool)],
-        estimate: impl Fn(&Self, u32, u32, bool) -> (T, u64) + Sync,
+        estimate: impl Fn(&Self, u32, u32, bool, Option<&[(DVec3, DVec3)]>) -> (T, u64) + Sync,
     ) -> Vec<T> {
         use rayon::prelude::*;
         let this = &*self;
+        // Receivers that get several new links here (an element just split
+        // gets all its parent's): their receiver samples once, not per link.
+        let n = self.settings.samples.max(1);
+        let mut rcvs: Vec<u32> = pending.iter().map(|p| p.1).collect();
+        rcvs.sort_unstable();
+        let mut shared: Vec<u32> = Vec::new();
+        for run in rcvs.chunk_by(|a, b| a == b) {
+            if run.len() > 1 {
+                shared.push(run[0]);
+            }
+        }
+        let table: Vec<(DVec3, DVec3)> = shared
+            .par_iter()
+            .with_min_len(64)
+            .flat_map_iter(|&e| {
+                (0..n).map(move |k| {
+                    let h = crate::sampling::halton4(k as u64);
+                    this.sample_point(e, h[2], h[3])
+                })
+            })
+            .collect();
         let made: Vec<(T, u64)> = pending
             .par_iter()
             .with_min_len(64)
-            .map(|&(a, b, proven)| estimate(this, a, b, proven))
+            .map(|&(a, b, proven)| {
+                let rows = shared.binary_search(&b).ok().map(|i| &table[i * n..(i + 1) * n]);
+                estimate(this, a, b, proven, rows)
+            })
             .collect();
         self.stats.rays += made.iter().map(|m| m.1).sum::<u64>();
         made.into_iter().map(|m| m.0).collect()
+    }
+
+    /// Whether point `y` (unit normal `n`) is covered: each of
+    /// [`PROBE_RAYS`] cosine-distributed rays (those of receiver sample `k`)
+    /// meets the back of a surface first. Also the rays cast (it stops at
+    /// the first open one).
+    pub(super) fn covered(&self, vis: &impl Visibility, y: DVec3, n: DVec3, k: u64) -> (bool, u64) {
+        let u = n.any_orthonormal_vector();
+        let v = n.cross(u);
+        let mut rays = 0;
+        let covered = (0..PROBE_RAYS).all(|j| {
+            let i = k * PROBE_RAYS + j + 1;
+            let (a, b) = (
+                crate::sampling::radical_inverse(i, 11),
+                crate::sampling::radical_inverse(i, 13),
+            );
+            let r = a.sqrt();
+            let phi = std::f64::consts::TAU * b;
+            let dir = (u * (r * phi.cos()) + v * (r * phi.sin()) + n * (1.0 - a).max(0.0).sqrt()).normalize();
+            rays += 1;
+            vis.first_hit_is_back(y, dir, self.far) == Some(true)
+        });
+        (covered, rays)
     }
 
     /// Probes the cover of every element made since the last call, in
@@ -339,21 +398,8 @@ impl<'a> Solver<'a> {
                     if ny == DVec3::ZERO {
                         continue;
                     }
-                    let u = ny.any_orthonormal_vector();
-                    let v = ny.cross(u);
-                    let covered = (0..PROBE_RAYS).all(|j| {
-                        let i = k as u64 * PROBE_RAYS + j + 1;
-                        let (a, b) = (
-                            crate::sampling::radical_inverse(i, 11),
-                            crate::sampling::radical_inverse(i, 13),
-                        );
-                        let r = a.sqrt();
-                        let phi = std::f64::consts::TAU * b;
-                        let dir =
-                            (u * (r * phi.cos()) + v * (r * phi.sin()) + ny * (1.0 - a).max(0.0).sqrt()).normalize();
-                        rays += 1;
-                        vis.first_hit_is_back(y, dir, this.far) == Some(true)
-                    });
+                    let (covered, cast) = this.covered(vis, y, ny, k as u64);
+                    rays += cast;
                     if covered {
                         dead |= 1 << k;
                     }
@@ -372,7 +418,9 @@ impl<'a> Solver<'a> {
 
     pub(super) fn new_links(&mut self, pending: &[(u32, u32, bool)], defer: bool, vis: &impl Visibility) -> Vec<Link> {
         self.probe_pending(vis);
-        self.estimate_all(pending, |s, src, rcv, proven| s.new_link(src, rcv, proven, defer, vis))
+        self.estimate_all(pending, |s, src, rcv, proven, table| {
+            s.new_link(src, rcv, proven, defer, vis, table)
+        })
     }
 
     /// One sample of a light seen from `y` on a face with unit normal `n`:
@@ -440,6 +488,7 @@ impl<'a> Solver<'a> {
         proven: bool,
         defer: bool,
         vis: &impl Visibility,
+        table: Option<&[(DVec3, DVec3)]>,
     ) -> (LightLink, u64) {
         let skip_visibility = proven || defer;
         let n = self.settings.samples.max(1);
@@ -451,13 +500,16 @@ impl<'a> Solver<'a> {
         let (mut visible, mut rays) = (0usize, 0usize);
         let (mut arriving_seen, mut arriving_free) = ([DVec3::ZERO; 3], [DVec3::ZERO; 3]);
         let disk = area / (std::f64::consts::PI * n as f64);
-        let sampler = ElementSampler { solver: self, e: rcv };
+        let sampler = ElementSampler {
+            table,
+            ..ElementSampler::new(self, rcv)
+        };
         for k in 0..n {
             if sampler.dead(k) {
                 continue;
             }
             let h = crate::sampling::halton4(k as u64);
-            let (y, ny) = self.sample_point(rcv, h[2], h[3]);
+            let (y, ny) = sampler.receiver_sample(k);
             let mut on_face = DVec3::ZERO;
             let mut is_seen = false;
             if let Some((strength, dir, to)) = self.light_sample(&light_input, y, ny, true, h, disk) {
@@ -575,8 +627,8 @@ impl<'a> Solver<'a> {
         vis: &impl Visibility,
     ) -> Vec<LightLink> {
         self.probe_pending(vis);
-        self.estimate_all(pending, |s, light, rcv, proven| {
-            s.new_light_link(light, rcv, proven, defer, vis)
+        self.estimate_all(pending, |s, light, rcv, proven, table| {
+            s.new_light_link(light, rcv, proven, defer, vis, table)
         })
     }
 }

@@ -28,8 +28,10 @@ mod gather;
 mod link;
 mod output;
 mod refine;
+mod residual;
 
 pub use audit::EnergyAudit;
+pub use residual::ResidualEstimate;
 
 use facecluster::{FaceClusters, NodeRef};
 use glam::{DMat3, DMat4, DVec3, Vec3};
@@ -799,11 +801,28 @@ impl Element {
 struct ElementSampler<'s, 'a> {
     solver: &'s Solver<'a>,
     e: u32,
+    /// Its first receiver samples, where computed once for many links.
+    table: Option<&'s [(DVec3, DVec3)]>,
+}
+
+impl<'s, 'a> ElementSampler<'s, 'a> {
+    fn new(solver: &'s Solver<'a>, e: u32) -> Self {
+        ElementSampler { solver, e, table: None }
+    }
 }
 
 impl AreaSampler for ElementSampler<'_, '_> {
     fn sample(&self, s: f64, t: f64) -> (DVec3, DVec3) {
         self.solver.sample_point(self.e, s, t)
+    }
+    fn receiver_sample(&self, k: usize) -> (DVec3, DVec3) {
+        match self.table.and_then(|t| t.get(k)) {
+            Some(&p) => p,
+            None => {
+                let h = crate::sampling::halton4(k as u64);
+                self.solver.sample_point(self.e, h[2], h[3])
+            }
+        }
     }
     fn centre(&self) -> Option<DVec3> {
         let el = &self.solver.elements[self.e as usize];

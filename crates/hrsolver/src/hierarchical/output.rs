@@ -73,15 +73,12 @@ impl<'a> Solver<'a> {
             };
             for (&f, &(sn, centroid, corners)) in faces.iter().zip(&geo) {
                 let area = sn.length().max(f64::MIN_POSITIVE);
-                let at = |p: DVec3| {
-                    let shift = p - mean_centre;
-                    let h = DVec3::new(
-                        (sn.dot(el.irradiance[0]) / area + grad[0].dot(shift)).max(0.0),
-                        (sn.dot(el.irradiance[1]) / area + grad[1].dot(shift)).max(0.0),
-                        (sn.dot(el.irradiance[2]) / area + grad[2].dot(shift)).max(0.0),
-                    ) + self_light(el, sn / area);
-                    surf.emission + surf.reflectance * h
-                };
+                let on = DVec3::new(
+                    sn.dot(el.irradiance[0]) / area,
+                    sn.dot(el.irradiance[1]) / area,
+                    sn.dot(el.irradiance[2]) / area,
+                );
+                let at = |p: DVec3| field_radiosity(&surf, el, on, &grad, p - mean_centre, sn / area);
                 out.push((f, sn, at(centroid), corners.map(at), el.live));
             }
         }
@@ -127,14 +124,16 @@ impl<'a> Solver<'a> {
                     } else {
                         [DVec3::ZERO; 3]
                     };
+                    let on = projected(el, n);
                     let at = |p: DVec3| {
-                        let shift = surf.world_from_object.transform_point3(p) - el.centre;
-                        let h = DVec3::new(
-                            (n.dot(el.irradiance[0]) + g[0].dot(shift)).max(0.0),
-                            (n.dot(el.irradiance[1]) + g[1].dot(shift)).max(0.0),
-                            (n.dot(el.irradiance[2]) + g[2].dot(shift)).max(0.0),
-                        ) + self_light(el, n);
-                        surf.emission + surf.reflectance * h
+                        field_radiosity(
+                            &surf,
+                            el,
+                            on,
+                            &g,
+                            surf.world_from_object.transform_point3(p) - el.centre,
+                            n,
+                        )
                     };
                     (el.radiosity, [a, b, c].map(at), el.live)
                 } else {
@@ -276,6 +275,35 @@ impl<'a> Solver<'a> {
 
 /// The light of a fold's link to itself at `el` on a face of unit normal `n`
 /// ([`Element::irradiance_self`]), per channel.
+/// An element's irradiance vectors projected on unit normal `n`, per channel.
+pub(super) fn projected(el: &Element, n: DVec3) -> DVec3 {
+    DVec3::new(
+        n.dot(el.irradiance[0]),
+        n.dot(el.irradiance[1]),
+        n.dot(el.irradiance[2]),
+    )
+}
+
+/// The radiosity of a leaf's linear irradiance field at a point `shift` from
+/// the field's centre: `on` (its irradiance projected on the face there,
+/// per channel) plus the gradient's share, never below zero, plus the
+/// fold's own light on unit normal `n`.
+pub(super) fn field_radiosity(
+    surf: &SurfaceInput,
+    el: &Element,
+    on: DVec3,
+    grad: &[DVec3; 3],
+    shift: DVec3,
+    n: DVec3,
+) -> DVec3 {
+    let h = DVec3::new(
+        (on.x + grad[0].dot(shift)).max(0.0),
+        (on.y + grad[1].dot(shift)).max(0.0),
+        (on.z + grad[2].dot(shift)).max(0.0),
+    ) + self_light(el, n);
+    surf.emission + surf.reflectance * h
+}
+
 pub(super) fn self_light(el: &Element, n: DVec3) -> DVec3 {
     let own = &el.irradiance_self;
     DVec3::new(n.dot(own[0]).max(0.0), n.dot(own[1]).max(0.0), n.dot(own[2]).max(0.0))
