@@ -43,7 +43,7 @@ enum PresetArg {
     Draft,
     /// ε 1e-3, 16 samples per link, 1M texels.
     Preview,
-    /// ε 1e-4, 16 samples, final gather of 4 rays per link, 4M texels.
+    /// ε 3e-5, 16 samples, 4M texels.
     Production,
 }
 

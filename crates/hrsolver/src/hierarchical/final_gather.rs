@@ -59,9 +59,44 @@ impl<'a> Solver<'a> {
     ) -> Option<(DVec3, u32, DVec3, u64)> {
         let surf = self.surfaces.get(p.surface as usize)?;
         let mesh = &self.meshes[surf.mesh as usize];
-        let &at = tables.face_pos[surf.mesh as usize].get(p.face as usize)?;
-        // The deepest element holding the face.
-        let mut e = self.roots[p.surface as usize];
+        let &at = tables.faces.face_pos[surf.mesh as usize].get(p.face as usize)?;
+        let n = p.normal.normalize_or_zero();
+        // A vertex lies on the planes of its neighbours (a floor's
+        // corner on the walls), where their irradiance is 0/0: gather
+        // a thousandth of the way into the face instead, the limit.
+        let centroid = mesh.triangles[p.face as usize]
+            .iter()
+            .map(|&v| {
+                surf.world_from_object
+                    .transform_point3(mesh.positions[v as usize].as_dvec3())
+            })
+            .sum::<DVec3>()
+            / 3.0;
+        let y = p.position + (centroid - p.position) * 1e-3;
+        let e = self.element_at(self.roots[p.surface as usize], p.surface, at, y);
+        let index = GatherIndex {
+            links_in: &tables.links_in,
+            link_ids: &tables.link_ids,
+            lights_in: &tables.lights_in,
+            face_pos: &tables.faces.face_pos,
+            faces: &tables.faces,
+            reuse: reuse_visibility,
+        };
+        let (irr, rays) = self.gather_chain(e, y, n, samples, vis, &index, local);
+        // A fold's link to itself (left out of the chain) as
+        // push-pull left its light.
+        let h = DVec3::new(n.dot(irr[0]).max(0.0), n.dot(irr[1]).max(0.0), n.dot(irr[2]).max(0.0))
+            + super::output::self_light(&self.elements[e as usize], n);
+        Some((surf.emission + surf.reflectance * h, e, y, rays))
+    }
+
+    /// The deepest element at or below `start` that holds point `y` of the
+    /// face at position `at` in its surface's face order: a patch where
+    /// refinement went below the triangle.
+    fn element_at(&self, start: u32, surface: u32, at: u32, y: DVec3) -> u32 {
+        let surf = &self.surfaces[surface as usize];
+        let mesh = &self.meshes[surf.mesh as usize];
+        let mut e = start;
         while self.elements[e as usize].children[0] != NONE {
             let kids = self.elements[e as usize].children;
             if matches!(self.elements[kids[0] as usize].kind, Kind::Patch { .. }) {
@@ -76,48 +111,29 @@ impl<'a> Solver<'a> {
                 })
                 .unwrap_or(kids[0]);
         }
-        let n = p.normal.normalize_or_zero();
-        // A vertex lies on the planes of its neighbours (a floor's
-        // corner on the walls), where their irradiance is 0/0: gather
-        // a thousandth of the way into the face instead, the limit.
-        let centroid = mesh.triangles[p.face as usize]
-            .iter()
-            .map(|&v| {
-                surf.world_from_object
-                    .transform_point3(mesh.positions[v as usize].as_dvec3())
-            })
-            .sum::<DVec3>()
-            / 3.0;
-        let y = p.position + (centroid - p.position) * 1e-3;
-        // Below the triangle: the patch holding the point.
-        if self.elements[e as usize].children[0] != NONE {
-            if let Some(sp) = &self.patches[p.surface as usize] {
-                let root = at - sp.first;
-                let leaf = sp
-                    .mesh
-                    .locate(root, surf.world_from_object.inverse().transform_point3(y));
-                // The deepest patch on the way that has an element.
-                let mut q = leaf;
-                while q != patchmesh::NONE && sp.element.get(q as usize).is_none_or(|&x| x == NONE) {
-                    q = sp.mesh.patches()[q as usize].parent;
-                }
-                if q != patchmesh::NONE {
-                    e = sp.element[q as usize];
-                }
-            }
+        if self.elements[e as usize].children[0] == NONE {
+            return e;
         }
-        let index = GatherIndex {
-            links_in: &tables.links_in,
-            link_ids: &tables.link_ids,
-            lights_in: &tables.lights_in,
-            reuse: reuse_visibility,
+        let Some(sp) = &self.patches[surface as usize] else {
+            return e;
         };
-        let (irr, rays) = self.gather_chain(e, y, n, samples, vis, &index, local);
-        // A fold's link to itself (left out of the chain) as
-        // push-pull left its light.
-        let h = DVec3::new(n.dot(irr[0]).max(0.0), n.dot(irr[1]).max(0.0), n.dot(irr[2]).max(0.0))
-            + super::output::self_light(&self.elements[e as usize], n);
-        Some((surf.emission + surf.reflectance * h, e, y, rays))
+        let from = match self.elements[e as usize].kind {
+            Kind::Patch { patch, .. } => patch,
+            _ => at - sp.first,
+        };
+        let leaf = sp
+            .mesh
+            .locate(from, surf.world_from_object.inverse().transform_point3(y));
+        // The deepest patch on the way that has an element.
+        let mut q = leaf;
+        while q != patchmesh::NONE && sp.element.get(q as usize).is_none_or(|&x| x == NONE) {
+            q = sp.mesh.patches()[q as usize].parent;
+        }
+        if q == patchmesh::NONE {
+            e
+        } else {
+            sp.element[q as usize]
+        }
     }
 
     /// The irradiance vectors (per channel) at point `y` (normal `n`) from
@@ -164,16 +180,15 @@ impl<'a> Solver<'a> {
                         continue;
                     }
                 }
-                let (m, r) = if open {
-                    self.point_transfer(l.src, y, n, samples, &Open)
+                let (g, r) = if open {
+                    self.source_irradiance(l.src, e, y, n, samples, &Open, index.faces)
                 } else {
-                    self.point_transfer(l.src, y, n, samples, vis)
+                    self.source_irradiance(l.src, e, y, n, samples, vis, index.faces)
                 };
                 rays += r;
-                let b = self.source_radiosity(l.src, e);
-                irr[0] += m * b.x;
-                irr[1] += m * b.y;
-                irr[2] += m * b.z;
+                for c in 0..3 {
+                    irr[c] += g[c];
+                }
             }
             let (start, list) = index.lights_in;
             for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
@@ -234,11 +249,23 @@ impl<'a> Solver<'a> {
             return None;
         }
         let surface = s.surface()?;
-        let polys = self.source_faces(src)?;
-        if polys.len() > Self::LOCAL_SOURCE_FACES {
-            return None;
-        }
         let surf = &self.surfaces[surface as usize];
+        // Each face with its position in the face order (a patch's own
+        // position is not needed: the descent below it starts at it).
+        let polys: Vec<(Polygon, u32)> = match s.kind {
+            Kind::Face { node, .. } => {
+                let faces = self.meshes[surf.mesh as usize].clusters.faces(node);
+                if faces.len() > Self::LOCAL_SOURCE_FACES {
+                    return None;
+                }
+                let pos = &index.face_pos[surf.mesh as usize];
+                faces
+                    .iter()
+                    .filter_map(|&f| Some((self.face_polygon(surface, f)?, pos[f as usize])))
+                    .collect()
+            }
+            _ => self.source_faces(src)?.into_iter().map(|p| (p, 0)).collect(),
+        };
         let (frac, mut rays) = match known_fraction {
             Some(f) => (f, 0),
             None => (self.visible_fraction(src, y, samples, vis), samples as u64),
@@ -248,21 +275,25 @@ impl<'a> Solver<'a> {
             return Some((out, rays));
         }
         let inner = (samples / 4).max(1);
-        for poly in &polys {
+        for (poly, at) in &polys {
             for piece in pieces_toward(poly, y) {
                 let phi = clipped_irradiance_vector(y, n, &piece);
                 if phi == DVec3::ZERO {
                     continue;
                 }
                 let x = piece.vertices.iter().sum::<DVec3>() / piece.vertices.len() as f64;
-                let (irr, r) = self.gather_chain(src, x, piece.normal, inner, vis, index, local);
+                // The piece's light is all that reaches the deepest element
+                // holding it: links into the source's descendants as well
+                // as into the source and above, and a fold's self-light.
+                let leaf = self.element_at(src, surface, *at, x);
+                let (irr, r) = self.gather_chain(leaf, x, piece.normal, inner, vis, index, local);
                 rays += r;
                 let nx = piece.normal;
                 let h = DVec3::new(
                     nx.dot(irr[0]).max(0.0),
                     nx.dot(irr[1]).max(0.0),
                     nx.dot(irr[2]).max(0.0),
-                );
+                ) + super::output::self_light(&self.elements[leaf as usize], nx);
                 let b = surf.emission + surf.reflectance * h;
                 for c in 0..3 {
                     out[c] += phi * (b[c] * frac);
@@ -294,6 +325,124 @@ impl<'a> Solver<'a> {
         } else {
             seen as f64 / facing as f64
         }
+    }
+
+    /// The irradiance vectors (per channel) at point `y` (normal `n`) from
+    /// source `src` of a link into `rcv`, with `samples` rays. A face-cluster
+    /// source near `y` (within [`CLUSTER_FAR`] radii) or of at most
+    /// [`Solver::ALWAYS_EXACT_FACES`] faces goes piece by piece
+    /// ([`Solver::cluster_field`]), each piece with its own radiosity (its
+    /// face's, or its node's mean): the faces nearest `y` weigh most, and
+    /// the source's mean there once left the light a point gathers 1–5% off
+    /// wherever a source's radiosity varies across it (at a ceiling, against
+    /// the walls' brighter upper part). Its visibility is that of `samples`
+    /// points picked by their pieces' shares of the light. Other sources go
+    /// by point samples of their radiosity as the link carries it
+    /// ([`Solver::source_radiosity`]).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn source_irradiance(
+        &self,
+        src: u32,
+        rcv: u32,
+        y: DVec3,
+        n: DVec3,
+        samples: usize,
+        vis: &impl Visibility,
+        faces: &FaceRadiosity,
+    ) -> ([DVec3; 3], u64) {
+        let s = &self.elements[src as usize];
+        let near = (s.centre - y).length() < CLUSTER_FAR * s.radius;
+        let small = mesh_faces(self, src) <= Self::ALWAYS_EXACT_FACES;
+        let pieces: Option<Vec<(DVec3, DVec3, Target)>> = match s.kind {
+            Kind::Face { surface, node } if near || small => {
+                let mut out = Vec::new();
+                let table = &faces.per_surface[surface as usize];
+                let mesh = &self.meshes[self.surfaces[surface as usize].mesh as usize];
+                if mesh.clusters.face_range(node).len() <= Self::EXACT_SOURCE_FACES {
+                    // Few faces: each exactly, however far (a disc's
+                    // error is of order (r/d)², 1.5% at eight radii).
+                    for &f in mesh.clusters.faces(node) {
+                        if let Some(q) = self.face_polygon(surface, f) {
+                            let v = clipped_irradiance_vector(y, n, &q);
+                            if v != DVec3::ZERO {
+                                out.push((v, table.face(faces.pos(self, surface, f)), Target::Face(surface, f)));
+                            }
+                        }
+                    }
+                } else {
+                    self.cluster_field(surface, node, y, n, &mut |v, piece| {
+                        if v == DVec3::ZERO {
+                            return;
+                        }
+                        let (b, target) = match piece {
+                            FieldPiece::Face(f) => (table.face(faces.pos(self, surface, f)), Target::Face(surface, f)),
+                            FieldPiece::Disc(c, node) => {
+                                let mesh = &self.meshes[self.surfaces[surface as usize].mesh as usize];
+                                (
+                                    table.range(mesh.clusters.face_range(NodeRef::Cluster(node))),
+                                    Target::Point(c),
+                                )
+                            }
+                        };
+                        out.push((v, b, target));
+                    });
+                }
+                Some(out)
+            }
+            Kind::Patch { .. } if near || small => {
+                self.source_faces(src).and_then(|p| p.into_iter().next()).map(|poly| {
+                    let v = clipped_irradiance_vector(y, n, &poly);
+                    vec![(v, s.radiosity, Target::Polygon(poly))]
+                })
+            }
+            _ => None,
+        };
+        if let Some(pieces) = pieces {
+            let mut sum = [DVec3::ZERO; 3];
+            for (v, b, _) in &pieces {
+                for c in 0..3 {
+                    sum[c] += *v * b[c];
+                }
+            }
+            if pieces.is_empty() || sum.iter().all(|v| *v == DVec3::ZERO) {
+                return ([DVec3::ZERO; 3], 0);
+            }
+            // Visibility: rays to points of pieces picked by their share
+            // (projected on n, in luminance), one per sample.
+            let share = |(v, b, _): &(DVec3, DVec3, Target)| n.dot(*v).max(0.0) * (b.x + b.y + b.z);
+            if pieces.iter().map(share).sum::<f64>() <= 0.0 {
+                return (sum, 0);
+            }
+            let mut seen = 0usize;
+            for k in 0..samples {
+                let h = crate::sampling::halton4(k as u64);
+                let i = crate::transfer::pick_by_share(pieces.iter().map(share), h[0]);
+                let x = match &pieces[i].2 {
+                    Target::Face(su, f) => Some(self.face_point(*su, *f, h[1], h[2])),
+                    Target::Polygon(p) => Some(p.sample(h[1], h[2])),
+                    Target::Point(c) => Some(*c),
+                };
+                if x.is_none_or(|x| vis.visible(x, y)) {
+                    seen += 1;
+                }
+            }
+            let frac = seen as f64 / samples as f64;
+            return (sum.map(|v| v * frac), samples as u64);
+        }
+        let (m, rays) = self.point_transfer(src, y, n, samples, vis);
+        let b = self.source_radiosity(src, rcv);
+        ([m * b.x, m * b.y, m * b.z], rays)
+    }
+
+    /// The point of input triangle `f` of `surface` (world space) for two
+    /// numbers in [0, 1), uniform by area.
+    fn face_point(&self, surface: u32, f: u32, s: f64, t: f64) -> DVec3 {
+        let surf = &self.surfaces[surface as usize];
+        let mesh = &self.meshes[surf.mesh as usize];
+        let [a, b, c] = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
+        let su = s.sqrt();
+        surf.world_from_object
+            .transform_point3(a * (1.0 - su) + b * (su * (1.0 - t)) + c * (su * t))
     }
 
     /// The irradiance vector at point `y` (normal `n`) per unit radiosity
@@ -405,7 +554,7 @@ impl<'a> Solver<'a> {
             if cos_s > 0.0 && n.dot(dir) < 0.0 {
                 each(
                     -dir * (cos_s / (std::f64::consts::PI * d * d)),
-                    FieldPiece::Disc(centre),
+                    FieldPiece::Disc(centre, i as u32),
                 );
             }
             return;
@@ -428,8 +577,102 @@ impl<'a> Solver<'a> {
 pub(super) enum FieldPiece {
     /// An input face of the surface.
     Face(u32),
-    /// A far node, as a disc at this centre.
-    Disc(DVec3),
+    /// A far node, as a disc at this centre, and the node.
+    Disc(DVec3, u32),
+}
+
+/// Where a visibility ray of [`Solver::source_irradiance`] aims.
+enum Target {
+    Face(u32, u32),
+    Polygon(Polygon),
+    Point(DVec3),
+}
+
+/// Every face's radiosity as the solution holds it
+/// ([`Solver::face_radiosity`]), per surface in its face order, with running
+/// sums for the area-weighted mean of any run of them (a cluster node).
+pub(super) struct FaceRadiosity {
+    per_surface: Vec<SurfaceRadiosity>,
+    /// Each face's position in its mesh's face order, per mesh.
+    face_pos: Vec<Vec<u32>>,
+}
+
+#[derive(Default)]
+struct SurfaceRadiosity {
+    /// Position of the surface's first face in its mesh's face order.
+    first: u32,
+    /// Radiosity per face, by face-order position from `first`.
+    b: Vec<DVec3>,
+    /// Running sums (from 0) of area × radiosity and of area.
+    ab: Vec<DVec3>,
+    a: Vec<f64>,
+}
+
+impl SurfaceRadiosity {
+    fn face(&self, pos: u32) -> DVec3 {
+        self.b
+            .get(pos.wrapping_sub(self.first) as usize)
+            .copied()
+            .unwrap_or_default()
+    }
+
+    /// The area-weighted mean over face-order positions `r`.
+    fn range(&self, r: std::ops::Range<u32>) -> DVec3 {
+        let (i, j) = (
+            r.start.saturating_sub(self.first) as usize,
+            r.end.saturating_sub(self.first) as usize,
+        );
+        let (i, j) = (i.min(self.b.len()), j.min(self.b.len()));
+        let a = self.a[j] - self.a[i];
+        if a > 0.0 {
+            (self.ab[j] - self.ab[i]) / a
+        } else {
+            DVec3::ZERO
+        }
+    }
+}
+
+impl FaceRadiosity {
+    fn new(solver: &Solver, face_pos: Vec<Vec<u32>>) -> Self {
+        use rayon::prelude::*;
+        let per_surface = (0..solver.surfaces.len())
+            .into_par_iter()
+            .map(|s| {
+                let surf = &solver.surfaces[s];
+                let mesh = &solver.meshes[surf.mesh as usize];
+                let Some((_, node)) = solver.elements[solver.roots[s] as usize].face() else {
+                    return SurfaceRadiosity::default();
+                };
+                let range = mesh.clusters.face_range(node);
+                let len = (range.end - range.start) as usize;
+                let mut b = vec![DVec3::ZERO; len];
+                let mut area = vec![0.0; len];
+                let pos = &face_pos[surf.mesh as usize];
+                for (f, _, bf) in solver.face_radiosity(s) {
+                    let i = (pos[f as usize] - range.start) as usize;
+                    b[i] = bf;
+                    area[i] = solver.face_polygon(s as u32, f).map_or(0.0, |p| p.area);
+                }
+                let mut ab = vec![DVec3::ZERO; len + 1];
+                let mut a = vec![0.0; len + 1];
+                for i in 0..len {
+                    ab[i + 1] = ab[i] + b[i] * area[i];
+                    a[i + 1] = a[i] + area[i];
+                }
+                SurfaceRadiosity {
+                    first: range.start,
+                    b,
+                    ab,
+                    a,
+                }
+            })
+            .collect();
+        FaceRadiosity { per_surface, face_pos }
+    }
+
+    fn pos(&self, solver: &Solver, surface: u32, f: u32) -> u32 {
+        self.face_pos[solver.surfaces[surface as usize].mesh as usize][f as usize]
+    }
 }
 
 /// Levels of local source treatment in the final gather (see
@@ -447,7 +690,7 @@ pub(super) struct GatherTables {
     links_in: (Vec<u32>, Vec<u32>),
     link_ids: Vec<u32>,
     lights_in: (Vec<u32>, Vec<u32>),
-    face_pos: Vec<Vec<u32>>,
+    pub(super) faces: FaceRadiosity,
 }
 
 impl GatherTables {
@@ -494,7 +737,7 @@ impl GatherTables {
             links_in,
             link_ids,
             lights_in,
-            face_pos,
+            faces: FaceRadiosity::new(solver, face_pos),
         }
     }
 }
@@ -506,6 +749,10 @@ struct GatherIndex<'a> {
     link_ids: &'a [u32],
     /// CSR over elements of light links.
     lights_in: &'a (Vec<u32>, Vec<u32>),
+    /// Each face's position in its mesh's face order, per mesh.
+    face_pos: &'a [Vec<u32>],
+    /// Every face's radiosity, for near sources.
+    faces: &'a FaceRadiosity,
     /// Reuse each link's visibility where its rays agreed (see
     /// [`Solver::final_gather_with`]).
     reuse: bool,

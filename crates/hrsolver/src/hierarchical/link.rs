@@ -297,7 +297,7 @@ impl<'a> Solver<'a> {
                     super::final_gather::FieldPiece::Face(f) => {
                         self.face_polygon(surface, f).map(|p| p.sample(h[1], h5))
                     }
-                    super::final_gather::FieldPiece::Disc(c) => Some(c),
+                    super::final_gather::FieldPiece::Disc(c, _) => Some(c),
                 };
                 (phi, target)
             },

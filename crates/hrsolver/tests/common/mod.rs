@@ -56,3 +56,77 @@ pub fn floor(k: usize) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     }
     (p, t)
 }
+
+/// The inside of a unit icosphere subdivided `levels` times, faces turned
+/// to the centre; material 0 for the cap of faces whose centres lie above
+/// z = `cap_z`, 1 for the rest.
+pub fn sphere_interior(levels: u32, cap_z: f64) -> (Vec<Vec3>, Vec<[u32; 3]>, Vec<u32>) {
+    let t = (1.0 + 5f64.sqrt()) / 2.0;
+    let unit = |p: [f64; 3]| {
+        let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        [p[0] / l, p[1] / l, p[2] / l]
+    };
+    let mut v: Vec<[f64; 3]> = [
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
+    ]
+    .map(unit)
+    .to_vec();
+    let mut f: Vec<[usize; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    for _ in 0..levels {
+        let mut mid = std::collections::HashMap::new();
+        let mut next = Vec::with_capacity(f.len() * 4);
+        for [a, b, c] in f {
+            let mut m = |i: usize, j: usize| {
+                *mid.entry((i.min(j), i.max(j))).or_insert_with(|| {
+                    v.push(unit([0, 1, 2].map(|k| (v[i][k] + v[j][k]) / 2.0)));
+                    v.len() - 1
+                })
+            };
+            let (ab, bc, ca) = (m(a, b), m(b, c), m(c, a));
+            next.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+        }
+        f = next;
+    }
+    let p = v
+        .iter()
+        .map(|q| Vec3::new(q[0] as f32, q[1] as f32, q[2] as f32))
+        .collect();
+    let tris = f.iter().map(|t| [t[0] as u32, t[2] as u32, t[1] as u32]).collect();
+    let mat = f
+        .iter()
+        .map(|t| u32::from(t.iter().map(|&i| v[i][2]).sum::<f64>() / 3.0 <= cap_z))
+        .collect();
+    (p, tris, mat)
+}
