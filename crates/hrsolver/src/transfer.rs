@@ -558,23 +558,43 @@ fn angle(y: f64, x: f64) -> f64 {
 /// polygons that straddle the receiver's plane). Allocation-free for
 /// polygons of up to 15 vertices (triangles and the solver's patches).
 pub fn clipped_irradiance_vector(y: DVec3, n: DVec3, poly: &Polygon) -> DVec3 {
+    clipped_vector(y, n, &poly.vertices, poly.normal, || far_vector(y, poly))
+}
+
+/// [`clipped_irradiance_vector`] of the triangle `t` (counter-clockwise
+/// seen from its front) without building a [`Polygon`]: no allocation, and
+/// the same value bit for bit. Zero for a degenerate triangle.
+pub fn triangle_irradiance_vector(y: DVec3, n: DVec3, t: [DVec3; 3]) -> DVec3 {
+    let c = (t[1] - t[0]).cross(t[2] - t[0]);
+    let area = 0.5 * c.length();
+    if !(area > 0.0 && c.length() > 0.0) {
+        return DVec3::ZERO;
+    }
+    let normal = c.normalize();
+    clipped_vector(y, n, &t, normal, || far_fan(y, &t, normal, std::iter::once((t, area))))
+}
+
+/// The clipped irradiance vector of the convex loop `vertices` (unit
+/// normal `normal`); `far` gives the quadrature where it applies, for a
+/// loop wholly in front.
+fn clipped_vector(y: DVec3, n: DVec3, vertices: &[DVec3], normal: DVec3, far: impl FnOnce() -> Option<DVec3>) -> DVec3 {
     // In the polygon's plane (its own face, in a cluster's link to itself,
     // or a coplanar neighbour) y sees it edge-on: nothing, where the loop
     // formula would give half the normal.
-    let above = (y - poly.vertices[0]).dot(poly.normal);
-    if above <= 1e-9 * (y - poly.vertices[0]).length() {
+    let above = (y - vertices[0]).dot(normal);
+    if above <= 1e-9 * (y - vertices[0]).length() {
         return DVec3::ZERO;
     }
     let side = |p: DVec3| n.dot(p - y);
-    let k = poly.vertices.len();
+    let k = vertices.len();
     let mut behind = 0;
-    for &p in &poly.vertices {
+    for &p in vertices {
         if side(p) < 0.0 {
             behind += 1;
         }
     }
     if behind == 0 {
-        return far_vector(y, poly).unwrap_or_else(|| loop_vector(y, &poly.vertices));
+        return far().unwrap_or_else(|| loop_vector(y, vertices));
     }
     if behind == k {
         return DVec3::ZERO;
@@ -583,10 +603,10 @@ pub fn clipped_irradiance_vector(y: DVec3, n: DVec3, poly: &Polygon) -> DVec3 {
     let mut m = 0;
     if k >= 16 {
         let mut v = Vec::with_capacity(k + 1);
-        clip_into(&poly.vertices, side, |p| v.push(p));
+        clip_into(vertices, side, |p| v.push(p));
         return if v.len() >= 3 { loop_vector(y, &v) } else { DVec3::ZERO };
     }
-    clip_into(&poly.vertices, side, |p| {
+    clip_into(vertices, side, |p| {
         clipped[m] = p;
         m += 1;
     });
@@ -611,23 +631,25 @@ pub(crate) const FAR_RADII: f64 = 8.0;
 /// quarter of a Sponza solve went to it, mostly for small sources far
 /// from their receivers.
 fn far_vector(y: DVec3, poly: &Polygon) -> Option<DVec3> {
-    let k = poly.vertices.len() as f64;
-    let c = poly.vertices.iter().sum::<DVec3>() / k;
-    let r2 = poly
-        .vertices
-        .iter()
-        .map(|&v| (v - c).length_squared())
-        .fold(0.0, f64::max);
+    far_fan(y, &poly.vertices, poly.normal, poly.fan())
+}
+
+/// [`far_vector`] of the loop `vertices` (unit normal `normal`) with its
+/// fan triangles and their areas.
+fn far_fan(y: DVec3, vertices: &[DVec3], normal: DVec3, fan: impl Iterator<Item = ([DVec3; 3], f64)>) -> Option<DVec3> {
+    let k = vertices.len() as f64;
+    let c = vertices.iter().sum::<DVec3>() / k;
+    let r2 = vertices.iter().map(|&v| (v - c).length_squared()).fold(0.0, f64::max);
     if (c - y).length_squared() < FAR_RADII * FAR_RADII * r2 {
         return None;
     }
     let mut phi = DVec3::ZERO;
-    for ([a, b, d], area) in poly.fan() {
+    for ([a, b, d], area) in fan {
         for x in [(a + b) * 0.5, (b + d) * 0.5, (d + a) * 0.5] {
             let r = x - y;
             let d2 = r.length_squared();
             // cos θ_x |x − y| = n · (y − x).
-            phi += r * (area * poly.normal.dot(-r) / (3.0 * std::f64::consts::PI * d2 * d2));
+            phi += r * (area * normal.dot(-r) / (3.0 * std::f64::consts::PI * d2 * d2));
         }
     }
     Some(phi)
@@ -838,6 +860,38 @@ mod angle_tests {
 #[cfg(test)]
 mod far_tests {
     use super::*;
+
+    /// The allocation-free triangle path gives the polygon path's value bit
+    /// for bit: near, far, clipped by the receiver's plane, behind it, in
+    /// its plane, and degenerate.
+    #[test]
+    fn a_triangle_without_a_polygon_gives_the_same_vector() {
+        let mut cases = [0usize; 3];
+        for i in 0..4000u64 {
+            let h = |b: u64| crate::sampling::radical_inverse(i + 1, b) * 2.0 - 1.0;
+            let mut t = [
+                DVec3::new(h(2), h(3), h(5)),
+                DVec3::new(h(7), h(11), h(13)),
+                DVec3::new(h(17), h(19), h(23)),
+            ];
+            if i % 97 == 0 {
+                t[2] = t[0] + (t[1] - t[0]) * 0.5; // degenerate
+            }
+            let scale = [0.5, 3.0, 40.0][(i % 3) as usize];
+            let y = DVec3::new(h(29), h(31), h(37)) * scale;
+            let n = DVec3::new(h(41), h(43), h(47)).normalize_or_zero();
+            let by_polygon = Polygon::new(t.to_vec()).map_or(DVec3::ZERO, |p| clipped_irradiance_vector(y, n, &p));
+            let by_triangle = triangle_irradiance_vector(y, n, t);
+            assert_eq!(
+                by_polygon.to_array().map(f64::to_bits),
+                by_triangle.to_array().map(f64::to_bits),
+                "{i}"
+            );
+            cases[usize::from(by_triangle != DVec3::ZERO) + usize::from(scale > 10.0 && by_triangle != DVec3::ZERO)] +=
+                1;
+        }
+        assert!(cases.iter().all(|&c| c > 300), "{cases:?}");
+    }
 
     /// Triangles and a quad at [`FAR_RADII`] and beyond, seen from
     /// directions all over their front: the quadrature against the loop

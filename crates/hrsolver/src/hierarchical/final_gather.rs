@@ -362,11 +362,9 @@ impl<'a> Solver<'a> {
                     // Few faces: each exactly, however far (a disc's
                     // error is of order (r/d)², 1.5% at eight radii).
                     for &f in mesh.clusters.faces(node) {
-                        if let Some(q) = self.face_polygon(surface, f) {
-                            let v = clipped_irradiance_vector(y, n, &q);
-                            if v != DVec3::ZERO {
-                                out.push((v, table.face(faces.pos(self, surface, f)), Target::Face(surface, f)));
-                            }
+                        let v = triangle_irradiance_vector(y, n, self.face_triangle(surface, f));
+                        if v != DVec3::ZERO {
+                            out.push((v, table.face(faces.pos(self, surface, f)), Target::Face(surface, f)));
                         }
                     }
                 } else {
@@ -530,8 +528,9 @@ impl<'a> Solver<'a> {
         let mesh = &self.meshes[surf.mesh as usize];
         let xf = &surf.world_from_object;
         let mut face = |f: u32| {
-            if let Some(p) = self.face_polygon(surface, f) {
-                each(clipped_irradiance_vector(y, n, &p), FieldPiece::Face(f));
+            let t = self.face_triangle(surface, f);
+            if (t[1] - t[0]).cross(t[2] - t[0]) != DVec3::ZERO {
+                each(triangle_irradiance_vector(y, n, t), FieldPiece::Face(f));
             }
         };
         let i = match node {

@@ -95,13 +95,17 @@ impl<'a> Solver<'a> {
 
     /// Input triangle `f` of surface `surface`, world space (`None` if degenerate).
     pub(super) fn face_polygon(&self, surface: u32, f: u32) -> Option<Polygon> {
+        Polygon::new(self.face_triangle(surface, f).to_vec())
+    }
+
+    /// The corners of input triangle `f` of surface `surface`, world space.
+    pub(super) fn face_triangle(&self, surface: u32, f: u32) -> [DVec3; 3] {
         let surf = &self.surfaces[surface as usize];
         let mesh = &self.meshes[surf.mesh as usize];
-        let corners = mesh.triangles[f as usize].map(|v| {
+        mesh.triangles[f as usize].map(|v| {
             surf.world_from_object
                 .transform_point3(mesh.positions[v as usize].as_dvec3())
-        });
-        Polygon::new(corners.to_vec())
+        })
     }
 
     /// Most faces whose solid angles a light link sums for its receiver's

@@ -39,7 +39,9 @@ use patchmesh::{PatchMesh, SplitRule};
 
 use crate::sampling::Polygon;
 use crate::shaft::{Box3, Cap, Shaft, ShaftTest};
-use crate::transfer::{clipped_irradiance_vector, estimate_transfer, AreaSampler, Visibility, VisibilityState};
+use crate::transfer::{
+    clipped_irradiance_vector, estimate_transfer, triangle_irradiance_vector, AreaSampler, Visibility, VisibilityState,
+};
 
 const NONE: u32 = u32::MAX;
 
