@@ -58,22 +58,8 @@ impl<'a> Solver<'a> {
         local: u32,
     ) -> Option<(DVec3, u32, DVec3, u64)> {
         let surf = self.surfaces.get(p.surface as usize)?;
-        let mesh = &self.meshes[surf.mesh as usize];
-        let &at = tables.faces.face_pos[surf.mesh as usize].get(p.face as usize)?;
         let n = p.normal.normalize_or_zero();
-        // A vertex lies on the planes of its neighbours (a floor's
-        // corner on the walls), where their irradiance is 0/0: gather
-        // a thousandth of the way into the face instead, the limit.
-        let centroid = mesh.triangles[p.face as usize]
-            .iter()
-            .map(|&v| {
-                surf.world_from_object
-                    .transform_point3(mesh.positions[v as usize].as_dvec3())
-            })
-            .sum::<DVec3>()
-            / 3.0;
-        let y = p.position + (centroid - p.position) * 1e-3;
-        let e = self.element_at(self.roots[p.surface as usize], p.surface, at, y);
+        let (e, y) = self.point_element(p, tables)?;
         let index = GatherIndex {
             links_in: &tables.links_in,
             link_ids: &tables.link_ids,
@@ -88,6 +74,27 @@ impl<'a> Solver<'a> {
         let h = DVec3::new(n.dot(irr[0]).max(0.0), n.dot(irr[1]).max(0.0), n.dot(irr[2]).max(0.0))
             + super::output::self_light(&self.elements[e as usize], n);
         Some((surf.emission + surf.reflectance * h, e, y, rays))
+    }
+
+    /// Where point `p` is gathered: the deepest element holding it, and the
+    /// position. A vertex lies on the planes of its neighbours (a floor's
+    /// corner on the walls), where their irradiance is 0/0: the gather goes
+    /// a thousandth of the way into the face instead, the limit. `None`
+    /// when its surface or face is out of range.
+    fn point_element(&self, p: &GatherPoint, tables: &GatherTables) -> Option<(u32, DVec3)> {
+        let surf = self.surfaces.get(p.surface as usize)?;
+        let mesh = &self.meshes[surf.mesh as usize];
+        let &at = tables.faces.face_pos[surf.mesh as usize].get(p.face as usize)?;
+        let centroid = mesh.triangles[p.face as usize]
+            .iter()
+            .map(|&v| {
+                surf.world_from_object
+                    .transform_point3(mesh.positions[v as usize].as_dvec3())
+            })
+            .sum::<DVec3>()
+            / 3.0;
+        let y = p.position + (centroid - p.position) * 1e-3;
+        Some((self.element_at(self.roots[p.surface as usize], p.surface, at, y), y))
     }
 
     /// The deepest element at or below `start` that holds point `y` of the
