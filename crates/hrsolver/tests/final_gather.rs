@@ -4,8 +4,8 @@
 //! scenes where nothing is occluded.
 
 use facecluster::{ClusterParams, FaceClusters};
-use glam::{DMat4, DVec3, Vec3};
-use hrsolver::hierarchical::{GatherPoint, MeshInput, Solver, SolverSettings, SurfaceInput};
+use glam::{DVec3, Vec3};
+use hrsolver::hierarchical::{GatherPoint, MeshInput, Solver, SolverSettings};
 use hrsolver::sampling::Polygon;
 use hrsolver::transfer::{clipped_irradiance_vector, NoOcclusion};
 
@@ -23,15 +23,7 @@ fn gather_against_own_solution(
     keep: impl Fn(usize, DVec3) -> bool,
 ) -> (f64, f64, f64) {
     let fc = FaceClusters::build(&p, &t, Some(&m), &ClusterParams::default()).unwrap();
-    let surfs: Vec<SurfaceInput> = (0..fc.surfaces.len())
-        .map(|i| SurfaceInput {
-            mesh: 0,
-            surface: i as u32,
-            world_from_object: DMat4::IDENTITY,
-            reflectance: DVec3::splat(rho),
-            emission: DVec3::splat(if fc.surfaces[i].material == 0 { 1.0 } else { 0.0 }),
-        })
-        .collect();
+    let surfs = common::grey_surfaces(&fc, rho, 0);
     let mesh = MeshInput {
         positions: &p,
         triangles: &t,

@@ -3,8 +3,8 @@
 //! the elements cannot hold once none is.
 
 use facecluster::{ClusterParams, FaceClusters};
-use glam::{DMat4, DVec3, Vec3};
-use hrsolver::hierarchical::{MeshInput, Solver, SolverSettings, SurfaceInput};
+use glam::Vec3;
+use hrsolver::hierarchical::{MeshInput, Solver, SolverSettings};
 use hrsolver::transfer::NoOcclusion;
 
 mod common;
@@ -38,15 +38,7 @@ fn faces(solver: &Solver, fc: &FaceClusters, p: &[Vec3], t: &[[u32; 3]]) -> Vec<
 fn the_residual_sees_the_light_still_to_come_and_vanishes_at_convergence() {
     let (p, t, m) = box_mesh(Vec3::ONE, 4);
     let fc = FaceClusters::build(&p, &t, Some(&m), &ClusterParams::default()).unwrap();
-    let surfs: Vec<SurfaceInput> = (0..fc.surfaces.len())
-        .map(|i| SurfaceInput {
-            mesh: 0,
-            surface: i as u32,
-            world_from_object: DMat4::IDENTITY,
-            reflectance: DVec3::splat(0.5),
-            emission: DVec3::splat(if fc.surfaces[i].material == 0 { 1.0 } else { 0.0 }),
-        })
-        .collect();
+    let surfs = common::grey_surfaces(&fc, 0.5, 0);
     let mesh = MeshInput {
         positions: &p,
         triangles: &t,

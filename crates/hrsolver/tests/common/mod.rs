@@ -1,7 +1,9 @@
 //! Meshes shared by the solver tests.
 #![allow(dead_code)]
 
-use glam::Vec3;
+use facecluster::FaceClusters;
+use glam::{DMat4, DVec3, Vec3};
+use hrsolver::hierarchical::SurfaceInput;
 
 /// A closed box `size`, each wall a k×k grid, inward-facing; material = wall.
 pub fn box_mesh(size: Vec3, k: usize) -> (Vec<Vec3>, Vec<[u32; 3]>, Vec<u32>) {
@@ -129,4 +131,18 @@ pub fn sphere_interior(levels: u32, cap_z: f64) -> (Vec<Vec3>, Vec<[u32; 3]>, Ve
         .map(|t| u32::from(t.iter().map(|&i| v[i][2]).sum::<f64>() / 3.0 <= cap_z))
         .collect();
     (p, tris, mat)
+}
+
+/// One untransformed grey surface per surface of `fc` (mesh 0): reflectance
+/// `rho`, and emission 1 on the surfaces of material `emitter`.
+pub fn grey_surfaces(fc: &FaceClusters, rho: f64, emitter: u32) -> Vec<SurfaceInput> {
+    (0..fc.surfaces.len())
+        .map(|i| SurfaceInput {
+            mesh: 0,
+            surface: i as u32,
+            world_from_object: DMat4::IDENTITY,
+            reflectance: DVec3::splat(rho),
+            emission: DVec3::splat(if fc.surfaces[i].material == emitter { 1.0 } else { 0.0 }),
+        })
+        .collect()
 }
