@@ -8,6 +8,9 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 mod common;
+/// The solver tests' meshes (the sphere's interior).
+#[path = "../../crates/hrsolver/tests/common/mod.rs"]
+mod solver_meshes;
 
 use bake::pipeline::{bake, SceneSource, Stage};
 
@@ -70,80 +73,21 @@ fn an_open_box_accounts_for_the_light_that_escapes() {
 /// shows ρ B̄ (flat faces lie inside the sphere, but the identity holds for
 /// any closed surface's mean; the areas are the polyhedron's own).
 fn sphere_interior(dir: &Path, levels: u32, rho: f64) -> (PathBuf, f64) {
-    let t = (1.0 + 5f64.sqrt()) / 2.0;
-    let mut v: Vec<[f64; 3]> = [
-        [-1.0, t, 0.0],
-        [1.0, t, 0.0],
-        [-1.0, -t, 0.0],
-        [1.0, -t, 0.0],
-        [0.0, -1.0, t],
-        [0.0, 1.0, t],
-        [0.0, -1.0, -t],
-        [0.0, 1.0, -t],
-        [t, 0.0, -1.0],
-        [t, 0.0, 1.0],
-        [-t, 0.0, -1.0],
-        [-t, 0.0, 1.0],
-    ]
-    .map(|p| {
-        let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-        [p[0] / l, p[1] / l, p[2] / l]
-    })
-    .to_vec();
-    let mut f: Vec<[usize; 3]> = vec![
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
-    for _ in 0..levels {
-        let mut mid = std::collections::HashMap::new();
-        let mut next = Vec::with_capacity(f.len() * 4);
-        for [a, b, c] in f {
-            let mut m = |i: usize, j: usize| {
-                *mid.entry((i.min(j), i.max(j))).or_insert_with(|| {
-                    let p = [0, 1, 2].map(|k| (v[i][k] + v[j][k]) / 2.0);
-                    let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-                    v.push([p[0] / l, p[1] / l, p[2] / l]);
-                    v.len() - 1
-                })
-            };
-            let (ab, bc, ca) = (m(a, b), m(b, c), m(c, a));
-            next.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
-        }
-        f = next;
-    }
-    let centre_z = |t: &[usize; 3]| t.iter().map(|&i| v[i][2]).sum::<f64>() / 3.0;
-    let area = |t: &[usize; 3]| {
-        let [a, b, c] = t.map(|i| glam::DVec3::from(v[i]));
+    let (v, f, mat) = solver_meshes::sphere_interior(levels, 0.8);
+    let area = |t: &[u32; 3]| {
+        let [a, b, c] = t.map(|i| v[i as usize].as_dvec3());
         (b - a).cross(c - a).length() / 2.0
     };
     let mut obj = String::from("mtllib s.mtl\n");
     for p in &v {
-        writeln!(obj, "v {:.12} {:.12} {:.12}", p[0], p[1], p[2]).unwrap();
+        writeln!(obj, "v {:.12} {:.12} {:.12}", p.x, p.y, p.z).unwrap();
     }
     let (mut a_total, mut a_cap) = (0.0, 0.0);
     for (name, cap) in [("wall", false), ("cap", true)] {
         writeln!(obj, "o {name}\nusemtl {name}").unwrap();
-        for t in f.iter().filter(|t| (centre_z(t) > 0.8) == cap) {
-            // Reversed: facing the centre.
-            writeln!(obj, "f {} {} {}", t[0] + 1, t[2] + 1, t[1] + 1).unwrap();
+        // Already wound to face the centre.
+        for (t, _) in f.iter().zip(&mat).filter(|(_, &m)| (m == 0) == cap) {
+            writeln!(obj, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1).unwrap();
             a_total += area(t);
             if cap {
                 a_cap += area(t);
