@@ -120,10 +120,19 @@ impl Polygon {
         let lo = if k == 0 { 0.0 } else { self.cdf[k - 1] };
         let within = ((target - lo) / (self.cdf[k] - lo).max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
         // Uniform point in triangle (v0, vk+1, vk+2) from two numbers.
-        let (a, b, c) = (self.vertices[0], self.vertices[k + 1], self.vertices[k + 2]);
-        let su = within.sqrt();
-        a * (1.0 - su) + b * (su * (1.0 - t)) + c * (su * t)
+        triangle_point(
+            [self.vertices[0], self.vertices[k + 1], self.vertices[k + 2]],
+            within,
+            t,
+        )
     }
+}
+
+/// The point of triangle `[a, b, c]` for two numbers in [0, 1], uniform by
+/// area when they are.
+pub fn triangle_point([a, b, c]: [DVec3; 3], s: f64, t: f64) -> DVec3 {
+    let su = s.sqrt();
+    a * (1.0 - su) + b * (su * (1.0 - t)) + c * (su * t)
 }
 
 /// Barycentric coordinates of `p` in triangle `t`, clamped into it (a

@@ -64,7 +64,6 @@ impl<'a> Solver<'a> {
             links_in: &tables.links_in,
             link_ids: &tables.link_ids,
             lights_in: &tables.lights_in,
-            face_pos: &tables.faces.face_pos,
             faces: &tables.faces,
             reuse: reuse_visibility,
         };
@@ -265,10 +264,9 @@ impl<'a> Solver<'a> {
                 if faces.len() > Self::LOCAL_SOURCE_FACES {
                     return None;
                 }
-                let pos = &index.face_pos[surf.mesh as usize];
                 faces
                     .iter()
-                    .filter_map(|&f| Some((self.face_polygon(surface, f)?, pos[f as usize])))
+                    .filter_map(|&f| Some((self.face_polygon(surface, f)?, index.faces.pos(self, surface, f))))
                     .collect()
             }
             _ => self.source_faces(src)?.into_iter().map(|p| (p, 0)).collect(),
@@ -358,6 +356,11 @@ impl<'a> Solver<'a> {
         faces: &FaceRadiosity,
     ) -> ([DVec3; 3], u64) {
         let s = &self.elements[src as usize];
+        // Within CLUSTER_FAR radii a few point samples are neither unbiased
+        // (their regularisation) nor steady (the kernel varies across the
+        // source): a final gather with 4 samples once left a furnace of
+        // 128-face walls 8% dark at its corners, and took 10–30% off the
+        // 2CylinderEngine's points lit mostly by their neighbours.
         let near = (s.centre - y).length() < CLUSTER_FAR * s.radius;
         let small = mesh_faces(self, src) <= Self::ALWAYS_EXACT_FACES;
         let pieces: Option<Vec<(DVec3, DVec3, Target)>> = match s.kind {
@@ -445,16 +448,14 @@ impl<'a> Solver<'a> {
         let surf = &self.surfaces[surface as usize];
         let mesh = &self.meshes[surf.mesh as usize];
         let [a, b, c] = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
-        let su = s.sqrt();
         surf.world_from_object
-            .transform_point3(a * (1.0 - su) + b * (su * (1.0 - t)) + c * (su * t))
+            .transform_point3(crate::sampling::triangle_point([a, b, c], s, t))
     }
 
     /// The irradiance vector at point `y` (normal `n`) per unit radiosity
-    /// of `src`, with `samples` rays: exact in the source (clipped polygon
-    /// irradiance vectors, times the visible fraction) for sources of at
-    /// most [`Solver::EXACT_SOURCE_FACES`] faces near y, point samples
-    /// otherwise.
+    /// of `src` by `samples` point samples of the source, each with its ray
+    /// (for sources [`Solver::source_irradiance`] does not integrate
+    /// exactly: volume clusters, and face clusters far from `y`).
     pub(super) fn point_transfer(
         &self,
         src: u32,
@@ -464,28 +465,6 @@ impl<'a> Solver<'a> {
         vis: &impl Visibility,
     ) -> (DVec3, u64) {
         let s = &self.elements[src as usize];
-        // Within CLUSTER_FAR radii a few point samples are neither unbiased
-        // (their regularisation) nor steady (the kernel varies across the
-        // source): there the source is integrated exactly, face by face, or
-        // through its cluster tree opened towards y when it has too many
-        // faces. A final gather with 4 samples once left a furnace of
-        // 128-face walls 8% dark at its corners, and took 10–30% off the
-        // 2CylinderEngine's points lit mostly by their neighbours.
-        let near = (s.centre - y).length() < CLUSTER_FAR * s.radius;
-        let small = mesh_faces(self, src) <= Self::ALWAYS_EXACT_FACES;
-        if near || small {
-            let phi = match (self.source_faces(src), s.face()) {
-                (Some(polys), _) => Some(polys.iter().map(|p| clipped_irradiance_vector(y, n, p)).sum()),
-                (None, Some((surface, node))) if near => Some(self.cluster_vector(surface, node, y, n)),
-                _ => None,
-            };
-            if let Some(phi) = phi {
-                if phi == DVec3::ZERO {
-                    return (DVec3::ZERO, 0);
-                }
-                return (phi * self.visible_fraction(src, y, samples, vis), samples as u64);
-            }
-        }
         let reg = s.area / samples as f64;
         let (mut m, mut rays) = (DVec3::ZERO, 0u64);
         for k in 0..samples {
@@ -755,8 +734,6 @@ struct GatherIndex<'a> {
     link_ids: &'a [u32],
     /// CSR over elements of light links.
     lights_in: &'a (Vec<u32>, Vec<u32>),
-    /// Each face's position in its mesh's face order, per mesh.
-    face_pos: &'a [Vec<u32>],
     /// Every face's radiosity, for near sources.
     faces: &'a FaceRadiosity,
     /// Reuse each link's visibility where its rays agreed (see

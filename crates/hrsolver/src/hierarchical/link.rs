@@ -66,8 +66,7 @@ impl<'a> Solver<'a> {
         let within = ((target - prev) / (cdf[range.start as usize + k] - prev).max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
         let f = mesh.clusters.face_order[range.start as usize + k];
         let [a, b, c] = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
-        let su = within.sqrt();
-        let p = a * (1.0 - su) + b * (su * (1.0 - t)) + c * (su * t);
+        let p = crate::sampling::triangle_point([a, b, c], within, t);
         let n = self.cofactors[surface as usize] * (b - a).cross(c - a);
         (surf.world_from_object.transform_point3(p), n.normalize_or_zero())
     }

@@ -112,8 +112,7 @@ impl<'a> Solver<'a> {
                 );
                 let i = cdf.partition_point(|&c| c < u * total).min(faces.len() - 1);
                 let (surface, face, c) = faces[i];
-                let r = s.sqrt();
-                let y = c[0] * (1.0 - r) + c[1] * (r * (1.0 - t)) + c[2] * (r * t);
+                let y = crate::sampling::triangle_point(c, s, t);
                 let n = (c[1] - c[0]).cross(c[2] - c[0]).normalize_or_zero();
                 let (covered, cast) = self.covered(vis, y, n, k);
                 let point = GatherPoint {
