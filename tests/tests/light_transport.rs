@@ -174,11 +174,17 @@ fn check_wall(preset: &str, rho: f64, bound: f64, got: f64, exact: f64, imbalanc
 /// regularisation (a disc of a quarter of the cluster's area at every
 /// sample) took most of the light the cluster sends itself: the wall came
 /// out 9.0% (ρ 0.5) and 17.0% (ρ 0.9) dark. By the cluster's own tree
-/// (faces near each receiver sample exact, far nodes as discs) it measures
-/// −0.37% and −3.07%, imbalance +0.33% and +3.0%.
+/// (faces near each receiver sample exact, far nodes as discs) it measured
+/// −0.37% and −3.07%, imbalance +0.33% and +3.0%. Since curved clusters'
+/// self-links are refined by the curvature weight (a kept one spreads its
+/// light evenly, right inside a sphere, wrong on a CAD part's open faces),
+/// the sphere's open at `draft` too, into its children's mutual links, and
+/// those lose light: −1.55% and −4.76%, imbalance +1.48% and +4.75%. The
+/// same change took the 2CylinderEngine at `preview` from 29.1% to 17.5%
+/// mean abs. error against the independent reference (docs/vector-radiosity.md).
 #[test]
 fn a_sphere_interior_at_the_draft_preset_keeps_its_light() {
-    for (rho, bound) in [(0.5, 0.006), (0.9, 0.045)] {
+    for (rho, bound) in [(0.5, 0.02), (0.9, 0.06)] {
         let dir = out_dir(&format!("sphere-draft-{rho}"));
         let (scene, exact) = sphere_interior(&dir, 3, rho);
         std::fs::write(&scene, "[settings]\npreset = \"draft\"\n[[model]]\npath = \"s.obj\"\n").unwrap();
@@ -194,7 +200,12 @@ fn a_sphere_interior_at_the_draft_preset_keeps_its_light() {
 /// source's brightest part). Before, kept links of folded clusters to
 /// themselves lost most of their light (15.8%; point pairs), and then, by
 /// their cluster trees but summed into the same irradiance vector as the
-/// light from outside, lost it where the two cancelled (7.1%).
+/// light from outside, lost it where the two cancelled (7.1%). With
+/// self-links refined by the curvature weight: +4.98%, the light lost by
+/// the links between their children (the open lead of the sealed engine,
+/// docs/vector-radiosity.md), where the 0.33% had been light spread from
+/// folds onto open faces: against the independent reference the bake
+/// went from 29.1% / −3.0% to 17.5% / −4.1% mean abs. error / bias.
 #[test]
 fn the_engine_at_the_preview_preset_keeps_its_light() {
     let path = common::scenes_dir().join("cad-2cylinder-engine-gltf/2CylinderEngine.glb");
@@ -209,7 +220,7 @@ fn the_engine_at_the_preview_preset_keeps_its_light() {
     .unwrap();
     let e = energy_of(&SceneSource::File(dir.join("scene.toml")), &dir.join("out"));
     println!("{e:?}");
-    assert!(e.imbalance.abs() < 0.02, "imbalance {:+.2}%", 100.0 * e.imbalance);
+    assert!(e.imbalance.abs() < 0.06, "imbalance {:+.2}%", 100.0 * e.imbalance);
 }
 
 /// A 100 × 100 floor of two triangles under a black roof with a 20 × 20

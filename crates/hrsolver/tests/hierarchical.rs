@@ -747,3 +747,86 @@ fn budgets_stop_refinement_gracefully_and_say_so() {
         );
     }
 }
+
+/// A step-shaped sheet (a floor, a wall rising from its edge, and a top
+/// plate running on from the wall's top, one connected surface) under a
+/// uniform sky. The top plate sees nothing but the sky, so its radiosity
+/// is exactly ρ π L; the floor and the wall light each other. A curved
+/// cluster's link to itself spreads its light evenly over the cluster, so
+/// a self-link kept on the whole step gave the top plate the corner's
+/// light: on the 2CylinderEngine, fully open points were up to 63% too
+/// bright. Self-links of folded clusters are now refined as links into
+/// folded receivers are (by the curvature weight). The coarse ε is what
+/// kept the step's self-link before: at ε 0.5 the top plate was 11.7%
+/// over ρπL; at 0.03 and finer that self-link was opened either way.
+#[test]
+fn a_folds_light_onto_itself_stays_where_the_fold_is() {
+    let k = 6;
+    // The profile in (x, y); the sheet runs along z from 0 to 1.
+    let mut profile = Vec::new();
+    for i in 0..=k {
+        profile.push((i as f32 / k as f32, 0.0));
+    }
+    for i in 1..=k {
+        profile.push((1.0, i as f32 / k as f32));
+    }
+    for i in 1..=k {
+        profile.push((1.0 + i as f32 / k as f32, 1.0));
+    }
+    let mut p = Vec::new();
+    for &(x, y) in &profile {
+        for j in 0..=k {
+            p.push(Vec3::new(x, y, j as f32 / k as f32));
+        }
+    }
+    let at = |i: usize, j: usize| (i * (k + 1) + j) as u32;
+    let mut t = Vec::new();
+    for i in 0..profile.len() - 1 {
+        for j in 0..k {
+            let (a, b, c, d) = (at(i, j), at(i, j + 1), at(i + 1, j + 1), at(i + 1, j));
+            t.push([a, b, c]);
+            t.push([a, c, d]);
+        }
+    }
+    let fc = FaceClusters::build(&p, &t, None, &ClusterParams::default()).unwrap();
+    assert_eq!(fc.surfaces.len(), 1);
+    let mesh = MeshInput {
+        positions: &p,
+        triangles: &t,
+        clusters: &fc,
+    };
+    let rho = 0.8;
+    let l = 1.0;
+    let surfs = surfaces(&fc, |_| (DVec3::splat(rho), DVec3::ZERO));
+    let sky = LightInput::Sky {
+        zenith: DVec3::splat(l),
+        horizon: DVec3::splat(l),
+        up: DVec3::Y,
+    };
+    let want = rho * std::f64::consts::PI * l;
+    for eps in [0.5, 0.2, 3e-2] {
+        let settings = SolverSettings {
+            epsilon: eps,
+            ..Default::default()
+        };
+        let mut solver = Solver::new(vec![mesh], surfs.clone(), vec![sky], 2.0, settings, &NoOcclusion);
+        solver.solve(&NoOcclusion, |_| true);
+        let top: Vec<f64> = solver
+            .face_radiosity(0)
+            .into_iter()
+            .filter(|&(f, n, _)| {
+                let c = t[f as usize].iter().map(|&v| p[v as usize].x).sum::<f32>() / 3.0;
+                c > 1.0 && n.y > 0.0
+            })
+            .map(|(_, _, b)| b.x)
+            .collect();
+        assert_eq!(top.len(), 2 * k * k);
+        let worst = top.iter().map(|b| (b - want).abs() / want).fold(0.0, f64::max);
+        println!("ε {eps}: top plate worst {:+.3}%", 100.0 * worst);
+        assert!(
+            worst < 1e-3,
+            "ε {eps}: the open top plate is {:.2}% off ρπL",
+            100.0 * worst
+        );
+    }
+}

@@ -290,12 +290,27 @@ impl<'a> Solver<'a> {
         r.area * r.live * m1 * s.b_max.max_element() * rho * curvature_weight(r)
     }
 
-    /// Error of ignoring a curved cluster's light onto itself: the power its
-    /// "folded" area `A − |S|` could exchange.
+    /// Error of keeping a curved cluster's link to itself: the power its
+    /// "folded" area `A − |S|` could exchange, weighted by the cluster's
+    /// curvature as a link into a folded receiver is ([`curvature_weight`]).
+    /// A kept self-link hands its light to every face of the cluster alike
+    /// (one irradiance vector per channel, each face taking its own
+    /// projection), so light the concave part sends itself lands on convex
+    /// and open parts too, and the power it hands out is not bounded by the
+    /// fold's: on the 2CylinderEngine one self-link, 2,243 square units and
+    /// |S|/A 0.6, handed out 3.6 times its fold's bound, and fully open
+    /// points under it showed up to 63% more than ρπL. With the weight,
+    /// self-links are opened until their clusters are nearly flat; the
+    /// engine's mean abs. error against the independent reference went from
+    /// 14.3% to 12.3% (median point 8.5% to 4.3%), Sponza's from 6.7% to
+    /// 6.2%, the Cornell boxes and the furnished room unchanged, with 7%
+    /// fewer links on the engine. (Bounding instead by the power the link
+    /// hands out, from its own estimate, measured the same at the cost of
+    /// estimating every self-link before deciding.)
     pub(super) fn self_error(&self, e: u32) -> f64 {
         let el = &self.elements[e as usize];
         let rho = el.rho.max(0.05);
-        (el.area - el.sum_normal.length()).max(0.0) * el.radiosity.max_element() * rho
+        (el.area - el.sum_normal.length()).max(0.0) * el.radiosity.max_element() * rho * curvature_weight(el)
     }
 
     pub(super) fn refine(&mut self, eps: f64, vis: &impl Visibility) -> f64 {
