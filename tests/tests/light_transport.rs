@@ -179,9 +179,11 @@ fn check_wall(preset: &str, rho: f64, bound: f64, got: f64, exact: f64, imbalanc
 /// self-links are refined by the curvature weight (a kept one spreads its
 /// light evenly, right inside a sphere, wrong on a CAD part's open faces),
 /// the sphere's open at `draft` too, into its children's mutual links, and
-/// those lose light: −1.55% and −4.76%, imbalance +1.48% and +4.75%. The
-/// same change took the 2CylinderEngine at `preview` from 29.1% to 17.5%
-/// mean abs. error against the independent reference (docs/vector-radiosity.md).
+/// those lose light: −1.55% and −4.76%, imbalance +1.48% and +4.75%
+/// (−1.78% and −4.92% with folded sources' radiosity from the children
+/// that face the receiver). The same change took the 2CylinderEngine at
+/// `preview` from 29.1% to 17.5% mean abs. error against the independent
+/// reference (docs/vector-radiosity.md).
 #[test]
 fn a_sphere_interior_at_the_draft_preset_keeps_its_light() {
     for (rho, bound) in [(0.5, 0.02), (0.9, 0.06)] {
@@ -201,7 +203,8 @@ fn a_sphere_interior_at_the_draft_preset_keeps_its_light() {
 /// themselves lost most of their light (15.8%; point pairs), and then, by
 /// their cluster trees but summed into the same irradiance vector as the
 /// light from outside, lost it where the two cancelled (7.1%). With
-/// self-links refined by the curvature weight: +4.98%, the light lost by
+/// self-links refined by the curvature weight: +4.98% (+4.75% with folded
+/// sources' radiosity from the children that face the receiver), the light lost by
 /// the links between their children (the open lead of the sealed engine,
 /// docs/vector-radiosity.md), where the 0.33% had been light spread from
 /// folds onto open faces: against the independent reference the bake

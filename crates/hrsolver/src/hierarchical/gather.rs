@@ -44,23 +44,41 @@ impl<'a> Solver<'a> {
 
     /// The radiosity a link carries from `src` towards `rcv`. A face cluster
     /// whose children differ sends more of what its faces towards the
-    /// receiver emit: with d the direction between centres,
-    /// `b_eff = (P · d) / (S · d)` per channel (equal to b when the
-    /// radiosity is uniform or the cluster is planar), kept within
-    /// `[0, b_max]`. Where S barely faces d (curved clusters seen edge-on)
-    /// and for volume clusters, the mean radiosity b.
+    /// receiver emit: with d the direction between centres, each child that
+    /// faces d brings its power `(P_c · d)⁺` and its projected area
+    /// `S_c · d`, and `b_eff = Σ (P_c · d)⁺ / Σ (S_c · d)` over those
+    /// children (equal to b when the radiosity is uniform or the cluster is
+    /// planar), kept within `[0, b_max]`. Where no child faces d (curved
+    /// clusters seen edge-on) and for volume clusters, the mean radiosity b.
+    ///
+    /// The whole cluster's `(P · d) / (S · d)`, used before, counts the
+    /// children turned away with a negative sign in both sums: where they
+    /// differ from those turned towards d it overshoots, undershoots or goes
+    /// below zero, and the clamp then loses the difference. In the
+    /// 2CylinderEngine sealed in a box (ρ 0.85, `fixtures/sealed-engine`)
+    /// 11.5% of the light went unaccounted for, 7.6% now; against the
+    /// independent reference Sponza went from 6.2% / +1.6% to 4.4% / −0.4%
+    /// mean abs. error / bias and the engine under the sky from 12.3% /
+    /// −3.3% to 11.9% / −2.7%.
     pub(super) fn source_radiosity(&self, src: u32, rcv: u32) -> DVec3 {
         let s = &self.elements[src as usize];
         if s.is_volume() || s.children[0] == NONE {
             return s.radiosity;
         }
         let d = (self.elements[rcv as usize].centre - s.centre).normalize_or_zero();
-        let sd = s.live_sum_normal.dot(d);
-        if sd <= 0.1 * s.live_sum_normal.length() || sd <= 0.0 {
+        let (mut power, mut area) = (DVec3::ZERO, 0.0);
+        for c in s.children {
+            let k = &self.elements[c as usize];
+            let kd = k.live_sum_normal.dot(d);
+            if kd > 0.0 {
+                power += DVec3::new(k.power[0].dot(d), k.power[1].dot(d), k.power[2].dot(d)).max(DVec3::ZERO);
+                area += kd;
+            }
+        }
+        if area <= 1e-3 * s.live_sum_normal.length() || area <= 0.0 {
             return s.radiosity;
         }
-        let eff = DVec3::new(s.power[0].dot(d), s.power[1].dot(d), s.power[2].dot(d)) / sd;
-        eff.clamp(DVec3::ZERO, s.b_max)
+        (power / area).clamp(DVec3::ZERO, s.b_max)
     }
 
     pub(super) fn push_pull(&mut self) {
