@@ -404,10 +404,12 @@ fn the_solvers_error_estimate_follows_the_measured_error() {
 /// 1,000 area-uniform points of what a viewer shows. Face clusters make
 /// the answer independent of the mesh: before, the 144× box was 15% dark
 /// while the 36-triangle box was within 2%. Measured, with the lamp's own
-/// points and the ceiling it covers left out of the measure: bias −1.25%,
-/// −0.89%, −1.11%, −0.47%; mean abs. error 5.97%, 5.69%, 5.50%, 4.94% (the
-/// reference's own noise 3.1%). Vertices took the mean of the triangles
-/// around them before the corner fields: 10.2%, 10.6%, 9.0%, 6.3%.
+/// points and the ceiling it covers left out of the measure: bias −1.02%,
+/// −0.70%, −0.79%, −0.22%; mean abs. error 5.05%, 4.87%, 4.69%, 4.62% (the
+/// reference's own noise 3.1%). Without the shadow detail (docs/vector-
+/// radiosity.md) it was 5.97%, 5.69%, 5.50%, 4.94%; when vertices took the
+/// mean of the triangles around them, before the corner fields, 10.2%,
+/// 10.6%, 9.0%, 6.3%.
 #[test]
 fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
     let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/cornell-box");
@@ -416,9 +418,9 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
         let src = SceneSource::File(fixtures.join(format!("{name}.toml")));
         let out = out_dir(&format!("tess-{name}"));
         let (_, bias, mae, noise) = measured(&src, &out, name);
-        assert!(bias.abs() < 0.016, "{name}: bias {:+.2}%", 100.0 * bias);
+        assert!(bias.abs() < 0.014, "{name}: bias {:+.2}%", 100.0 * bias);
         assert!(
-            mae < noise + 0.035,
+            mae < noise + 0.025,
             "{name}: mean abs. error {:.2}% (noise {:.2}%)",
             100.0 * mae,
             100.0 * noise

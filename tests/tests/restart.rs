@@ -182,3 +182,32 @@ fn a_cache_path_that_is_a_file_bakes_without_a_cache() {
     );
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// The light maps' shadow detail (`lightmap_shadow_samples`) is computed
+/// with the solve, reaches the light maps, and survives the solve cache:
+/// a rebake from the cache writes the same bytes.
+#[test]
+fn shadow_detail_reaches_the_light_maps_and_the_cache() {
+    let d = dir("shadow");
+    let cache = d.join("cache");
+    let settings = "[settings]\nlightmap_budget_texels = 65536\nlightmap_shadow_samples = 4\n";
+    let with = scene(&d, "with.toml", 278.0, settings);
+    let without = scene(
+        &d,
+        "without.toml",
+        278.0,
+        "[settings]\nlightmap_budget_texels = 65536\nlightmap_shadow_samples = 0\n",
+    );
+    let (first, bytes) = bake(&with, &d.join("a"), Some(&cache));
+    let solve = first.solve.as_ref().unwrap();
+    assert!(
+        solve.shadow_detail_points > 0 && solve.shadow_detail_rays > 0,
+        "{solve:?}"
+    );
+    let (again, bytes_again) = bake(&with, &d.join("b"), Some(&cache));
+    assert_eq!(outcome(&again, "solve"), Outcome::Reused);
+    assert!(bytes == bytes_again, "a rebake from the cache differs");
+    let (off, bytes_off) = bake(&without, &d.join("c"), None);
+    assert_eq!(off.solve.as_ref().unwrap().shadow_detail_points, 0);
+    assert!(bytes != bytes_off, "the detail changed nothing");
+}

@@ -42,6 +42,7 @@ pub mod pipeline;
 pub mod preview;
 pub mod progress;
 pub mod render;
+pub mod shadow;
 pub mod solve;
 pub mod stagekeys;
 

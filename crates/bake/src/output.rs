@@ -161,6 +161,42 @@ pub fn build_scene(scene: &Scene, sol: &Solution, clusters: &[FaceClusters]) -> 
     build_scene_with(scene, sol, clusters, None, None, false).scene
 }
 
+/// The `level²` pieces of a triangle with shadow detail
+/// ([`crate::shadow`]): each corner the triangle's interpolated radiosity
+/// plus the change at its lattice point, never below zero.
+fn push_detailed(
+    out: &mut Vec<lightbake::lightmap::MapTriangle>,
+    d: &crate::shadow::TriangleDetail,
+    page: u32,
+    chart: u32,
+    uv: [[f32; 2]; 3],
+    b: [DVec3; 3],
+) {
+    let k = d.level;
+    let at = |(i, j): (u32, u32)| {
+        let w = crate::shadow::weights(k, i, j);
+        let mut p = [0.0f32; 2];
+        for c in 0..2 {
+            p[c] = (uv[0][c] as f64 * w[0] + uv[1][c] as f64 * w[1] + uv[2][c] as f64 * w[2]) as f32;
+        }
+        let delta = d
+            .delta
+            .get(crate::shadow::index(k, i, j))
+            .map_or(DVec3::ZERO, |v| glam::Vec3::from(*v).as_dvec3());
+        let value = (b[0] * w[0] + b[1] * w[1] + b[2] * w[2] + delta).max(DVec3::ZERO);
+        (p, value.as_vec3().to_array())
+    };
+    for piece in crate::shadow::pieces(k) {
+        let c = piece.map(at);
+        out.push(lightbake::lightmap::MapTriangle {
+            page,
+            uv: c.map(|x| x.0),
+            radiosity: c.map(|x| x.1),
+            chart,
+        });
+    }
+}
+
 /// What [`build_scene_with`] makes.
 pub struct Built {
     /// The baked scene.
@@ -219,8 +255,9 @@ pub fn build_scene_with(
         lookup: HashMap<(usize, u32), u32>,
         accs: Vec<Acc>,
         indices: Vec<u32>,
-        /// Light-mapped surfaces' refined triangles: (surface, face, vertex ids).
-        mapped: Vec<(usize, u32, [u32; 3])>,
+        /// Light-mapped surfaces' refined triangles: (surface, face, vertex
+        /// ids, index in the surface's output triangles).
+        mapped: Vec<(usize, u32, [u32; 3], u32)>,
     }
     let chosen = |si: usize| plan.as_ref().is_some_and(|p| p.chosen[si]);
     let mut per_instance: HashMap<usize, InstanceOut> = HashMap::new();
@@ -245,7 +282,7 @@ pub fn build_scene_with(
                 }),
             }
         }
-        for (f, vs, sn, b, live) in tris {
+        for (t, (f, vs, sn, b, live)) in tris.into_iter().enumerate() {
             // Covered parts (under a box standing on the floor) are dark:
             // they must not darken the open floor that shares their vertices.
             let area = sn.length() * live;
@@ -274,7 +311,7 @@ pub fn build_scene_with(
                 }
             }
             if mapped {
-                entry.mapped.push((si, f, ids));
+                entry.mapped.push((si, f, ids, t as u32));
             }
         }
     }
@@ -414,7 +451,7 @@ pub fn build_scene_with(
         if let (Some(plan), false) = (plan.as_deref(), o.mapped.is_empty()) {
             let mut faces: Vec<(u32, u32, usize, u32)> = Vec::new(); // (material, page, si, face)
             let mut seen: std::collections::HashSet<(usize, u32)> = std::collections::HashSet::new();
-            for &(si, f, ids) in &o.mapped {
+            for &(si, f, ids, tri) in &o.mapped {
                 let Some(&(chart, uv)) = plan.face_uv[si].get(&f) else {
                     continue;
                 };
@@ -430,12 +467,22 @@ pub fn build_scene_with(
                     }
                     p
                 };
-                map_triangles.push(lightbake::lightmap::MapTriangle {
-                    page: plan.atlas.charts[chart as usize].page,
-                    uv: ids.map(corner),
-                    radiosity: ids.map(|id| all_b[k + id as usize].as_vec3().to_array()),
-                    chart,
-                });
+                let page = plan.atlas.charts[chart as usize].page;
+                let uvs = ids.map(corner);
+                let bs = ids.map(|id| all_b[k + id as usize]);
+                let detail = sol
+                    .detail
+                    .get(si)
+                    .and_then(|d| d.binary_search_by_key(&tri, |x| x.triangle).ok().map(|i| &d[i]));
+                match detail {
+                    Some(d) => push_detailed(&mut map_triangles, d, page, chart, uvs, bs),
+                    None => map_triangles.push(lightbake::lightmap::MapTriangle {
+                        page,
+                        uv: uvs,
+                        radiosity: bs.map(|b| b.as_vec3().to_array()),
+                        chart,
+                    }),
+                }
             }
             faces.sort_unstable();
             let mut split: HashMap<(usize, u32, u32), u32> = HashMap::new(); // (surf, vertex, chart)

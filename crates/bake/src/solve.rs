@@ -94,6 +94,15 @@ pub struct SolveStats {
     pub final_gather_rays: u64,
     /// Seconds of the final gather.
     pub final_gather_seconds: f64,
+    /// Lattice points of the light maps' shadow detail ([`crate::shadow`]).
+    #[serde(default)]
+    pub shadow_detail_points: u64,
+    /// Rays its links cast.
+    #[serde(default)]
+    pub shadow_detail_rays: u64,
+    /// Seconds it took.
+    #[serde(default)]
+    pub shadow_detail_seconds: f64,
     /// Per-iteration convergence record.
     pub convergence: Vec<IterationRecord>,
     /// Where the solution's light goes: emitted against absorbed, escaped
@@ -196,6 +205,10 @@ pub struct Solution {
     /// Final-gathered radiosity per `(instance, surface, input vertex)`,
     /// when the final gather ran; it replaces the face average there.
     pub gathered: Option<HashMap<(usize, usize, u32), DVec3>>,
+    /// Per solver surface: shadow detail for the light maps, on the output
+    /// triangles that take direct light through partly visible links
+    /// ([`crate::shadow`]).
+    pub detail: Vec<Vec<crate::shadow::TriangleDetail>>,
 }
 
 /// A final-gathered vertex value: `((instance, surface, vertex), radiosity)`.
@@ -210,6 +223,7 @@ pub struct CachedSolve {
     face_corners: Vec<Vec<([DVec3; 3], f64)>>,
     refined: Vec<Option<RefinedSurface>>,
     gathered: Option<Vec<GatheredValue>>,
+    detail: Vec<Vec<crate::shadow::TriangleDetail>>,
     /// The statistics of the solve that computed it.
     pub stats: SolveStats,
 }
@@ -227,6 +241,7 @@ impl CachedSolve {
                 v.sort_unstable_by_key(|(k, _)| *k);
                 v
             }),
+            detail: sol.detail.clone(),
             stats: stats.clone(),
         }
     }
@@ -240,6 +255,7 @@ impl CachedSolve {
                 face_corners: self.face_corners,
                 refined: self.refined,
                 gathered: self.gathered.map(|v| v.into_iter().collect()),
+                detail: self.detail,
             },
             self.stats,
         )
@@ -274,6 +290,7 @@ fn solution_of(solver: &Solver, placed: &[(usize, usize)]) -> Solution {
             .collect(),
         refined: (0..placed.len()).map(|s| solver.refined_surface(s)).collect(),
         gathered: None,
+        detail: vec![Vec::new(); placed.len()],
     }
 }
 
@@ -431,6 +448,7 @@ pub fn solve(
             }
         })
         .collect();
+    let emits: Vec<bool> = surfaces.iter().map(|s| s.emission.max_element() > 0.0).collect();
     let lights = light_inputs(scene);
     let radius = scene
         .world_bounds()
@@ -506,6 +524,18 @@ pub fn solve(
         (None, 0)
     };
     let fg_seconds = fg_start.elapsed().as_secs_f64();
+    let sd_start = Instant::now();
+    let sd_samples = scene.settings.lightmap_shadow_samples;
+    let (detail, sd_rays) = if sd_samples > 0 && !interrupted {
+        let pb = crate::progress::task(progress, "shadow detail for the light maps", None, "");
+        let d = crate::shadow::compute(scene, &mut solution, &solver, &emits, sd_samples, &vis);
+        drop(pb);
+        d
+    } else {
+        (vec![Vec::new(); placed.len()], 0)
+    };
+    solution.detail = detail;
+    let sd_seconds = sd_start.elapsed().as_secs_f64();
     let st = &solver.stats;
     let energy = solver.energy_audit(&vis, AUDIT_RAYS);
     let residual = solver.residual_estimate(RESIDUAL_POINTS, RESIDUAL_SAMPLES, &vis);
@@ -526,6 +556,9 @@ pub fn solve(
         interrupted,
         final_gather_rays: fg_rays,
         final_gather_seconds: fg_seconds,
+        shadow_detail_points: solution.detail.iter().flatten().map(|d| d.delta.len() as u64).sum(),
+        shadow_detail_rays: sd_rays,
+        shadow_detail_seconds: sd_seconds,
         energy,
         convergence: st.iterations.clone(),
         seconds: t.elapsed().as_secs_f64(),

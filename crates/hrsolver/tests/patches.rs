@@ -325,3 +325,107 @@ fn the_memory_budget_counts_the_patch_meshes() {
         tight.bytes
     );
 }
+
+/// Shadow detail: at points of the output triangles (inside, on corners
+/// and edges), each triangle's own corner field plus
+/// [`Solver::shadow_detail`] is the exact radiosity
+/// under a point light whose shadow edge crosses the triangles (one ray per
+/// point: a point light is exact), where the field alone blurs the edge
+/// across the triangles.
+#[test]
+fn shadow_detail_puts_the_exact_shadow_inside_the_elements() {
+    let (p, t) = sliver_floor(8);
+    let fc = FaceClusters::build(&p, &t, None, &ClusterParams::default()).unwrap();
+    let mesh = MeshInput {
+        positions: &p,
+        triangles: &t,
+        clusters: &fc,
+    };
+    let surf = SurfaceInput {
+        mesh: 0,
+        surface: 0,
+        world_from_object: DMat4::IDENTITY,
+        reflectance: DVec3::splat(RHO),
+        emission: DVec3::ZERO,
+    };
+    let light = LightInput::Point {
+        position: LIGHT,
+        intensity: DVec3::ONE,
+    };
+    let settings = SolverSettings {
+        epsilon: 1e-2,
+        ..Default::default()
+    };
+    let vis = HalfBlocker;
+    let mut solver = Solver::new(vec![mesh], vec![surf], vec![light], 1.0, settings, &vis);
+    solver.solve(&vis, |_| true);
+    let r = solver.refined_surface(0);
+    let tris: Vec<(u32, [DVec3; 3], [f64; 3])> = match &r {
+        Some(r) => r
+            .triangles
+            .iter()
+            .map(|x| {
+                let pos = |v: u32| {
+                    if v >= r.first_new_vertex {
+                        r.new_positions[(v - r.first_new_vertex) as usize]
+                    } else {
+                        p[v as usize].as_dvec3()
+                    }
+                };
+                (x.face, x.vertices.map(pos), x.corners.map(|c| c.x))
+            })
+            .collect(),
+        None => solver
+            .face_corners(0)
+            .iter()
+            .zip(solver.face_radiosity(0))
+            .map(|(c, (f, _, _))| {
+                (
+                    f,
+                    t[f as usize].map(|v| p[v as usize].as_dvec3()),
+                    c.corners.map(|c| c.x),
+                )
+            })
+            .collect(),
+    };
+    let mut points = Vec::new();
+    let mut fields = Vec::new();
+    for (f, x, b) in &tris {
+        // Inside, and on the corners and edges (moved a thousandth of the
+        // way in, as the baker does: they belong to this triangle's element).
+        let at = [
+            (0.2, 0.2),
+            (0.6, 0.2),
+            (0.2, 0.6),
+            (0.0, 0.0),
+            (1.0, 0.0),
+            (0.0, 1.0),
+            (0.5, 0.0),
+            (0.5, 0.5),
+        ];
+        let centre = (1.0 / 3.0, 1.0 / 3.0);
+        for (u, v) in at {
+            let (u, v): (f64, f64) = (u + (centre.0 - u) * 1e-3, v + (centre.1 - v) * 1e-3);
+            let w = 1.0 - u - v;
+            points.push(hrsolver::hierarchical::GatherPoint {
+                surface: 0,
+                face: *f,
+                position: x[0] * w + x[1] * u + x[2] * v,
+                normal: DVec3::Z,
+            });
+            fields.push(b[0] * w + b[1] * u + b[2] * v);
+        }
+    }
+    let (delta, _) = solver.shadow_detail(&points, 1, &vis);
+    let (mut before, mut after, mut sum) = (0.0, 0.0, 0.0);
+    for ((pt, f), d) in points.iter().zip(&fields).zip(&delta) {
+        let e = exact(pt.position);
+        before += (f - e).abs();
+        after += (f + d.x - e).abs();
+        sum += e;
+    }
+    let (before, after) = (before / sum, after / sum);
+    eprintln!("field alone {before:.4}, with the detail {after:.4} (relative mean abs. error)");
+    assert!(before > 0.02, "the field alone blurs the edge: {before}");
+    assert!(after < 1e-3, "{after} against {before}");
+}

@@ -27,6 +27,7 @@
 //! | `lightmap_max_texels` | integer | 1024 to 1073741824 | 67108864 | the most texels light maps may take; a density that would need more is an error saying how many |
 //! | `lightmap_gutter` | integer | 0 to 64 | 4 | empty texels between charts |
 //! | `lightmap_crease_deg` | float | 0 to 180 | 89 | where the mesh splits its vertices, charts join faces whose normals differ by less than this; at sharper creases the light map keeps the jump in radiosity (see `docs/atlas.md`) |
+//! | `lightmap_shadow_samples` | integer | 0 to 1024 | 16 | rays for the shadow detail of each point (shared among its links by their light; the sky takes this many directions): on surfaces refined below their input triangles, on triangles where a direct link was partly visible or where neighbours' direct links saw otherwise, the direct light is evaluated again at the corners and, for light maps, on a lattice eight texels apart (from `lightmap_budget_texels`) instead of taken from the element (`docs/vector-radiosity.md`, shadow detail); 0 turns it off; changing it or the budget re-solves |
 //! | `lightmap_max_page` | integer | 64 to 16384 | 2048 | largest light-map page side; more pages beyond it |
 //! | `ray_chunk_triangles` | integer | 64 to 4294967296 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
 //!
@@ -34,11 +35,11 @@
 //! keys to one of the points chosen from the measured trade curves
 //! (`docs/trade.md`); keys the file sets itself win over the preset:
 //!
-//! | preset | `solver_epsilon` | `solver_samples` | `solver_final_gather_samples` | `lightmap_budget_texels` |
-//! |---|---|---|---|---|
-//! | `draft` | 1e-2 | 4 | 0 | 262144 |
-//! | `preview` | 1e-3 | 16 | 0 | 1048576 |
-//! | `production` | 3e-5 | 16 | 0 | 4194304 |
+//! | preset | `solver_epsilon` | `solver_samples` | `solver_final_gather_samples` | `lightmap_budget_texels` | `lightmap_shadow_samples` |
+//! |---|---|---|---|---|---|
+//! | `draft` | 1e-2 | 4 | 0 | 262144 | 0 |
+//! | `preview` | 1e-3 | 16 | 0 | 1048576 | 16 |
+//! | `production` | 3e-5 | 16 | 0 | 4194304 | 16 |
 //!
 //! Unknown keys are errors that name the key.
 
@@ -92,6 +93,8 @@ pub struct BakeSettings {
     pub lightmap_crease_deg: f64,
     /// The most texels light maps may take.
     pub lightmap_max_texels: u64,
+    /// Rays per link of the light maps' shadow detail; 0 turns it off.
+    pub lightmap_shadow_samples: usize,
 }
 
 /// How a surface carries its light.
@@ -156,6 +159,7 @@ impl Default for BakeSettings {
             lightmap_max_page: 2048,
             lightmap_crease_deg: 89.0,
             lightmap_max_texels: 1 << 26,
+            lightmap_shadow_samples: 16,
         }
     }
 }
@@ -229,6 +233,7 @@ pub const LIMITS: &[Limit] = &[
     Limit::int("lightmap_gutter", 0.0, 64.0),
     Limit::int("lightmap_max_page", 64.0, 16384.0),
     Limit::float("lightmap_crease_deg", 0.0, 180.0),
+    Limit::int("lightmap_shadow_samples", 0.0, 1024.0),
 ];
 
 /// A setting outside its range.
@@ -297,6 +302,7 @@ impl BakeSettings {
             ("lightmap_gutter", Some(self.lightmap_gutter as f64)),
             ("lightmap_max_page", Some(self.lightmap_max_page as f64)),
             ("lightmap_crease_deg", Some(self.lightmap_crease_deg)),
+            ("lightmap_shadow_samples", Some(self.lightmap_shadow_samples as f64)),
         ]
     }
 
@@ -409,15 +415,16 @@ pub enum Preset {
 impl Preset {
     /// Sets the accuracy settings of `s` to this preset's.
     pub fn apply(self, s: &mut BakeSettings) {
-        let (eps, samples, gather, texels) = match self {
-            Preset::Draft => (1e-2, 4, 0, 1 << 18),
-            Preset::Preview => (1e-3, 16, 0, 1 << 20),
-            Preset::Production => (3e-5, 16, 0, 1 << 22),
+        let (eps, samples, gather, texels, shadow) = match self {
+            Preset::Draft => (1e-2, 4, 0, 1 << 18, 0),
+            Preset::Preview => (1e-3, 16, 0, 1 << 20, 16),
+            Preset::Production => (3e-5, 16, 0, 1 << 22, 16),
         };
         s.solver_epsilon = eps;
         s.solver_samples = samples;
         s.solver_final_gather_samples = gather;
         s.lightmap_budget_texels = texels;
+        s.lightmap_shadow_samples = shadow;
     }
 }
 

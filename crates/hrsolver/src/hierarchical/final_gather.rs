@@ -80,7 +80,7 @@ impl<'a> Solver<'a> {
     /// corner on the walls), where their irradiance is 0/0: the gather goes
     /// a thousandth of the way into the face instead, the limit. `None`
     /// when its surface or face is out of range.
-    fn point_element(&self, p: &GatherPoint, tables: &GatherTables) -> Option<(u32, DVec3)> {
+    pub(super) fn point_element(&self, p: &GatherPoint, tables: &GatherTables) -> Option<(u32, DVec3)> {
         let surf = self.surfaces.get(p.surface as usize)?;
         let mesh = &self.meshes[surf.mesh as usize];
         let &at = tables.faces.face_pos[surf.mesh as usize].get(p.face as usize)?;
@@ -99,7 +99,7 @@ impl<'a> Solver<'a> {
     /// The deepest element at or below `start` that holds point `y` of the
     /// face at position `at` in its surface's face order: a patch where
     /// refinement went below the triangle.
-    fn element_at(&self, start: u32, surface: u32, at: u32, y: DVec3) -> u32 {
+    pub(super) fn element_at(&self, start: u32, surface: u32, at: u32, y: DVec3) -> u32 {
         let surf = &self.surfaces[surface as usize];
         let mesh = &self.meshes[surf.mesh as usize];
         let mut e = start;
@@ -579,7 +579,7 @@ enum Target {
 pub(super) struct FaceRadiosity {
     per_surface: Vec<SurfaceRadiosity>,
     /// Each face's position in its mesh's face order, per mesh.
-    face_pos: Vec<Vec<u32>>,
+    pub(super) face_pos: Vec<Vec<u32>>,
 }
 
 #[derive(Default)]
@@ -672,9 +672,9 @@ const CLUSTER_FAR: f64 = 8.0;
 /// What every point's gather looks up: incoming links and light links per
 /// receiver (CSR lists), and each face's position in its mesh's face order.
 pub(super) struct GatherTables {
-    links_in: (Vec<u32>, Vec<u32>),
-    link_ids: Vec<u32>,
-    lights_in: (Vec<u32>, Vec<u32>),
+    pub(super) links_in: (Vec<u32>, Vec<u32>),
+    pub(super) link_ids: Vec<u32>,
+    pub(super) lights_in: (Vec<u32>, Vec<u32>),
     pub(super) faces: FaceRadiosity,
 }
 
@@ -742,7 +742,7 @@ struct GatherIndex<'a> {
 }
 
 /// Nothing blocks anything: for links whose visibility is known to be full.
-struct Open;
+pub(super) struct Open;
 
 impl Visibility for Open {
     fn visible(&self, _: DVec3, _: DVec3) -> bool {

@@ -29,6 +29,7 @@ mod link;
 mod output;
 mod refine;
 mod residual;
+mod shadow_detail;
 
 pub use audit::EnergyAudit;
 pub use residual::ResidualEstimate;

@@ -1,0 +1,361 @@
+//! Shadow detail (`lightmap_shadow_samples`): the direct light resolved
+//! finer than the elements, on the output triangles of the surfaces refined
+//! below their input triangles (those light maps are chosen for), while the
+//! solver is still there (`hrsolver`'s `Solver::shadow_detail`).
+//!
+//! A triangle takes detail where a direct link reaching it was partly
+//! visible, or where a neighbour's direct links saw otherwise. It is cut
+//! into `level²` smaller ones by a regular lattice about
+//! [`SPACING_TEXELS`] texels apart. The change at its corners moves the
+//! corners themselves (so the vertex means, vertex colours included, take
+//! it in); what the corners' linear interpolation misses is kept per
+//! lattice point, averaged with the neighbour along edges both cut alike
+//! and zero along the others, so the maps stay continuous. The light maps
+//! draw the small triangles. Measured in docs/vector-radiosity.md.
+
+use glam::{DMat4, DVec3};
+use hrsolver::hierarchical::{GatherPoint, Solver};
+use serde::{Deserialize, Serialize};
+
+use crate::solve::{RayVisibility, Solution};
+use scene::Scene;
+
+/// The finest cut of one output triangle: at most `MAX_LEVEL²` pieces.
+pub const MAX_LEVEL: u32 = 32;
+/// Most lattice points in one bake; past it the spacing grows.
+pub const MAX_POINTS: usize = 4 << 20;
+/// Lattice spacing in light-map texels (from the texel budget).
+pub const SPACING_TEXELS: f64 = 8.0;
+
+/// One output triangle's shadow detail.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TriangleDetail {
+    /// Index in the surface's output triangles (`Solution::triangles`).
+    pub triangle: u32,
+    /// Lattice level k: `(k + 1)(k + 2) / 2` points, `k²` pieces.
+    pub level: u32,
+    /// The change in linear radiosity at each lattice point, in
+    /// [`lattice`] order.
+    pub delta: Vec<[f32; 3]>,
+}
+
+/// The barycentric weights `(w0, w1, w2)` of lattice point `(i, j)` of
+/// level `k` (`i` steps towards corner 1, `j` towards corner 2).
+pub fn weights(k: u32, i: u32, j: u32) -> [f64; 3] {
+    let (a, b) = (i as f64 / k as f64, j as f64 / k as f64);
+    [1.0 - a - b, a, b]
+}
+
+/// The lattice points of level `k` in storage order: `i` from 0 to k, and
+/// for each `j` from 0 to `k − i`.
+pub fn lattice(k: u32) -> impl Iterator<Item = (u32, u32)> {
+    (0..=k).flat_map(move |i| (0..=k - i).map(move |j| (i, j)))
+}
+
+/// Storage index of lattice point `(i, j)` of level `k`.
+pub fn index(k: u32, i: u32, j: u32) -> usize {
+    // Rows before i hold (k + 1) + k + … + (k − i + 2) points.
+    let before = i * (k + 1) - i * (i.saturating_sub(1)) / 2;
+    (before + j) as usize
+}
+
+/// The `k²` pieces of level `k` as lattice-point triples, counter-clockwise
+/// like the triangle's corners.
+pub fn pieces(k: u32) -> Vec<[(u32, u32); 3]> {
+    let mut out = Vec::with_capacity((k * k) as usize);
+    for i in 0..k {
+        for j in 0..k - i {
+            out.push([(i, j), (i + 1, j), (i, j + 1)]);
+            if i + j + 1 < k {
+                out.push([(i + 1, j), (i + 1, j + 1), (i, j + 1)]);
+            }
+        }
+    }
+    out
+}
+
+/// The shadow detail of every refined, non-emitting surface (`emits` per
+/// solver surface), with `samples` rays per link; returns it per solver
+/// surface and the rays cast.
+pub fn compute(
+    scene: &Scene,
+    sol: &mut Solution,
+    solver: &Solver,
+    emits: &[bool],
+    samples: usize,
+    vis: &RayVisibility,
+) -> (Vec<Vec<TriangleDetail>>, u64) {
+    let n = sol.placed.len();
+    let mut out: Vec<Vec<TriangleDetail>> = vec![Vec::new(); n];
+    if samples == 0 {
+        return (out, 0);
+    }
+    // Candidate triangles: world corners, normal, input face.
+    struct Candidate {
+        si: usize,
+        triangle: u32,
+        face: u32,
+        corners: [DVec3; 3],
+        normal: DVec3,
+    }
+    // Per surface, the output triangles' vertex ids (for neighbours).
+    let mut vertex_ids: Vec<Vec<[u32; 3]>> = vec![Vec::new(); n];
+    let mut cands: Vec<Candidate> = Vec::new();
+    let mut area = 0.0;
+    for (si, ids) in vertex_ids.iter_mut().enumerate() {
+        // Surfaces at their input triangles are left out: their vertices
+        // are shared across creases and thin parts (a roof tile's top and
+        // bottom), where a vertex's direct light from one face spills onto
+        // the other (on Crytek Sponza 4.4% → 4.6% mean abs. error, at 3.4
+        // times the cost).
+        if sol.refined[si].is_none() || emits.get(si).copied().unwrap_or(false) {
+            continue;
+        }
+        let (inst, _) = sol.placed[si];
+        let instance = &scene.instances[inst];
+        let mesh = &scene.meshes[instance.mesh as usize];
+        let xf = DMat4::from_cols_array(&instance.world_from_object.to_cols_array().map(|x| x as f64));
+        for (t, (face, vs, sn, _, live)) in sol.triangles(si, mesh).into_iter().enumerate() {
+            ids.push(vs);
+            area += sn.length();
+            if live <= 0.0 || sn == DVec3::ZERO {
+                continue;
+            }
+            cands.push(Candidate {
+                si,
+                triangle: t as u32,
+                face,
+                corners: vs.map(|v| xf.transform_point3(sol.position(si, mesh, v))),
+                normal: sn.normalize(),
+            });
+        }
+    }
+    if cands.is_empty() {
+        return (out, 0);
+    }
+    let centres: Vec<GatherPoint> = cands
+        .iter()
+        .map(|c| GatherPoint {
+            surface: c.si as u32,
+            face: c.face,
+            position: (c.corners[0] + c.corners[1] + c.corners[2]) / 3.0,
+            normal: c.normal,
+        })
+        .collect();
+    let sig = solver.direct_visibility(&centres);
+    // A triangle takes detail where some direct link was partly visible,
+    // or where a neighbour's direct links saw otherwise (a shadow edge may
+    // run between elements whose own rays all agreed).
+    let mut at: std::collections::HashMap<(usize, u32), usize> = std::collections::HashMap::new();
+    for (i, c) in cands.iter().enumerate() {
+        at.insert((c.si, c.triangle), i);
+    }
+    let mut boundary = vec![false; cands.len()];
+    for (si, tris) in vertex_ids.iter().enumerate() {
+        let mut edges: std::collections::HashMap<(u32, u32), Vec<usize>> = std::collections::HashMap::new();
+        for (t, vs) in tris.iter().enumerate() {
+            let Some(&i) = at.get(&(si, t as u32)) else {
+                continue;
+            };
+            for e in 0..3 {
+                let (a, b) = (vs[e], vs[(e + 1) % 3]);
+                edges.entry((a.min(b), a.max(b))).or_default().push(i);
+            }
+        }
+        for sides in edges.values() {
+            if sides.iter().any(|&i| sig[i] != sig[sides[0]]) {
+                for &i in sides {
+                    boundary[i] = true;
+                }
+            }
+        }
+    }
+    let shadowed: Vec<&Candidate> = cands
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| sig[i] != 0 && (sig[i] & 1 != 0 || boundary[i]))
+        .map(|(_, c)| c)
+        .collect();
+    let texel = (area / scene.settings.lightmap_budget_texels.max(1) as f64).sqrt();
+    let longest = |c: &Candidate| {
+        (0..3)
+            .map(|k| (c.corners[k] - c.corners[(k + 1) % 3]).length())
+            .fold(0.0, f64::max)
+    };
+    let level_at = |c: &Candidate, spacing: f64| -> u32 {
+        if spacing <= 0.0 || !spacing.is_finite() {
+            return 1;
+        }
+        ((longest(c) / spacing).ceil() as u32).clamp(1, MAX_LEVEL)
+    };
+    let count = |spacing: f64| -> usize {
+        shadowed
+            .iter()
+            .map(|c| {
+                let k = level_at(c, spacing) as usize;
+                (k + 1) * (k + 2) / 2
+            })
+            .sum()
+    };
+    let mut spacing = SPACING_TEXELS * texel;
+    let total = count(spacing);
+    if total > MAX_POINTS {
+        spacing *= (total as f64 / MAX_POINTS as f64).sqrt() * 1.01;
+    }
+    let levels: Vec<u32> = shadowed.iter().map(|c| level_at(c, spacing)).collect();
+    let mut points = Vec::new();
+    for (c, &k) in shadowed.iter().zip(&levels) {
+        let centroid = (c.corners[0] + c.corners[1] + c.corners[2]) / 3.0;
+        for (i, j) in lattice(k) {
+            let w = weights(k, i, j);
+            let x = c.corners[0] * w[0] + c.corners[1] * w[1] + c.corners[2] * w[2];
+            points.push(GatherPoint {
+                surface: c.si as u32,
+                face: c.face,
+                // Points on edges and corners belong to this triangle's
+                // element, not the neighbour's: a thousandth of the way in.
+                position: x + (centroid - x) * 1e-3,
+                normal: c.normal,
+            });
+        }
+    }
+    let (delta, rays) = solver.shadow_detail(&points, samples, vis);
+    let mut at = 0;
+    for (c, &k) in shadowed.iter().zip(&levels) {
+        let m = ((k + 1) * (k + 2) / 2) as usize;
+        out[c.si].push(TriangleDetail {
+            triangle: c.triangle,
+            level: k,
+            delta: delta[at..at + m].iter().map(|d| d.as_vec3().to_array()).collect(),
+        });
+        at += m;
+    }
+    for (si, details) in out.iter_mut().enumerate() {
+        if details.is_empty() {
+            continue;
+        }
+        if let Some(r) = sol.refined[si].as_mut() {
+            let mut corners: Vec<&mut [DVec3; 3]> = r.triangles.iter_mut().map(|t| &mut t.corners).collect();
+            apply(&vertex_ids[si], &mut corners, details);
+        }
+    }
+    (out, rays)
+}
+
+/// Moves each detailed triangle's corners by their change (the vertex
+/// means, and so the vertex colours and the texels next to other
+/// triangles, take it in), leaves in `delta` only what the linear
+/// interpolation of the corners misses (zero at the corners), and makes
+/// that agree along shared edges: the mean of the two sides where both
+/// triangles have the same lattice, zero where not (the neighbour draws
+/// the edge linearly).
+fn apply(ids: &[[u32; 3]], corners: &mut [&mut [DVec3; 3]], details: &mut [TriangleDetail]) {
+    for d in details.iter_mut() {
+        let k = d.level;
+        let corner = [index(k, 0, 0), index(k, k, 0), index(k, 0, k)].map(|i| glam::Vec3::from(d.delta[i]));
+        if let Some(t) = corners.get_mut(d.triangle as usize) {
+            for (b, c) in t.iter_mut().zip(corner) {
+                *b = (*b + c.as_dvec3()).max(DVec3::ZERO);
+            }
+        }
+        for (n, (i, j)) in lattice(k).enumerate() {
+            let w = weights(k, i, j);
+            let lin = corner[0] * w[0] as f32 + corner[1] * w[1] as f32 + corner[2] * w[2] as f32;
+            d.delta[n] = (glam::Vec3::from(d.delta[n]) - lin).to_array();
+        }
+    }
+    // Lattice points along edge e (corner e to corner e + 1), in order.
+    fn edge_points(k: u32, e: usize) -> Vec<usize> {
+        (0..=k)
+            .map(|t| match e {
+                0 => index(k, t, 0),
+                1 => index(k, k - t, t),
+                _ => index(k, 0, k - t),
+            })
+            .collect()
+    }
+    let by_triangle: std::collections::HashMap<u32, usize> =
+        details.iter().enumerate().map(|(i, d)| (d.triangle, i)).collect();
+    let mut edges: std::collections::HashMap<(u32, u32), Vec<(u32, usize)>> = std::collections::HashMap::new();
+    for (t, vs) in ids.iter().enumerate() {
+        for e in 0..3 {
+            let (a, b) = (vs[e], vs[(e + 1) % 3]);
+            edges.entry((a.min(b), a.max(b))).or_default().push((t as u32, e));
+        }
+    }
+    let mut keys: Vec<&(u32, u32)> = edges.keys().collect();
+    keys.sort_unstable();
+    for key in keys {
+        let sides = &edges[key];
+        let detailed: Vec<(usize, usize, bool)> = sides
+            .iter()
+            .filter_map(|&(t, e)| {
+                let i = *by_triangle.get(&t)?;
+                // Whether the edge runs from the lower vertex id.
+                let forward = ids[t as usize][e] == key.0;
+                Some((i, e, forward))
+            })
+            .collect();
+        if detailed.is_empty() {
+            continue;
+        }
+        let same =
+            sides.len() == 2 && detailed.len() == 2 && details[detailed[0].0].level == details[detailed[1].0].level;
+        if sides.len() == 1 {
+            continue;
+        }
+        if same {
+            let k = details[detailed[0].0].level;
+            let run = |(i, e, fwd): (usize, usize, bool)| {
+                let mut p = edge_points(k, e);
+                if !fwd {
+                    p.reverse();
+                }
+                (i, p)
+            };
+            let (a, pa) = run(detailed[0]);
+            let (b, pb) = run(detailed[1]);
+            for (&x, &y) in pa.iter().zip(&pb) {
+                let m = (glam::Vec3::from(details[a].delta[x]) + glam::Vec3::from(details[b].delta[y])) * 0.5;
+                details[a].delta[x] = m.to_array();
+                details[b].delta[y] = m.to_array();
+            }
+        } else {
+            for &(i, e, _) in &detailed {
+                let k = details[i].level;
+                for p in edge_points(k, e) {
+                    details[i].delta[p] = [0.0; 3];
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lattice_indices_are_storage_order_and_pieces_cover_the_triangle() {
+        for k in 1..=6 {
+            for (n, (i, j)) in lattice(k).enumerate() {
+                assert_eq!(index(k, i, j), n, "k {k} ({i}, {j})");
+            }
+            let p = pieces(k);
+            assert_eq!(p.len() as u32, k * k);
+            // Signed areas in barycentric coordinates sum to the whole.
+            let area: f64 = p
+                .iter()
+                .map(|t| {
+                    let q = t.map(|(i, j)| {
+                        let w = weights(k, i, j);
+                        (w[1], w[2])
+                    });
+                    0.5 * ((q[1].0 - q[0].0) * (q[2].1 - q[0].1) - (q[2].0 - q[0].0) * (q[1].1 - q[0].1))
+                })
+                .sum();
+            assert!((area - 0.5).abs() < 1e-12, "k {k}: {area}");
+            assert!(p.iter().all(|t| t.iter().all(|&(i, j)| i + j <= k)));
+        }
+    }
+}

@@ -1,0 +1,205 @@
+//! Shadow detail finer than the elements: at given points, the direct
+//! light of every link from an emitting surface that no shaft proved open,
+//! and of every light link, evaluated afresh at the point (with rays from
+//! it) in place of what the link's mean and gradient put there.
+//!
+//! A link hands its receiver the light it carries on average: inside an
+//! element a shadow edge becomes a ramp as wide as the element, and an
+//! element whose rays all agreed may still have the edge run across it.
+//! The change at a point is `ρ Σ (n · G − H)` over those links, G the
+//! link's irradiance vector at the point, H the link's share of the
+//! element's linear field there. Points enclosed by back faces (the floor
+//! under a box standing on it) are left alone: no light reaches them.
+
+use super::final_gather::{GatherTables, Open};
+
+/// Fewest rays a link gets at a point ([`Solver::shadow_detail`]).
+const MIN_LINK_RAYS: usize = 1;
+use super::*;
+
+impl<'a> Solver<'a> {
+    /// Per point, what the direct light reaching the element that holds
+    /// it saw of its sources: bit 0 set where a link from an emitting
+    /// surface or a light link (the element's own or an ancestor's) had
+    /// some rays blocked, bit 1 where one had all blocked, bit 2 where one
+    /// had none blocked without a shaft proving it. Where neighbouring
+    /// elements differ, a shadow edge may pass between them even though
+    /// each one's rays agreed.
+    pub fn direct_visibility(&self, points: &[GatherPoint]) -> Vec<u8> {
+        use rayon::prelude::*;
+        let tables = self.shadow_tables();
+        points
+            .par_iter()
+            .with_min_len(64)
+            .map(|p| self.chain_visibility(p, &tables))
+            .collect()
+    }
+
+    /// The change in radiosity at each point when its direct links are
+    /// evaluated at the point itself (`samples` rays per
+    /// link; the sky with that many directions) instead of taken from the
+    /// element's field; zero where there are none. Returns the changes in
+    /// input order and the rays cast. Deterministic: the same sample
+    /// points on each source for every point, whatever the thread count.
+    pub fn shadow_detail(&self, points: &[GatherPoint], samples: usize, vis: &impl Visibility) -> (Vec<DVec3>, u64) {
+        use rayon::prelude::*;
+        let samples = samples.max(1);
+        let tables = self.shadow_tables();
+        let out: Vec<(DVec3, u64)> = points
+            .par_iter()
+            .with_min_len(16)
+            .map(|p| self.point_shadow_detail(p, samples, vis, &tables))
+            .collect();
+        let rays = out.iter().map(|r| r.1).sum();
+        (out.into_iter().map(|r| r.0).collect(), rays)
+    }
+
+    fn shadow_tables(&self) -> GatherTables {
+        GatherTables::new(self)
+    }
+
+    /// Whether a link from `src` brings direct light: the source lies on
+    /// an emitting surface.
+    fn emits(&self, src: u32) -> bool {
+        self.elements[src as usize]
+            .surface()
+            .is_some_and(|s| self.surfaces[s as usize].emission.max_element() > 0.0)
+    }
+
+    /// The deepest element holding point `p`, at `p` itself: unlike the
+    /// final gather's vertices, which move into their face first, these
+    /// points are already inside the output triangle they belong to, and
+    /// a move towards the face's centre could carry one lying near an edge
+    /// into the neighbouring element, whose links are not this triangle's.
+    fn exact_element(&self, p: &GatherPoint, tables: &GatherTables) -> Option<(u32, DVec3)> {
+        let surf = self.surfaces.get(p.surface as usize)?;
+        let &at = tables.faces.face_pos[surf.mesh as usize].get(p.face as usize)?;
+        Some((
+            self.element_at(self.roots[p.surface as usize], p.surface, at, p.position),
+            p.position,
+        ))
+    }
+
+    fn chain_visibility(&self, p: &GatherPoint, tables: &GatherTables) -> u8 {
+        let bit = |state: VisibilityState| match state {
+            VisibilityState::Partial | VisibilityState::Unknown => 1u8,
+            VisibilityState::Hidden => 2,
+            VisibilityState::Full => 4,
+        };
+        let Some((mut e, _)) = self.exact_element(p, tables) else {
+            return 0;
+        };
+        let mut out = 0u8;
+        while e != NONE {
+            let (start, list) = &tables.links_in;
+            for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
+                let l = &self.links[tables.link_ids[li as usize] as usize];
+                if !l.proven && self.emits(l.src) {
+                    out |= bit(l.state);
+                }
+            }
+            let (start, list) = &tables.lights_in;
+            for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
+                out |= bit(self.light_links[li as usize].state);
+            }
+            e = self.elements[e as usize].parent;
+        }
+        out
+    }
+
+    fn point_shadow_detail(
+        &self,
+        p: &GatherPoint,
+        samples: usize,
+        vis: &impl Visibility,
+        tables: &GatherTables,
+    ) -> (DVec3, u64) {
+        let Some(surf) = self.surfaces.get(p.surface as usize) else {
+            return (DVec3::ZERO, 0);
+        };
+        let n = p.normal.normalize_or_zero();
+        let Some((mut e, y)) = self.exact_element(p, tables) else {
+            return (DVec3::ZERO, 0);
+        };
+        // A point enclosed by back faces (the floor under a box standing on
+        // it) takes no light: its element's field, extrapolated from the
+        // open part, is what the output blends towards, not nothing.
+        let (covered, mut rays) = self.covered(vis, y, n, 0);
+        if covered {
+            return (DVec3::ZERO, rays);
+        }
+        let linear = self.settings.linear_push;
+        // Per channel: Σ n · (G − H) over the links.
+        let mut delta = DVec3::ZERO;
+        // The links from emitters along the chain, each with its light at
+        // the point if nothing were in the way: the rays go to the links by
+        // that share (at least MIN_LINK_RAYS each), so that a point under
+        // a lamp cut into many patches casts about `samples`, not `samples`
+        // per patch.
+        let mut direct: Vec<(u32, f64)> = Vec::new();
+        let mut walk = e;
+        while walk != NONE {
+            let (start, list) = &tables.links_in;
+            for &li in &list[start[walk as usize] as usize..start[walk as usize + 1] as usize] {
+                let id = tables.link_ids[li as usize];
+                let l = &self.links[id as usize];
+                if l.proven || !self.emits(l.src) {
+                    continue;
+                }
+                let (g, _) = self.source_irradiance(l.src, l.rcv, y, n, MIN_LINK_RAYS, &Open, &tables.faces);
+                let w = (0..3).map(|c| n.dot(g[c]).max(0.0)).sum::<f64>();
+                direct.push((id, w));
+            }
+            walk = self.elements[walk as usize].parent;
+        }
+        let total: f64 = direct.iter().map(|d| d.1).sum();
+        for &(id, w) in &direct {
+            let l = &self.links[id as usize];
+            let share = if total > 0.0 { w / total } else { 0.0 };
+            let k = ((samples as f64 * share).ceil() as usize).clamp(MIN_LINK_RAYS, samples.max(MIN_LINK_RAYS));
+            let (g, r) = self.source_irradiance(l.src, l.rcv, y, n, k, vis, &tables.faces);
+            rays += r;
+            let b = self.source_radiosity(l.src, l.rcv);
+            let off = y - self.elements[l.rcv as usize].centre;
+            for c in 0..3 {
+                let mut held = n.dot(l.m) * b[c];
+                if linear {
+                    held += l.grad.dot(off) * b[c];
+                }
+                delta[c] += n.dot(g[c]) - held.max(0.0);
+            }
+        }
+        while e != NONE {
+            let (start, list) = &tables.lights_in;
+            for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
+                let ll = &self.light_links[li as usize];
+                let light = &self.light_nodes[ll.light as usize].input;
+                let k_max = if matches!(light, LightInput::Sky { .. }) {
+                    samples
+                } else {
+                    1
+                };
+                let mut sum = DVec3::ZERO;
+                for k in 0..k_max {
+                    let h = crate::sampling::halton4(k as u64);
+                    if let Some((strength, dir, to)) = self.light_sample(light, y, n, true, h, 0.0) {
+                        rays += 1;
+                        if vis.visible(y, to) {
+                            sum += strength * n.dot(dir);
+                        }
+                    }
+                }
+                let off = y - self.elements[ll.rcv as usize].centre;
+                for c in 0..3 {
+                    let mut held = n.dot(ll.e[c]);
+                    if linear {
+                        held += ll.grad[c].dot(off);
+                    }
+                    delta[c] += sum[c] / k_max as f64 - held.max(0.0);
+                }
+            }
+            e = self.elements[e as usize].parent;
+        }
+        (surf.reflectance * delta, rays)
+    }
+}
