@@ -405,7 +405,7 @@ fn the_solvers_error_estimate_follows_the_measured_error() {
 /// the answer independent of the mesh: before, the 144× box was 15% dark
 /// while the 36-triangle box was within 2%. Measured, with the lamp's own
 /// points and the ceiling it covers left out of the measure: bias −1.02%,
-/// −0.70%, −0.79%, −0.22%; mean abs. error 5.05%, 4.87%, 4.69%, 4.62% (the
+/// −0.64%, −0.80%, −0.20%; mean abs. error 5.03%, 4.82%, 4.66%, 4.62% (the
 /// reference's own noise 3.1%). Without the shadow detail (docs/vector-
 /// radiosity.md) it was 5.97%, 5.69%, 5.50%, 4.94%; when vertices took the
 /// mean of the triangles around them, before the corner fields, 10.2%,

@@ -27,7 +27,7 @@
 //! | `lightmap_max_texels` | integer | 1024 to 1073741824 | 67108864 | the most texels light maps may take; a density that would need more is an error saying how many |
 //! | `lightmap_gutter` | integer | 0 to 64 | 4 | empty texels between charts |
 //! | `lightmap_crease_deg` | float | 0 to 180 | 89 | where the mesh splits its vertices, charts join faces whose normals differ by less than this; at sharper creases the light map keeps the jump in radiosity (see `docs/atlas.md`) |
-//! | `lightmap_shadow_samples` | integer | 0 to 1024 | 16 | rays for the shadow detail of each point (shared among its links by their light; the sky takes this many directions): on surfaces refined below their input triangles, on triangles where a direct link was partly visible or where neighbours' direct links saw otherwise, the direct light is evaluated again at the corners and, for light maps, on a lattice eight texels apart (from `lightmap_budget_texels`) instead of taken from the element (`docs/vector-radiosity.md`, shadow detail); 0 turns it off; changing it or the budget re-solves |
+//! | `lightmap_shadow_samples` | integer | 0 to 1024 | 32 | rays for the shadow detail of each point (shared among its links by their light; the sky takes this many directions): on surfaces refined below their input triangles, on triangles where a direct link was partly visible or where neighbours' direct links saw otherwise, the direct light is evaluated again at the corners and, for light maps, on a lattice eight texels apart (from `lightmap_budget_texels`) instead of taken from the element (`docs/vector-radiosity.md`, shadow detail); 0 turns it off; changing it or the budget re-solves |
 //! | `lightmap_max_page` | integer | 64 to 16384 | 2048 | largest light-map page side; more pages beyond it |
 //! | `ray_chunk_triangles` | integer | 64 to 4294967296 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
 //!
@@ -39,7 +39,7 @@
 //! |---|---|---|---|---|---|
 //! | `draft` | 1e-2 | 4 | 0 | 262144 | 0 |
 //! | `preview` | 1e-3 | 16 | 0 | 1048576 | 16 |
-//! | `production` | 3e-5 | 16 | 0 | 4194304 | 16 |
+//! | `production` | 3e-5 | 16 | 0 | 4194304 | 32 |
 //!
 //! Unknown keys are errors that name the key.
 
@@ -159,7 +159,7 @@ impl Default for BakeSettings {
             lightmap_max_page: 2048,
             lightmap_crease_deg: 89.0,
             lightmap_max_texels: 1 << 26,
-            lightmap_shadow_samples: 16,
+            lightmap_shadow_samples: 32,
         }
     }
 }
@@ -418,7 +418,7 @@ impl Preset {
         let (eps, samples, gather, texels, shadow) = match self {
             Preset::Draft => (1e-2, 4, 0, 1 << 18, 0),
             Preset::Preview => (1e-3, 16, 0, 1 << 20, 16),
-            Preset::Production => (3e-5, 16, 0, 1 << 22, 16),
+            Preset::Production => (3e-5, 16, 0, 1 << 22, 32),
         };
         s.solver_epsilon = eps;
         s.solver_samples = samples;

@@ -17,6 +17,13 @@ use super::final_gather::{GatherTables, Open};
 const MIN_LINK_RAYS: usize = 1;
 use super::*;
 
+/// [`Solver::shadow_detail`]'s lookups: the final gather's, and per
+/// receiver its direct links (CSR: start per element, link ids).
+struct ShadowTables {
+    gather: GatherTables,
+    direct: (Vec<u32>, Vec<u32>),
+}
+
 impl<'a> Solver<'a> {
     /// Per point, what the direct light reaching the element that holds
     /// it saw of its sources: bit 0 set where a link from an emitting
@@ -54,8 +61,35 @@ impl<'a> Solver<'a> {
         (out.into_iter().map(|r| r.0).collect(), rays)
     }
 
-    fn shadow_tables(&self) -> GatherTables {
-        GatherTables::new(self)
+    fn shadow_tables(&self) -> ShadowTables {
+        // Per receiver, its direct links only: most of an element's links
+        // bring reflected light, and walking them all made the walk up
+        // each point's chain most of the cost.
+        let n_el = self.elements.len();
+        let mut start = vec![0u32; n_el + 1];
+        let direct: Vec<u32> = (0..self.links.len() as u32)
+            .filter(|&i| {
+                let l = &self.links[i as usize];
+                !l.is_self && !l.proven && self.emits(l.src)
+            })
+            .collect();
+        for &i in &direct {
+            start[self.links[i as usize].rcv as usize + 1] += 1;
+        }
+        for i in 0..n_el {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut list = vec![0u32; direct.len()];
+        for &i in &direct {
+            let r = self.links[i as usize].rcv as usize;
+            list[fill[r] as usize] = i;
+            fill[r] += 1;
+        }
+        ShadowTables {
+            gather: GatherTables::new(self),
+            direct: (start, list),
+        }
     }
 
     /// Whether a link from `src` brings direct light: the source lies on
@@ -71,16 +105,16 @@ impl<'a> Solver<'a> {
     /// points are already inside the output triangle they belong to, and
     /// a move towards the face's centre could carry one lying near an edge
     /// into the neighbouring element, whose links are not this triangle's.
-    fn exact_element(&self, p: &GatherPoint, tables: &GatherTables) -> Option<(u32, DVec3)> {
+    fn exact_element(&self, p: &GatherPoint, tables: &ShadowTables) -> Option<(u32, DVec3)> {
         let surf = self.surfaces.get(p.surface as usize)?;
-        let &at = tables.faces.face_pos[surf.mesh as usize].get(p.face as usize)?;
+        let &at = tables.gather.faces.face_pos[surf.mesh as usize].get(p.face as usize)?;
         Some((
             self.element_at(self.roots[p.surface as usize], p.surface, at, p.position),
             p.position,
         ))
     }
 
-    fn chain_visibility(&self, p: &GatherPoint, tables: &GatherTables) -> u8 {
+    fn chain_visibility(&self, p: &GatherPoint, tables: &ShadowTables) -> u8 {
         let bit = |state: VisibilityState| match state {
             VisibilityState::Partial | VisibilityState::Unknown => 1u8,
             VisibilityState::Hidden => 2,
@@ -91,14 +125,11 @@ impl<'a> Solver<'a> {
         };
         let mut out = 0u8;
         while e != NONE {
-            let (start, list) = &tables.links_in;
-            for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
-                let l = &self.links[tables.link_ids[li as usize] as usize];
-                if !l.proven && self.emits(l.src) {
-                    out |= bit(l.state);
-                }
+            let (start, list) = &tables.direct;
+            for &id in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
+                out |= bit(self.links[id as usize].state);
             }
-            let (start, list) = &tables.lights_in;
+            let (start, list) = &tables.gather.lights_in;
             for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
                 out |= bit(self.light_links[li as usize].state);
             }
@@ -112,7 +143,7 @@ impl<'a> Solver<'a> {
         p: &GatherPoint,
         samples: usize,
         vis: &impl Visibility,
-        tables: &GatherTables,
+        tables: &ShadowTables,
     ) -> (DVec3, u64) {
         let Some(surf) = self.surfaces.get(p.surface as usize) else {
             return (DVec3::ZERO, 0);
@@ -139,14 +170,10 @@ impl<'a> Solver<'a> {
         let mut direct: Vec<(u32, f64)> = Vec::new();
         let mut walk = e;
         while walk != NONE {
-            let (start, list) = &tables.links_in;
-            for &li in &list[start[walk as usize] as usize..start[walk as usize + 1] as usize] {
-                let id = tables.link_ids[li as usize];
+            let (start, list) = &tables.direct;
+            for &id in &list[start[walk as usize] as usize..start[walk as usize + 1] as usize] {
                 let l = &self.links[id as usize];
-                if l.proven || !self.emits(l.src) {
-                    continue;
-                }
-                let (g, _) = self.source_irradiance(l.src, l.rcv, y, n, MIN_LINK_RAYS, &Open, &tables.faces);
+                let (g, _) = self.source_irradiance(l.src, l.rcv, y, n, MIN_LINK_RAYS, &Open, &tables.gather.faces);
                 let w = (0..3).map(|c| n.dot(g[c]).max(0.0)).sum::<f64>();
                 direct.push((id, w));
             }
@@ -157,7 +184,7 @@ impl<'a> Solver<'a> {
             let l = &self.links[id as usize];
             let share = if total > 0.0 { w / total } else { 0.0 };
             let k = ((samples as f64 * share).ceil() as usize).clamp(MIN_LINK_RAYS, samples.max(MIN_LINK_RAYS));
-            let (g, r) = self.source_irradiance(l.src, l.rcv, y, n, k, vis, &tables.faces);
+            let (g, r) = self.source_irradiance(l.src, l.rcv, y, n, k, vis, &tables.gather.faces);
             rays += r;
             let b = self.source_radiosity(l.src, l.rcv);
             let off = y - self.elements[l.rcv as usize].centre;
@@ -170,7 +197,7 @@ impl<'a> Solver<'a> {
             }
         }
         while e != NONE {
-            let (start, list) = &tables.lights_in;
+            let (start, list) = &tables.gather.lights_in;
             for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
                 let ll = &self.light_links[li as usize];
                 let light = &self.light_nodes[ll.light as usize].input;
