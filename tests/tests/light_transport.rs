@@ -404,10 +404,10 @@ fn the_solvers_error_estimate_follows_the_measured_error() {
 /// 1,000 area-uniform points of what a viewer shows. Face clusters make
 /// the answer independent of the mesh: before, the 144× box was 15% dark
 /// while the 36-triangle box was within 2%. Measured, with the lamp's own
-/// points and the ceiling it covers left out of the measure: bias −1.02%,
-/// −0.64%, −0.80%, −0.20%; mean abs. error 5.03%, 4.82%, 4.66%, 4.62% (the
+/// points and the ceiling it covers left out of the measure: bias −0.38%,
+/// +0.04%, −0.51%, −0.20%; mean abs. error 4.92%, 4.83%, 4.65%, 4.62% (the
 /// reference's own noise 3.1%). Without the shadow detail (docs/vector-
-/// radiosity.md) it was 5.97%, 5.69%, 5.50%, 4.94%; when vertices took the
+/// radiosity.md) it was −1.25% to −0.47% and 5.97%, 5.69%, 5.50%, 4.94%; when vertices took the
 /// mean of the triangles around them, before the corner fields, 10.2%,
 /// 10.6%, 9.0%, 6.3%.
 #[test]
@@ -418,7 +418,7 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
         let src = SceneSource::File(fixtures.join(format!("{name}.toml")));
         let out = out_dir(&format!("tess-{name}"));
         let (_, bias, mae, noise) = measured(&src, &out, name);
-        assert!(bias.abs() < 0.014, "{name}: bias {:+.2}%", 100.0 * bias);
+        assert!(bias.abs() < 0.01, "{name}: bias {:+.2}%", 100.0 * bias);
         assert!(
             mae < noise + 0.025,
             "{name}: mean abs. error {:.2}% (noise {:.2}%)",
@@ -428,7 +428,7 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
         biases.push(bias);
     }
     let spread = biases.iter().cloned().fold(f64::MIN, f64::max) - biases.iter().cloned().fold(f64::MAX, f64::min);
-    assert!(spread < 0.012, "the tessellations disagree by {:.2}%", 100.0 * spread);
+    assert!(spread < 0.009, "the tessellations disagree by {:.2}%", 100.0 * spread);
 }
 
 /// The generated furnished room (20,000 triangles, tables and chairs,

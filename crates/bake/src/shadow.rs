@@ -4,7 +4,10 @@
 //! solver is still there (`hrsolver`'s `Solver::shadow_detail`).
 //!
 //! A triangle takes detail where a direct link reaching it was partly
-//! visible, or where a neighbour's direct links saw otherwise. It is cut
+//! visible, or where a neighbour's direct links saw otherwise; and, with
+//! the links whose light falls off only (emitting surfaces, point and spot
+//! lights) and its corners left as they are, where it is large enough for
+//! a lattice and such a link reaches it. It is cut
 //! into `level²` smaller ones by a regular lattice about
 //! [`SPACING_TEXELS`] texels apart. The change at its corners moves the
 //! corners themselves (so the vertex means, vertex colours included, take
@@ -37,6 +40,10 @@ pub struct TriangleDetail {
     /// The change in linear radiosity at each lattice point, in
     /// [`lattice`] order.
     pub delta: Vec<[f32; 3]>,
+    /// Whether the corners' changes moved the triangle's corners (and so
+    /// the vertex colours): only where a shadow edge may pass. Elsewhere
+    /// the lattice keeps only what the corners' interpolation misses.
+    pub corners: bool,
 }
 
 /// The barycentric weights `(w0, w1, w2)` of lattice point `(i, j)` of
@@ -170,12 +177,6 @@ pub fn compute(
             }
         }
     }
-    let shadowed: Vec<&Candidate> = cands
-        .iter()
-        .enumerate()
-        .filter(|&(i, _)| sig[i] != 0 && (sig[i] & 1 != 0 || boundary[i]))
-        .map(|(_, c)| c)
-        .collect();
     let texel = (area / scene.settings.lightmap_budget_texels.max(1) as f64).sqrt();
     let longest = |c: &Candidate| {
         (0..3)
@@ -188,10 +189,26 @@ pub fn compute(
         }
         ((longest(c) / spacing).ceil() as u32).clamp(1, MAX_LEVEL)
     };
+    // Elsewhere a triangle's direct light varies smoothly, but a near
+    // source's falls off faster than the element's linear field follows
+    // (the Cornell box's block tops under the lamp): light-map texels take
+    // the lattice's difference, the corners stay as the solve left them.
+    // A corner is one point standing for a whole vertex-lit triangle, and
+    // on Crytek Sponza's large ones corners in the shade of a cornice took
+    // whole wall triangles dark (4.4% → 8.4% mean abs. error when every
+    // triangle's corners moved).
+    let shadowed: Vec<(&Candidate, bool)> = cands
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| sig[i] != 0)
+        .map(|(i, c)| (i, c, sig[i] & 1 != 0 || boundary[i]))
+        .filter(|&(i, c, edge)| edge || (sig[i] & 8 != 0 && level_at(c, SPACING_TEXELS * texel) > 1))
+        .map(|(_, c, edge)| (c, edge))
+        .collect();
     let count = |spacing: f64| -> usize {
         shadowed
             .iter()
-            .map(|c| {
+            .map(|(c, _)| {
                 let k = level_at(c, spacing) as usize;
                 (k + 1) * (k + 2) / 2
             })
@@ -202,9 +219,11 @@ pub fn compute(
     if total > MAX_POINTS {
         spacing *= (total as f64 / MAX_POINTS as f64).sqrt() * 1.01;
     }
-    let levels: Vec<u32> = shadowed.iter().map(|c| level_at(c, spacing)).collect();
+    let levels: Vec<u32> = shadowed.iter().map(|(c, _)| level_at(c, spacing)).collect();
     let mut points = Vec::new();
-    for (c, &k) in shadowed.iter().zip(&levels) {
+    let mut near_only = Vec::new();
+    for (&(c, edge), &k) in shadowed.iter().zip(&levels) {
+        near_only.extend(std::iter::repeat_n(!edge, ((k + 1) * (k + 2) / 2) as usize));
         let centroid = (c.corners[0] + c.corners[1] + c.corners[2]) / 3.0;
         for (i, j) in lattice(k) {
             let w = weights(k, i, j);
@@ -219,14 +238,15 @@ pub fn compute(
             });
         }
     }
-    let (delta, rays) = solver.shadow_detail(&points, samples, vis);
+    let (delta, rays) = solver.shadow_detail(&points, &near_only, samples, vis);
     let mut at = 0;
-    for (c, &k) in shadowed.iter().zip(&levels) {
+    for (&(c, edge), &k) in shadowed.iter().zip(&levels) {
         let m = ((k + 1) * (k + 2) / 2) as usize;
         out[c.si].push(TriangleDetail {
             triangle: c.triangle,
             level: k,
             delta: delta[at..at + m].iter().map(|d| d.as_vec3().to_array()).collect(),
+            corners: edge,
         });
         at += m;
     }
@@ -253,7 +273,7 @@ fn apply(ids: &[[u32; 3]], corners: &mut [&mut [DVec3; 3]], details: &mut [Trian
     for d in details.iter_mut() {
         let k = d.level;
         let corner = [index(k, 0, 0), index(k, k, 0), index(k, 0, k)].map(|i| glam::Vec3::from(d.delta[i]));
-        if let Some(t) = corners.get_mut(d.triangle as usize) {
+        if let Some(t) = corners.get_mut(d.triangle as usize).filter(|_| d.corners) {
             for (b, c) in t.iter_mut().zip(corner) {
                 *b = (*b + c.as_dvec3()).max(DVec3::ZERO);
             }

@@ -416,7 +416,7 @@ fn shadow_detail_puts_the_exact_shadow_inside_the_elements() {
             fields.push(b[0] * w + b[1] * u + b[2] * v);
         }
     }
-    let (delta, _) = solver.shadow_detail(&points, 1, &vis);
+    let (delta, _) = solver.shadow_detail(&points, &[], 1, &vis);
     let (mut before, mut after, mut sum) = (0.0, 0.0, 0.0);
     for ((pt, f), d) in points.iter().zip(&fields).zip(&delta) {
         let e = exact(pt.position);

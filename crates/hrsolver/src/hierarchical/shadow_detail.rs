@@ -29,7 +29,9 @@ impl<'a> Solver<'a> {
     /// it saw of its sources: bit 0 set where a link from an emitting
     /// surface or a light link (the element's own or an ancestor's) had
     /// some rays blocked, bit 1 where one had all blocked, bit 2 where one
-    /// had none blocked without a shaft proving it. Where neighbouring
+    /// had none blocked without a shaft proving it; bit 3 where one of them
+    /// comes from an emitting surface or a point or spot light (its light
+    /// falls off across the receiver). Where neighbouring
     /// elements differ, a shadow edge may pass between them even though
     /// each one's rays agreed.
     pub fn direct_visibility(&self, points: &[GatherPoint]) -> Vec<u8> {
@@ -48,14 +50,29 @@ impl<'a> Solver<'a> {
     /// element's field; zero where there are none. Returns the changes in
     /// input order and the rays cast. Deterministic: the same sample
     /// points on each source for every point, whatever the thread count.
-    pub fn shadow_detail(&self, points: &[GatherPoint], samples: usize, vis: &impl Visibility) -> (Vec<DVec3>, u64) {
+    ///
+    /// With `near_only` set for a point, only the links whose light falls
+    /// off across a receiver are evaluated there (from emitting surfaces,
+    /// point and spot lights): where no shadow edge can pass, the sky's and
+    /// the sun's point estimates would only add their sampling noise.
+    pub fn shadow_detail(
+        &self,
+        points: &[GatherPoint],
+        near_only: &[bool],
+        samples: usize,
+        vis: &impl Visibility,
+    ) -> (Vec<DVec3>, u64) {
         use rayon::prelude::*;
         let samples = samples.max(1);
         let tables = self.shadow_tables();
         let out: Vec<(DVec3, u64)> = points
             .par_iter()
+            .enumerate()
             .with_min_len(16)
-            .map(|p| self.point_shadow_detail(p, samples, vis, &tables))
+            .map(|(i, p)| {
+                let near = near_only.get(i).copied().unwrap_or(false);
+                self.point_shadow_detail(p, near, samples, vis, &tables)
+            })
             .collect();
         let rays = out.iter().map(|r| r.1).sum();
         (out.into_iter().map(|r| r.0).collect(), rays)
@@ -127,11 +144,18 @@ impl<'a> Solver<'a> {
         while e != NONE {
             let (start, list) = &tables.direct;
             for &id in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
-                out |= bit(self.links[id as usize].state);
+                out |= bit(self.links[id as usize].state) | 8;
             }
             let (start, list) = &tables.gather.lights_in;
             for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
-                out |= bit(self.light_links[li as usize].state);
+                let ll = &self.light_links[li as usize];
+                out |= bit(ll.state);
+                if matches!(
+                    self.light_nodes[ll.light as usize].input,
+                    LightInput::Point { .. } | LightInput::Spot { .. }
+                ) {
+                    out |= 8;
+                }
             }
             e = self.elements[e as usize].parent;
         }
@@ -141,6 +165,7 @@ impl<'a> Solver<'a> {
     fn point_shadow_detail(
         &self,
         p: &GatherPoint,
+        near_only: bool,
         samples: usize,
         vis: &impl Visibility,
         tables: &ShadowTables,
@@ -201,6 +226,10 @@ impl<'a> Solver<'a> {
             for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
                 let ll = &self.light_links[li as usize];
                 let light = &self.light_nodes[ll.light as usize].input;
+                let falls_off = matches!(light, LightInput::Point { .. } | LightInput::Spot { .. });
+                if near_only && !falls_off {
+                    continue;
+                }
                 let k_max = if matches!(light, LightInput::Sky { .. }) {
                     samples
                 } else {
