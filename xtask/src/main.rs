@@ -826,6 +826,13 @@ fn print_report(r: &pipeline::Report) {
                 sv.residual.seconds
             );
         }
+        if sv.shadow_detail_points > 0 {
+            let _ = writeln!(
+                o,
+                "  shadow detail: direct light at {} points below the elements, {} rays, {:.2} s (lightmap_shadow_samples; 0 turns it off)",
+                sv.shadow_detail_points, sv.shadow_detail_rays, sv.shadow_detail_seconds
+            );
+        }
         let e = &sv.energy;
         if e.emitted > 0.0 {
             let pct = |x: f64| 100.0 * x / e.emitted;
