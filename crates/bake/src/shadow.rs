@@ -9,7 +9,8 @@
 //! lights) and its corners left as they are, where it is large enough for
 //! a lattice and such a link reaches it. It is cut
 //! into `level²` smaller ones by a regular lattice about
-//! [`SPACING_TEXELS`] texels apart. The change at its corners moves the
+//! [`SPACING_TEXELS`] texels apart (of the default budget, whatever the
+//! light maps' own). The change at its corners moves the
 //! corners themselves (so the vertex means, vertex colours included, take
 //! it in); what the corners' linear interpolation misses is kept per
 //! lattice point, averaged with the neighbour along edges both cut alike
@@ -27,8 +28,12 @@ use scene::Scene;
 pub const MAX_LEVEL: u32 = 32;
 /// Most lattice points in one bake; past it the spacing grows.
 pub const MAX_POINTS: usize = 4 << 20;
-/// Lattice spacing in light-map texels (from the texel budget).
+/// Lattice spacing in light-map texels of [`SPACING_BUDGET`].
 pub const SPACING_TEXELS: f64 = 8.0;
+/// The texel budget the spacing is measured in: the default
+/// `lightmap_budget_texels`, fixed so that a change of the light maps'
+/// budget or density re-draws the maps without re-solving.
+pub const SPACING_BUDGET: f64 = 1048576.0;
 
 /// One output triangle's shadow detail.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -177,7 +182,7 @@ pub fn compute(
             }
         }
     }
-    let texel = (area / scene.settings.lightmap_budget_texels.max(1) as f64).sqrt();
+    let texel = (area / SPACING_BUDGET).sqrt();
     let longest = |c: &Candidate| {
         (0..3)
             .map(|k| (c.corners[k] - c.corners[(k + 1) % 3]).length())

@@ -68,9 +68,9 @@ pub fn stage_keys(scene: &Scene, force: Option<scene::Representation>) -> StageK
             crate::solve::solver_settings(scene),
             st.ray_chunk_triangles,
             st.solver_final_gather_samples,
-            // The shadow detail is computed with the solve, at the texel
-            // spacing the budget gives.
-            (st.lightmap_shadow_samples, st.lightmap_budget_texels),
+            // The shadow detail is computed with the solve (its spacing
+            // does not follow the light maps' budget or density).
+            st.lightmap_shadow_samples,
         ),
     );
     let solve = s.finish();
