@@ -119,7 +119,12 @@ fn rebakes_reuse_what_their_changes_leave_valid_and_match_clean_bakes() {
     assert_eq!(g, clean(&dense, "density"));
 
     // And the texel budget (the shadow detail's spacing does not follow it).
-    let budget = scene(&d, "budget.toml", 278.0, "[settings]\nlightmap_budget_texels = 262144\n");
+    let budget = scene(
+        &d,
+        "budget.toml",
+        278.0,
+        "[settings]\nlightmap_budget_texels = 262144\n",
+    );
     let (r, g) = bake(&budget, &d.join("out-budget"), Some(&cache));
     assert_eq!(outcome(&r, "solve"), Outcome::Reused);
     assert_eq!(outcome(&r, "lightmaps"), Outcome::Computed);

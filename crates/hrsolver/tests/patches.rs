@@ -85,20 +85,19 @@ impl Visibility for Open {
     }
 }
 
-fn bake_seen(
-    p: &[Vec3],
-    t: &[[u32; 3]],
-    rule: Option<SplitRule>,
-    max_bytes: usize,
+/// The floor (ρ = `RHO`) under a unit point light at `light`, solved.
+fn solved_floor<'a>(
+    p: &'a [Vec3],
+    t: &'a [[u32; 3]],
+    fc: &'a FaceClusters,
+    settings: SolverSettings,
     vis: &impl Visibility,
     light: DVec3,
-) -> Bake {
-    let fc = FaceClusters::build(p, t, None, &ClusterParams::default()).unwrap();
-    assert_eq!(fc.surfaces.len(), 1);
+) -> Solver<'a> {
     let mesh = MeshInput {
         positions: p,
         triangles: t,
-        clusters: &fc,
+        clusters: fc,
     };
     let surf = SurfaceInput {
         mesh: 0,
@@ -111,14 +110,28 @@ fn bake_seen(
         position: light,
         intensity: DVec3::ONE,
     };
+    let mut solver = Solver::new(vec![mesh], vec![surf], vec![light], 1.0, settings, vis);
+    solver.solve(vis, |_| true);
+    solver
+}
+
+fn bake_seen(
+    p: &[Vec3],
+    t: &[[u32; 3]],
+    rule: Option<SplitRule>,
+    max_bytes: usize,
+    vis: &impl Visibility,
+    light: DVec3,
+) -> Bake {
+    let fc = FaceClusters::build(p, t, None, &ClusterParams::default()).unwrap();
+    assert_eq!(fc.surfaces.len(), 1);
     let settings = SolverSettings {
         epsilon: 1e-4,
         patches: rule,
         max_bytes,
         ..Default::default()
     };
-    let mut solver = Solver::new(vec![mesh], vec![surf], vec![light], 1.0, settings, vis);
-    solver.solve(vis, |_| true);
+    let solver = solved_floor(p, t, &fc, settings, vis, light);
     Bake {
         patches: solver.stats.patches,
         budget_hit: solver.stats.budget_hit,
@@ -336,29 +349,12 @@ fn the_memory_budget_counts_the_patch_meshes() {
 fn shadow_detail_puts_the_exact_shadow_inside_the_elements() {
     let (p, t) = sliver_floor(8);
     let fc = FaceClusters::build(&p, &t, None, &ClusterParams::default()).unwrap();
-    let mesh = MeshInput {
-        positions: &p,
-        triangles: &t,
-        clusters: &fc,
-    };
-    let surf = SurfaceInput {
-        mesh: 0,
-        surface: 0,
-        world_from_object: DMat4::IDENTITY,
-        reflectance: DVec3::splat(RHO),
-        emission: DVec3::ZERO,
-    };
-    let light = LightInput::Point {
-        position: LIGHT,
-        intensity: DVec3::ONE,
-    };
     let settings = SolverSettings {
         epsilon: 1e-2,
         ..Default::default()
     };
     let vis = HalfBlocker;
-    let mut solver = Solver::new(vec![mesh], vec![surf], vec![light], 1.0, settings, &vis);
-    solver.solve(&vis, |_| true);
+    let solver = solved_floor(&p, &t, &fc, settings, &vis, LIGHT);
     let r = solver.refined_surface(0);
     let tris: Vec<(u32, [DVec3; 3], [f64; 3])> = match &r {
         Some(r) => r
