@@ -204,31 +204,48 @@ impl<'a> Solver<'a> {
                 if index.reuse && ll.state == VisibilityState::Hidden {
                     continue;
                 }
-                // Only the sky varies between samples.
-                let k_max = if matches!(light, LightInput::Sky { .. }) {
-                    samples
-                } else {
-                    1
-                };
-                let mut sum = [DVec3::ZERO; 3];
-                for k in 0..k_max {
-                    let h = crate::sampling::halton4(k as u64);
-                    if let Some((strength, dir, to)) = self.light_sample(light, y, n, true, h, 0.0) {
-                        rays += u64::from(!open);
-                        if open || vis.visible(y, to) {
-                            for c in 0..3 {
-                                sum[c] += dir * strength[c];
-                            }
-                        }
-                    }
-                }
+                let (g, r) = self.light_irradiance(light, y, n, samples, vis, open);
+                rays += r;
                 for c in 0..3 {
-                    irr[c] += sum[c] / k_max as f64;
+                    irr[c] += g[c];
                 }
             }
             e = self.elements[e as usize].parent;
         }
         (irr, rays)
+    }
+
+    /// A light's irradiance vectors (per channel) at point `y` (normal `n`),
+    /// with rays from `y` unless `open`; the sky with `samples` directions
+    /// (only it varies between samples). Returns them and the rays cast.
+    pub(super) fn light_irradiance(
+        &self,
+        light: &LightInput,
+        y: DVec3,
+        n: DVec3,
+        samples: usize,
+        vis: &impl Visibility,
+        open: bool,
+    ) -> ([DVec3; 3], u64) {
+        let k_max = if matches!(light, LightInput::Sky { .. }) {
+            samples
+        } else {
+            1
+        };
+        let mut sum = [DVec3::ZERO; 3];
+        let mut rays = 0u64;
+        for k in 0..k_max {
+            let h = crate::sampling::halton4(k as u64);
+            if let Some((strength, dir, to)) = self.light_sample(light, y, n, true, h, 0.0) {
+                rays += u64::from(!open);
+                if open || vis.visible(y, to) {
+                    for c in 0..3 {
+                        sum[c] += dir * strength[c];
+                    }
+                }
+            }
+        }
+        (sum.map(|v| v / k_max as f64), rays)
     }
 
     /// Most faces a near source may have for [`Solver::gather_chain`]'s

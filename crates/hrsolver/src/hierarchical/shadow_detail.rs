@@ -230,28 +230,15 @@ impl<'a> Solver<'a> {
                 if near_only && !falls_off {
                     continue;
                 }
-                let k_max = if matches!(light, LightInput::Sky { .. }) {
-                    samples
-                } else {
-                    1
-                };
-                let mut sum = DVec3::ZERO;
-                for k in 0..k_max {
-                    let h = crate::sampling::halton4(k as u64);
-                    if let Some((strength, dir, to)) = self.light_sample(light, y, n, true, h, 0.0) {
-                        rays += 1;
-                        if vis.visible(y, to) {
-                            sum += strength * n.dot(dir);
-                        }
-                    }
-                }
+                let (g, r) = self.light_irradiance(light, y, n, samples, vis, false);
+                rays += r;
                 let off = y - self.elements[ll.rcv as usize].centre;
                 for c in 0..3 {
                     let mut held = n.dot(ll.e[c]);
                     if linear {
                         held += ll.grad[c].dot(off);
                     }
-                    delta[c] += sum[c] / k_max as f64 - held.max(0.0);
+                    delta[c] += n.dot(g[c]) - held.max(0.0);
                 }
             }
             e = self.elements[e as usize].parent;
