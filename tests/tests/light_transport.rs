@@ -52,6 +52,30 @@ fn a_sealed_furnished_room_absorbs_what_its_lights_emit() {
     assert!(direct.abs() < 0.015, "the light links deliver {:+.2}%", 100.0 * direct);
 }
 
+/// The same room at 200k triangles, its floor and walls clusters of tens of
+/// thousands of faces. A chair seat's underside, 0.43 above the floor,
+/// sends nearly all its light to the floor right under it; a link to the
+/// whole floor saw that peak only if one of the floor's 16 samples fell
+/// there, and the links whose samples missed it were the ones kept (the
+/// others were refined): 1.41% of the light was lost, the bake 1.4% dark
+/// against the independent reference. Links whose planar end is sampled
+/// more sparsely than the light between the ends varies are now held to a
+/// bound instead. Measured: +0.28% (the lamps' links deliver 0.57% more
+/// than their power, so the reflected light loses 0.85%, against 1.98%).
+#[test]
+fn a_finely_tessellated_room_keeps_the_light_its_furniture_reflects() {
+    let src = SceneSource::parse("room:200000").unwrap();
+    let e = energy_of(&src, &out_dir("room200k"));
+    println!("{e:?}");
+    assert!(e.imbalance.abs() < 0.005, "imbalance {:+.3}%", 100.0 * e.imbalance);
+    let reflected = e.imbalance + (e.direct_delivered / e.direct_emitted - 1.0);
+    assert!(
+        reflected < 0.012,
+        "the reflected light loses {:+.3}%",
+        100.0 * reflected
+    );
+}
+
 /// The bundled Cornell box is open at the front: absorbed plus escaped is
 /// what the lamp emits. Measured: 66.7% absorbed, 32.6% escaped, 0.76% lost.
 #[test]

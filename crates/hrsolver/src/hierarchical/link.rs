@@ -192,6 +192,43 @@ impl<'a> Solver<'a> {
         (keep && !b.is_empty()).then_some(b)
     }
 
+    /// A lower bound on the distance from `other`'s centre to element `end`:
+    /// its bounding sphere's, and for a planar element its plane's.
+    pub(super) fn distance_below(&self, end: u32, other: u32) -> f64 {
+        let (x, o) = (&self.elements[end as usize], &self.elements[other as usize]);
+        let d = o.centre - x.centre;
+        let mut h = (d.length() - x.radius).max(0.0);
+        if !x.is_volume() && self.is_planar(end) {
+            h = h.max(x.sum_normal.normalize_or_zero().dot(d).abs());
+        }
+        h
+    }
+
+    /// True when the samples on `end` are too far apart to resolve the
+    /// light `other` sends it (or takes from it): the kernel between them
+    /// varies over about `w = h + r_other` (h the distance from `other` to
+    /// `end`, [`Solver::distance_below`]), and the n samples on `end` are
+    /// `√(A / n)` apart. Where the spacing exceeds w, the peak under a small
+    /// element close to a large one falls between the samples in most
+    /// links: the estimate is then mostly far too low and sometimes far too
+    /// high, and since the high ones are refined and the low ones kept, the
+    /// light is lost on balance. The furnished room (`room:200000`) lost 2%
+    /// of its reflected light that way, from the chair seats' undersides to
+    /// the whole floor sampled at 16 points. Only planar ends are judged
+    /// (their plane bounds the distance); volume clusters are opened by their
+    /// closeness, and curved clusters' bounding spheres put every small
+    /// element nearby at distance zero: judged by their spheres or boxes,
+    /// Sponza took 2.4× or 1.5× the links for no measured change in its
+    /// error.
+    pub(super) fn undersampled(&self, end: u32, other: u32) -> bool {
+        let x = &self.elements[end as usize];
+        if !self.is_planar(end) {
+            return false;
+        }
+        let w = self.distance_below(end, other) + self.elements[other as usize].radius;
+        x.area * x.live > self.settings.samples.max(1) as f64 * w * w
+    }
+
     /// Estimates a link. `proven`: full visibility is known (no rays).
     /// `defer`: no rays yet either, but the visibility is unknown: the link
     /// gets its unoccluded transfer and state `Unknown`, enough to decide
@@ -240,6 +277,8 @@ impl<'a> Solver<'a> {
             None
         };
         let unreliable = unreliable && by_field.is_none();
+        let point_pairs = exact.is_none() && by_boundary.is_none() && by_field.is_none();
+        let wide = u8::from(self.undersampled(rcv, src)) | (u8::from(point_pairs && self.undersampled(src, rcv)) << 1);
         let t = match (exact, by_boundary.or(by_field)) {
             (Some(polys), _) => {
                 crate::transfer::exact_transfer(&polys, &r, self.settings.samples, vis, skip_visibility)
@@ -262,6 +301,7 @@ impl<'a> Solver<'a> {
             proven,
             is_self: false,
             unreliable,
+            wide,
             grad: t.gradient,
         };
         (link, t.rays as u64)

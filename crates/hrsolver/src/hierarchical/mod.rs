@@ -595,6 +595,11 @@ struct Link {
     /// contact the 1/r² kernel peaks where few pairs fall, so the estimate,
     /// and the error computed from it, cannot be trusted.
     unreliable: bool,
+    /// Which ends were sampled too sparsely for the light between them
+    /// ([`Solver::undersampled`]): bit 0 the receiver, bit 1 the source.
+    /// Such a link's estimate may have missed the peak of the kernel, so its
+    /// error is bounded by geometry instead ([`Solver::link_error`]).
+    wide: u8,
     /// The gradient of the light it brings across the receiver, per unit
     /// source radiosity ([`Transfer::gradient`]).
     grad: DVec3,
@@ -613,6 +618,7 @@ impl Link {
             proven: false,
             is_self: true,
             unreliable: false,
+            wide: 0,
             grad: DVec3::ZERO,
         }
     }

@@ -17,6 +17,12 @@ use super::*;
 /// 11.8% at 3.5 times.
 const SHADOW_REFINEMENT: f64 = 16.0;
 
+/// How much tighter than ε an undersampled link's bound is held
+/// ([`Solver::undersampled`]): its errors do not cancel (the links whose
+/// samples missed the peak are the ones kept), so they add up over the
+/// scene like a shadow boundary's.
+const WIDE_REFINEMENT: f64 = 16.0;
+
 impl<'a> Solver<'a> {
     pub(super) fn light_error(&self, l: &LightLink) -> f64 {
         let r = &self.elements[l.rcv as usize];
@@ -268,7 +274,8 @@ impl<'a> Solver<'a> {
             // Bounded by what could pass at all: no more than S sends, no
             // more than R can take (F ≤ 1). Zero while S is dark, so dark
             // clusters stay closed until light reaches them.
-            return r.area.min(s.area) * s.radiosity.max_element() * rho * curvature_weight(r);
+            let close = r.area.min(s.area) * s.radiosity.max_element() * rho * curvature_weight(r);
+            return close.max(self.wide_error(l));
         }
         // Where rays disagreed or all hit something, the light that could get
         // through bounds the error: a shadow boundary is refined, and a link
@@ -287,7 +294,24 @@ impl<'a> Solver<'a> {
         // Sponza's error over all points went from 9.7% to 6.8% with this
         // (20% more links; the engine, the room and the Cornell box within
         // their noise).
-        r.area * r.live * m1 * s.b_max.max_element() * rho * curvature_weight(r)
+        let sampled = r.area * r.live * m1 * s.b_max.max_element() * rho * curvature_weight(r);
+        sampled.max(self.wide_error(l))
+    }
+
+    /// The error of a link with an end sampled too sparsely for the light
+    /// between them ([`Solver::undersampled`]; zero for others): bounded by
+    /// what could pass, no more than S sends and no more than R takes at the
+    /// largest form factor a point of R can have to S, held to ε /
+    /// [`WIDE_REFINEMENT`].
+    fn wide_error(&self, l: &Link) -> f64 {
+        if l.wide == 0 {
+            return 0.0;
+        }
+        let (r, s) = (&self.elements[l.rcv as usize], &self.elements[l.src as usize]);
+        let h = (self.distance_below(l.rcv, l.src) - s.radius).max(0.0);
+        let f_max = (s.area / (std::f64::consts::PI * h * h)).min(1.0);
+        let rho = r.rho.max(0.05);
+        s.area.min(r.area * r.live * f_max) * s.b_max.max_element() * rho * curvature_weight(r) * WIDE_REFINEMENT
     }
 
     /// Error of keeping a curved cluster's link to itself: the power its
@@ -387,6 +411,9 @@ impl<'a> Solver<'a> {
                     (true, false) => true,
                     (false, true) => false,
                     _ if l.unreliable => true,
+                    // The end sampled too sparsely splits first.
+                    _ if l.wide & 1 != 0 => false,
+                    _ if l.wide & 2 != 0 => true,
                     _ if folded_receiver => false,
                     _ => proj_s >= proj_r,
                 };
