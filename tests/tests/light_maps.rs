@@ -123,3 +123,48 @@ fn representation_vertex_everywhere_writes_no_light_maps_and_the_refined_mesh() 
     let triangles: usize = baked.meshes.iter().map(|m| m.indices.len() / 3).sum();
     assert!(triangles > 36, "the refined mesh: {triangles} triangles");
 }
+
+/// `auto` light-maps the surfaces whose shadow detail found light varying
+/// inside their triangles, however few triangles refinement added to them:
+/// vertex colours would show the detail's corners only.
+#[test]
+fn auto_light_maps_the_surfaces_the_shadow_detail_resolves_inside_their_triangles() {
+    let dir = out_dir("detail-choice");
+    let obj = common::root().join("fixtures/cornell-box/cornell_box.obj");
+    let scene_with = |name: &str, samples: u32| {
+        let path = dir.join(name);
+        // A threshold no refinement reaches: only the detail can choose.
+        let text = format!(
+            "[[model]]\npath = {:?}\n\n[settings]\nlightmap_threshold = 1000000000\nlightmap_shadow_samples = {samples}\n",
+            obj.display().to_string()
+        );
+        std::fs::write(&path, text).unwrap();
+        SceneSource::File(path)
+    };
+    let (_, with) = bake(&scene_with("with.toml", 8), Stage::Output, None, &dir.join("with")).unwrap();
+    let solve = with.solve.as_ref().unwrap();
+    assert!(solve.shadow_detail_points > 0, "{solve:?}");
+    let stats = with
+        .output
+        .as_ref()
+        .unwrap()
+        .light_maps
+        .clone()
+        .expect("the detailed surfaces are light-mapped");
+    assert!(
+        stats.for_detail > 0 && stats.for_detail == stats.light_mapped,
+        "{stats:?}"
+    );
+    assert!(stats.light_mapped < stats.surfaces, "{stats:?}");
+    let (_, without) = bake(
+        &scene_with("without.toml", 0),
+        Stage::Output,
+        None,
+        &dir.join("without"),
+    )
+    .unwrap();
+    assert!(
+        without.output.as_ref().unwrap().light_maps.is_none(),
+        "without the detail the threshold keeps every surface vertex-lit"
+    );
+}

@@ -893,9 +893,10 @@ fn print_report(r: &pipeline::Report) {
         if let Some(l) = &x.light_maps {
             let _ = writeln!(
                 o,
-                "  light maps: {} of {} surfaces ({} added triangles left vertex-lit, threshold {}), {} charts on {} page(s) {}, {:.1} texels/unit, utilization {:.0}% ({:.0}% with half gutters, as xatlas counts), stretch L2 {:.3}, seams {:.2}% → {:.2}% after stitching; atlas {:.2} s, maps {:.2} s",
+                "  light maps: {} of {} surfaces ({} for their shadow detail; {} added triangles left vertex-lit, threshold {}), {} charts on {} page(s) {}, {:.1} texels/unit, utilization {:.0}% ({:.0}% with half gutters, as xatlas counts), stretch L2 {:.3}, seams {:.2}% → {:.2}% after stitching; atlas {:.2} s, maps {:.2} s",
                 l.light_mapped,
                 l.surfaces,
+                l.for_detail,
                 l.added_remaining,
                 l.threshold,
                 l.charts,

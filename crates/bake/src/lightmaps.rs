@@ -48,6 +48,9 @@ pub struct LightMapStats {
     pub added_triangles: usize,
     /// Added triangles left in vertex-lit surfaces.
     pub added_remaining: usize,
+    /// Of the light-mapped surfaces, those `auto` chose for their shadow
+    /// detail's lattice (light varying inside their triangles).
+    pub for_detail: usize,
     /// The threshold for `auto`.
     pub threshold: usize,
     /// Texels per metre (before per-object overrides).
@@ -161,7 +164,26 @@ pub fn plan_with_progress(
             crate::solve::surface_material(scene, i, material).1.max_element() > 0.0
         })
         .collect();
-    let mut order: Vec<usize> = (0..n).filter(|&si| !fixed[si] && added[si] > 0 && !emits[si]).collect();
+    // A surface whose shadow detail found light varying inside its
+    // triangles (a lattice, not only corners) is light-mapped: vertex
+    // colours show the corners only, and the lattice is the detail's gain
+    // (Crytek Sponza 4.3% → 3.9% mean abs. error with it, 4.3% vertex-lit
+    // with or without the detail; docs/atlas.md).
+    let mut for_detail = 0;
+    for si in 0..n {
+        let lattice = sol.detail.get(si).is_some_and(|d| {
+            d.iter()
+                .any(|t| t.level > 1 && t.delta.iter().any(|v| v.iter().any(|&c| c != 0.0)))
+        });
+        if !fixed[si] && !emits[si] && lattice && !chosen[si] {
+            chosen[si] = true;
+            remaining -= added[si];
+            for_detail += 1;
+        }
+    }
+    let mut order: Vec<usize> = (0..n)
+        .filter(|&si| !fixed[si] && !chosen[si] && added[si] > 0 && !emits[si])
+        .collect();
     order.sort_by_key(|&si| (std::cmp::Reverse(added[si]), si));
     for si in order {
         if remaining < threshold.max(1) {
@@ -196,6 +218,7 @@ pub fn plan_with_progress(
         light_mapped,
         added_triangles: total_added,
         added_remaining: remaining,
+        for_detail,
         threshold,
         density,
         charts: a.charts,

@@ -20,7 +20,7 @@
 //! | `solver_patches` | `"bsp"`, `"regular"` or `"off"` | | bsp | refinement below the input triangles at shadow boundaries and near lights: BSP cuts across each patch's minimum-area rectangle, quadtree midpoints (for comparison), or none |
 //! | `solver_patch_snap` | float | 0 to 0.5 | 0.2 | BSP cuts move onto a boundary vertex within this fraction of the patch's long side (fewer t-vertices) |
 //! | `solver_patch_max_depth` | integer | 0 to 30 | 12 | most cuts below one input triangle (up to 2^depth patches) |
-//! | `representation` | `"auto"`, `"vertex"` or `"lightmap"` | | auto | how surfaces carry their light: vertex colours on the refined mesh, or light maps over the input triangles; auto turns the surfaces refinement added most triangles to into light maps until fewer than `lightmap_threshold` added triangles remain |
+//! | `representation` | `"auto"`, `"vertex"` or `"lightmap"` | | auto | how surfaces carry their light: vertex colours on the refined mesh, or light maps over the input triangles; auto light-maps the surfaces whose shadow detail varies inside their triangles, then those refinement added most triangles to until fewer than `lightmap_threshold` added triangles remain |
 //! | `lightmap_threshold` | integer | 0 to 1e12 | 5% of the input triangles | added triangles that may stay in vertex-lit surfaces (auto) |
 //! | `lightmap_density` | float | 1e-12 to 1e12, and at most `lightmap_max_texels` texels over the scene | from the budget | light-map texels per unit of length (per-object `lightmap_density` overrides) |
 //! | `lightmap_budget_texels` | integer | 1024 to 1073741824, and at most `lightmap_max_texels` | 1048576 | texels spread evenly over the light-mapped area when no density is set |
