@@ -26,7 +26,7 @@
 //! | `lightmap_budget_texels` | integer | 1024 to 1073741824, and at most `lightmap_max_texels` | 1048576 | texels spread evenly over the light-mapped area when no density is set |
 //! | `lightmap_max_texels` | integer | 1024 to 1073741824 | 67108864 | the most texels light maps may take; a density that would need more is an error saying how many |
 //! | `lightmap_gutter` | integer | 0 to 64 | 4 | empty texels between charts |
-//! | `lightmap_crease_deg` | float | 0 to 180 | 89 | where the mesh splits its vertices, charts join faces whose normals differ by less than this; at sharper creases the light map keeps the jump in radiosity (see `docs/atlas.md`) |
+//! | `lightmap_crease_deg` | float | 0 to 180 | 30 | where the mesh splits its vertices, charts join faces whose normals differ by less than this; at sharper creases the light map keeps the jump in radiosity (see `docs/atlas.md`) |
 //! | `lightmap_shadow_samples` | integer | 0 to 1024 | 32 | rays for the shadow detail of each point (shared among its links by their light; the sky takes this many directions): on surfaces refined below their input triangles, on triangles where a direct link was partly visible or where neighbours' direct links saw otherwise, the direct light is evaluated again at the corners and, for light maps, on a lattice about eight texels of the default budget apart instead of taken from the element (`docs/vector-radiosity.md`, shadow detail); 0 turns it off; changing it re-solves |
 //! | `lightmap_max_page` | integer | 64 to 16384 | 2048 | largest light-map page side; more pages beyond it |
 //! | `ray_chunk_triangles` | integer | 64 to 4294967296 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
@@ -157,7 +157,7 @@ impl Default for BakeSettings {
             lightmap_budget_texels: 1 << 20,
             lightmap_gutter: 4,
             lightmap_max_page: 2048,
-            lightmap_crease_deg: 89.0,
+            lightmap_crease_deg: 30.0,
             lightmap_max_texels: 1 << 26,
             lightmap_shadow_samples: 32,
         }
