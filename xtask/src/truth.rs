@@ -21,7 +21,10 @@
 //! `bias` (mean signed), and the median and 90th percentile of per-point
 //! relative errors `|b − r| / max(r, 0.1 mean r)`; `noise` is the mean
 //! absolute error a perfect bake would show against this reference's own
-//! noise (√(2/π) × its standard error, averaged).
+//! noise (√(2/π) × its standard error, averaged); `± pts` is the standard
+//! error of `mae` from the choice of points (the spread of the points'
+//! absolute errors over √points): two bakes whose figures differ by less
+//! are not told apart by this many points.
 
 use std::path::Path;
 
@@ -84,6 +87,10 @@ pub struct Measures {
     pub mean_reference: [f64; 4],
     /// Mean absolute error over the mean reference.
     pub mae: [f64; 4],
+    /// The standard error of `mae` from the choice of points: the spread
+    /// of the points' absolute errors over √points (the errors are heavy-
+    /// tailed, so at 2,000 points it can be a tenth of `mae`).
+    pub mae_se: [f64; 4],
     /// Root mean square error over the mean reference.
     pub rmse: [f64; 4],
     /// Mean signed error over the mean reference.
@@ -306,6 +313,11 @@ fn measures(pairs: &[(DVec3, DVec3, DVec3)]) -> Measures {
         let diffs: Vec<f64> = pairs.iter().map(|p| pick(p.0) - pick(p.1)).collect();
         m.mean_reference[c] = mean_ref;
         m.mae[c] = diffs.iter().map(|d| d.abs()).sum::<f64>() / n as f64 / norm;
+        if n > 1 {
+            let mean_abs = m.mae[c] * norm;
+            let var = diffs.iter().map(|d| (d.abs() - mean_abs).powi(2)).sum::<f64>() / (n - 1) as f64;
+            m.mae_se[c] = (var / n as f64).sqrt() / norm;
+        }
         m.rmse[c] = (diffs.iter().map(|d| d * d).sum::<f64>() / n as f64).sqrt() / norm;
         m.bias[c] = diffs.iter().sum::<f64>() / n as f64 / norm;
         m.noise[c] = pairs.iter().map(|p| se(p.2)).sum::<f64>() / n as f64 * (2.0 / std::f64::consts::PI).sqrt() / norm;
@@ -455,8 +467,8 @@ pub fn summary(r: &TruthReport) -> String {
     );
     let _ = writeln!(
         o,
-        "{:14} {:>6} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7}",
-        "luminance Y", "points", "mae", "rmse", "bias", "median", "p90", "noise"
+        "{:14} {:>6} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7}",
+        "luminance Y", "points", "mae", "± pts", "rmse", "bias", "median", "p90", "noise"
     );
     for (name, m) in [
         ("all", &r.all),
@@ -469,9 +481,10 @@ pub fn summary(r: &TruthReport) -> String {
         }
         let _ = writeln!(
             o,
-            "{name:14} {:>6} {} {} {} {} {} {}",
+            "{name:14} {:>6} {} {} {} {} {} {} {}",
             m.points,
             pct(m.mae[3]),
+            pct(m.mae_se[3]),
             pct(m.rmse[3]),
             pct(m.bias[3]),
             pct(m.median[3]),
@@ -501,10 +514,33 @@ pub fn summary(r: &TruthReport) -> String {
     }
     let _ = write!(
         o,
-        "summary: mae {} bias {} (Y) against the independent reference, its noise {}",
+        "summary: mae {} (± {} from the choice of points) bias {} (Y) against the independent reference, its noise {}",
         pct(r.all.mae[3]).trim(),
+        pct(r.all.mae_se[3]).trim(),
         pct(r.all.bias[3]).trim(),
         pct(r.all.noise[3]).trim()
     );
     o
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_mean_abs_errors_standard_error_is_the_points_spread_over_their_root() {
+        let r = DVec3::splat(1.0);
+        let se = DVec3::ZERO;
+        // Absolute errors 0 and 0.2 alternating: mean 0.1, sample standard
+        // deviation 0.1·√(n/(n−1)), standard error that over √n.
+        let n = 400;
+        let pairs: Vec<(DVec3, DVec3, DVec3)> = (0..n).map(|i| (if i % 2 == 0 { r } else { r * 1.2 }, r, se)).collect();
+        let m = measures(&pairs);
+        let want = 0.1 * (n as f64 / (n - 1) as f64).sqrt() / (n as f64).sqrt();
+        assert!((m.mae[3] - 0.1).abs() < 1e-12, "{}", m.mae[3]);
+        assert!((m.mae_se[3] - want).abs() < 1e-12, "{} against {want}", m.mae_se[3]);
+        // Equal errors everywhere: the points cannot move the mean.
+        let same: Vec<(DVec3, DVec3, DVec3)> = (0..n).map(|_| (r * 1.1, r, se)).collect();
+        assert!(measures(&same).mae_se[3] < 1e-12);
+    }
 }
