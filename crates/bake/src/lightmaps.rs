@@ -167,8 +167,8 @@ pub fn plan_with_progress(
     // A surface whose shadow detail found light varying inside its
     // triangles (a lattice, not only corners) is light-mapped: vertex
     // colours show the corners only, and the lattice is the detail's gain
-    // (Crytek Sponza 4.3% → 3.9% mean abs. error with it, 4.3% vertex-lit
-    // with or without the detail; docs/atlas.md).
+    // (Crytek Sponza 5.1% → 4.6% mean abs. error at 20,000 points; vertex-
+    // lit, the detail had bought nothing there; docs/atlas.md).
     let mut for_detail = 0;
     for si in 0..n {
         let lattice = sol.detail.get(si).is_some_and(|d| {
