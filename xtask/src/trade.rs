@@ -547,9 +547,9 @@ fn map_sweep(baked: &mut pipeline::Baked) -> Result<Vec<MapPoint>> {
         let (rms, mean_abs) = lightbake::lightmap::fidelity(&pages, &tris);
         let p = MapPoint {
             density: base * f,
-            texels: plan.stats.texels,
+            texels: plan.stats.atlas.texels,
             pages: pages.len(),
-            charts: plan.stats.charts,
+            charts: plan.stats.atlas.charts,
             seconds,
             gpu_bytes: pages.iter().map(|m| m.width as u64 * m.height as u64 * 8).sum::<u64>() * 4 / 3,
             relative_rms: rms,

@@ -480,12 +480,14 @@ pub struct Atlas {
 
 /// Summary numbers of an atlas.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct AtlasStats {
     /// Charts.
     pub charts: usize,
     /// Charts of a single triangle.
     pub single_triangle_charts: usize,
-    /// Pages.
+    /// Pages (`page_count` when serialized, beside a caller's page sizes).
+    #[cfg_attr(feature = "serde", serde(rename = "page_count"))]
     pub pages: usize,
     /// Texels of all pages.
     pub texels: u64,

@@ -55,28 +55,12 @@ pub struct LightMapStats {
     pub threshold: usize,
     /// Texels per metre (before per-object overrides).
     pub density: f64,
-    /// Charts.
-    pub charts: usize,
-    /// Charts of one triangle.
-    pub single_triangle_charts: usize,
     /// Page sizes.
     pub pages: Vec<(u32, u32)>,
-    /// Texels in all pages.
-    pub texels: u64,
-    /// Share of texels a chart touches.
-    pub utilization: f64,
-    /// The same with each chart grown by half the gutter (the texels the
-    /// packer reserved for it; xatlas's way of counting utilization).
-    pub padded_utilization: f64,
-    /// Area-weighted L2 stretch.
-    pub stretch_l2: f64,
-    /// Largest L∞ stretch.
-    pub stretch_inf: f64,
-    /// Area-weighted angle distortion.
-    pub angle: f64,
-    /// Sliver triangles under 1e-4 texel² of UV area, left out of the
-    /// exact checks (f32 UVs may collapse or flip them).
-    pub rounded_flat: usize,
+    /// The atlas's own numbers (charts, texels, utilization, stretch),
+    /// at the top level of `report.json`'s entry.
+    #[serde(flatten)]
+    pub atlas: atlas::AtlasStats,
     /// Segmentation and packing time, seconds.
     pub atlas_seconds: f64,
     /// Seam error (mean, max; relative) before stitching.
@@ -221,16 +205,8 @@ pub fn plan_with_progress(
         for_detail,
         threshold,
         density,
-        charts: a.charts,
-        single_triangle_charts: a.single_triangle_charts,
         pages: atlas.pages.iter().map(|p| (p.width, p.height)).collect(),
-        texels: a.texels,
-        utilization: a.utilization,
-        padded_utilization: a.padded_utilization,
-        stretch_l2: a.stretch_l2,
-        stretch_inf: a.stretch_inf,
-        angle: a.angle,
-        rounded_flat: a.rounded_flat,
+        atlas: a,
         atlas_seconds: t.elapsed().as_secs_f64(),
         ..Default::default()
     };
