@@ -217,7 +217,8 @@ impl<'a> Solver<'a> {
 
     /// A light's irradiance vectors (per channel) at point `y` (normal `n`),
     /// with rays from `y` unless `open`; the sky with `samples` directions
-    /// (only it varies between samples). Returns them and the rays cast.
+    /// (only it varies between samples), and [`SKY_MIXED_FACTOR`] times as
+    /// many where those disagree. Returns them and the rays cast.
     pub(super) fn light_irradiance(
         &self,
         light: &LightInput,
@@ -234,18 +235,31 @@ impl<'a> Solver<'a> {
         };
         let mut sum = [DVec3::ZERO; 3];
         let mut rays = 0u64;
-        for k in 0..k_max {
+        let (mut seen, mut blocked) = (0usize, 0usize);
+        let mut k_end = k_max;
+        let mut k = 0;
+        while k < k_end {
             let h = crate::sampling::halton4(k as u64);
             if let Some((strength, dir, to)) = self.light_sample(light, y, n, true, h, 0.0) {
                 rays += u64::from(!open);
                 if open || vis.visible(y, to) {
+                    seen += 1;
                     for c in 0..3 {
                         sum[c] += dir * strength[c];
                     }
+                } else {
+                    blocked += 1;
                 }
             }
+            k += 1;
+            // The first directions saw the sky in part: the rest of the
+            // sequence continues them (the estimate stays one over its
+            // first `k_end` directions).
+            if k == k_max && seen > 0 && blocked > 0 {
+                k_end = k_max * SKY_MIXED_FACTOR;
+            }
         }
-        (sum.map(|v| v / k_max as f64), rays)
+        (sum.map(|v| v / k_end as f64), rays)
     }
 
     /// Most faces a near source may have for [`Solver::gather_chain`]'s
@@ -676,6 +690,17 @@ impl FaceRadiosity {
         self.face_pos[solver.surfaces[surface as usize].mesh as usize][f as usize]
     }
 }
+
+/// How many times its directions a point takes of the sky where the first
+/// ones disagree ([`Solver::light_irradiance`]): a partly hidden sky is
+/// the direct light's only sampled part, and its error is what a viewer
+/// sees on the shadow detail's lattice. On the 2CylinderEngine's direct
+/// light alone (its reflectances × 0.05, 4,000 points at 4,096 paths
+/// against the independent reference) the mean abs. error went from 5.5%
+/// at 32 directions to 4.4% (×4) and 4.1% (×8), the detail's time from
+/// 2.0 s to 6.6 s and 12.6 s; 256 directions everywhere gave 4.1% in
+/// 13.9 s.
+pub(super) const SKY_MIXED_FACTOR: usize = 4;
 
 /// Levels of local source treatment in the final gather (see
 /// `Solver::gather_chain`).
