@@ -295,7 +295,7 @@ impl<'a> Solver<'a> {
         // (20% more links; the engine, the room and the Cornell box within
         // their noise).
         let sampled = r.area * r.live * m1 * s.b_max.max_element() * rho * curvature_weight(r);
-        sampled.max(self.wide_error(l))
+        sampled.max(self.wide_error(l)).max(self.blind_error(l))
     }
 
     /// The error of a link with an end sampled too sparsely for the light
@@ -312,6 +312,37 @@ impl<'a> Solver<'a> {
         let f_max = (s.area / (std::f64::consts::PI * h * h)).min(1.0);
         let rho = r.rho.max(0.05);
         s.area.min(r.area * r.live * f_max) * s.b_max.max_element() * rho * curvature_weight(r) * WIDE_REFINEMENT
+    }
+
+    /// The error of a link none of whose sample pairs could exchange light
+    /// (each had a face turned away from the other) while an end is not
+    /// planar: zero by its samples, yet a curved cluster's faces that face
+    /// the other end may be a small part of its area that no sample landed
+    /// on, and such a link, kept, carries nothing for good. Bounded by
+    /// geometry instead: no more than the source sends, no more than the
+    /// receiver takes at the largest form factor the gap between their
+    /// bounding spheres allows. Under the sky the 2CylinderEngine's links
+    /// of this kind got nothing where rays from their sources found 3.3% of
+    /// the light the sampled leaves send (docs/vector-radiosity.md, *Energy
+    /// audit*); bounded, the engine measured 10.5% / −3.0% → 10.3% / −2.6%
+    /// against the independent reference with 9% more links, Sponza and
+    /// the furnished room the same (+1% links), the Cornell box within
+    /// 1.3e-7 of its mean. (Weighted by the receiver's curvature as other links
+    /// are: 10.5% / −1.8% before the sky change, at 2.3 times the links and
+    /// the solve time.)
+    fn blind_error(&self, l: &Link) -> f64 {
+        if l.potential > 0.0 || self.is_planar(l.src) && self.is_planar(l.rcv) {
+            return 0.0;
+        }
+        let (r, s) = (&self.elements[l.rcv as usize], &self.elements[l.src as usize]);
+        let h = ((r.centre - s.centre).length() - r.radius - s.radius).max(0.0);
+        let f_max = if h > 0.0 {
+            (s.area / (std::f64::consts::PI * h * h)).min(1.0)
+        } else {
+            1.0
+        };
+        let rho = r.rho.max(0.05);
+        s.area.min(r.area * r.live * f_max) * s.b_max.max_element() * rho
     }
 
     /// Error of keeping a curved cluster's link to itself: the power its
