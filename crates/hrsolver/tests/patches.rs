@@ -404,6 +404,24 @@ fn detail_points(solver: &Solver, p: &[Vec3], t: &[[u32; 3]]) -> (Vec<hrsolver::
     (points, fields)
 }
 
+/// The relative mean abs. error against `exact` at the points of the
+/// triangles' own fields and of the fields with the detail's changes.
+fn detail_errors(
+    points: &[hrsolver::hierarchical::GatherPoint],
+    fields: &[f64],
+    delta: &[DVec3],
+    exact: impl Fn(DVec3) -> f64,
+) -> (f64, f64) {
+    let (mut before, mut after, mut sum) = (0.0, 0.0, 0.0);
+    for ((pt, f), d) in points.iter().zip(fields).zip(delta) {
+        let e = exact(pt.position);
+        before += (f - e).abs();
+        after += (f + d.x - e).abs();
+        sum += e;
+    }
+    (before / sum, after / sum)
+}
+
 /// Shadow detail: at points of the output triangles (inside, on corners
 /// and edges), each triangle's own corner field plus
 /// [`Solver::shadow_detail`] is the exact radiosity
@@ -422,14 +440,7 @@ fn shadow_detail_puts_the_exact_shadow_inside_the_elements() {
     let solver = solved_floor(&p, &t, &fc, settings, &vis, LIGHT);
     let (points, fields) = detail_points(&solver, &p, &t);
     let (delta, _) = solver.shadow_detail(&points, &[], 1, &vis);
-    let (mut before, mut after, mut sum) = (0.0, 0.0, 0.0);
-    for ((pt, f), d) in points.iter().zip(&fields).zip(&delta) {
-        let e = exact(pt.position);
-        before += (f - e).abs();
-        after += (f + d.x - e).abs();
-        sum += e;
-    }
-    let (before, after) = (before / sum, after / sum);
+    let (before, after) = detail_errors(&points, &fields, &delta, exact);
     eprintln!("field alone {before:.4}, with the detail {after:.4} (relative mean abs. error)");
     assert!(before > 0.02, "the field alone blurs the edge: {before}");
     assert!(after < 1e-3, "{after} against {before}");
@@ -493,14 +504,7 @@ fn a_partly_hidden_sky_takes_more_directions() {
         RHO * std::f64::consts::PI * (1.0 - 0.5 * (1.0 - d / (d * d + WALL * WALL).sqrt()))
     };
     let (delta, rays) = solver.shadow_detail(&points, &[], 32, &vis);
-    let (mut before, mut after, mut sum) = (0.0, 0.0, 0.0);
-    for ((pt, f), d) in points.iter().zip(&fields).zip(&delta) {
-        let e = exact(pt.position);
-        before += (f - e).abs();
-        after += (f + d.x - e).abs();
-        sum += e;
-    }
-    let (before, after) = (before / sum, after / sum);
+    let (before, after) = detail_errors(&points, &fields, &delta, exact);
     eprintln!(
         "field alone {before:.4}, with the detail {after:.4} (relative mean abs. error), {:.0} rays a point",
         rays as f64 / points.len() as f64
