@@ -85,14 +85,22 @@ impl Visibility for Open {
     }
 }
 
-/// The floor (ρ = `RHO`) under a unit point light at `light`, solved.
+/// A unit point light at `position`.
+fn point_light(position: DVec3) -> LightInput {
+    LightInput::Point {
+        position,
+        intensity: DVec3::ONE,
+    }
+}
+
+/// The floor (ρ = `RHO`) under `light`, solved.
 fn solved_floor<'a>(
     p: &'a [Vec3],
     t: &'a [[u32; 3]],
     fc: &'a FaceClusters,
     settings: SolverSettings,
     vis: &impl Visibility,
-    light: DVec3,
+    light: LightInput,
 ) -> Solver<'a> {
     let mesh = MeshInput {
         positions: p,
@@ -105,10 +113,6 @@ fn solved_floor<'a>(
         world_from_object: DMat4::IDENTITY,
         reflectance: DVec3::splat(RHO),
         emission: DVec3::ZERO,
-    };
-    let light = LightInput::Point {
-        position: light,
-        intensity: DVec3::ONE,
     };
     let mut solver = Solver::new(vec![mesh], vec![surf], vec![light], 1.0, settings, vis);
     solver.solve(vis, |_| true);
@@ -131,7 +135,7 @@ fn bake_seen(
         max_bytes,
         ..Default::default()
     };
-    let solver = solved_floor(p, t, &fc, settings, vis, light);
+    let solver = solved_floor(p, t, &fc, settings, vis, point_light(light));
     Bake {
         patches: solver.stats.patches,
         budget_hit: solver.stats.budget_hit,
@@ -437,7 +441,7 @@ fn shadow_detail_puts_the_exact_shadow_inside_the_elements() {
         ..Default::default()
     };
     let vis = HalfBlocker;
-    let solver = solved_floor(&p, &t, &fc, settings, &vis, LIGHT);
+    let solver = solved_floor(&p, &t, &fc, settings, &vis, point_light(LIGHT));
     let (points, fields) = detail_points(&solver, &p, &t);
     let (delta, _) = solver.shadow_detail(&points, &[], 1, &vis);
     let (before, after) = detail_errors(&points, &fields, &delta, exact);
@@ -474,18 +478,6 @@ impl Visibility for Wall {
 fn a_partly_hidden_sky_takes_more_directions() {
     let (p, t) = sliver_floor(8);
     let fc = FaceClusters::build(&p, &t, None, &ClusterParams::default()).unwrap();
-    let mesh = MeshInput {
-        positions: &p,
-        triangles: &t,
-        clusters: &fc,
-    };
-    let surf = SurfaceInput {
-        mesh: 0,
-        surface: 0,
-        world_from_object: DMat4::IDENTITY,
-        reflectance: DVec3::splat(RHO),
-        emission: DVec3::ZERO,
-    };
     let sky = LightInput::Sky {
         zenith: DVec3::ONE,
         horizon: DVec3::ONE,
@@ -496,8 +488,7 @@ fn a_partly_hidden_sky_takes_more_directions() {
         ..Default::default()
     };
     let vis = Wall;
-    let mut solver = Solver::new(vec![mesh], vec![surf], vec![sky], 1.0, settings, &vis);
-    solver.solve(&vis, |_| true);
+    let solver = solved_floor(&p, &t, &fc, settings, &vis, sky);
     let (points, fields) = detail_points(&solver, &p, &t);
     let exact = |x: DVec3| {
         let d = x.x.max(1e-9);
