@@ -307,11 +307,20 @@ impl<'a> Solver<'a> {
         if l.wide == 0 {
             return 0.0;
         }
-        let (r, s) = (&self.elements[l.rcv as usize], &self.elements[l.src as usize]);
+        let s = &self.elements[l.src as usize];
         let h = (self.distance_below(l.rcv, l.src) - s.radius).max(0.0);
+        self.reach_bound(l, h) * curvature_weight(&self.elements[l.rcv as usize]) * WIDE_REFINEMENT
+    }
+
+    /// What link `l` could carry at most with its ends `h` apart: no more
+    /// than its source sends, no more than its receiver takes at the
+    /// largest form factor a point of it can have to the source, `A_S / (π h²)`
+    /// (at most 1), times the receiver's reflectance (at least 0.05).
+    fn reach_bound(&self, l: &Link, h: f64) -> f64 {
+        let (r, s) = (&self.elements[l.rcv as usize], &self.elements[l.src as usize]);
         let f_max = (s.area / (std::f64::consts::PI * h * h)).min(1.0);
         let rho = r.rho.max(0.05);
-        s.area.min(r.area * r.live * f_max) * s.b_max.max_element() * rho * curvature_weight(r) * WIDE_REFINEMENT
+        s.area.min(r.area * r.live * f_max) * s.b_max.max_element() * rho
     }
 
     /// The error of a link none of whose sample pairs could exchange light
@@ -327,22 +336,15 @@ impl<'a> Solver<'a> {
     /// audit*); bounded, the engine measured 10.5% / −3.0% → 10.3% / −2.6%
     /// against the independent reference with 9% more links, Sponza and
     /// the furnished room the same (+1% links), the Cornell box within
-    /// 1.3e-7 of its mean. (Weighted by the receiver's curvature as other links
-    /// are: 10.5% / −1.8% before the sky change, at 2.3 times the links and
+    /// 1.3e-7 of its mean. (Weighted by the receiver's curvature as other
+    /// links are: 10.5% / −1.8% before the sky change, at 2.3 times the links and
     /// the solve time.)
     fn blind_error(&self, l: &Link) -> f64 {
         if l.potential > 0.0 || self.is_planar(l.src) && self.is_planar(l.rcv) {
             return 0.0;
         }
         let (r, s) = (&self.elements[l.rcv as usize], &self.elements[l.src as usize]);
-        let h = ((r.centre - s.centre).length() - r.radius - s.radius).max(0.0);
-        let f_max = if h > 0.0 {
-            (s.area / (std::f64::consts::PI * h * h)).min(1.0)
-        } else {
-            1.0
-        };
-        let rho = r.rho.max(0.05);
-        s.area.min(r.area * r.live * f_max) * s.b_max.max_element() * rho
+        self.reach_bound(l, ((r.centre - s.centre).length() - r.radius - s.radius).max(0.0))
     }
 
     /// Error of keeping a curved cluster's link to itself: the power its
