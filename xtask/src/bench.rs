@@ -104,6 +104,8 @@ pub struct BenchOptions {
     pub xatlas: Option<std::path::PathBuf>,
     /// `bench rays`: where rays start.
     pub origins: Origins,
+    /// `bench rays`: Embree's side (xtask/scripts/embree_rays.c), to run beside.
+    pub embree: Option<std::path::PathBuf>,
 }
 
 /// Runs a benchmark and prints a Markdown table.
@@ -116,7 +118,7 @@ pub fn run(which: Which, scenes: &[String], opts: &BenchOptions) -> Result<Vec<R
     };
     match which {
         Which::Preprocess => preprocess(&scenes, chunk),
-        Which::Rays => rays(&scenes, chunk, opts.origins),
+        Which::Rays => rays(&scenes, chunk, opts.origins, opts.embree.as_deref()),
         Which::Solve => solve(&scenes),
         Which::Render => render(&scenes),
         Which::Rebake => rebake(&scenes),
@@ -313,7 +315,12 @@ impl Rng {
     }
 }
 
-fn rays(scenes: &[String], chunk: Option<usize>, origins: Origins) -> Result<Vec<Row>> {
+fn rays(
+    scenes: &[String],
+    chunk: Option<usize>,
+    origins: Origins,
+    embree: Option<&std::path::Path>,
+) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
     outln!("| scene | triangles | chunks | query | threads | Mrays/s | hit rate | tests/ray |");
     outln!("|---|---|---|---|---|---|---|---|");
@@ -380,8 +387,72 @@ fn rays(scenes: &[String], chunk: Option<usize>, origins: Origins) -> Result<Vec
                 values: serde_json::json!({"threads": threads, "origins": format!("{origins:?}").to_lowercase(), "closest_mrays": closest, "any_mrays": any, "tests_per_ray": per_ray}),
             });
         }
+        if let Some(exe) = embree {
+            let e = run_embree(exe, &rs.world_triangles(), &rays)?;
+            let f = |k: &str| e[k].as_f64().unwrap_or(0.0);
+            let tri = rs.triangle_count();
+            outln!(
+                "| {s} | {tri} | Embree | closest-hit | 1 | {:.2} | {:.3} | |",
+                f("closest_mrays"),
+                f("hits") / n as f64
+            );
+            outln!(
+                "| {s} | {tri} | Embree | any-hit | 1 | {:.2} | {:.3} | |",
+                f("any_mrays"),
+                f("occluded") / n as f64
+            );
+            outln!(
+                "\nEmbree build (robust, default quality, all threads): {:.3} s",
+                f("build_s")
+            );
+            rows.push(Row {
+                scene: s.clone(),
+                values: serde_json::json!({"embree": e}),
+            });
+        }
     }
     Ok(rows)
+}
+
+/// Runs Embree's side of `bench rays` (xtask/scripts/embree_rays.c) on the
+/// same triangles and rays; returns its JSON line.
+fn run_embree(exe: &std::path::Path, tris: &[[Vec3; 3]], rays: &[Ray]) -> Result<serde_json::Value> {
+    let dir = std::env::temp_dir().join(format!("xtask-embree-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let write = |name: &str, count: usize, floats: &mut dyn Iterator<Item = f32>| -> Result<std::path::PathBuf> {
+        let mut bytes = (count as u32).to_le_bytes().to_vec();
+        for f in floats {
+            bytes.extend_from_slice(&f.to_le_bytes());
+        }
+        let p = dir.join(name);
+        std::fs::write(&p, bytes)?;
+        Ok(p)
+    };
+    let tp = write(
+        "tris.bin",
+        tris.len(),
+        &mut tris.iter().flatten().flat_map(|v| v.to_array()),
+    )?;
+    let rp = write(
+        "rays.bin",
+        rays.len(),
+        &mut rays
+            .iter()
+            .flat_map(|r| [r.origin.to_array(), r.direction.to_array()].concat()),
+    )?;
+    let out = std::process::Command::new(exe)
+        .arg(&tp)
+        .arg(&rp)
+        .output()
+        .with_context(|| format!("running {}", exe.display()))?;
+    let _ = std::fs::remove_dir_all(&dir);
+    anyhow::ensure!(
+        out.status.success(),
+        "{} failed: {}",
+        exe.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).with_context(|| format!("reading {}'s output", exe.display()))
 }
 
 /// Moves the first camera a tenth of the way to its target (adds one

@@ -277,6 +277,10 @@ enum Command {
         /// bounding box, Embree's protocol).
         #[arg(long, value_enum, default_value = "middle")]
         origins: bench::Origins,
+        /// `bench rays`: Embree's side, built from
+        /// xtask/scripts/embree_rays.c, run on the same triangles and rays.
+        #[arg(long)]
+        embree: Option<PathBuf>,
     },
 }
 
@@ -613,8 +617,14 @@ fn run() -> Result<()> {
             chunk,
             xatlas,
             origins,
+            embree,
         } => {
-            let opts = bench::BenchOptions { chunk, xatlas, origins };
+            let opts = bench::BenchOptions {
+                chunk,
+                xatlas,
+                origins,
+                embree,
+            };
             let results = bench::run(what, &scenes, &opts).context("benchmark failed")?;
             if let Some(p) = json {
                 pipeline::write_atomic(&p, &serde_json::to_vec_pretty(&results)?)?;

@@ -4,9 +4,10 @@
 //!   volume clusters over surface boxes (Müller et al.'s top-down build with
 //!   the cost of thesis eq. 4.22). The pipeline builds one over all surfaces
 //!   and a separate one over the light-emitting surfaces and lights.
-//! - [`RayScene`]: every triangle in world space (instances flattened) in an
-//!   obvhs CWBVH, with a watertight ray/triangle test, closest-hit and
-//!   any-hit queries, and rayon batch versions.
+//! - [`RayScene`]: every triangle in world space (instances flattened) in a
+//!   four-wide BVH (built from obvhs's binary BVHs) with SIMD box and
+//!   four-triangle watertight tests, closest-hit and any-hit queries, and
+//!   rayon batch versions.
 //!
 //! The crate takes plain boxes and slices; it knows nothing of scenes,
 //! files or the solver.
@@ -35,6 +36,7 @@
 #![deny(missing_docs)]
 
 mod aabb;
+mod bvh4;
 mod hierarchy;
 mod rays;
 

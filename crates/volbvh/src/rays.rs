@@ -1,35 +1,45 @@
-//! Ray casting over every scene triangle: an obvhs CWBVH with a watertight
-//! ray/triangle test (Woop, Benthin and Wald 2013) in place of obvhs's
-//! Möller–Trumbore, which lets rays slip through shared edges.
+//! Ray casting over every scene triangle. obvhs builds binary BVHs (PLOC
+//! with reinsertion, its `medium_build`); they are collapsed into this
+//! crate's four-wide tree ([`crate::bvh4`]) whose leaves hold up to four
+//! triangles as one structure-of-arrays pack, tested at once by a
+//! watertight ray/triangle test (Woop, Benthin and Wald 2013). Closest-hit
+//! and occlusion queries walk the tree nearest child first; occlusion stops
+//! at its first hit. On Crytek Sponza this traces 1.6× (closest hit) and
+//! 1.6× (occlusion) the rays per second of obvhs's own CWBVH traversal,
+//! which it replaced (docs/benchmarks.md, *Ray casting*).
 //!
-//! Two obvhs problems are handled here (see `../shared/STACK-NOTES.md`):
+//! What the tree guards against (see `../shared/STACK-NOTES.md`):
 //! - Leaks: the watertight test never misses a ray through a shared edge or
 //!   vertex of a closed mesh; a ray that hits an edge exactly hits both
-//!   triangles, never neither.
+//!   triangles, never neither. Boxes are padded outwards and the slab test
+//!   is conservative, so no box the ray touches is culled.
 //! - Morton collapse: a triangle centre on the scene's maximum bounding
-//!   face wraps to Morton code 0 and ruins the tree for closed axis-aligned
-//!   rooms. Every primitive box is padded outwards (which the slab tests
-//!   need anyway), so no box centre lies on the bounding box's faces.
+//!   face wraps to Morton code 0 in obvhs's PLOC and ruins the tree for
+//!   closed axis-aligned rooms. The padding keeps every box centre off the
+//!   bounding box's faces.
+//! - obvhs's own traversal lost hits closer than 1e-4 to the origin and
+//!   rays along −0.0 directions; this traversal has neither problem (the
+//!   tests keep both cases).
+//!
+//! Ties: of hits at the same distance, the lowest global triangle index
+//! wins, so the answer is a function of the scene, not of the tree.
 //!
 //! Memory: obvhs's builder needs about 240 bytes per primitive while it
 //! runs. The triangles are therefore split into spatially coherent chunks
 //! of at most [`CHUNK_TRIANGLES`] (recursive median splits on the longest
-//! axis), each with its own CWBVH, under a small top-level CWBVH over the
-//! chunk boxes. The build's transient memory is bounded by one chunk.
+//! axis), each with its own binary BVH, joined under the median splits'
+//! own tree. The build's transient memory is bounded by one chunk.
 //!
 //! Slivers: large triangle boxes are split spatially before the build
-//! (obvhs's `split_aabbs_preset`), so leaves may name a triangle more than
-//! once; the traversal maps leaf ids through each chunk's
-//! `primitive_indices`. This halves the triangle tests per ray on
+//! (obvhs's `split_aabbs_preset`), so one triangle may sit in several
+//! leaves (once per leaf). This halves the triangle tests per ray on
 //! sliver-heavy CAD meshes.
 
-use std::time::Duration;
-
-use glam::{Mat4, Vec3, Vec3A};
-use obvhs::cwbvh::CwBvh;
-use obvhs::ray::{Ray as ObRay, RayHit};
-use obvhs::BvhBuildParams;
+use glam::{Mat4, Vec3, Vec3A, Vec4};
+use obvhs::bvh2::node::Bvh2Node;
 use rayon::prelude::*;
+
+use crate::bvh4::{self, Bvh4, RayBoxes};
 
 /// A ray with a parametric interval `[t_min, t_max]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -104,17 +114,33 @@ pub const CHUNK_TRIANGLES: usize = 1 << 18;
 
 /// Every triangle of the scene in world space, ready for ray queries.
 pub struct RayScene {
-    /// Top level: one primitive per chunk.
-    top: CwBvh,
-    /// Bottom levels, with the offset of their triangles in `tris`.
-    chunks: Vec<(CwBvh, u32)>,
-    /// Triangles, world space, chunk after chunk, each chunk in BVH order.
-    tris: Vec<[Vec3; 3]>,
-    /// Original global triangle index for each entry of `tris`.
+    /// The four-wide tree over every chunk.
+    tree: Bvh4,
+    /// The leaves' triangles, world space, four to a pack in leaf order
+    /// (a triangle that spatial splits put in several leaves is stored once
+    /// per leaf); a leaf's references are lanes of consecutive packs.
+    packs: Vec<Pack>,
+    /// The original global triangle index of each pack lane (`u32::MAX`
+    /// for an unused lane).
     global: Vec<u32>,
     /// First global triangle index of each instance (prefix sums).
     instance_start: Vec<u32>,
+    /// Bottom-level chunks built.
+    chunks: usize,
 }
+
+/// Most triangles a leaf holds: the binary tree's leaves are merged up to
+/// this many where the surface-area cost says so (obvhs's leaf collapser).
+/// Most triangles a leaf holds (one pack): the binary tree's leaves are
+/// merged up to this many where the surface-area cost says so (obvhs's
+/// leaf collapser).
+const LEAF_TRIANGLES: u32 = 4;
+/// A node visit's cost in triangle tests, for the leaf collapser. Measured
+/// on Sponza and the Cornell boxes (triangle tests per closest-hit ray): 3,
+/// obvhs's default, merged the bundled box's 36 triangles into leaves that
+/// cost 8.8 tests per ray (2.2 at 2), for no gain on Sponza; 1 and below
+/// cost Sponza 2–5% of its closest-hit rate.
+const LEAF_NODE_COST: f32 = 2.0;
 
 impl RayScene {
     /// Flattens `instances` (mesh index and world-from-object transform) of
@@ -144,7 +170,7 @@ impl RayScene {
 
     /// The box around every triangle (empty for an empty scene).
     pub fn bounds(&self) -> crate::Aabb {
-        crate::Aabb::from_points(self.tris.iter().flatten().copied())
+        crate::Aabb::from_points(self.lanes().flat_map(|(_, t)| t))
     }
 
     /// Builds over world-space triangles directly (one implicit instance).
@@ -159,29 +185,23 @@ impl RayScene {
         Self::from_world_triangles(triangles, vec![0, n], chunk)
     }
 
-    fn from_world_triangles(mut world: Vec<[Vec3; 3]>, instance_start: Vec<u32>, chunk: usize) -> Self {
+    fn from_world_triangles(world: Vec<[Vec3; 3]>, instance_start: Vec<u32>, chunk: usize) -> Self {
         let chunk = chunk.max(1);
         let n = world.len();
-        // Boxes are padded so that the node slab tests, which are not
-        // conservative at a box's faces, never cull a ray that grazes a
-        // triangle lying on them (for example a room's corner edges).
+        // Boxes are padded so that rounding in the slab test, and triangles
+        // lying on a box's faces (a room's walls), never lose a hit.
         let pad = padding(&world);
-        let tri_box = |t: &[Vec3; 3]| {
-            pad_aabb(
-                obvhs::aabb::Aabb::from_points(&[t[0].into(), t[1].into(), t[2].into()]),
-                pad,
-            )
-        };
-
-        // Spatial chunks: recursive median splits of the centroids.
+        // Spatial chunks: recursive median splits of the centroids, kept as
+        // a binary tree (obvhs's layout: children adjacent, root first)
+        // whose leaves name the chunks.
         let mut order: Vec<u32> = (0..n as u32).collect();
-        let mut ranges = Vec::new();
-        let mut work = vec![(0usize, n)];
-        while let Some((lo, hi)) = work.pop() {
+        let mut ranges: Vec<(usize, usize)> = Vec::new();
+        let mut top: Vec<Bvh2Node> = vec![Bvh2Node::default()];
+        let mut work = vec![(0usize, n, 0usize)];
+        while let Some((lo, hi, slot)) = work.pop() {
             if hi - lo <= chunk {
-                if hi > lo {
-                    ranges.push((lo, hi));
-                }
+                top[slot] = Bvh2Node::new(obvhs::aabb::Aabb::empty(), 1, ranges.len() as u32);
+                ranges.push((lo, hi));
                 continue;
             }
             let centroid = |i: u32| {
@@ -206,63 +226,107 @@ impl RayScene {
             order[lo..hi].select_nth_unstable_by(mid - lo, |&a, &b| {
                 centroid(a)[axis].total_cmp(&centroid(b)[axis]).then(a.cmp(&b))
             });
-            work.push((mid, hi));
-            work.push((lo, mid));
+            let first = top.len();
+            top.push(Bvh2Node::default());
+            top.push(Bvh2Node::default());
+            top[slot] = Bvh2Node::new(obvhs::aabb::Aabb::empty(), 0, first as u32);
+            work.push((mid, hi, first + 1));
+            work.push((lo, mid, first));
         }
-        ranges.sort_unstable();
 
-        // One CWBVH per chunk; `order` becomes the final triangle order.
-        let mut chunks = Vec::with_capacity(ranges.len());
+        // One binary BVH per chunk, collapsed into the shared four-wide tree;
+        // its leaves' triangles are copied out, four to a pack.
+        let mut tree = Bvh4::empty();
+        // Measured on Sponza: 0.38 packs per triangle.
+        let mut packs: Vec<Pack> = Vec::with_capacity(n / 2 + 1);
+        let mut global: Vec<u32> = Vec::with_capacity(4 * (n / 2 + 1));
+        let mut chunk_roots = Vec::with_capacity(ranges.len());
         let mut chunk_boxes = Vec::with_capacity(ranges.len());
         for &(lo, hi) in &ranges {
-            let bvh = build_chunk(&world, &order[lo..hi], pad);
-            let bounds = order[lo..hi].iter().fold(obvhs::aabb::Aabb::empty(), |b, &i| {
-                b.union(&tri_box(&world[i as usize]))
-            });
-            chunk_boxes.push(PaddedTri(bounds));
-            chunks.push((bvh, lo as u32));
+            let ids = &order[lo..hi];
+            let bvh2 = build_chunk(&world, ids, pad);
+            let root = tree.collapse(
+                &bvh2.nodes,
+                |i| bvh2.nodes[i].is_leaf(),
+                |i| {
+                    // The leaf's triangles, each once (spatial splits may have
+                    // put two boxes of one triangle in it).
+                    let leaf = &bvh2.nodes[i];
+                    let range = leaf.first_index as usize..(leaf.first_index + leaf.prim_count) as usize;
+                    let mut tris = [0u32; bvh4::MAX_LEAF as usize];
+                    let mut len = 0;
+                    for &p in &bvh2.primitive_indices[range] {
+                        let g = ids[p as usize];
+                        if !tris[..len].contains(&g) {
+                            tris[len] = g;
+                            len += 1;
+                        }
+                    }
+                    let first = packs.len() as u32;
+                    for group in tris[..len].chunks(4) {
+                        let mut lanes = [None; 4];
+                        for (lane, &g) in group.iter().enumerate() {
+                            lanes[lane] = Some(world[g as usize]);
+                            global.push(g);
+                        }
+                        global.extend(std::iter::repeat_n(u32::MAX, 4 - group.len()));
+                        packs.push(Pack::new(lanes));
+                    }
+                    bvh4::leaf(first, len as u32)
+                },
+            );
+            chunk_roots.push(root);
+            chunk_boxes.push(bvh2.nodes.first().map_or(obvhs::aabb::Aabb::empty(), |n| *n.aabb()));
         }
-        let top = if chunk_boxes.is_empty() {
-            CwBvh::default()
+        packs.shrink_to_fit();
+        global.shrink_to_fit();
+        assert!(
+            packs.len() < bvh4::MAX_REFS,
+            "too many triangle references for one ray BVH"
+        );
+        drop(world);
+        // The chunk tree's boxes, children before parents (they come later
+        // in `top`, so a reverse sweep sees them first).
+        for i in (0..top.len()).rev() {
+            let node = top[i];
+            let bb = if node.is_leaf() {
+                chunk_boxes[node.first_index as usize]
+            } else {
+                let c = node.first_index as usize;
+                top[c].aabb().union(top[c + 1].aabb())
+            };
+            top[i] = Bvh2Node::new(bb, node.prim_count, node.first_index);
+        }
+        tree.root = if ranges.is_empty() {
+            tree.root
         } else {
-            obvhs::cwbvh::builder::build_cwbvh(&chunk_boxes, BvhBuildParams::medium_build(), &mut Duration::default())
+            tree.collapse(&top, |i| top[i].is_leaf(), |i| chunk_roots[top[i].first_index as usize])
         };
-        // Chunk `top.primitive_indices[k]` is the k-th primitive the top level reports.
-        let chunks: Vec<(CwBvh, u32)> = {
-            let mut slots: Vec<Option<(CwBvh, u32)>> = chunks.into_iter().map(Some).collect();
-            top.primitive_indices
-                .iter()
-                .map(|&c| slots[c as usize].take().expect("each chunk once"))
-                .collect()
-        };
-
-        // Permute the triangles in place, following the cycles of `order`:
-        // position i receives world[order[i]].
-        let mut done = vec![false; n];
-        for start in 0..n {
-            if done[start] {
-                continue;
-            }
-            let first = world[start];
-            let mut i = start;
-            loop {
-                done[i] = true;
-                let src = order[i] as usize;
-                if src == start {
-                    world[i] = first;
-                    break;
-                }
-                world[i] = world[src];
-                i = src;
-            }
-        }
         RayScene {
-            top,
-            chunks,
-            tris: world,
-            global: order,
+            tree,
+            packs,
+            global,
             instance_start,
+            chunks: ranges.len(),
         }
+    }
+
+    /// Every triangle, world space, in the input's order (global index).
+    pub fn world_triangles(&self) -> Vec<[Vec3; 3]> {
+        let mut out = vec![[Vec3::ZERO; 3]; self.triangle_count()];
+        for (g, t) in self.lanes() {
+            out[g as usize] = t;
+        }
+        out
+    }
+
+    /// Every used pack lane: its global triangle index and triangle.
+    fn lanes(&self) -> impl Iterator<Item = (u32, [Vec3; 3])> + '_ {
+        self.global
+            .iter()
+            .enumerate()
+            .filter(|(_, &g)| g != u32::MAX)
+            .map(|(i, &g)| (g, self.packs[i / 4].triangle(i % 4)))
     }
 
     /// Number of scene triangles.
@@ -272,30 +336,26 @@ impl RayScene {
 
     /// Approximate heap bytes held.
     pub fn memory_bytes(&self) -> usize {
-        let node = std::mem::size_of::<obvhs::cwbvh::node::CwBvhNode>();
-        std::iter::once(&self.top)
-            .chain(self.chunks.iter().map(|c| &c.0))
-            .map(|b| b.nodes.capacity() * node + b.primitive_indices.capacity() * 4)
-            .sum::<usize>()
-            + self.tris.capacity() * 36
+        self.tree.nodes.capacity() * std::mem::size_of::<bvh4::Node>()
+            + self.packs.capacity() * std::mem::size_of::<Pack>()
             + self.global.capacity() * 4
             + self.instance_start.capacity() * 4
     }
 
-    /// Number of BVH nodes (8-wide), both levels.
+    /// Number of BVH nodes (4-wide).
     pub fn bvh_node_count(&self) -> usize {
-        self.top.nodes.len() + self.chunks.iter().map(|c| c.0.nodes.len()).sum::<usize>()
+        self.tree.nodes.len()
     }
 
     /// Number of bottom-level chunks.
     pub fn chunk_count(&self) -> usize {
-        self.chunks.len()
+        self.chunks
     }
 
     fn resolve(&self, prim: usize, t: f32, uv: [f32; 2]) -> Hit {
         let g = self.global[prim];
         let inst = self.instance_start.partition_point(|&s| s <= g) - 1;
-        let [a, b, c] = self.tris[prim];
+        let [a, b, c] = self.packs[prim / 4].triangle(prim % 4);
         Hit {
             t,
             instance: inst as u32,
@@ -310,78 +370,74 @@ impl RayScene {
         self.intersect_counted(ray).0
     }
 
-    /// Closest hit plus the number of triangle tests it took.
+    /// Closest hit plus the number of triangle tests it took. Of hits at
+    /// the same distance (a ray through a shared edge), the one of the
+    /// lowest global triangle index is returned, so the answer does not
+    /// depend on the tree's layout.
     pub fn intersect_counted(&self, ray: &Ray) -> (Option<Hit>, TraversalStats) {
         let mut stats = TraversalStats::default();
-        if self.tris.is_empty() || !valid(ray) {
+        if self.packs.is_empty() || !valid(ray) {
             return (None, stats);
         }
-        let ray = &positive_zeros(ray);
-        let w = Watertight::new(ray);
-        // The closest hit so far, in the ray's own units (the traversal's
-        // are SHIFT more).
-        let mut best: Option<(usize, f32)> = None;
-        let mut top_hit = RayHit::none();
-        self.top.ray_traverse(traversal_ray(ray), &mut top_hit, |r, c| {
-            let (bvh, offset) = &self.chunks[c];
-            let offset = *offset as usize;
-            let mut hit = RayHit::none();
-            let mut found: Option<(usize, f32)> = None;
-            let inner = ObRay::new(r.origin, r.direction, r.tmin, r.tmax);
-            bvh.ray_traverse(inner, &mut hit, |_, id| {
-                stats.triangle_tests += 1;
-                let tri = offset + bvh.primitive_indices[id] as usize;
-                let t_max = best.map_or(ray.t_max, |b| b.1).min(found.map_or(ray.t_max, |f| f.1));
-                match w.intersect(&self.tris[tri], ray.t_min, t_max) {
-                    Some((t, _)) => {
-                        found = Some((tri, t));
-                        t + SHIFT
+        let w = Watertight4::new(ray);
+        let boxes = RayBoxes::new(ray.origin, ray.direction);
+        // The closest hit so far: (lane, t, uv).
+        let mut best: Option<(usize, f32, [f32; 2])> = None;
+        self.tree.traverse(&boxes, ray.t_min, ray.t_max, |first, count, t_far| {
+            stats.triangle_tests += count as u64;
+            let mut left = count as usize;
+            for p in first as usize.. {
+                let lanes = left.min(4);
+                left -= lanes;
+                // Ties with the best count too (they are decided by index).
+                let limit = best.map_or(ray.t_max, |b| next_up(b.1));
+                let (mut mask, t, uv) = w.intersect(&self.packs[p], (1 << lanes) - 1, ray.t_min, limit);
+                while mask != 0 {
+                    let l = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    let i = p * 4 + l;
+                    let closer = match best {
+                        Some((b, bt, _)) => t[l] < bt || (t[l] == bt && self.global[i] < self.global[b]),
+                        None => true,
+                    };
+                    if closer {
+                        best = Some((i, t[l], uv[l]));
                     }
-                    None => f32::INFINITY,
                 }
-            });
-            match found {
-                Some(f) if best.is_none_or(|b| f.1 < b.1) => {
-                    best = Some(f);
-                    f.1 + SHIFT
+                if left == 0 {
+                    break;
                 }
-                _ => f32::INFINITY,
             }
+            Some(best.map_or(t_far, |b| b.1))
         });
-        match best {
-            Some((prim, t)) => {
-                let uv = w
-                    .intersect(&self.tris[prim], ray.t_min, ray.t_max)
-                    .map_or([0.0; 2], |h| h.1);
-                (Some(self.resolve(prim, t, uv)), stats)
-            }
-            None => (None, stats),
-        }
+        (best.map(|(prim, t, uv)| self.resolve(prim, t, uv)), stats)
     }
 
     /// True when anything blocks the ray within `[t_min, t_max]`; stops at
     /// the first hit found.
     pub fn occluded(&self, ray: &Ray) -> bool {
-        if self.tris.is_empty() || !valid(ray) {
+        if self.packs.is_empty() || !valid(ray) {
             return false;
         }
-        let ray = &positive_zeros(ray);
-        let w = Watertight::new(ray);
-        !self.top.ray_traverse_miss(traversal_ray(ray), |r, c| {
-            let (bvh, offset) = &self.chunks[c];
-            let offset = *offset as usize;
-            let inner = ObRay::new(r.origin, r.direction, r.tmin, r.tmax);
-            let missed = bvh.ray_traverse_miss(inner, |_, id| {
-                let tri = offset + bvh.primitive_indices[id] as usize;
-                w.intersect(&self.tris[tri], ray.t_min, ray.t_max)
-                    .map_or(f32::INFINITY, |h| h.0 + SHIFT)
-            });
-            if missed {
-                f32::INFINITY
-            } else {
-                r.tmin
+        let w = Watertight4::new(ray);
+        let boxes = RayBoxes::new(ray.origin, ray.direction);
+        let mut hit = false;
+        self.tree.traverse(&boxes, ray.t_min, ray.t_max, |first, count, t_far| {
+            let mut left = count as usize;
+            for p in first as usize.. {
+                let lanes = left.min(4);
+                left -= lanes;
+                if w.intersect(&self.packs[p], (1 << lanes) - 1, ray.t_min, ray.t_max).0 != 0 {
+                    hit = true;
+                    return None;
+                }
+                if left == 0 {
+                    break;
+                }
             }
-        })
+            Some(t_far)
+        });
+        hit
     }
 
     /// Closest hits for many rays, in parallel; the result is in ray order.
@@ -395,41 +451,25 @@ impl RayScene {
     }
 }
 
-/// How far back (in units of the direction) traversal starts: obvhs's
-/// node test ignores boxes that end within `t < 1e-4` of the origin (its
-/// `cwbvh::node::EPSILON`), which lost every hit closer than 1e-4 scene
-/// units to a unit-direction ray: all of them in a scene 1e-4 across.
-/// Traversal runs from `origin − SHIFT·direction` with its interval moved
-/// by SHIFT, so that band lies behind the real origin; the exact
-/// triangle tests still run on the ray itself, with its own interval, so
-/// their results are the same bits as without the shift.
-const SHIFT: f32 = 1e-3;
-
-/// `ray` with every −0.0 of its direction made +0.0: obvhs's reciprocal
-/// turns −0.0 into a large negative number, so a ray along `-Vec3::Y`,
-/// whose x and z are −0.0, missed every triangle below it.
-fn positive_zeros(ray: &Ray) -> Ray {
-    Ray {
-        direction: ray.direction + Vec3::ZERO,
-        ..*ray
+/// The next float above a non-negative finite `t` (ties at `t` then pass
+/// the strict `t < t_max` of the triangle test).
+fn next_up(t: f32) -> f32 {
+    if t.is_finite() {
+        t.next_up()
+    } else {
+        t
     }
-}
-
-/// The obvhs ray that traverses for `ray`: started [`SHIFT`] back.
-fn traversal_ray(ray: &Ray) -> ObRay {
-    ObRay::new(
-        (ray.origin - ray.direction * SHIFT).into(),
-        ray.direction.into(),
-        ray.t_min + SHIFT,
-        ray.t_max + SHIFT,
-    )
 }
 
 fn valid(ray: &Ray) -> bool {
     ray.origin.is_finite() && ray.direction.is_finite() && ray.direction != Vec3::ZERO && ray.t_min <= ray.t_max
 }
 
-fn build_chunk(world: &[[Vec3; 3]], ids: &[u32], pad: f32) -> CwBvh {
+/// obvhs's binary BVH over one chunk's triangles (`ids`), built as its
+/// `medium_build` does: spatial splits of large boxes, PLOC, reinsertion;
+/// then leaves merged up to [`LEAF_TRIANGLES`] by the surface-area cost.
+/// Every box is padded (see [`padding`]).
+fn build_chunk(world: &[[Vec3; 3]], ids: &[u32], pad: f32) -> obvhs::bvh2::Bvh2 {
     use obvhs::aabb::Aabb;
     let tris: Vec<obvhs::triangle::Triangle> = ids
         .iter()
@@ -452,10 +492,11 @@ fn build_chunk(world: &[[Vec3; 3]], ids: &[u32], pad: f32) -> CwBvh {
     }
     avg /= aabbs.len().max(1) as f32;
     obvhs::splits::split_aabbs_preset(&mut aabbs, &mut indices, &tris, avg, largest);
+    drop(tris);
     for a in &mut aabbs {
         *a = pad_aabb(*a, pad);
     }
-    let params = BvhBuildParams::medium_build();
+    let params = obvhs::BvhBuildParams::medium_build();
     let mut bvh2 = obvhs::ploc::PlocBuilder::with_capacity(aabbs.len()).build(
         params.ploc_search_distance,
         &aabbs,
@@ -463,18 +504,10 @@ fn build_chunk(world: &[[Vec3; 3]], ids: &[u32], pad: f32) -> CwBvh {
         params.sort_precision,
         params.search_depth_threshold,
     );
-    bvh2.uses_spatial_splits = aabbs.len() > tris.len();
+    bvh2.uses_spatial_splits = aabbs.len() > ids.len();
     obvhs::bvh2::reinsertion::ReinsertionOptimizer::default().run(&mut bvh2, params.reinsertion_batch_ratio, None);
-    obvhs::cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh(&bvh2, params.max_prims_per_leaf.clamp(1, 3), true, false)
-}
-
-/// A triangle's padded box, as obvhs sees it.
-struct PaddedTri(obvhs::aabb::Aabb);
-
-impl obvhs::Boundable for PaddedTri {
-    fn aabb(&self) -> obvhs::aabb::Aabb {
-        self.0
-    }
+    obvhs::bvh2::leaf_collapser::collapse(&mut bvh2, LEAF_TRIANGLES, LEAF_NODE_COST);
+    bvh2
 }
 
 fn pad_aabb(b: obvhs::aabb::Aabb, pad: f32) -> obvhs::aabb::Aabb {
@@ -502,18 +535,49 @@ fn padding(world: &[[Vec3; 3]]) -> f32 {
     }
 }
 
-/// Per-ray precomputation of the watertight test.
-struct Watertight {
-    org: Vec3,
+/// Four triangles, structure of arrays: `v[vertex][axis]` holds that
+/// coordinate of each lane's triangle (unused lanes hold zeros and are
+/// masked off).
+#[derive(Clone, Copy, Debug)]
+struct Pack {
+    v: [[Vec4; 3]; 3],
+}
+
+impl Pack {
+    fn new(tris: [Option<[Vec3; 3]>; 4]) -> Self {
+        let mut v = [[Vec4::ZERO; 3]; 3];
+        for (lane, t) in tris.iter().enumerate() {
+            if let Some(t) = t {
+                for (k, p) in t.iter().enumerate() {
+                    for a in 0..3 {
+                        v[k][a][lane] = p[a];
+                    }
+                }
+            }
+        }
+        Pack { v }
+    }
+
+    fn triangle(&self, lane: usize) -> [Vec3; 3] {
+        self.v.map(|p| Vec3::new(p[0][lane], p[1][lane], p[2][lane]))
+    }
+}
+
+/// Per-ray precomputation of the watertight test (Woop, Benthin and Wald
+/// 2013), run on four triangles at once. Each lane does the same f32
+/// operations in the same order as the scalar test would, so its results
+/// are the same bits.
+struct Watertight4 {
+    org: [Vec4; 3],
     kx: usize,
     ky: usize,
     kz: usize,
-    sx: f32,
-    sy: f32,
-    sz: f32,
+    sx: Vec4,
+    sy: Vec4,
+    sz: Vec4,
 }
 
-impl Watertight {
+impl Watertight4 {
     fn new(ray: &Ray) -> Self {
         let d = ray.direction;
         let a = d.abs();
@@ -529,56 +593,68 @@ impl Watertight {
         if d[kz] < 0.0 {
             std::mem::swap(&mut kx, &mut ky);
         }
-        Watertight {
-            org: ray.origin,
+        Watertight4 {
+            org: [0, 1, 2].map(|i| Vec4::splat(ray.origin[i])),
             kx,
             ky,
             kz,
-            sx: d[kx] / d[kz],
-            sy: d[ky] / d[kz],
-            sz: 1.0 / d[kz],
+            sx: Vec4::splat(d[kx] / d[kz]),
+            sy: Vec4::splat(d[ky] / d[kz]),
+            sz: Vec4::splat(1.0 / d[kz]),
         }
     }
 
-    /// Returns `(t, [u, v])` for a hit within `(t_min, t_max)`; both faces count.
-    #[inline]
-    fn intersect(&self, tri: &[Vec3; 3], t_min: f32, t_max: f32) -> Option<(f32, [f32; 2])> {
+    /// The lanes of `active` whose triangle the ray hits within
+    /// `(t_min, t_max)` (both faces count), as a bit mask, with every
+    /// lane's `t` and `[u, v]` (meaningful where the mask is set).
+    #[inline(always)]
+    fn intersect(&self, pack: &Pack, active: u32, t_min: f32, t_max: f32) -> (u32, [f32; 4], [[f32; 2]; 4]) {
         let (kx, ky, kz) = (self.kx, self.ky, self.kz);
-        let a = tri[0] - self.org;
-        let b = tri[1] - self.org;
-        let c = tri[2] - self.org;
-        let ax = a[kx] - self.sx * a[kz];
-        let ay = a[ky] - self.sy * a[kz];
-        let bx = b[kx] - self.sx * b[kz];
-        let by = b[ky] - self.sy * b[kz];
-        let cx = c[kx] - self.sx * c[kz];
-        let cy = c[ky] - self.sy * c[kz];
+        let rel = |k: usize, axis: usize| pack.v[k][axis] - self.org[axis];
+        let (a_kz, b_kz, c_kz) = (rel(0, kz), rel(1, kz), rel(2, kz));
+        let ax = rel(0, kx) - self.sx * a_kz;
+        let ay = rel(0, ky) - self.sy * a_kz;
+        let bx = rel(1, kx) - self.sx * b_kz;
+        let by = rel(1, ky) - self.sy * b_kz;
+        let cx = rel(2, kx) - self.sx * c_kz;
+        let cy = rel(2, ky) - self.sy * c_kz;
         let mut u = cx * by - cy * bx;
         let mut v = ax * cy - ay * cx;
         let mut w = bx * ay - by * ax;
-        if u == 0.0 || v == 0.0 || w == 0.0 {
-            // Fall back to double precision on the edge itself, as the paper does.
-            let (ax, ay, bx, by, cx, cy) = (ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64);
-            u = (cx * by - cy * bx) as f32;
-            v = (ax * cy - ay * cx) as f32;
-            w = (bx * ay - by * ax) as f32;
+        let zero = Vec4::ZERO;
+        let on_edge = (u.cmpeq(zero) | v.cmpeq(zero) | w.cmpeq(zero)).bitmask() & active;
+        if on_edge != 0 {
+            // Double precision on the edge itself, as the paper does.
+            let (mut ua, mut va, mut wa) = (u.to_array(), v.to_array(), w.to_array());
+            let f = |x: Vec4| x.to_array().map(f64::from);
+            let (ax, ay, bx, by, cx, cy) = (f(ax), f(ay), f(bx), f(by), f(cx), f(cy));
+            for l in 0..4 {
+                if on_edge & (1 << l) != 0 {
+                    ua[l] = (cx[l] * by[l] - cy[l] * bx[l]) as f32;
+                    va[l] = (ax[l] * cy[l] - ay[l] * cx[l]) as f32;
+                    wa[l] = (bx[l] * ay[l] - by[l] * ax[l]) as f32;
+                }
+            }
+            (u, v, w) = (Vec4::from_array(ua), Vec4::from_array(va), Vec4::from_array(wa));
         }
-        if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
-            return None;
-        }
+        let neg = (u.cmplt(zero) | v.cmplt(zero) | w.cmplt(zero)).bitmask();
+        let pos = (u.cmpgt(zero) | v.cmpgt(zero) | w.cmpgt(zero)).bitmask();
         let det = u + v + w;
-        if det == 0.0 {
-            return None;
+        let mut mask = active & !(neg & pos) & !det.cmpeq(zero).bitmask();
+        if mask == 0 {
+            return (0, [0.0; 4], [[0.0; 2]; 4]);
         }
-        let az = self.sz * a[kz];
-        let bz = self.sz * b[kz];
-        let cz = self.sz * c[kz];
+        let az = self.sz * a_kz;
+        let bz = self.sz * b_kz;
+        let cz = self.sz * c_kz;
         let t_scaled = u * az + v * bz + w * cz;
         let t = t_scaled / det;
-        if !(t > t_min && t < t_max) {
-            return None;
+        mask &= (t.cmpgt(Vec4::splat(t_min)) & t.cmplt(Vec4::splat(t_max))).bitmask();
+        if mask == 0 {
+            return (0, [0.0; 4], [[0.0; 2]; 4]);
         }
-        let inv = 1.0 / det;
-        Some((t, [v * inv, w * inv]))
+        let inv = Vec4::ONE / det;
+        let (uu, vv) = ((v * inv).to_array(), (w * inv).to_array());
+        (mask, t.to_array(), [0, 1, 2, 3].map(|l| [uu[l], vv[l]]))
     }
 }

@@ -310,9 +310,10 @@ fn bvh_quality_holds_on_a_closed_axis_aligned_room() {
     }
     let per_ray = tests as f64 / n as f64;
     println!("{} triangles: {per_ray:.1} triangle tests per ray", t.len());
-    // 2.1 measured; 4.6 without the padding and sentinel (the Morton problem).
+    // 3.9 measured with four-triangle leaves (every lane of a leaf counts
+    // as a test); 30 without the boxes' padding (the Morton problem).
     assert!(
-        per_ray < 3.5,
+        per_ray < 6.0,
         "{per_ray:.1} triangle tests per ray over {} triangles",
         t.len()
     );
@@ -406,4 +407,66 @@ fn hits_near_the_origin_and_in_tiny_scenes_count() {
         let hit = scene.intersect(&Ray::new(a, b - a)).expect("hits the wall");
         assert!((hit.t - 0.5).abs() < 1e-4, "scale {k}: t {}", hit.t);
     }
+}
+
+/// The closest hit is a function of the scene, not of the tree: the same
+/// triangles in one chunk or in many give the same bits, and a ray through
+/// a shared edge or vertex names the lowest-numbered triangle there.
+#[test]
+fn closest_hits_do_not_depend_on_the_trees_layout() {
+    // A 24 × 24 grid of unit squares in z = 0, two triangles each.
+    let n = 24u32;
+    let mut tris = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            let p = |di: u32, dj: u32| Vec3::new((i + di) as f32, (j + dj) as f32, 0.0);
+            tris.push([p(0, 0), p(1, 0), p(1, 1)]);
+            tris.push([p(0, 0), p(1, 1), p(0, 1)]);
+        }
+    }
+    let layouts: Vec<RayScene> = [volbvh::CHUNK_TRIANGLES, 101, 7]
+        .map(|c| RayScene::from_triangles_chunked(tris.clone(), c))
+        .into();
+    let mut rng = Rng(5);
+    let mut on_edges = 0;
+    for k in 0..4000 {
+        // Half the rays aim at an inner grid vertex or a point on an inner
+        // grid line (the grid's own border is not closed: rounding may
+        // pass a ray aimed at it just outside).
+        let line = |rng: &mut Rng| 1.0 + (rng.f() * (n - 1) as f32).floor().min((n - 2) as f32);
+        let inside = |rng: &mut Rng| 0.5 + rng.f() * (n - 1) as f32;
+        let target = match k % 4 {
+            0 => Vec3::new(line(&mut rng), line(&mut rng), 0.0),
+            1 => Vec3::new(line(&mut rng), inside(&mut rng), 0.0),
+            _ => Vec3::new(inside(&mut rng), inside(&mut rng), 0.0),
+        };
+        let o = Vec3::new(rng.f() * n as f32, rng.f() * n as f32, 1.0 + rng.f() * 5.0);
+        let ray = Ray::new(o, target - o);
+        let hits: Vec<_> = layouts.iter().map(|s| s.intersect(&ray)).collect();
+        let first = hits[0].unwrap_or_else(|| panic!("ray {k} missed the grid"));
+        for h in &hits[1..] {
+            let h = h.unwrap();
+            assert_eq!(
+                (h.t.to_bits(), h.triangle, h.uv.map(f32::to_bits)),
+                (first.t.to_bits(), first.triangle, first.uv.map(f32::to_bits)),
+                "ray {k}: the layouts disagree"
+            );
+        }
+        // No triangle of lower index is hit at the same distance.
+        let ties: Vec<usize> = (0..tris.len())
+            .filter(|&i| {
+                RayScene::from_triangles(vec![tris[i]])
+                    .intersect(&ray)
+                    .is_some_and(|h| h.t == first.t)
+            })
+            .collect();
+        if k < 400 {
+            assert_eq!(ties.first(), Some(&(first.triangle as usize)), "ray {k}: {ties:?}");
+            on_edges += (ties.len() > 1) as u32;
+        }
+    }
+    assert!(
+        on_edges > 20,
+        "only {on_edges} rays met a shared edge: the test does not test ties"
+    );
 }
