@@ -24,8 +24,9 @@
 //! Ties: of hits at the same distance, the lowest global triangle index
 //! wins, so the answer is a function of the scene, not of the tree.
 //!
-//! Memory: obvhs's builder needs about 240 bytes per primitive while it
-//! runs. The triangles are therefore split into spatially coherent chunks
+//! Memory: obvhs's builder needs about 180 bytes per primitive while it
+//! runs (with its `small_bvh2_node` feature, which the workspace turns on:
+//! 32-byte nodes). The triangles are therefore split into spatially coherent chunks
 //! of at most [`CHUNK_TRIANGLES`] (recursive median splits on the longest
 //! axis), each with its own binary BVH, joined under the median splits'
 //! own tree. The build's transient memory is bounded by one chunk.
@@ -237,14 +238,29 @@ impl RayScene {
         // One binary BVH per chunk, collapsed into the shared four-wide tree;
         // its leaves' triangles are copied out, four to a pack.
         let mut tree = Bvh4::empty();
-        // Measured on Sponza: 0.38 packs per triangle.
-        let mut packs: Vec<Pack> = Vec::with_capacity(n / 2 + 1);
-        let mut global: Vec<u32> = Vec::with_capacity(4 * (n / 2 + 1));
+        let mut packs: Vec<Pack> = Vec::new();
+        let mut global: Vec<u32> = Vec::new();
         let mut chunk_roots = Vec::with_capacity(ranges.len());
         let mut chunk_boxes = Vec::with_capacity(ranges.len());
         for &(lo, hi) in &ranges {
             let ids = &order[lo..hi];
             let bvh2 = build_chunk(&world, ids, pad);
+            // At most this many packs (fewer where a leaf held one triangle
+            // twice). The first chunk's count, scaled to every triangle,
+            // reserves the whole output at once: no growth by doubling.
+            let most: usize = bvh2
+                .nodes
+                .iter()
+                .filter(|n| n.is_leaf())
+                .map(|n| n.prim_count.div_ceil(4) as usize)
+                .sum();
+            let want = if packs.capacity() == 0 {
+                (most as f64 * n as f64 / ids.len().max(1) as f64 * 1.0625) as usize
+            } else {
+                most
+            };
+            packs.reserve(want);
+            global.reserve(4 * want);
             let root = tree.collapse(
                 &bvh2.nodes,
                 |i| bvh2.nodes[i].is_leaf(),
