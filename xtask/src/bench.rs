@@ -322,8 +322,8 @@ fn rays(
     embree: Option<&std::path::Path>,
 ) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
-    outln!("| scene | triangles | chunks | query | threads | Mrays/s | hit rate | tests/ray |");
-    outln!("|---|---|---|---|---|---|---|---|");
+    outln!("| scene | triangles | chunks | query | threads | Mrays/s | hit rate | tests/ray | nodes/ray |");
+    outln!("|---|---|---|---|---|---|---|---|---|");
     for s in scenes {
         let src = SceneSource::parse(s)?;
         let (mut scene, _) = pipeline::load(&src, &bake::progress::Silent)?;
@@ -351,11 +351,12 @@ fn rays(
                 Ray::new(o, d)
             })
             .collect();
-        let tests: u64 = rays[..20_000]
-            .iter()
-            .map(|r| rs.intersect_counted(r).1.triangle_tests)
-            .sum();
+        let (tests, visits) = rays[..20_000].iter().fold((0u64, 0u64), |(t, v), r| {
+            let s = rs.intersect_counted(r).1;
+            (t + s.triangle_tests, v + s.node_visits)
+        });
         let per_ray = tests as f64 / 20_000.0;
+        let nodes_per_ray = visits as f64 / 20_000.0;
         for threads in [1, rayon::current_num_threads()] {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
             // Best of three: these machines are shared and noisy.
@@ -375,16 +376,16 @@ fn rays(
             let tri = rs.triangle_count();
             let ch = rs.chunk_count();
             outln!(
-                "| {s} | {tri} | {ch} | closest-hit | {threads} | {closest:.2} | {:.3} | {per_ray:.1} |",
+                "| {s} | {tri} | {ch} | closest-hit | {threads} | {closest:.2} | {:.3} | {per_ray:.1} | {nodes_per_ray:.1} |",
                 hits as f64 / n as f64
             );
             outln!(
-                "| {s} | {tri} | {ch} | any-hit | {threads} | {any:.2} | {:.3} | |",
+                "| {s} | {tri} | {ch} | any-hit | {threads} | {any:.2} | {:.3} | | |",
                 occluded as f64 / n as f64
             );
             rows.push(Row {
                 scene: s.clone(),
-                values: serde_json::json!({"threads": threads, "origins": format!("{origins:?}").to_lowercase(), "closest_mrays": closest, "any_mrays": any, "tests_per_ray": per_ray}),
+                values: serde_json::json!({"threads": threads, "origins": format!("{origins:?}").to_lowercase(), "closest_mrays": closest, "any_mrays": any, "tests_per_ray": per_ray, "nodes_per_ray": nodes_per_ray}),
             });
         }
         if let Some(exe) = embree {
@@ -392,12 +393,12 @@ fn rays(
             let f = |k: &str| e[k].as_f64().unwrap_or(0.0);
             let tri = rs.triangle_count();
             outln!(
-                "| {s} | {tri} | Embree | closest-hit | 1 | {:.2} | {:.3} | |",
+                "| {s} | {tri} | Embree | closest-hit | 1 | {:.2} | {:.3} | | |",
                 f("closest_mrays"),
                 f("hits") / n as f64
             );
             outln!(
-                "| {s} | {tri} | Embree | any-hit | 1 | {:.2} | {:.3} | |",
+                "| {s} | {tri} | Embree | any-hit | 1 | {:.2} | {:.3} | | |",
                 f("any_mrays"),
                 f("occluded") / n as f64
             );

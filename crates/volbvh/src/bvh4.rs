@@ -256,13 +256,15 @@ impl Bvh4 {
     /// Walks the tree for a ray, children nearest first:
     /// `leaf(first, count, t_max)` tests a leaf's triangles and returns
     /// the new far limit (smaller after a closer hit; `None` ends the walk
-    /// at once: an occlusion query's first hit).
+    /// at once: an occlusion query's first hit). `visits` counts the nodes
+    /// tested.
     #[inline(always)]
     pub fn traverse(
         &self,
         ray: &RayBoxes,
         t_min: f32,
         mut t_max: f32,
+        visits: &mut u64,
         mut leaf_fn: impl FnMut(u32, u32, f32) -> Option<f32>,
     ) {
         if self.root == EMPTY {
@@ -283,6 +285,7 @@ impl Bvh4 {
                     break;
                 }
                 let node = self.node(r);
+                *visits += 1;
                 let (mut mask, tn) = ray.hit(node, t_min, t_max);
                 if mask == 0 {
                     break;

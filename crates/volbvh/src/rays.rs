@@ -106,8 +106,10 @@ pub struct MeshRef<'a> {
 /// Counters from [`RayScene::intersect_counted`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct TraversalStats {
-    /// Ray/triangle tests performed.
+    /// Ray/triangle tests performed (each lane of a leaf's pack counts).
     pub triangle_tests: u64,
+    /// Four-wide nodes whose child boxes the ray was tested against.
+    pub node_visits: u64,
 }
 
 /// Most triangles per bottom-level BVH: bounds the builder's transient memory.
@@ -399,33 +401,36 @@ impl RayScene {
         let boxes = RayBoxes::new(ray.origin, ray.direction);
         // The closest hit so far: (lane, t, uv).
         let mut best: Option<(usize, f32, [f32; 2])> = None;
-        self.tree.traverse(&boxes, ray.t_min, ray.t_max, |first, count, t_far| {
-            stats.triangle_tests += count as u64;
-            let mut left = count as usize;
-            for p in first as usize.. {
-                let lanes = left.min(4);
-                left -= lanes;
-                // Ties with the best count too (they are decided by index).
-                let limit = best.map_or(ray.t_max, |b| next_up(b.1));
-                let (mut mask, t, uv) = w.intersect(&self.packs[p], (1 << lanes) - 1, ray.t_min, limit);
-                while mask != 0 {
-                    let l = mask.trailing_zeros() as usize;
-                    mask &= mask - 1;
-                    let i = p * 4 + l;
-                    let closer = match best {
-                        Some((b, bt, _)) => t[l] < bt || (t[l] == bt && self.global[i] < self.global[b]),
-                        None => true,
-                    };
-                    if closer {
-                        best = Some((i, t[l], uv[l]));
+        let mut visits = 0;
+        self.tree
+            .traverse(&boxes, ray.t_min, ray.t_max, &mut visits, |first, count, t_far| {
+                stats.triangle_tests += count as u64;
+                let mut left = count as usize;
+                for p in first as usize.. {
+                    let lanes = left.min(4);
+                    left -= lanes;
+                    // Ties with the best count too (they are decided by index).
+                    let limit = best.map_or(ray.t_max, |b| next_up(b.1));
+                    let (mut mask, t, uv) = w.intersect(&self.packs[p], (1 << lanes) - 1, ray.t_min, limit);
+                    while mask != 0 {
+                        let l = mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        let i = p * 4 + l;
+                        let closer = match best {
+                            Some((b, bt, _)) => t[l] < bt || (t[l] == bt && self.global[i] < self.global[b]),
+                            None => true,
+                        };
+                        if closer {
+                            best = Some((i, t[l], uv[l]));
+                        }
+                    }
+                    if left == 0 {
+                        break;
                     }
                 }
-                if left == 0 {
-                    break;
-                }
-            }
-            Some(best.map_or(t_far, |b| b.1))
-        });
+                Some(best.map_or(t_far, |b| b.1))
+            });
+        stats.node_visits = visits;
         (best.map(|(prim, t, uv)| self.resolve(prim, t, uv)), stats)
     }
 
@@ -438,21 +443,22 @@ impl RayScene {
         let w = Watertight4::new(ray);
         let boxes = RayBoxes::new(ray.origin, ray.direction);
         let mut hit = false;
-        self.tree.traverse(&boxes, ray.t_min, ray.t_max, |first, count, t_far| {
-            let mut left = count as usize;
-            for p in first as usize.. {
-                let lanes = left.min(4);
-                left -= lanes;
-                if w.intersect(&self.packs[p], (1 << lanes) - 1, ray.t_min, ray.t_max).0 != 0 {
-                    hit = true;
-                    return None;
+        self.tree
+            .traverse(&boxes, ray.t_min, ray.t_max, &mut 0, |first, count, t_far| {
+                let mut left = count as usize;
+                for p in first as usize.. {
+                    let lanes = left.min(4);
+                    left -= lanes;
+                    if w.intersect(&self.packs[p], (1 << lanes) - 1, ray.t_min, ray.t_max).0 != 0 {
+                        hit = true;
+                        return None;
+                    }
+                    if left == 0 {
+                        break;
+                    }
                 }
-                if left == 0 {
-                    break;
-                }
-            }
-            Some(t_far)
-        });
+                Some(t_far)
+            });
         hit
     }
 
