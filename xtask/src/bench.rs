@@ -420,6 +420,18 @@ fn rays(
 fn run_embree(exe: &std::path::Path, tris: &[[Vec3; 3]], rays: &[Ray]) -> Result<serde_json::Value> {
     let dir = std::env::temp_dir().join(format!("xtask-embree-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
+    let result = embree_in(&dir, exe, tris, rays);
+    // The inputs go whatever happened (they are tens of megabytes).
+    let _ = std::fs::remove_dir_all(&dir);
+    result
+}
+
+fn embree_in(
+    dir: &std::path::Path,
+    exe: &std::path::Path,
+    tris: &[[Vec3; 3]],
+    rays: &[Ray],
+) -> Result<serde_json::Value> {
     let write = |name: &str, count: usize, floats: &mut dyn Iterator<Item = f32>| -> Result<std::path::PathBuf> {
         let mut bytes = (count as u32).to_le_bytes().to_vec();
         for f in floats {
@@ -446,7 +458,6 @@ fn run_embree(exe: &std::path::Path, tris: &[[Vec3; 3]], rays: &[Ray]) -> Result
         .arg(&rp)
         .output()
         .with_context(|| format!("running {}", exe.display()))?;
-    let _ = std::fs::remove_dir_all(&dir);
     anyhow::ensure!(
         out.status.success(),
         "{} failed: {}",
