@@ -386,6 +386,7 @@ fn volume_tree(h: &volbvh::VolumeHierarchy) -> VolumeTree {
 pub fn solver_settings(scene: &Scene) -> SolverSettings {
     SolverSettings {
         samples: scene.settings.solver_samples,
+        sky_directions: scene.settings.solver_sky_directions,
         epsilon: scene.settings.solver_epsilon,
         schedule: match scene.settings.solver_schedule {
             scene::SolverSchedule::Interleaved => hrsolver::hierarchical::Schedule::Interleaved,

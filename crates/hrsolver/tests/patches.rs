@@ -502,3 +502,48 @@ fn a_partly_hidden_sky_takes_more_directions() {
     );
     assert!(after < 0.012, "{after} against the field's {before}");
 }
+
+/// The same floor and wall, the field alone (no detail): the elements'
+/// sky links. Where the sky is partly hidden, one direction per receiver
+/// sample leaves each link's estimate to 16 directions of the whole
+/// hemisphere; `sky_directions` casts several from each sample. Measured
+/// at ε 1e-3: one direction 3.2% mean abs. error and +1.6% bias (5,821
+/// links), four 1.3% and +0.4% (10,196 links: partial visibility found
+/// where one direction missed it refines those elements).
+#[test]
+fn sky_links_cast_several_directions_from_each_sample() {
+    let (p, t) = sliver_floor(8);
+    let fc = FaceClusters::build(&p, &t, None, &ClusterParams::default()).unwrap();
+    let sky = LightInput::Sky {
+        zenith: DVec3::ONE,
+        horizon: DVec3::ONE,
+        up: DVec3::Z,
+    };
+    let exact = |x: DVec3| {
+        let d = x.x.max(1e-9);
+        RHO * std::f64::consts::PI * (1.0 - 0.5 * (1.0 - d / (d * d + WALL * WALL).sqrt()))
+    };
+    let vis = Wall;
+    let error = |directions: usize| {
+        let settings = SolverSettings {
+            epsilon: 1e-3,
+            sky_directions: directions,
+            ..Default::default()
+        };
+        let solver = solved_floor(&p, &t, &fc, settings, &vis, sky);
+        let (points, fields) = detail_points(&solver, &p, &t);
+        let zero = vec![DVec3::ZERO; points.len()];
+        let (field, _) = detail_errors(&points, &fields, &zero, exact);
+        let bias = points
+            .iter()
+            .zip(&fields)
+            .map(|(pt, f)| f - exact(pt.position))
+            .sum::<f64>()
+            / points.iter().map(|pt| exact(pt.position)).sum::<f64>();
+        (field, bias, solver.link_count())
+    };
+    let one = error(1);
+    let four = error(4);
+    eprintln!("one direction {one:?}, four {four:?} (mean abs. error, bias, links)");
+    assert!(four.0 < 0.017 && four.1.abs() < 0.006, "{four:?} against {one:?}");
+}

@@ -11,6 +11,7 @@
 //! | `cluster_orientation` | float | 0 to 1000 | 1.0 | weight of the orientation term (how much normals may cancel inside a cluster) |
 //! | `cluster_balance` | float | 0 to 1000 | 0.3 | weight of the area term that keeps the hierarchy shallow |
 //! | `solver_samples` | integer | 1 to 1024 | 16 | sample pairs (and visibility rays) per link |
+//! | `solver_sky_directions` | integer | 1 to 64 | 4 | sky directions each receiver sample of a sky link casts: where the sky is partly hidden, one direction per sample often misses it (`docs/vector-radiosity.md`, *Sky links cast four directions*); changing it re-solves |
 //! | `solver_epsilon` | float | 1e-9 to 1 | 1e-4 | final refinement threshold: a link is refined while the power it carries exceeds this fraction of the power the scene emits |
 //! | `solver_schedule` | `"interleaved"` or `"scheduled"` | | interleaved | refine every iteration while lowering ε, or converge fully at each ε before lowering it |
 //! | `solver_volume_clusters` | bool | | true | start from the volume-cluster root's self-link (false: one initial link per pair of surfaces, quadratic; for comparison) |
@@ -59,6 +60,8 @@ pub struct BakeSettings {
     pub ray_chunk_triangles: usize,
     /// Sample pairs per link (see `hrsolver::hierarchical::SolverSettings`).
     pub solver_samples: usize,
+    /// Sky directions per receiver sample of a sky link.
+    pub solver_sky_directions: usize,
     /// Final refinement threshold ε, relative.
     pub solver_epsilon: f64,
     /// How refinement and iteration interleave.
@@ -142,6 +145,7 @@ impl Default for BakeSettings {
             cluster_balance: 0.3,
             ray_chunk_triangles: 1 << 18,
             solver_samples: 16,
+            solver_sky_directions: 4,
             solver_epsilon: 1e-4,
             solver_schedule: SolverSchedule::Interleaved,
             solver_volume_clusters: true,
@@ -221,6 +225,7 @@ pub const LIMITS: &[Limit] = &[
     Limit::float("cluster_balance", 0.0, 1000.0),
     Limit::int("ray_chunk_triangles", 64.0, 4294967296.0),
     Limit::int("solver_samples", 1.0, 1024.0),
+    Limit::int("solver_sky_directions", 1.0, 64.0),
     Limit::float("solver_epsilon", 1e-9, 1.0),
     Limit::int("solver_final_gather_samples", 0.0, 1024.0),
     Limit::int("solver_memory_budget_mib", 16.0, 16777216.0),
@@ -287,6 +292,7 @@ impl BakeSettings {
             ("cluster_balance", Some(self.cluster_balance)),
             ("ray_chunk_triangles", Some(self.ray_chunk_triangles as f64)),
             ("solver_samples", Some(self.solver_samples as f64)),
+            ("solver_sky_directions", Some(self.solver_sky_directions as f64)),
             ("solver_epsilon", Some(self.solver_epsilon)),
             (
                 "solver_final_gather_samples",

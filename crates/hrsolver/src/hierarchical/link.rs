@@ -547,32 +547,45 @@ impl<'a> Solver<'a> {
             table,
             ..ElementSampler::new(self, rcv)
         };
+        // The sky is an integral over each sample's hemisphere: each
+        // receiver sample casts `sky_directions` of it (consecutive points
+        // of one Halton sequence, so the link's directions stay stratified).
+        let m = if matches!(light_input, LightInput::Sky { .. }) {
+            self.settings.sky_directions.max(1)
+        } else {
+            1
+        };
         for k in 0..n {
             if sampler.dead(k) {
                 continue;
             }
-            let h = crate::sampling::halton4(k as u64);
             let (y, ny) = sampler.receiver_sample(k);
             let mut on_face = DVec3::ZERO;
-            let mut is_seen = false;
-            if let Some((strength, dir, to)) = self.light_sample(&light_input, y, ny, true, h, disk) {
-                on_face = strength * ny.dot(dir).max(0.0);
-                is_seen = skip_visibility || {
-                    rays += 1;
-                    vis.visible(y, to)
-                };
-                for c in 0..3 {
-                    arriving_free[c] += dir * strength[c];
+            let mut on_face_seen = DVec3::ZERO;
+            for j in 0..m {
+                let h = crate::sampling::halton4((k * m + j) as u64);
+                if let Some((strength, dir, to)) = self.light_sample(&light_input, y, ny, true, h, disk) {
+                    let here = strength * ny.dot(dir).max(0.0);
+                    on_face += here;
+                    let is_seen = skip_visibility || {
+                        rays += 1;
+                        vis.visible(y, to)
+                    };
+                    for c in 0..3 {
+                        arriving_free[c] += dir * strength[c] / m as f64;
+                        if is_seen {
+                            arriving_seen[c] += dir * strength[c] / m as f64;
+                        }
+                    }
                     if is_seen {
-                        arriving_seen[c] += dir * strength[c];
+                        visible += 1;
+                        on_face_seen += here;
                     }
                 }
-                if is_seen {
-                    visible += 1;
-                }
             }
+            let (on_face, on_face_seen) = (on_face / m as f64, on_face_seen / m as f64);
             free.push(ny, on_face.to_array());
-            seen.push(ny, if is_seen { on_face.to_array() } else { [0.0; 3] });
+            seen.push(ny, on_face_seen.to_array());
             shape.push(y, ny, on_face.element_sum());
         }
         let mut e = seen.fit();

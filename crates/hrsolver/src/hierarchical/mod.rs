@@ -356,6 +356,7 @@ pub enum Schedule {
 /// | field | default | meaning |
 /// |---|---|---|
 /// | `samples` | 16 | sample pairs (and rays) per link |
+/// | `sky_directions` | 4 | directions each receiver sample of a sky link casts (rays: `samples` × this) |
 /// | `epsilon_start` | 1e-2 | first refinement threshold, as a fraction of the total emitted power |
 /// | `epsilon` | 1e-4 | final threshold, same units |
 /// | `epsilon_factor` | 0.25 | ε is multiplied by this after each iteration until it reaches `epsilon` |
@@ -372,6 +373,11 @@ pub enum Schedule {
 pub struct SolverSettings {
     /// Sample pairs per link.
     pub samples: usize,
+    /// Directions each receiver sample of a sky link casts. Partial sky
+    /// visibility that one direction per sample misses leaves the element
+    /// coarse and its light off (docs/vector-radiosity.md, *Sky links cast
+    /// four directions from each receiver sample*).
+    pub sky_directions: usize,
     /// Starting ε (fraction of total emitted power).
     pub epsilon_start: f64,
     /// Final ε.
@@ -417,6 +423,7 @@ impl Default for SolverSettings {
     fn default() -> Self {
         Self {
             samples: 16,
+            sky_directions: 4,
             epsilon_start: 1e-2,
             epsilon: 1e-4,
             epsilon_factor: 0.25,
