@@ -444,7 +444,7 @@ fn shadow_detail_puts_the_exact_shadow_inside_the_elements() {
     let solver = solved_floor(&p, &t, &fc, settings, &vis, point_light(LIGHT));
     let (points, fields) = detail_points(&solver, &p, &t);
     let (delta, _) = solver.shadow_detail(&points, &[], 1, &vis);
-    let (before, after) = detail_errors(&points, &fields, &delta, exact);
+    let (before, after) = detail_errors(&points, &fields, &delta, under_wall);
     eprintln!("field alone {before:.4}, with the detail {after:.4} (relative mean abs. error)");
     assert!(before > 0.02, "the field alone blurs the edge: {before}");
     assert!(after < 1e-3, "{after} against {before}");
@@ -467,6 +467,21 @@ impl Visibility for Wall {
     }
 }
 
+/// A uniform sky of radiance 1, the zenith along +z.
+const UNIFORM_SKY: LightInput = LightInput::Sky {
+    zenith: DVec3::ONE,
+    horizon: DVec3::ONE,
+    up: DVec3::Z,
+};
+
+/// The floor's exact radiosity under [`UNIFORM_SKY`] at `x`, beside the
+/// [`Wall`]: the sky but for the part of the cosine-weighted hemisphere the
+/// wall hides, `(1 − x / √(x² + h²)) / 2`.
+fn under_wall(x: DVec3) -> f64 {
+    let d = x.x.max(1e-9);
+    RHO * std::f64::consts::PI * (1.0 - 0.5 * (1.0 - d / (d * d + WALL * WALL).sqrt()))
+}
+
 /// The shadow detail's sky under a wall against the exact irradiance: a
 /// point at distance x from an infinitely long wall of height h sees the
 /// uniform sky but for `(1 − x / √(x² + h²)) / 2` of its cosine-weighted
@@ -478,24 +493,19 @@ impl Visibility for Wall {
 fn a_partly_hidden_sky_takes_more_directions() {
     let (p, t) = sliver_floor(8);
     let fc = FaceClusters::build(&p, &t, None, &ClusterParams::default()).unwrap();
-    let sky = LightInput::Sky {
-        zenith: DVec3::ONE,
-        horizon: DVec3::ONE,
-        up: DVec3::Z,
-    };
+    let sky = UNIFORM_SKY;
+    // One sky direction per link sample: the coarse field the detail is
+    // to correct (with four the field alone is 1.51%, the detail 1.00%).
     let settings = SolverSettings {
         epsilon: 1e-2,
+        sky_directions: 1,
         ..Default::default()
     };
     let vis = Wall;
     let solver = solved_floor(&p, &t, &fc, settings, &vis, sky);
     let (points, fields) = detail_points(&solver, &p, &t);
-    let exact = |x: DVec3| {
-        let d = x.x.max(1e-9);
-        RHO * std::f64::consts::PI * (1.0 - 0.5 * (1.0 - d / (d * d + WALL * WALL).sqrt()))
-    };
     let (delta, rays) = solver.shadow_detail(&points, &[], 32, &vis);
-    let (before, after) = detail_errors(&points, &fields, &delta, exact);
+    let (before, after) = detail_errors(&points, &fields, &delta, under_wall);
     eprintln!(
         "field alone {before:.4}, with the detail {after:.4} (relative mean abs. error), {:.0} rays a point",
         rays as f64 / points.len() as f64
@@ -514,15 +524,7 @@ fn a_partly_hidden_sky_takes_more_directions() {
 fn sky_links_cast_several_directions_from_each_sample() {
     let (p, t) = sliver_floor(8);
     let fc = FaceClusters::build(&p, &t, None, &ClusterParams::default()).unwrap();
-    let sky = LightInput::Sky {
-        zenith: DVec3::ONE,
-        horizon: DVec3::ONE,
-        up: DVec3::Z,
-    };
-    let exact = |x: DVec3| {
-        let d = x.x.max(1e-9);
-        RHO * std::f64::consts::PI * (1.0 - 0.5 * (1.0 - d / (d * d + WALL * WALL).sqrt()))
-    };
+    let sky = UNIFORM_SKY;
     let vis = Wall;
     let error = |directions: usize| {
         let settings = SolverSettings {
@@ -533,13 +535,13 @@ fn sky_links_cast_several_directions_from_each_sample() {
         let solver = solved_floor(&p, &t, &fc, settings, &vis, sky);
         let (points, fields) = detail_points(&solver, &p, &t);
         let zero = vec![DVec3::ZERO; points.len()];
-        let (field, _) = detail_errors(&points, &fields, &zero, exact);
+        let (field, _) = detail_errors(&points, &fields, &zero, under_wall);
         let bias = points
             .iter()
             .zip(&fields)
-            .map(|(pt, f)| f - exact(pt.position))
+            .map(|(pt, f)| f - under_wall(pt.position))
             .sum::<f64>()
-            / points.iter().map(|pt| exact(pt.position)).sum::<f64>();
+            / points.iter().map(|pt| under_wall(pt.position)).sum::<f64>();
         (field, bias, solver.link_count())
     };
     let one = error(1);
