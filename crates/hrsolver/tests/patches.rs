@@ -444,7 +444,7 @@ fn shadow_detail_puts_the_exact_shadow_inside_the_elements() {
     let solver = solved_floor(&p, &t, &fc, settings, &vis, point_light(LIGHT));
     let (points, fields) = detail_points(&solver, &p, &t);
     let (delta, _) = solver.shadow_detail(&points, &[], 1, &vis);
-    let (before, after) = detail_errors(&points, &fields, &delta, under_wall);
+    let (before, after) = detail_errors(&points, &fields, &delta, exact);
     eprintln!("field alone {before:.4}, with the detail {after:.4} (relative mean abs. error)");
     assert!(before > 0.02, "the field alone blurs the edge: {before}");
     assert!(after < 1e-3, "{after} against {before}");
