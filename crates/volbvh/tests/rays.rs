@@ -452,15 +452,16 @@ fn closest_hits_do_not_depend_on_the_trees_layout() {
                 "ray {k}: the layouts disagree"
             );
         }
-        // No triangle of lower index is hit at the same distance.
-        let ties: Vec<usize> = (0..tris.len())
-            .filter(|&i| {
-                RayScene::from_triangles(vec![tris[i]])
-                    .intersect(&ray)
-                    .is_some_and(|h| h.t == first.t)
-            })
-            .collect();
+        // No triangle of lower index is hit at the same distance (checked
+        // by brute force on the first 400 rays).
         if k < 400 {
+            let ties: Vec<usize> = (0..tris.len())
+                .filter(|&i| {
+                    RayScene::from_triangles(vec![tris[i]])
+                        .intersect(&ray)
+                        .is_some_and(|h| h.t == first.t)
+                })
+                .collect();
             assert_eq!(ties.first(), Some(&(first.triangle as usize)), "ray {k}: {ties:?}");
             on_edges += (ties.len() > 1) as u32;
         }
