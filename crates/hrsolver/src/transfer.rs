@@ -119,6 +119,95 @@ pub struct Transfer {
     /// the unoccluded per-sample values, scaled by the visible share. Zero
     /// where the samples are point pairs (too noisy to fit) or too few.
     pub gradient: DVec3,
+    /// Where its visibility rays run, so that a transfer estimated without
+    /// them ([`Transfer::state`] from `skip_visibility`) can cast them later
+    /// without being estimated again.
+    pub plan: RayPlan,
+}
+
+/// Most receiver samples a [`RayPlan`] holds; transfers with more get
+/// [`RayPlan::NONE`].
+pub const PLANNED_SAMPLES: usize = 16;
+
+/// The visibility rays of a transfer, one entry per receiver sample: none,
+/// or the ray from a source point to the receiver sample. A transfer
+/// estimated without rays is the same transfer, bit for bit, once every
+/// ray of its plan is found unblocked (its state then `Full`, or `Hidden`
+/// when the plan has no ray); only where some ray is blocked must it be
+/// estimated again. In a Sponza solve 535k links were estimated a second
+/// time only to cast their rays.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct RayPlan {
+    /// Where the rays start, and so what the entries index.
+    pub source: RaySource,
+    entries: [u8; PLANNED_SAMPLES],
+}
+
+/// Where a [`RayPlan`]'s rays start.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum RaySource {
+    /// Not planned: the transfer must be estimated again to cast its rays.
+    #[default]
+    Unplanned,
+    /// At the source's own sample for the receiver sample:
+    /// `src.sample(h[0], h[1])` with `h` the sample's [`halton4`] point
+    /// ([`estimate_transfer`], [`boundary_transfer`]).
+    SourceSample,
+    /// At a point of one of the source's pieces (an entry indexes them):
+    /// `piece.sample(h[1], radical_inverse(k + 21, 11))` ([`exact_transfer`]).
+    Piece,
+}
+
+impl RayPlan {
+    /// No plan.
+    pub const NONE: RayPlan = RayPlan {
+        source: RaySource::Unplanned,
+        entries: [RayPlan::NO_RAY; PLANNED_SAMPLES],
+    };
+    /// The entry of a receiver sample that casts no ray.
+    pub const NO_RAY: u8 = u8::MAX;
+
+    fn new(source: RaySource, n: usize) -> Self {
+        RayPlan {
+            source: if n <= PLANNED_SAMPLES {
+                source
+            } else {
+                RaySource::Unplanned
+            },
+            entries: [Self::NO_RAY; PLANNED_SAMPLES],
+        }
+    }
+
+    /// Receiver sample `k` casts a ray from `piece` (0 where the source
+    /// is sampled as one); a piece past what an entry holds unplans it.
+    fn cast(&mut self, k: usize, piece: usize) {
+        if self.source == RaySource::Unplanned {
+            return;
+        }
+        match u8::try_from(piece) {
+            Ok(p) if p != Self::NO_RAY && k < PLANNED_SAMPLES => self.entries[k] = p,
+            _ => *self = Self::NONE,
+        }
+    }
+
+    /// The rays: (receiver sample, piece) for each sample that casts one,
+    /// in sample order; `None` when unplanned.
+    pub fn rays(&self) -> Option<impl Iterator<Item = (usize, usize)> + '_> {
+        (self.source != RaySource::Unplanned).then(|| {
+            self.entries
+                .iter()
+                .enumerate()
+                .filter(|e| *e.1 != Self::NO_RAY)
+                .map(|(k, &p)| (k, p as usize))
+        })
+    }
+}
+
+/// The fifth sampling number of receiver sample `k` in a transfer exact in
+/// the source: with `h[1]`, it picks the point on the chosen piece that its
+/// visibility ray starts from.
+pub fn piece_number(k: usize) -> f64 {
+    crate::sampling::radical_inverse(k as u64 + 21, 11)
 }
 
 /// An element that can be sampled uniformly by area.
@@ -366,7 +455,7 @@ impl Samples {
     /// visibility from `visible` of `rays` rays (every sample counts as
     /// visible with `skip_visibility`; no ray at all is `Hidden`, so that
     /// no child takes the link for proven visible).
-    fn finish(&self, visible: usize, rays: usize, skip_visibility: bool) -> Transfer {
+    fn finish(&self, visible: usize, rays: usize, skip_visibility: bool, plan: RayPlan) -> Transfer {
         let [m, free] = self.fit.fit();
         let [seen_mean, free_mean] = self.fit.mean();
         let seen_share = if free_mean > 0.0 { seen_mean / free_mean } else { 0.0 };
@@ -402,6 +491,7 @@ impl Samples {
                 } else {
                     1.0
                 },
+            plan,
         }
     }
 }
@@ -436,6 +526,7 @@ pub fn estimate_transfer(
     let disc = src.centre().map(|c| (c, src.sum_normal()));
     let mut visible = 0usize;
     let mut rays = 0usize;
+    let mut plan = RayPlan::new(RaySource::SourceSample, n);
     for k in 0..n {
         if rcv.dead(k) {
             continue;
@@ -464,6 +555,7 @@ pub fn estimate_transfer(
             samples.push(ny, DVec3::ZERO, false);
             continue;
         }
+        plan.cast(k, 0);
         let v = if skip_visibility {
             true
         } else {
@@ -475,7 +567,7 @@ pub fn estimate_transfer(
         }
         samples.push(ny, -dir * (area_s * cos_s / (std::f64::consts::PI * d2 + reg)), v);
     }
-    samples.finish(visible, rays, skip_visibility)
+    samples.finish(visible, rays, skip_visibility, plan)
 }
 
 /// The irradiance vector at `y` from a unit-radiosity Lambertian polygon,
@@ -577,12 +669,13 @@ pub fn triangle_irradiance_vector(y: DVec3, n: DVec3, t: [DVec3; 3]) -> DVec3 {
 /// The clipped irradiance vector of the convex loop `vertices` (unit
 /// normal `normal`); `far` gives the quadrature where it applies, for a
 /// loop wholly in front.
+#[inline(always)]
 fn clipped_vector(y: DVec3, n: DVec3, vertices: &[DVec3], normal: DVec3, far: impl FnOnce() -> Option<DVec3>) -> DVec3 {
     // In the polygon's plane (its own face, in a cluster's link to itself,
     // or a coplanar neighbour) y sees it edge-on: nothing, where the loop
     // formula would give half the normal.
     let above = (y - vertices[0]).dot(normal);
-    if above <= 1e-9 * (y - vertices[0]).length() {
+    if above <= 0.0 || above <= 1e-9 * (y - vertices[0]).length() {
         return DVec3::ZERO;
     }
     let side = |p: DVec3| n.dot(p - y);
@@ -637,9 +730,27 @@ fn far_vector(y: DVec3, poly: &Polygon) -> Option<DVec3> {
 /// [`far_vector`] of the loop `vertices` (unit normal `normal`) with its
 /// fan triangles and their areas.
 fn far_fan(y: DVec3, vertices: &[DVec3], normal: DVec3, fan: impl Iterator<Item = ([DVec3; 3], f64)>) -> Option<DVec3> {
+    let (c, r2) = reach(vertices);
+    far_fan_from(y, c, r2, normal, fan)
+}
+
+/// The vertex centroid of a loop and its largest squared distance to a
+/// vertex (the reach [`FAR_RADII`] is measured in).
+fn reach(vertices: &[DVec3]) -> (DVec3, f64) {
     let k = vertices.len() as f64;
     let c = vertices.iter().sum::<DVec3>() / k;
     let r2 = vertices.iter().map(|&v| (v - c).length_squared()).fold(0.0, f64::max);
+    (c, r2)
+}
+
+/// [`far_fan`] with the loop's [`reach`] known.
+fn far_fan_from(
+    y: DVec3,
+    c: DVec3,
+    r2: f64,
+    normal: DVec3,
+    fan: impl Iterator<Item = ([DVec3; 3], f64)>,
+) -> Option<DVec3> {
     if (c - y).length_squared() < FAR_RADII * FAR_RADII * r2 {
         return None;
     }
@@ -704,30 +815,34 @@ pub fn pick_by_share(shares: impl Iterator<Item = f64> + Clone, u: f64) -> usize
 /// A transfer from a source given as a field: `field(y, n, h)` returns
 /// the unoccluded irradiance vector at receiver point `y` (normal `n`) per
 /// unit source radiosity, and a point of the source to test visibility
-/// against, picked with the sample's Halton numbers `h` (and a fifth
-/// number) by each piece's share of the light. One ray per receiver sample, as in
+/// against with the piece it lies on (for the [`RayPlan`]; `usize::MAX`
+/// where the pieces cannot be named again), picked with the sample's
+/// Halton numbers `h` (and a fifth number, [`piece_number`]) by each
+/// piece's share of the light. One ray per receiver sample, as in
 /// [`exact_transfer`].
 pub fn field_transfer(
     rcv: &impl AreaSampler,
     n: usize,
     vis: &impl Visibility,
     skip_visibility: bool,
-    field: impl Fn(DVec3, DVec3, [f64; 4], f64) -> (DVec3, Option<DVec3>),
+    field: impl Fn(DVec3, DVec3, [f64; 4], f64) -> (DVec3, Option<(DVec3, usize)>),
 ) -> Transfer {
     let n = n.max(1);
     let mut samples = Samples::default();
     let (mut visible, mut rays) = (0usize, 0usize);
+    let mut plan = RayPlan::new(RaySource::Piece, n);
     for k in 0..n {
         if rcv.dead(k) {
             continue;
         }
         let h = halton4(k as u64);
         let (y, ny) = rcv.receiver_sample(k);
-        let (phi, target) = field(y, ny, h, crate::sampling::radical_inverse(k as u64 + 21, 11));
-        let Some(target) = target.filter(|_| ny.dot(phi) > 0.0) else {
+        let (phi, target) = field(y, ny, h, piece_number(k));
+        let Some((target, piece)) = target.filter(|_| ny.dot(phi) > 0.0) else {
             samples.push_at(y, ny, DVec3::ZERO, false);
             continue;
         };
+        plan.cast(k, piece);
         let v = skip_visibility || {
             rays += 1;
             vis.visible(target, y)
@@ -737,7 +852,7 @@ pub fn field_transfer(
         }
         samples.push_at(y, ny, phi, v);
     }
-    samples.finish(visible, rays, skip_visibility)
+    samples.finish(visible, rays, skip_visibility, plan)
 }
 
 /// Transfer exact in a source made of planar polygons `polys`: for each
@@ -748,8 +863,8 @@ pub fn field_transfer(
 /// (a point anywhere on a folded source would often lie on a face turned
 /// away, its ray blocked by the source itself: the top of a table seemed
 /// half hidden from the ceiling). `skip_visibility` casts none.
-pub fn exact_transfer(
-    polys: &[Polygon],
+pub fn exact_transfer<P: SourcePiece>(
+    polys: &[P],
     rcv: &impl AreaSampler,
     n: usize,
     vis: &impl Visibility,
@@ -767,7 +882,7 @@ pub fn exact_transfer(
         };
         let mut phi = DVec3::ZERO;
         for (p, share) in polys.iter().zip(shares.iter_mut()) {
-            let v = clipped_irradiance_vector(y, ny, p);
+            let v = p.irradiance_vector(y, ny);
             *share = ny.dot(v).max(0.0);
             phi += v;
         }
@@ -776,8 +891,85 @@ pub fn exact_transfer(
         }
         // The polygon by its share of the irradiance, then a point on it.
         let chosen = pick_by_share(shares.iter().copied(), h[0]);
-        (phi, Some(polys[chosen].sample(h[1], h5)))
+        (phi, Some((polys[chosen].point(h[1], h5), chosen)))
     })
+}
+
+/// A planar piece of a source that [`exact_transfer`] integrates in closed
+/// form.
+pub trait SourcePiece {
+    /// [`clipped_irradiance_vector`] at `y` on a face with unit normal `n`.
+    fn irradiance_vector(&self, y: DVec3, n: DVec3) -> DVec3;
+    /// A point for `(s, t)` in the unit square, uniform by area.
+    fn point(&self, s: f64, t: f64) -> DVec3;
+}
+
+impl SourcePiece for Polygon {
+    fn irradiance_vector(&self, y: DVec3, n: DVec3) -> DVec3 {
+        clipped_irradiance_vector(y, n, self)
+    }
+    fn point(&self, s: f64, t: f64) -> DVec3 {
+        self.sample(s, t)
+    }
+}
+
+/// A triangle prepared for [`exact_transfer`]: what the [`Polygon`] of
+/// the same corners gives, bit for bit, without its two allocations and
+/// with the quadrature's reach computed once rather than at every receiver
+/// sample (sources of up to 32 faces are integrated face by face, and a
+/// Sponza solve spent a third of its time there).
+#[derive(Clone, Copy, Debug)]
+pub struct SourceTriangle {
+    corners: [DVec3; 3],
+    normal: DVec3,
+    area: f64,
+    centre: DVec3,
+    reach2: f64,
+}
+
+impl SourceTriangle {
+    /// The triangle of corners `t` (counter-clockwise seen from its front);
+    /// `None` where [`Polygon::new`] gives none (no area).
+    pub fn new(t: [DVec3; 3]) -> Option<Self> {
+        // The same arithmetic as `Polygon::new` for three corners.
+        let c = (t[1] - t[0]).cross(t[2] - t[0]);
+        let sum = DVec3::ZERO + c;
+        let area = 0.0 + 0.5 * c.length();
+        let (centre, reach2) = reach(&t);
+        (area > 0.0 && sum.length() > 0.0).then(|| SourceTriangle {
+            corners: t,
+            normal: sum.normalize(),
+            area,
+            centre,
+            reach2,
+        })
+    }
+
+    /// Its area.
+    pub fn area(&self) -> f64 {
+        self.area
+    }
+}
+
+impl SourcePiece for SourceTriangle {
+    fn irradiance_vector(&self, y: DVec3, n: DVec3) -> DVec3 {
+        let t = &self.corners;
+        clipped_vector(y, n, t, self.normal, || {
+            far_fan_from(
+                y,
+                self.centre,
+                self.reach2,
+                self.normal,
+                std::iter::once((*t, self.area)),
+            )
+        })
+    }
+    fn point(&self, s: f64, t: f64) -> DVec3 {
+        // `Polygon::sample` with one fan triangle.
+        let target = s * self.area;
+        let within = ((target - 0.0) / (self.area - 0.0).max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+        crate::sampling::triangle_point(self.corners, within, t)
+    }
 }
 
 /// The transfer from a planar source region given by its boundary `edges`
@@ -802,6 +994,7 @@ pub fn boundary_transfer(
     let n = n.max(1);
     let mut samples = Samples::default();
     let (mut visible, mut rays) = (0usize, 0usize);
+    let mut plan = RayPlan::new(RaySource::SourceSample, n);
     for k in 0..n {
         if rcv.dead(k) {
             continue;
@@ -822,6 +1015,7 @@ pub fn boundary_transfer(
             samples.push_at(y, ny, DVec3::ZERO, false);
             continue;
         }
+        plan.cast(k, 0);
         let v = skip_visibility || {
             rays += 1;
             vis.visible(src.sample(h[0], h[1]).0, y)
@@ -831,7 +1025,7 @@ pub fn boundary_transfer(
         }
         samples.push_at(y, ny, phi, v);
     }
-    Some(samples.finish(visible, rays, skip_visibility))
+    Some(samples.finish(visible, rays, skip_visibility, plan))
 }
 
 /// The form factor from a planar receiver with unit normal `n` to the
@@ -932,5 +1126,165 @@ mod far_tests {
         }
         assert!(taken > 3000, "{taken}");
         assert!(worst < 3e-3, "worst relative difference {worst:.2e}");
+    }
+}
+
+#[cfg(test)]
+mod plan_tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    /// Records every segment asked about; blocks those whose receiver end
+    /// lies below `x = cut` (no cut: none, `-inf`: all).
+    struct Recorder {
+        cut: f64,
+        asked: Mutex<Vec<[DVec3; 2]>>,
+    }
+
+    impl Recorder {
+        fn new(cut: f64) -> Self {
+            Recorder {
+                cut,
+                asked: Mutex::new(Vec::new()),
+            }
+        }
+        fn taken(&self) -> Vec<[DVec3; 2]> {
+            std::mem::take(&mut *self.asked.lock().unwrap())
+        }
+    }
+
+    impl Visibility for Recorder {
+        fn visible(&self, a: DVec3, b: DVec3) -> bool {
+            self.asked.lock().unwrap().push([a, b]);
+            b.x >= self.cut
+        }
+    }
+
+    /// The segments a plan names, rebuilt as the solver does.
+    fn planned(
+        t: &Transfer,
+        src: &impl AreaSampler,
+        pieces: &[SourceTriangle],
+        rcv: &impl AreaSampler,
+    ) -> Vec<[DVec3; 2]> {
+        t.plan
+            .rays()
+            .expect("planned")
+            .map(|(k, piece)| {
+                let h = halton4(k as u64);
+                let from = match t.plan.source {
+                    RaySource::SourceSample => src.sample(h[0], h[1]).0,
+                    RaySource::Piece => pieces[piece].point(h[1], piece_number(k)),
+                    RaySource::Unplanned => unreachable!(),
+                };
+                [from, rcv.receiver_sample(k).0]
+            })
+            .collect()
+    }
+
+    fn bits(t: &Transfer) -> Vec<u64> {
+        [t.m, t.unoccluded, t.gradient]
+            .iter()
+            .flat_map(|v| v.to_array())
+            .chain([t.form_factor, t.potential, t.spread, t.spread_potential])
+            .map(f64::to_bits)
+            .collect()
+    }
+
+    /// A transfer estimated without rays names, in its plan, exactly the
+    /// rays the estimate with rays casts, in order; with every ray open it
+    /// is that estimate bit for bit, and with every ray blocked it is that
+    /// estimate with nothing seen (zero vector, form factor, spread and
+    /// gradient, the unoccluded measures kept). This is what lets the
+    /// solver cast a deferred link's rays without estimating it again.
+    #[test]
+    fn a_plan_names_the_rays_the_estimate_casts() {
+        // A floor, a wall standing on it (sharing the edge x = 0), and
+        // the wall as triangles for the exact estimate.
+        let floor = Polygon::rectangle(DVec3::ZERO, DVec3::new(2.0, 0.0, 0.0), DVec3::new(0.0, 1.0, 0.0));
+        let (a, b, c, d) = (
+            DVec3::ZERO,
+            DVec3::new(0.0, 1.0, 0.0),
+            DVec3::new(0.0, 1.0, 1.0),
+            DVec3::new(0.0, 0.0, 1.0),
+        );
+        let wall = Polygon::new(vec![a, b, c, d]).unwrap();
+        let tris = [
+            SourceTriangle::new([a, b, c]).unwrap(),
+            SourceTriangle::new([a, c, d]).unwrap(),
+        ];
+        let edges = [[a, b], [b, c], [c, d], [d, a]];
+        let n = 16;
+        let mut checked = 0;
+        for estimate in 0..3 {
+            let run = |vis: &Recorder, skip: bool| match estimate {
+                0 => estimate_transfer(&wall, &floor, n, vis, skip),
+                1 => exact_transfer(&tris, &floor, n, vis, skip),
+                _ => boundary_transfer(&edges, wall.normal, &wall, &floor, n, vis, skip).expect("no cut"),
+            };
+            let deferred = run(&Recorder::new(0.0), true);
+            let names = planned(&deferred, &wall, &tris, &floor);
+            assert!(names.len() >= n / 2, "{estimate}: {}", names.len());
+            for cut in [f64::NEG_INFINITY, 1.0, f64::INFINITY] {
+                let vis = Recorder::new(cut);
+                let sampled = run(&vis, false);
+                assert_eq!(vis.taken(), names, "{estimate}: the plan's rays");
+                match cut {
+                    c if c == f64::NEG_INFINITY => {
+                        assert_eq!(sampled.state, VisibilityState::Full);
+                        assert_eq!(bits(&sampled), bits(&deferred), "{estimate}: all open");
+                    }
+                    c if c == f64::INFINITY => {
+                        assert_eq!(sampled.state, VisibilityState::Hidden);
+                        let mut want = deferred;
+                        want.m = DVec3::ZERO;
+                        want.form_factor = 0.0;
+                        want.spread = 0.0;
+                        want.gradient = deferred.gradient * 0.0;
+                        assert_eq!(bits(&sampled), bits(&want), "{estimate}: all blocked");
+                    }
+                    _ => assert_eq!(sampled.state, VisibilityState::Partial, "{estimate}"),
+                }
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 9);
+        // Past the samples a plan holds, none.
+        let many = estimate_transfer(&wall, &floor, PLANNED_SAMPLES + 1, &NoOcclusion, true);
+        assert!(many.plan.rays().is_none());
+    }
+
+    /// A prepared triangle gives its polygon's irradiance vector and points
+    /// bit for bit: near, far, clipped by the receiver's plane, behind it.
+    #[test]
+    fn source_triangles_match_their_polygons_bit_for_bit() {
+        let mut nonzero = 0;
+        for i in 0..4000u64 {
+            let h = |b: u64| crate::sampling::radical_inverse(i + 1, b) * 2.0 - 1.0;
+            let t = [
+                DVec3::new(h(2), h(3), h(5)),
+                DVec3::new(h(7), h(11), h(13)),
+                DVec3::new(h(17), h(19), h(23)),
+            ];
+            let (Some(poly), Some(tri)) = (Polygon::new(t.to_vec()), SourceTriangle::new(t)) else {
+                panic!("{i}: both or neither");
+            };
+            let y = DVec3::new(h(29), h(31), h(37)) * [0.5, 3.0, 40.0][(i % 3) as usize];
+            let n = DVec3::new(h(41), h(43), h(47)).normalize_or_zero();
+            let (got, want) = (tri.irradiance_vector(y, n), clipped_irradiance_vector(y, n, &poly));
+            assert_eq!(
+                got.to_array().map(f64::to_bits),
+                want.to_array().map(f64::to_bits),
+                "{i}"
+            );
+            let (s, u) = ((h(53) + 1.0) / 2.0, (h(59) + 1.0) / 2.0);
+            assert_eq!(
+                tri.point(s, u).to_array().map(f64::to_bits),
+                poly.sample(s, u).to_array().map(f64::to_bits)
+            );
+            nonzero += usize::from(got != DVec3::ZERO);
+        }
+        assert!(nonzero > 1000, "{nonzero}");
+        assert!(SourceTriangle::new([DVec3::ZERO, DVec3::X, DVec3::X * 2.0]).is_none());
     }
 }

@@ -92,6 +92,27 @@ impl<'a> Solver<'a> {
         Some(faces.iter().filter_map(|&f| self.face_polygon(surface, f)).collect())
     }
 
+    /// [`Solver::source_faces`] for [`crate::transfer::exact_transfer`]:
+    /// a face cluster's triangles prepared, without a [`Polygon`] each.
+    pub(super) fn exact_source(&self, e: u32) -> Option<ExactSource> {
+        let el = &self.elements[e as usize];
+        if let Kind::Patch { .. } = el.kind {
+            return self.source_faces(e).map(ExactSource::Polygons);
+        }
+        let (surface, node) = el.face()?;
+        let surf = &self.surfaces[surface as usize];
+        let faces = self.meshes[surf.mesh as usize].clusters.faces(node);
+        if faces.len() > Self::EXACT_SOURCE_FACES {
+            return None;
+        }
+        Some(ExactSource::Triangles(
+            faces
+                .iter()
+                .filter_map(|&f| crate::transfer::SourceTriangle::new(self.face_triangle(surface, f)))
+                .collect(),
+        ))
+    }
+
     /// Input triangle `f` of surface `surface`, world space (`None` if degenerate).
     pub(super) fn face_polygon(&self, surface: u32, f: u32) -> Option<Polygon> {
         Polygon::new(self.face_triangle(surface, f).to_vec())
@@ -251,7 +272,7 @@ impl<'a> Solver<'a> {
         // the sampling noise that 1/(1 − ρ) amplifies in bright scenes);
         // larger ones only when close, where point pairs are unreliable.
         let small = mesh_faces(self, src) <= Self::ALWAYS_EXACT_FACES;
-        let exact = if close || small { self.source_faces(src) } else { None };
+        let exact = if close || small { self.exact_source(src) } else { None };
         let s = ElementSampler::new(self, src);
         let r = ElementSampler {
             table,
@@ -280,8 +301,11 @@ impl<'a> Solver<'a> {
         let point_pairs = exact.is_none() && by_boundary.is_none() && by_field.is_none();
         let wide = u8::from(self.undersampled(rcv, src)) | (u8::from(point_pairs && self.undersampled(src, rcv)) << 1);
         let t = match (exact, by_boundary.or(by_field)) {
-            (Some(polys), _) => {
+            (Some(ExactSource::Polygons(polys)), _) => {
                 crate::transfer::exact_transfer(&polys, &r, self.settings.samples, vis, skip_visibility)
+            }
+            (Some(ExactSource::Triangles(tris)), _) => {
+                crate::transfer::exact_transfer(&tris, &r, self.settings.samples, vis, skip_visibility)
             }
             (None, Some(t)) => t,
             (None, None) => estimate_transfer(&s, &r, self.settings.samples, vis, skip_visibility),
@@ -303,6 +327,7 @@ impl<'a> Solver<'a> {
             unreliable,
             wide,
             grad: t.gradient,
+            plan: t.plan,
         };
         (link, t.rays as u64)
     }
@@ -342,7 +367,8 @@ impl<'a> Solver<'a> {
                     }
                     super::final_gather::FieldPiece::Disc(c, _) => Some(c),
                 };
-                (phi, target)
+                // Its pieces depend on the sample: no plan.
+                (phi, target.map(|t| (t, usize::MAX)))
             },
         ))
     }
@@ -353,7 +379,7 @@ impl<'a> Solver<'a> {
     pub(super) fn estimate_all<T: Send>(
         &mut self,
         pending: &[(u32, u32, bool)],
-        estimate: impl Fn(&Self, u32, u32, bool, Option<&[(DVec3, DVec3)]>) -> (T, u64) + Sync,
+        estimate: impl Fn(&Self, usize, u32, u32, bool, Option<&[(DVec3, DVec3)]>) -> (T, u64) + Sync,
     ) -> Vec<T> {
         use rayon::prelude::*;
         let this = &*self;
@@ -380,10 +406,11 @@ impl<'a> Solver<'a> {
             .collect();
         let made: Vec<(T, u64)> = pending
             .par_iter()
+            .enumerate()
             .with_min_len(64)
-            .map(|&(a, b, proven)| {
+            .map(|(i, &(a, b, proven))| {
                 let rows = shared.binary_search(&b).ok().map(|i| &table[i * n..(i + 1) * n]);
-                estimate(this, a, b, proven, rows)
+                estimate(this, i, a, b, proven, rows)
             })
             .collect();
         self.stats.rays += made.iter().map(|m| m.1).sum::<u64>();
@@ -461,9 +488,95 @@ impl<'a> Solver<'a> {
 
     pub(super) fn new_links(&mut self, pending: &[(u32, u32, bool)], defer: bool, vis: &impl Visibility) -> Vec<Link> {
         self.probe_pending(vis);
-        self.estimate_all(pending, |s, src, rcv, proven, table| {
+        self.estimate_all(pending, |s, _, src, rcv, proven, table| {
             s.new_link(src, rcv, proven, defer, vis, table)
         })
+    }
+
+    /// The links `deferred` (estimated without rays) with their rays cast:
+    /// each whose [`crate::transfer::RayPlan`] rays all get through is
+    /// the same link with visibility `Full`; the others are estimated again
+    /// with rays.
+    pub(super) fn sample_deferred(&mut self, deferred: &[Link], vis: &impl Visibility) -> Vec<Link> {
+        self.probe_pending(vis);
+        let pending: Vec<(u32, u32, bool)> = deferred.iter().map(|l| (l.src, l.rcv, false)).collect();
+        self.estimate_all(&pending, |s, i, src, rcv, _, table| {
+            let l = &deferred[i];
+            let (replayed, cast) = s.replay_rays(l, vis, table);
+            match replayed {
+                Some(l) => (l, cast),
+                None => {
+                    let (l, more) = s.new_link(src, rcv, false, false, vis, table);
+                    (l, cast + more)
+                }
+            }
+        })
+    }
+
+    /// Casts the rays of deferred link `l`'s plan, in sample order, until
+    /// one disagrees with the first: `l` as sampled when all agree, and the
+    /// rays cast. Rays all open leave the transfer as it is (`Full`); rays
+    /// all blocked leave only its unoccluded measures (`Hidden`: nothing
+    /// seen, no strength, no gradient); a plan without rays is `Hidden` as
+    /// [`crate::transfer`]'s estimators call it. `None` for partial
+    /// visibility (or no plan), which needs the transfer again.
+    fn replay_rays(&self, l: &Link, vis: &impl Visibility, table: Option<&[(DVec3, DVec3)]>) -> (Option<Link>, u64) {
+        use crate::transfer::RaySource;
+        let Some(plan) = l.plan.rays() else {
+            return (None, 0);
+        };
+        let r = ElementSampler {
+            table,
+            ..ElementSampler::new(self, l.rcv)
+        };
+        let s = ElementSampler::new(self, l.src);
+        let pieces = match l.plan.source {
+            RaySource::Piece => match self.exact_source(l.src) {
+                Some(p) => p,
+                None => return (None, 0),
+            },
+            _ => ExactSource::Triangles(Vec::new()),
+        };
+        let mut rays = 0u64;
+        let mut first = None;
+        for (k, piece) in plan {
+            let h = crate::sampling::halton4(k as u64);
+            let from = match l.plan.source {
+                RaySource::SourceSample => s.sample(h[0], h[1]).0,
+                RaySource::Piece => match pieces.point(piece, h[1], crate::transfer::piece_number(k)) {
+                    Some(p) => p,
+                    None => return (None, rays),
+                },
+                RaySource::Unplanned => return (None, rays),
+            };
+            let (y, _) = r.receiver_sample(k);
+            rays += 1;
+            let open = vis.visible(from, y);
+            if *first.get_or_insert(open) != open {
+                return (None, rays);
+            }
+        }
+        let link = match first {
+            Some(true) => Link {
+                state: VisibilityState::Full,
+                ..*l
+            },
+            // What `Samples::finish` gives with no sample seen: the fit of
+            // zeros is zero, and so are the form factor, the spread and the
+            // gradient (scaled by the seen share).
+            Some(false) => Link {
+                state: VisibilityState::Hidden,
+                m: DVec3::ZERO,
+                strength: 0.0,
+                grad: l.grad * 0.0,
+                ..*l
+            },
+            None => Link {
+                state: VisibilityState::Hidden,
+                ..*l
+            },
+        };
+        (Some(link), rays)
     }
 
     /// One sample of a light seen from `y` on a face with unit normal `n`:
@@ -683,8 +796,26 @@ impl<'a> Solver<'a> {
         vis: &impl Visibility,
     ) -> Vec<LightLink> {
         self.probe_pending(vis);
-        self.estimate_all(pending, |s, light, rcv, proven, table| {
+        self.estimate_all(pending, |s, _, light, rcv, proven, table| {
             s.new_light_link(light, rcv, proven, defer, vis, table)
         })
+    }
+}
+
+/// A source integrated exactly, piece by piece: a patch's polygon, or a
+/// small face cluster's triangles.
+pub(super) enum ExactSource {
+    Polygons(Vec<Polygon>),
+    Triangles(Vec<crate::transfer::SourceTriangle>),
+}
+
+impl ExactSource {
+    /// The point for `(s, t)` on piece `i`.
+    fn point(&self, i: usize, s: f64, t: f64) -> Option<DVec3> {
+        use crate::transfer::SourcePiece;
+        match self {
+            ExactSource::Polygons(p) => p.get(i).map(|p| p.point(s, t)),
+            ExactSource::Triangles(p) => p.get(i).map(|p| p.point(s, t)),
+        }
     }
 }

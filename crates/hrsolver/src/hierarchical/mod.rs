@@ -610,6 +610,10 @@ struct Link {
     /// The gradient of the light it brings across the receiver, per unit
     /// source radiosity ([`Transfer::gradient`]).
     grad: DVec3,
+    /// Where its visibility rays run ([`crate::transfer::RayPlan`]), so
+    /// that a link estimated without them casts them without being
+    /// estimated again.
+    plan: crate::transfer::RayPlan,
 }
 
 impl Link {
@@ -627,6 +631,7 @@ impl Link {
             unreliable: false,
             wide: 0,
             grad: DVec3::ZERO,
+            plan: crate::transfer::RayPlan::NONE,
         }
     }
 }

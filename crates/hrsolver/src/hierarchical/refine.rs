@@ -497,8 +497,8 @@ impl<'a> Solver<'a> {
         let unsampled: Vec<usize> = (0..kept.len())
             .filter(|&i| kept[i].state == VisibilityState::Unknown)
             .collect();
-        let pending: Vec<(u32, u32, bool)> = unsampled.iter().map(|&i| (kept[i].src, kept[i].rcv, false)).collect();
-        let sampled = self.new_links(&pending, false, vis);
+        let deferred: Vec<Link> = unsampled.iter().map(|&i| kept[i]).collect();
+        let sampled = self.sample_deferred(&deferred, vis);
         for (i, mut l) in unsampled.into_iter().zip(sampled) {
             l.is_self = kept[i].is_self;
             kept[i] = l;
