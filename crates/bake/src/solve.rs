@@ -410,7 +410,8 @@ pub fn solver_settings(scene: &Scene) -> SolverSettings {
 /// Stages 3–4: the hierarchical solve, over the pipeline's volume and
 /// light hierarchies when given (else the solver builds its own).
 /// `preview_dir`, when given, receives `iter-NNN.png` previews while solving:
-/// after the first iteration and then at most every two seconds.
+/// after the first iteration and then at most every two seconds, or less
+/// often where drawing one takes more than a tenth of that.
 #[allow(clippy::too_many_arguments)]
 pub fn solve(
     scene: &Scene,
@@ -478,7 +479,11 @@ pub fn solve(
         + 3;
     let pb = crate::progress::task(progress, "solving", Some(steps), "iterations");
     let (mut done, mut total) = (0u64, steps);
-    let mut last_preview: Option<Instant> = None;
+    // When the last preview ended, and how long to wait after it: two
+    // seconds, or nine times what it took to draw, so that previews take at
+    // most a tenth of the solve (one of Sponza takes 0.45 s: every two
+    // seconds, they were 13% of its solve).
+    let mut last_preview: Option<(Instant, f64)> = None;
     let mut interrupted = false;
     while let Some(it) = solver.step(&vis) {
         let it: IterationStats = it;
@@ -499,12 +504,13 @@ pub fn solve(
             });
         }
         if let Some(dir) = preview_dir {
-            if last_preview.is_none_or(|t| t.elapsed().as_secs_f64() >= 2.0) {
+            if last_preview.is_none_or(|(t, wait)| t.elapsed().as_secs_f64() >= wait) {
+                let drawn = Instant::now();
                 let partial = solution_of(&solver, &placed);
                 let name = format!("iter-{:03}.png", solver.stats.iterations.len());
                 let partial = build_scene(scene, &partial, clusters);
                 write_preview(scene, &partial, &dir.join(name), crate::render::Exposure::Auto)?;
-                last_preview = Some(Instant::now());
+                last_preview = Some((Instant::now(), (9.0 * drawn.elapsed().as_secs_f64()).max(2.0)));
             }
         }
         if crate::stop_requested() {
