@@ -502,58 +502,54 @@ impl<'a> Solver<'a> {
         let pending: Vec<(u32, u32, bool)> = deferred.iter().map(|l| (l.src, l.rcv, false)).collect();
         self.estimate_all(&pending, |s, i, src, rcv, _, table| {
             let l = &deferred[i];
-            let (replayed, cast) = s.replay_rays(l, vis, table);
-            match replayed {
-                Some(l) => (l, cast),
+            let mut known = KnownRays::new(vis);
+            match s.replay_rays(l, &mut known, table) {
+                Some(l) => (l, known.cast),
                 None => {
-                    let (l, more) = s.new_link(src, rcv, false, false, vis, table);
-                    (l, cast + more)
+                    // Its rays again, answered from those just cast.
+                    let (l, _) = s.new_link(src, rcv, false, false, &known, table);
+                    (l, known.cast + known.more.load(std::sync::atomic::Ordering::Relaxed))
                 }
             }
         })
     }
 
     /// Casts the rays of deferred link `l`'s plan, in sample order, until
-    /// one disagrees with the first: `l` as sampled when all agree, and the
-    /// rays cast. Rays all open leave the transfer as it is (`Full`); rays
+    /// one disagrees with the first (each kept in `known`): `l` as sampled
+    /// when all agree. Rays all open leave the transfer as it is (`Full`); rays
     /// all blocked leave only its unoccluded measures (`Hidden`: nothing
     /// seen, no strength, no gradient); a plan without rays is `Hidden` as
     /// [`crate::transfer`]'s estimators call it. `None` for partial
     /// visibility (or no plan), which needs the transfer again.
-    fn replay_rays(&self, l: &Link, vis: &impl Visibility, table: Option<&[(DVec3, DVec3)]>) -> (Option<Link>, u64) {
+    fn replay_rays<V: Visibility>(
+        &self,
+        l: &Link,
+        known: &mut KnownRays<'_, V>,
+        table: Option<&[(DVec3, DVec3)]>,
+    ) -> Option<Link> {
         use crate::transfer::RaySource;
-        let Some(plan) = l.plan.rays() else {
-            return (None, 0);
-        };
+        let plan = l.plan.rays()?;
         let r = ElementSampler {
             table,
             ..ElementSampler::new(self, l.rcv)
         };
         let s = ElementSampler::new(self, l.src);
         let pieces = match l.plan.source {
-            RaySource::Piece => match self.exact_source(l.src) {
-                Some(p) => p,
-                None => return (None, 0),
-            },
+            RaySource::Piece => self.exact_source(l.src)?,
             _ => ExactSource::Triangles(Vec::new()),
         };
-        let mut rays = 0u64;
         let mut first = None;
         for (k, piece) in plan {
             let h = crate::sampling::halton4(k as u64);
             let from = match l.plan.source {
                 RaySource::SourceSample => s.sample(h[0], h[1]).0,
-                RaySource::Piece => match pieces.point(piece, h[1], crate::transfer::piece_number(k)) {
-                    Some(p) => p,
-                    None => return (None, rays),
-                },
-                RaySource::Unplanned => return (None, rays),
+                RaySource::Piece => pieces.point(piece, h[1], crate::transfer::piece_number(k))?,
+                RaySource::Unplanned => return None,
             };
             let (y, _) = r.receiver_sample(k);
-            rays += 1;
-            let open = vis.visible(from, y);
+            let open = known.cast_once(from, y);
             if *first.get_or_insert(open) != open {
-                return (None, rays);
+                return None;
             }
         }
         let link = match first {
@@ -576,7 +572,7 @@ impl<'a> Solver<'a> {
                 ..*l
             },
         };
-        (Some(link), rays)
+        Some(link)
     }
 
     /// One sample of a light seen from `y` on a face with unit normal `n`:
@@ -817,5 +813,100 @@ impl ExactSource {
             ExactSource::Polygons(p) => p.get(i).map(|p| p.point(s, t)),
             ExactSource::Triangles(p) => p.get(i).map(|p| p.point(s, t)),
         }
+    }
+}
+
+/// Visibility that remembers the rays a deferred link's plan cast
+/// ([`Solver::replay_rays`]), so that estimating the link again asks the
+/// ray caster only for the others. A segment is answered from memory only
+/// when it is the same segment, bit for bit, so the answers are the ray
+/// caster's own.
+struct KnownRays<'v, V> {
+    inner: &'v V,
+    segments: [[DVec3; 2]; crate::transfer::PLANNED_SAMPLES],
+    open: [bool; crate::transfer::PLANNED_SAMPLES],
+    len: usize,
+    /// Rays cast by the replay, and later ones asked of the ray caster.
+    cast: u64,
+    more: std::sync::atomic::AtomicU64,
+}
+
+impl<'v, V: Visibility> KnownRays<'v, V> {
+    fn new(inner: &'v V) -> Self {
+        KnownRays {
+            inner,
+            segments: [[DVec3::ZERO; 2]; crate::transfer::PLANNED_SAMPLES],
+            open: [false; crate::transfer::PLANNED_SAMPLES],
+            len: 0,
+            cast: 0,
+            more: std::sync::atomic::AtomicU64::new(0),
+        }
+    }
+
+    /// Casts the segment from `a` to `b`, and remembers it.
+    fn cast_once(&mut self, a: DVec3, b: DVec3) -> bool {
+        let open = self.inner.visible(a, b);
+        self.cast += 1;
+        if self.len < self.segments.len() {
+            self.segments[self.len] = [a, b];
+            self.open[self.len] = open;
+            self.len += 1;
+        }
+        open
+    }
+}
+
+impl<V: Visibility> Visibility for KnownRays<'_, V> {
+    fn visible(&self, a: DVec3, b: DVec3) -> bool {
+        let same = |p: DVec3, q: DVec3| p.to_array().map(f64::to_bits) == q.to_array().map(f64::to_bits);
+        match self.segments[..self.len]
+            .iter()
+            .position(|s| same(s[0], a) && same(s[1], b))
+        {
+            Some(i) => self.open[i],
+            None => {
+                self.more.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                self.inner.visible(a, b)
+            }
+        }
+    }
+    fn first_hit_is_back(&self, origin: DVec3, dir: DVec3, max: f64) -> Option<bool> {
+        self.inner.first_hit_is_back(origin, dir, max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicU64, Ordering};
+
+    /// Open where the segment ends at x ≥ 0; counts what it is asked.
+    struct Counting(AtomicU64);
+
+    impl Visibility for Counting {
+        fn visible(&self, _a: DVec3, b: DVec3) -> bool {
+            self.0.fetch_add(1, Ordering::Relaxed);
+            b.x >= 0.0
+        }
+    }
+
+    /// Remembered segments are answered as cast, without the ray caster;
+    /// any other segment, even one off by a bit, is asked of it.
+    #[test]
+    fn known_rays_answer_only_the_segments_they_cast() {
+        let inner = Counting(AtomicU64::new(0));
+        let mut known = KnownRays::new(&inner);
+        let (a, open, shut) = (DVec3::ZERO, DVec3::new(1.0, 2.0, 3.0), DVec3::new(-1.0, 2.0, 3.0));
+        assert!(known.cast_once(a, open));
+        assert!(!known.cast_once(a, shut));
+        assert_eq!((known.cast, inner.0.load(Ordering::Relaxed)), (2, 2));
+        assert!(known.visible(a, open));
+        assert!(!known.visible(a, shut));
+        assert_eq!(inner.0.load(Ordering::Relaxed), 2, "answered from memory");
+        let nudged = DVec3::new(f64::from_bits(1.0f64.to_bits() + 1), 2.0, 3.0);
+        assert!(known.visible(a, nudged));
+        assert!(!known.visible(open, shut), "the same ends, another segment");
+        assert_eq!(inner.0.load(Ordering::Relaxed), 4);
+        assert_eq!(known.more.load(Ordering::Relaxed), 2);
     }
 }
