@@ -20,8 +20,25 @@ pub fn radical_inverse(mut i: u64, base: u64) -> f64 {
 }
 
 /// Point `k` of the 4-D Halton sequence, skipping the first 20 points,
-/// which correlate strongly between dimensions.
+/// which correlate strongly between dimensions. The first
+/// [`HALTON_TABLED`] points come from a table (the solver asks for the
+/// same few dozen points for every link: 2.6% of an engine solve went to
+/// computing them).
+#[inline]
 pub fn halton4(k: u64) -> [f64; 4] {
+    static TABLE: std::sync::OnceLock<Vec<[f64; 4]>> = std::sync::OnceLock::new();
+    match usize::try_from(k) {
+        Ok(i) if i < HALTON_TABLED => {
+            TABLE.get_or_init(|| (0..HALTON_TABLED as u64).map(halton4_computed).collect())[i]
+        }
+        _ => halton4_computed(k),
+    }
+}
+
+/// Points of [`halton4`] kept in its table.
+pub const HALTON_TABLED: usize = 1024;
+
+fn halton4_computed(k: u64) -> [f64; 4] {
     let i = k + 20;
     [
         radical_inverse(i, 2),
@@ -179,4 +196,31 @@ pub fn region_solid_angle(p: DVec3, edges: &[[DVec3; 2]]) -> f64 {
         return 0.0;
     };
     edges.iter().map(|&[a, b]| signed_solid_angle(p, q, a, b)).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The table gives the computed points bit for bit, on both sides of
+    /// its end.
+    #[test]
+    fn tabled_halton_points_are_the_computed_ones() {
+        for k in (0..HALTON_TABLED as u64 + 8).chain([1 << 20, u64::MAX - 100]) {
+            assert_eq!(
+                halton4(k).map(f64::to_bits),
+                halton4_computed(k).map(f64::to_bits),
+                "{k}"
+            );
+        }
+        assert_eq!(
+            halton4(0),
+            [
+                radical_inverse(20, 2),
+                radical_inverse(20, 3),
+                radical_inverse(20, 5),
+                radical_inverse(20, 7)
+            ]
+        );
+    }
 }
