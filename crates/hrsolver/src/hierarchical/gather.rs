@@ -21,8 +21,18 @@ impl<'a> Solver<'a> {
                 }
             }
         }
-        for l in &self.links {
-            let b = self.source_radiosity(l.src, l.rcv);
+        // The radiosity each link carries, in parallel (it reads the
+        // source's children); the sums below stay in link order.
+        let carried: Vec<DVec3> = {
+            use rayon::prelude::*;
+            let this = &*self;
+            this.links
+                .par_iter()
+                .with_min_len(4096)
+                .map(|l| this.source_radiosity(l.src, l.rcv))
+                .collect()
+        };
+        for (l, &b) in self.links.iter().zip(&carried) {
             let el = &mut self.elements[l.rcv as usize];
             if l.is_self {
                 for c in 0..3 {
