@@ -493,10 +493,10 @@ impl<'a> Solver<'a> {
         })
     }
 
-    /// The links `deferred` (estimated without rays) with their rays cast:
-    /// each whose [`crate::transfer::RayPlan`] rays all get through is
-    /// the same link with visibility `Full`; the others are estimated again
-    /// with rays.
+    /// The links `deferred` (estimated without rays) with their rays cast
+    /// from their [`crate::transfer::RayPlan`] ([`Solver::replay_rays`]):
+    /// all open or all blocked, the link follows from the deferred one;
+    /// partly visible (or unplanned), it is estimated again with rays.
     pub(super) fn sample_deferred(&mut self, deferred: &[Link], vis: &impl Visibility) -> Vec<Link> {
         self.probe_pending(vis);
         let pending: Vec<(u32, u32, bool)> = deferred.iter().map(|l| (l.src, l.rcv, false)).collect();
@@ -888,6 +888,110 @@ mod tests {
             self.0.fetch_add(1, Ordering::Relaxed);
             b.x >= 0.0
         }
+    }
+
+    /// A screen at x = 0.55 (y in 0.1..0.9, up to z = 0.6): segments through it
+    /// are blocked.
+    struct Post;
+
+    impl Visibility for Post {
+        fn visible(&self, a: DVec3, b: DVec3) -> bool {
+            if (a.x - 0.55) * (b.x - 0.55) >= 0.0 {
+                return true;
+            }
+            let t = (a.x - 0.55) / (a.x - b.x);
+            let p = a + (b - a) * t;
+            !((0.1..0.9).contains(&p.y) && p.z < 0.6)
+        }
+    }
+
+    /// A floor and a wall on its edge, as `n × n` grids of triangles each.
+    fn corner(n: u32) -> (Vec<glam::Vec3>, Vec<[u32; 3]>) {
+        let (mut p, mut t) = (Vec::new(), Vec::new());
+        for (o, u, v) in [
+            (glam::Vec3::ZERO, glam::Vec3::X, glam::Vec3::Y),
+            (glam::Vec3::ZERO, glam::Vec3::Y, glam::Vec3::Z),
+        ] {
+            let base = p.len() as u32;
+            for j in 0..=n {
+                for i in 0..=n {
+                    p.push(o + u * (i as f32 / n as f32) + v * (j as f32 / n as f32));
+                }
+            }
+            let at = |i: u32, j: u32| base + j * (n + 1) + i;
+            for j in 0..n {
+                for i in 0..n {
+                    t.push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
+                    t.push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
+                }
+            }
+        }
+        (p, t)
+    }
+
+    /// What the refinement pass does for every link it keeps: the deferred
+    /// estimate's planned rays, replayed, give the link the estimate with
+    /// rays gives, bit for bit, where they all agree; where they do not,
+    /// the estimate again with the replayed rays remembered is that
+    /// estimate too. Checked on every link of a solved floor and wall with
+    /// a post between them (links fully, partly and not at all visible).
+    #[test]
+    fn replayed_rays_give_the_links_estimated_with_rays() {
+        let (p, t) = corner(8);
+        let fc = facecluster::FaceClusters::build(&p, &t, None, &facecluster::ClusterParams::default()).unwrap();
+        let mesh = MeshInput {
+            positions: &p,
+            triangles: &t,
+            clusters: &fc,
+        };
+        let surfaces: Vec<SurfaceInput> = (0..fc.surfaces.len() as u32)
+            .map(|surface| SurfaceInput {
+                mesh: 0,
+                surface,
+                world_from_object: DMat4::IDENTITY,
+                reflectance: DVec3::splat(0.5),
+                emission: DVec3::ZERO,
+            })
+            .collect();
+        let light = LightInput::Point {
+            position: DVec3::new(0.8, 0.5, 0.8),
+            intensity: DVec3::ONE,
+        };
+        let settings = SolverSettings {
+            epsilon: 1e-3,
+            ..SolverSettings::default()
+        };
+        let mut solver = Solver::new(vec![mesh], surfaces, vec![light], 1.0, settings, &Post);
+        solver.solve(&Post, |_| true);
+        let bits = |l: &Link| {
+            let mut v: Vec<u64> = [l.m, l.grad]
+                .iter()
+                .flat_map(|x| x.to_array())
+                .map(f64::to_bits)
+                .collect();
+            v.extend([l.strength.to_bits(), l.potential.to_bits()]);
+            (v, l.state, l.wide, l.unreliable)
+        };
+        let mut seen = [0usize; 3];
+        for l in solver.links.iter().filter(|l| !l.is_self) {
+            let (deferred, _) = solver.new_link(l.src, l.rcv, false, true, &Post, None);
+            let (sampled, _) = solver.new_link(l.src, l.rcv, false, false, &Post, None);
+            let mut known = KnownRays::new(&Post);
+            match solver.replay_rays(&deferred, &mut known, None) {
+                Some(r) => {
+                    assert_eq!(bits(&r), bits(&sampled), "{} -> {}", l.src, l.rcv);
+                    seen[usize::from(r.state == VisibilityState::Hidden)] += 1;
+                }
+                None if deferred.plan.rays().is_some() => {
+                    let (again, _) = solver.new_link(l.src, l.rcv, false, false, &known, None);
+                    assert_eq!(bits(&again), bits(&sampled), "{} -> {} again", l.src, l.rcv);
+                    assert_eq!(sampled.state, VisibilityState::Partial);
+                    seen[2] += 1;
+                }
+                None => {}
+            }
+        }
+        assert!(seen.iter().all(|&c| c >= 5), "full, hidden, partial: {seen:?}");
     }
 
     /// Remembered segments are answered as cast, without the ray caster;
