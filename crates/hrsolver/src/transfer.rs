@@ -133,9 +133,10 @@ pub const PLANNED_SAMPLES: usize = 16;
 /// or the ray from a source point to the receiver sample. A transfer
 /// estimated without rays is the same transfer, bit for bit, once every
 /// ray of its plan is found unblocked (its state then `Full`, or `Hidden`
-/// when the plan has no ray); only where some ray is blocked must it be
-/// estimated again. In a Sponza solve 535k links were estimated a second
-/// time only to cast their rays.
+/// when the plan has no ray); with every ray blocked it is the same with
+/// nothing seen; only a partly visible one must be estimated again. In a
+/// Sponza solve 535k links were estimated a second time only to cast
+/// their rays.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct RayPlan {
     /// Where the rays start, and so what the entries index.
@@ -657,13 +658,7 @@ pub fn clipped_irradiance_vector(y: DVec3, n: DVec3, poly: &Polygon) -> DVec3 {
 /// seen from its front) without building a [`Polygon`]: no allocation, and
 /// the same value bit for bit. Zero for a degenerate triangle.
 pub fn triangle_irradiance_vector(y: DVec3, n: DVec3, t: [DVec3; 3]) -> DVec3 {
-    let c = (t[1] - t[0]).cross(t[2] - t[0]);
-    let area = 0.5 * c.length();
-    if !(area > 0.0 && c.length() > 0.0) {
-        return DVec3::ZERO;
-    }
-    let normal = c.normalize();
-    clipped_vector(y, n, &t, normal, || far_fan(y, &t, normal, std::iter::once((t, area))))
+    SourceTriangle::new(t).map_or(DVec3::ZERO, |s| s.irradiance_vector(y, n))
 }
 
 /// The clipped irradiance vector of the convex loop `vertices` (unit
