@@ -548,4 +548,7 @@ fn sky_links_cast_several_directions_from_each_sample() {
     let four = error(4);
     eprintln!("one direction {one:?}, four {four:?} (mean abs. error, bias, links)");
     assert!(four.0 < 0.017 && four.1.abs() < 0.006, "{four:?} against {one:?}");
+    // One direction is measurably worse (3.2% / +1.6%): the setting is what
+    // makes the difference.
+    assert!(one.0 > 1.5 * four.0 && one.1 > four.1, "{one:?} against {four:?}");
 }
