@@ -479,6 +479,16 @@ pub fn summary(r: &TruthReport) -> String {
         if m.points == 0 {
             continue;
         }
+        // Errors are relative to the row's own mean: where the reference
+        // finds (next to) no light, there is nothing to divide by.
+        if m.mean_reference[3] <= 1e-6 * r.all.mean_reference[3].abs() {
+            let _ = writeln!(
+                o,
+                "{name:14} {:>6}   (the reference finds no light at these points: no relative error)",
+                m.points
+            );
+            continue;
+        }
         let _ = writeln!(
             o,
             "{name:14} {:>6} {} {} {} {} {} {} {}",
