@@ -286,24 +286,78 @@ fn a_sunlit_square_on_a_floor_of_two_triangles_is_found() {
     quad(&mut obj, &mut v, 0.0, 100.0, -60.0, -100.0, 10.0);
     quad(&mut obj, &mut v, 0.0, 40.0, -40.0, -60.0, 10.0);
     quad(&mut obj, &mut v, 60.0, 100.0, -40.0, -60.0, 10.0);
-    std::fs::write(dir.join("s.obj"), obj).unwrap();
-    std::fs::write(
-        dir.join("s.mtl"),
-        "newmtl grey\nKd 0.5 0.5 0.5\nnewmtl black\nKd 0 0 0\n",
-    )
-    .unwrap();
-    std::fs::write(
-        dir.join("scene.toml"),
+    let src = grey_and_black(
+        &dir,
+        &obj,
         "[[model]]\npath = \"s.obj\"\n[[light]]\nkind = \"directional\"\ndirection = [0, -1, 0]\nirradiance = [1, 1, 1]\n",
-    )
-    .unwrap();
-    let src = SceneSource::File(dir.join("scene.toml"));
+    );
     let (_, bias, mae, _) = measured(&src, &dir.join("out"), "sunlit square");
     assert!(
         bias.abs() < 0.1 && mae < 0.3,
         "bias {:+.1}%, mae {:.1}%",
         100.0 * bias,
         100.0 * mae
+    );
+}
+
+/// A point light 2 above a floor of 28,800 triangles (3.3 cm apart, ρ
+/// 0.5; patches off, so they are the finest elements) and a black square
+/// turned 27° between them, whose shadow edges cross the triangles
+/// slantwise. The floor sees nothing that reflects, so its radiosity is ρ
+/// times the light's direct irradiance, exact in the reference (its point
+/// light is sampled without noise). The floor's elements are clusters whose
+/// 16 rays to the light mostly agree, so the shadow's edges fall inside
+/// elements: drawn by their corners, the floor measured 1.05% mean abs.
+/// error (bias +0.26%) at these 4,000 points. With the shadow detail at
+/// the input triangles (the near light evaluated at every triangle it may
+/// shade, on a lattice, light-mapped): 0.24% (+0.10%).
+#[test]
+fn a_point_lights_shadow_across_a_floors_own_triangles_is_drawn_sharp() {
+    let dir = out_dir("point-shadow");
+    let n = 120;
+    let mut obj = String::from("mtllib s.mtl\no floor\nusemtl grey\n");
+    for j in 0..=n {
+        for i in 0..=n {
+            let (x, z) = (-2.0 + 4.0 * i as f64 / n as f64, 2.0 - 4.0 * j as f64 / n as f64);
+            writeln!(obj, "v {x} 0 {z}").unwrap();
+        }
+    }
+    let at = |i: usize, j: usize| j * (n + 1) + i + 1;
+    for j in 0..n {
+        for i in 0..n {
+            let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+            writeln!(obj, "f {a} {b} {c}\nf {a} {c} {d}").unwrap();
+        }
+    }
+    obj.push_str("o blocker\nusemtl black\n");
+    let turn = 27f64.to_radians();
+    for k in 0..4 {
+        let a = turn + k as f64 * std::f64::consts::FRAC_PI_2;
+        let r = 0.35 * std::f64::consts::SQRT_2;
+        writeln!(obj, "v {} 0.6 {}", 0.4 + r * a.cos(), -0.2 + r * a.sin()).unwrap();
+    }
+    let v = (n + 1) * (n + 1);
+    writeln!(obj, "f {} {} {}\nf {} {} {}", v + 1, v + 2, v + 3, v + 1, v + 3, v + 4).unwrap();
+    let src = grey_and_black(
+        &dir,
+        &obj,
+        "[settings]\nsolver_patches = \"off\"\n[[model]]\npath = \"s.obj\"\n\
+         [[light]]\nkind = \"point\"\nposition = [0, 2, 0]\nintensity = [10, 10, 10]\n",
+    );
+    let (t, _) = baked_and_measured(&src, &dir.join("out"), 4000, 16);
+    let (mae, bias, noise) = (t.all.mae[3], t.all.bias[3], t.all.noise[3]);
+    println!(
+        "point-light shadow: mae {:.2}% bias {:+.2}% noise {:.3}%",
+        100.0 * mae,
+        100.0 * bias,
+        100.0 * noise
+    );
+    assert!(noise < 1e-3, "the reference should be exact here: noise {noise}");
+    assert!(
+        mae < 0.006 && bias.abs() < 0.003,
+        "mae {:.2}%, bias {:+.2}%",
+        100.0 * mae,
+        100.0 * bias
     );
 }
 
@@ -327,14 +381,7 @@ fn a_quad_under_a_uniform_sky_is_exact_in_both_representations() {
         )
         .unwrap();
         let src = SceneSource::File(dir.join("scene.toml"));
-        let out = dir.join("out");
-        bake(&src, Stage::Output, None, &out).unwrap();
-        let opts = xtask::truth::TruthOptions {
-            points: 200,
-            paths: 16,
-            ..Default::default()
-        };
-        let t = xtask::truth::run(&out, &src, &opts).unwrap();
+        let (t, _) = baked_and_measured(&src, &dir.join("out"), 200, 16);
         let want = 0.5 * std::f64::consts::PI;
         assert!(
             (t.all.mean_reference[3] - want).abs() < 1e-9,
@@ -359,6 +406,36 @@ fn measured(src: &SceneSource, out: &Path, name: &str) -> (xtask::truth::TruthRe
     (t, bias, mae, noise)
 }
 
+/// Writes `obj` as `dir/s.obj` with materials `grey` (ρ 0.5) and `black`
+/// (ρ 0) in `s.mtl`, and `scene` as `dir/scene.toml`; returns the scene.
+fn grey_and_black(dir: &Path, obj: &str, scene: &str) -> SceneSource {
+    std::fs::write(dir.join("s.obj"), obj).unwrap();
+    std::fs::write(
+        dir.join("s.mtl"),
+        "newmtl grey\nKd 0.5 0.5 0.5\nnewmtl black\nKd 0 0 0\n",
+    )
+    .unwrap();
+    std::fs::write(dir.join("scene.toml"), scene).unwrap();
+    SceneSource::File(dir.join("scene.toml"))
+}
+
+/// Bakes `src` into `out` whole and measures it by the independent
+/// reference at `points` area-uniform points, `paths` paths each.
+fn baked_and_measured(
+    src: &SceneSource,
+    out: &Path,
+    points: usize,
+    paths: usize,
+) -> (xtask::truth::TruthReport, bake::pipeline::Report) {
+    let (_, report) = bake(src, Stage::Output, None, out).unwrap();
+    let opts = xtask::truth::TruthOptions {
+        points,
+        paths,
+        ..Default::default()
+    };
+    (xtask::truth::run(out, src, &opts).unwrap(), report)
+}
+
 /// [`measured`] with `paths` paths per point, and the bake's report.
 fn measured_with(
     src: &SceneSource,
@@ -366,13 +443,7 @@ fn measured_with(
     name: &str,
     paths: usize,
 ) -> (xtask::truth::TruthReport, f64, f64, f64, bake::pipeline::Report) {
-    let (_, report) = bake(src, Stage::Output, None, out).unwrap();
-    let opts = xtask::truth::TruthOptions {
-        points: 1000,
-        paths,
-        ..Default::default()
-    };
-    let t = xtask::truth::run(out, src, &opts).unwrap();
+    let (t, report) = baked_and_measured(src, out, 1000, paths);
     let (bias, mae, noise) = (t.all.bias[3], t.all.mae[3], t.all.noise[3]);
     println!(
         "{name}: bias {:+.2}% mae {:.2}% noise {:.2}%",
@@ -457,11 +528,10 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
 
 /// The generated furnished room (20,000 triangles, tables and chairs,
 /// ρ 0.5, four point lights: occlusion everywhere) against the independent
-/// reference at 1,000 area-uniform points. Measured: mean abs. error 6.79%
-/// against a noise of 3.48%, bias −0.40% (6.84% and +0.54% before the
-/// point lights' exact power); most of the excess is the floor's shadows
-/// under the tables, too bright between vertices. (Issue 18 asks for the
-/// noise plus 2%.)
+/// reference at 1,000 area-uniform points. Measured: mean abs. error 5.95%
+/// against a noise of 3.49%, bias −0.45% (6.19% and −0.23% before the
+/// near lights' shadow detail on surfaces at their input triangles, 6.79%
+/// before the corner fields). (Issue 18 asks for the noise plus 2%.)
 #[test]
 fn a_furnished_room_lit_by_point_lights_agrees_with_the_reference() {
     let src = SceneSource::parse("room:20000").unwrap();
@@ -470,7 +540,7 @@ fn a_furnished_room_lit_by_point_lights_agrees_with_the_reference() {
     assert!(t.all.points > 950, "{} points measured", t.all.points);
     assert!(bias.abs() < 0.015, "bias {:+.2}%", 100.0 * bias);
     assert!(
-        mae < noise + 0.045,
+        mae < noise + 0.03,
         "mean abs. error {:.2}% (noise {:.2}%)",
         100.0 * mae,
         100.0 * noise

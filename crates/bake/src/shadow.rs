@@ -1,14 +1,20 @@
 //! Shadow detail (`lightmap_shadow_samples`): the direct light resolved
-//! finer than the elements, on the output triangles of the surfaces refined
-//! below their input triangles (those light maps are chosen for), while the
-//! solver is still there (`hrsolver`'s `Solver::shadow_detail`).
+//! finer than the elements, on the output triangles, while the solver is
+//! still there (`hrsolver`'s `Solver::shadow_detail`). A surface whose
+//! detail varies inside its triangles is light-mapped for it.
 //!
-//! A triangle takes detail where a direct link reaching it was partly
-//! visible, or where a neighbour's direct links saw otherwise; and, with
-//! the links whose light falls off only (emitting surfaces, point and spot
-//! lights) and its corners left as they are, where it is large enough for
-//! a lattice and such a link reaches it. It is cut
-//! into `level²` smaller ones by a regular lattice about
+//! On surfaces refined below their input triangles, a triangle takes
+//! detail where a direct link reaching it was partly visible, or where a
+//! neighbour's direct links saw otherwise (another source, or the same one
+//! otherwise); and, with the links whose light falls off only (emitting
+//! surfaces, point and spot lights) and its corners left as they are,
+//! where it is large enough for a lattice and such a link reaches it. On
+//! surfaces at their input triangles, only those near sources are
+//! evaluated, wherever one may cast a shadow edge across the triangle
+//! (including links whose rays all got through without a shaft's proof),
+//! on a lattice [`VERTEX_LIT_SPACING_TEXELS`] apart.
+//!
+//! A triangle is cut into `level²` smaller ones by a regular lattice about
 //! [`SPACING_TEXELS`] texels apart (of the default budget, whatever the
 //! light maps' own). The change at its corners moves the
 //! corners themselves (so the vertex means, vertex colours included, take
@@ -30,6 +36,14 @@ pub const MAX_LEVEL: u32 = 32;
 pub const MAX_POINTS: usize = 4 << 20;
 /// Lattice spacing in light-map texels of [`SPACING_BUDGET`].
 pub const SPACING_TEXELS: f64 = 8.0;
+/// The spacing on surfaces at their input triangles (not refined below
+/// them), where the detail draws the near lights' shadows: those
+/// triangles are the mesh's own and usually small, and a shadow edge the
+/// elements miss crosses them anywhere.
+pub const VERTEX_LIT_SPACING_TEXELS: f64 = 4.0;
+/// Most lattice points evaluated at once (their points, changes and
+/// per-point results are held together).
+const CHUNK_POINTS: usize = 1 << 18;
 /// The texel budget the spacing is measured in: the default
 /// `lightmap_budget_texels`, fixed so that a change of the light maps'
 /// budget or density re-draws the maps without re-solving.
@@ -102,25 +116,24 @@ pub fn compute(
     if samples == 0 {
         return (out, 0);
     }
-    // Candidate triangles: world corners, normal, input face.
+    // Candidate triangles: world corners, normal, input face, and whether
+    // the surface is at its input triangles.
     struct Candidate {
         si: usize,
         triangle: u32,
         face: u32,
         corners: [DVec3; 3],
         normal: DVec3,
+        input: bool,
     }
     // Per surface, the output triangles' vertex ids (for neighbours).
     let mut vertex_ids: Vec<Vec<[u32; 3]>> = vec![Vec::new(); n];
     let mut cands: Vec<Candidate> = Vec::new();
-    let mut area = 0.0;
+    // Surface area refined below the input triangles, and all of it: the
+    // texel of each kind's lattice.
+    let (mut area, mut area_all) = (0.0, 0.0);
     for (si, ids) in vertex_ids.iter_mut().enumerate() {
-        // Surfaces at their input triangles are left out: their vertices
-        // are shared across creases and thin parts (a roof tile's top and
-        // bottom), where a vertex's direct light from one face spills onto
-        // the other (on Crytek Sponza 4.4% → 4.6% mean abs. error, at 3.4
-        // times the cost).
-        if sol.refined[si].is_none() || emits.get(si).copied().unwrap_or(false) {
+        if emits.get(si).copied().unwrap_or(false) {
             continue;
         }
         let (inst, _) = sol.placed[si];
@@ -129,7 +142,10 @@ pub fn compute(
         let xf = DMat4::from_cols_array(&instance.world_from_object.to_cols_array().map(|x| x as f64));
         for (t, (face, vs, sn, _, live)) in sol.triangles(si, mesh).into_iter().enumerate() {
             ids.push(vs);
-            area += sn.length();
+            area_all += sn.length();
+            if sol.refined[si].is_some() {
+                area += sn.length();
+            }
             if live <= 0.0 || sn == DVec3::ZERO {
                 continue;
             }
@@ -139,6 +155,7 @@ pub fn compute(
                 face,
                 corners: vs.map(|v| xf.transform_point3(sol.position(si, mesh, v))),
                 normal: sn.normalize(),
+                input: sol.refined[si].is_none(),
             });
         }
     }
@@ -183,6 +200,7 @@ pub fn compute(
         }
     }
     let texel = (area / SPACING_BUDGET).sqrt();
+    let texel_all = (area_all / SPACING_BUDGET).sqrt();
     let longest = |c: &Candidate| {
         (0..3)
             .map(|k| (c.corners[k] - c.corners[(k + 1) % 3]).length())
@@ -202,67 +220,117 @@ pub fn compute(
     // on Crytek Sponza's large ones corners in the shade of a cornice took
     // whole wall triangles dark (4.4% → 8.4% mean abs. error when every
     // triangle's corners moved).
+    //
+    // Surfaces at their input triangles take detail only from the near
+    // sources (emitting surfaces, point and spot lights), wherever one
+    // of their links may have a shadow edge cross the triangle: its rays
+    // disagreed, a neighbour's saw otherwise, or they all got through
+    // without a shaft proving it (16 rays over a large element miss a
+    // chair's shadow on the floor under it). Those triangles' vertices
+    // are shared across creases and thin parts (a roof tile's top and
+    // bottom), where a vertex's light from one face spills onto the
+    // other: with the sky's and the sun's detail too, Crytek Sponza
+    // measured 4.4% → 4.6% mean abs. error at 3.4 times the cost; its
+    // lights are all far, so it takes none. Where the near lights' shadows
+    // fall on the floor of the furnished room (`room:200000`), its error
+    // went from 3.8% to 3.3% (docs/vector-radiosity.md, *Shadow detail*).
     let shadowed: Vec<(&Candidate, bool)> = cands
         .iter()
         .enumerate()
-        .filter(|&(i, _)| sig[i] != 0)
-        .map(|(i, c)| (i, c, sig[i] & 1 != 0 || boundary[i]))
-        .filter(|&(i, c, edge)| edge || (sig[i] & 8 != 0 && level_at(c, SPACING_TEXELS * texel) > 1))
-        .map(|(_, c, edge)| (c, edge))
+        .filter(|&(i, _)| sig[i].bits != 0)
+        .filter_map(|(i, c)| {
+            let (bits, edge) = (sig[i].bits, sig[i].bits & 1 != 0 || boundary[i]);
+            let near = bits & 8 != 0;
+            let take = if c.input {
+                near && (edge || bits & 4 != 0)
+            } else {
+                edge || (near && level_at(c, SPACING_TEXELS * texel) > 1)
+            };
+            // At input triangles only the near sources are evaluated.
+            take.then_some((c, edge && !c.input))
+        })
         .collect();
-    let count = |spacing: f64| -> usize {
+    let spacing_of = |c: &Candidate| {
+        if c.input {
+            VERTEX_LIT_SPACING_TEXELS * texel_all
+        } else {
+            SPACING_TEXELS * texel
+        }
+    };
+    let count = |grow: f64| -> usize {
         shadowed
             .iter()
             .map(|(c, _)| {
-                let k = level_at(c, spacing) as usize;
+                let k = level_at(c, spacing_of(c) * grow) as usize;
                 (k + 1) * (k + 2) / 2
             })
             .sum()
     };
-    let mut spacing = SPACING_TEXELS * texel;
-    let total = count(spacing);
+    let mut grow = 1.0;
+    let total = count(grow);
     if total > MAX_POINTS {
-        spacing *= (total as f64 / MAX_POINTS as f64).sqrt() * 1.01;
+        grow = (total as f64 / MAX_POINTS as f64).sqrt() * 1.01;
     }
-    let levels: Vec<u32> = shadowed.iter().map(|(c, _)| level_at(c, spacing)).collect();
-    let mut points = Vec::new();
-    let mut near_only = Vec::new();
-    for (&(c, edge), &k) in shadowed.iter().zip(&levels) {
-        near_only.extend(std::iter::repeat_n(!edge, ((k + 1) * (k + 2) / 2) as usize));
-        let centroid = (c.corners[0] + c.corners[1] + c.corners[2]) / 3.0;
-        for (i, j) in lattice(k) {
-            let w = weights(k, i, j);
-            let x = c.corners[0] * w[0] + c.corners[1] * w[1] + c.corners[2] * w[2];
-            points.push(GatherPoint {
-                surface: c.si as u32,
-                face: c.face,
-                // Points on edges and corners belong to this triangle's
-                // element, not the neighbour's: a thousandth of the way in.
-                position: x + (centroid - x) * 1e-3,
-                normal: c.normal,
-            });
+    let levels: Vec<u32> = shadowed
+        .iter()
+        .map(|(c, _)| level_at(c, spacing_of(c) * grow))
+        .collect();
+    // In chunks of about CHUNK_POINTS points: each point's change depends
+    // on the point alone, so the chunks change nothing but the memory held.
+    let mut rays = 0;
+    let mut first = 0;
+    while first < shadowed.len() {
+        let mut last = first;
+        let mut m = 0;
+        while last < shadowed.len() && (last == first || m < CHUNK_POINTS) {
+            let k = levels[last];
+            m += ((k + 1) * (k + 2) / 2) as usize;
+            last += 1;
         }
-    }
-    let (delta, rays) = solver.shadow_detail(&points, &near_only, samples, vis);
-    let mut at = 0;
-    for (&(c, edge), &k) in shadowed.iter().zip(&levels) {
-        let m = ((k + 1) * (k + 2) / 2) as usize;
-        out[c.si].push(TriangleDetail {
-            triangle: c.triangle,
-            level: k,
-            delta: delta[at..at + m].iter().map(|d| d.as_vec3().to_array()).collect(),
-            corners: edge,
-        });
-        at += m;
+        let mut points = Vec::with_capacity(m);
+        let mut near_only = Vec::with_capacity(m);
+        for (&(c, edge), &k) in shadowed[first..last].iter().zip(&levels[first..last]) {
+            near_only.extend(std::iter::repeat_n(!edge, ((k + 1) * (k + 2) / 2) as usize));
+            let centroid = (c.corners[0] + c.corners[1] + c.corners[2]) / 3.0;
+            for (i, j) in lattice(k) {
+                let w = weights(k, i, j);
+                let x = c.corners[0] * w[0] + c.corners[1] * w[1] + c.corners[2] * w[2];
+                points.push(GatherPoint {
+                    surface: c.si as u32,
+                    face: c.face,
+                    // Points on edges and corners belong to this triangle's
+                    // element, not the neighbour's: a thousandth of the way in.
+                    position: x + (centroid - x) * 1e-3,
+                    normal: c.normal,
+                });
+            }
+        }
+        let (delta, chunk_rays) = solver.shadow_detail(&points, &near_only, samples, vis);
+        rays += chunk_rays;
+        let mut at = 0;
+        for (&(c, edge), &k) in shadowed[first..last].iter().zip(&levels[first..last]) {
+            let m = ((k + 1) * (k + 2) / 2) as usize;
+            out[c.si].push(TriangleDetail {
+                triangle: c.triangle,
+                level: k,
+                delta: delta[at..at + m].iter().map(|d| d.as_vec3().to_array()).collect(),
+                // Input triangles' corners always move: they are the
+                // vertex colours, and the near lights' shadows they draw.
+                corners: edge || c.input,
+            });
+            at += m;
+        }
+        first = last;
     }
     for (si, details) in out.iter_mut().enumerate() {
         if details.is_empty() {
             continue;
         }
-        if let Some(r) = sol.refined[si].as_mut() {
-            let mut corners: Vec<&mut [DVec3; 3]> = r.triangles.iter_mut().map(|t| &mut t.corners).collect();
-            apply(&vertex_ids[si], &mut corners, details);
-        }
+        let mut corners: Vec<&mut [DVec3; 3]> = match sol.refined[si].as_mut() {
+            Some(r) => r.triangles.iter_mut().map(|t| &mut t.corners).collect(),
+            None => sol.face_corners[si].iter_mut().map(|t| &mut t.0).collect(),
+        };
+        apply(&vertex_ids[si], &mut corners, details);
     }
     (out, rays)
 }

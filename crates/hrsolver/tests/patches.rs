@@ -102,6 +102,18 @@ fn solved_floor<'a>(
     vis: &impl Visibility,
     light: LightInput,
 ) -> Solver<'a> {
+    solved_floor_lit(p, t, fc, settings, vis, vec![light])
+}
+
+/// [`solved_floor`] under several lights.
+fn solved_floor_lit<'a>(
+    p: &'a [Vec3],
+    t: &'a [[u32; 3]],
+    fc: &'a FaceClusters,
+    settings: SolverSettings,
+    vis: &impl Visibility,
+    lights: Vec<LightInput>,
+) -> Solver<'a> {
     let mesh = MeshInput {
         positions: p,
         triangles: t,
@@ -114,7 +126,7 @@ fn solved_floor<'a>(
         reflectance: DVec3::splat(RHO),
         emission: DVec3::ZERO,
     };
-    let mut solver = Solver::new(vec![mesh], vec![surf], vec![light], 1.0, settings, vis);
+    let mut solver = Solver::new(vec![mesh], vec![surf], lights, 1.0, settings, vis);
     solver.solve(vis, |_| true);
     solver
 }
@@ -551,4 +563,48 @@ fn sky_links_cast_several_directions_from_each_sample() {
     // One direction is measurably worse (3.2% / +1.6%): the setting is what
     // makes the difference.
     assert!(one.0 > 1.5 * four.0 && one.1 > four.1, "{one:?} against {four:?}");
+}
+
+/// The visibility signature of the shadow detail tells the lamps apart.
+/// Two unit point lights over a floor of two triangles, at x = −1 and x = 1,
+/// each hidden from the half of the floor on its own side: points on the
+/// left see the left lamp hidden and the right one open, points on the
+/// right the other way round. The states alone (one link hidden, one
+/// open) are the same on both sides, so a boundary between such elements
+/// went unseen; the sources' fingerprint differs.
+#[test]
+fn the_visibility_signature_tells_the_lamps_apart() {
+    struct OwnSideHidden;
+    impl Visibility for OwnSideHidden {
+        fn visible(&self, a: DVec3, b: DVec3) -> bool {
+            let (lamp, point) = if a.z > b.z { (a, b) } else { (b, a) };
+            (lamp.x > 0.0) != (point.x > 0.0)
+        }
+    }
+    let p = [
+        Vec3::new(-1.0, -1.0, 0.0),
+        Vec3::new(1.0, -1.0, 0.0),
+        Vec3::new(1.0, 1.0, 0.0),
+        Vec3::new(-1.0, 1.0, 0.0),
+    ];
+    let t = [[0, 1, 2], [0, 2, 3]];
+    let fc = FaceClusters::build(&p, &t, None, &ClusterParams::default()).unwrap();
+    let lamps = vec![
+        point_light(DVec3::new(-1.0, 0.0, 1.0)),
+        point_light(DVec3::new(1.0, 0.0, 1.0)),
+    ];
+    let solver = solved_floor_lit(&p, &t, &fc, SolverSettings::default(), &OwnSideHidden, lamps);
+    // Face 0 lies below the diagonal y = x, face 1 above it.
+    let at = |x: f64, y: f64, face: u32| hrsolver::hierarchical::GatherPoint {
+        surface: 0,
+        face,
+        position: DVec3::new(x, y, 0.0),
+        normal: DVec3::Z,
+    };
+    let v = solver.direct_visibility(&[at(-0.9, 0.5, 1), at(-0.9, 0.7, 1), at(0.9, -0.5, 0)]);
+    // One lamp's links all blocked, the other's all open, near lights.
+    assert_eq!(v[0].bits, 0b1110, "{v:?}");
+    assert_eq!(v[0].bits, v[2].bits, "{v:?}");
+    assert_ne!(v[0].sources, v[2].sources, "{v:?}");
+    assert_eq!(v[0], v[1], "{v:?}");
 }

@@ -33,6 +33,7 @@ mod shadow_detail;
 
 pub use audit::EnergyAudit;
 pub use residual::ResidualEstimate;
+pub use shadow_detail::DirectVisibility;
 
 use facecluster::{FaceClusters, NodeRef};
 use glam::{DMat3, DMat4, DVec3, Vec3};

@@ -24,17 +24,30 @@ struct ShadowTables {
     direct: (Vec<u32>, Vec<u32>),
 }
 
+/// What the direct light reaching a point's element saw of its sources
+/// ([`Solver::direct_visibility`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct DirectVisibility {
+    /// Bit 0: a link from an emitting surface or a light link (the
+    /// element's own or an ancestor's) had some rays blocked; bit 1: one
+    /// had all blocked; bit 2: one had none blocked without a shaft
+    /// proving it; bit 3: one of them comes from an emitting surface or a
+    /// point or spot light (its light falls off across the receiver).
+    pub bits: u8,
+    /// A fingerprint of which source saw what: each light and each
+    /// emitting surface with the states its links reached. Two elements
+    /// lit by four lamps may both have one link blocked and one open
+    /// (the same `bits`) with a different lamp blocked; a shadow edge
+    /// runs between them.
+    pub sources: u64,
+}
+
 impl<'a> Solver<'a> {
     /// Per point, what the direct light reaching the element that holds
-    /// it saw of its sources: bit 0 set where a link from an emitting
-    /// surface or a light link (the element's own or an ancestor's) had
-    /// some rays blocked, bit 1 where one had all blocked, bit 2 where one
-    /// had none blocked without a shaft proving it; bit 3 where one of them
-    /// comes from an emitting surface or a point or spot light (its light
-    /// falls off across the receiver). Where neighbouring
+    /// it saw of its sources ([`DirectVisibility`]). Where neighbouring
     /// elements differ, a shadow edge may pass between them even though
     /// each one's rays agreed.
-    pub fn direct_visibility(&self, points: &[GatherPoint]) -> Vec<u8> {
+    pub fn direct_visibility(&self, points: &[GatherPoint]) -> Vec<DirectVisibility> {
         use rayon::prelude::*;
         let tables = self.shadow_tables();
         points
@@ -131,25 +144,32 @@ impl<'a> Solver<'a> {
         ))
     }
 
-    fn chain_visibility(&self, p: &GatherPoint, tables: &ShadowTables) -> u8 {
+    fn chain_visibility(&self, p: &GatherPoint, tables: &ShadowTables) -> DirectVisibility {
         let bit = |state: VisibilityState| match state {
             VisibilityState::Partial | VisibilityState::Unknown => 1u8,
             VisibilityState::Hidden => 2,
             VisibilityState::Full => 4,
         };
         let Some((mut e, _)) = self.exact_element(p, tables) else {
-            return 0;
+            return DirectVisibility::default();
         };
         let mut out = 0u8;
+        // (source, what its links saw): the light, or the emitting surface
+        // (above every light's index).
+        let mut seen: Vec<(u64, u8)> = Vec::new();
         while e != NONE {
             let (start, list) = &tables.direct;
             for &id in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
-                out |= bit(self.links[id as usize].state) | 8;
+                let l = &self.links[id as usize];
+                out |= bit(l.state) | 8;
+                let surface = self.elements[l.src as usize].surface().unwrap_or(u32::MAX);
+                seen.push(((1 << 32) | u64::from(surface), bit(l.state)));
             }
             let (start, list) = &tables.gather.lights_in;
             for &li in &list[start[e as usize] as usize..start[e as usize + 1] as usize] {
                 let ll = &self.light_links[li as usize];
                 out |= bit(ll.state);
+                seen.push((u64::from(ll.light), bit(ll.state)));
                 if matches!(
                     self.light_nodes[ll.light as usize].input,
                     LightInput::Point { .. } | LightInput::Spot { .. }
@@ -159,7 +179,23 @@ impl<'a> Solver<'a> {
             }
             e = self.elements[e as usize].parent;
         }
-        out
+        seen.sort_unstable();
+        // Each source once, with every state its links saw; then an FNV-1a
+        // fingerprint of the list.
+        let mut sources = 0u64;
+        let mut i = 0;
+        while i < seen.len() {
+            let (key, mut bits) = seen[i];
+            while i + 1 < seen.len() && seen[i + 1].0 == key {
+                i += 1;
+                bits |= seen[i].1;
+            }
+            for byte in key.to_le_bytes().into_iter().chain([bits]) {
+                sources = (sources ^ u64::from(byte)).wrapping_mul(0x100_0000_01b3);
+            }
+            i += 1;
+        }
+        DirectVisibility { bits: out, sources }
     }
 
     fn point_shadow_detail(
