@@ -361,6 +361,90 @@ fn a_point_lights_shadow_across_a_floors_own_triangles_is_drawn_sharp() {
     );
 }
 
+/// A closed box (±5, each wall two triangles, ρ 0.05) around an emitting
+/// cylinder (radius 1, height 4, 64 sides, black): the walls take the
+/// cylinder's light at close range, peaked at their middles, and a viewer
+/// sees it through the shadow detail (near sources, evaluated on a lattice
+/// over the walls' large triangles), which replaces each link's share of
+/// the element's linear field by the light evaluated at the point. Three
+/// mistakes made the walls 17% dark, 28% at their edges: the shares were
+/// clipped at zero one by one, taken about the receivers' bounding-box
+/// centres instead of their area centroids (push-pull too), and far
+/// source clusters were point-sampled with the detail's one or two rays
+/// per link. At these 2,000 points: mean abs. error 18.2%, bias −17.3%
+/// (the reference's noise 4.3%); now 5.6% / −0.3% (2.2% / −0.1% at 4,096
+/// paths, noise 1.5%).
+#[test]
+fn an_emitting_cylinders_light_on_a_dim_box_keeps_its_mean() {
+    let dir = out_dir("cylinder");
+    let mut obj = String::from("mtllib s.mtl\no box\nusemtl dim\n");
+    for i in 0..8 {
+        let c = |k: usize| if i >> k & 1 == 0 { -5.0 } else { 5.0 };
+        writeln!(obj, "v {} {} {}", c(0), c(1), c(2)).unwrap();
+    }
+    // Each wall's corners counter-clockwise seen from inside the box.
+    for q in [
+        [1, 3, 7, 5],
+        [2, 6, 8, 4],
+        [1, 5, 6, 2],
+        [3, 4, 8, 7],
+        [1, 2, 4, 3],
+        [5, 7, 8, 6],
+    ] {
+        writeln!(obj, "f {} {} {}\nf {} {} {}", q[0], q[1], q[2], q[0], q[2], q[3]).unwrap();
+    }
+    let (sides, rows) = (64, 8);
+    for r in 0..=rows {
+        for i in 0..sides {
+            let a = std::f64::consts::TAU * i as f64 / sides as f64;
+            writeln!(obj, "v {} {} {}", a.cos(), -2.0 + 4.0 * r as f64 / rows as f64, a.sin()).unwrap();
+        }
+    }
+    writeln!(obj, "v 0 -2 0\nv 0 2 0").unwrap();
+    obj.push_str("o lamp\nusemtl lamp\n");
+    let at = |r: usize, i: usize| 9 + r * sides + i % sides;
+    for r in 0..rows {
+        for i in 0..sides {
+            let (a, b, c, d) = (at(r, i), at(r, i + 1), at(r + 1, i + 1), at(r + 1, i));
+            writeln!(obj, "f {a} {d} {c}\nf {a} {c} {b}").unwrap();
+        }
+    }
+    let (bottom, top) = (9 + (rows + 1) * sides, 10 + (rows + 1) * sides);
+    for i in 0..sides {
+        writeln!(
+            obj,
+            "f {bottom} {} {}\nf {top} {} {}",
+            at(0, i),
+            at(0, i + 1),
+            at(rows, i + 1),
+            at(rows, i)
+        )
+        .unwrap();
+    }
+    std::fs::write(dir.join("s.obj"), obj).unwrap();
+    std::fs::write(
+        dir.join("s.mtl"),
+        "newmtl dim\nKd 0.05 0.05 0.05\nnewmtl lamp\nKd 0 0 0\nKe 1 1 1\n",
+    )
+    .unwrap();
+    let src = SceneSource::File(dir.join("s.obj"));
+    let (t, _) = baked_and_measured(&src, &dir.join("out"), 2000, 512);
+    let (mae, bias, noise) = (t.all.mae[3], t.all.bias[3], t.all.noise[3]);
+    println!(
+        "cylinder in a dim box: mae {:.2}% bias {:+.2}% noise {:.2}%",
+        100.0 * mae,
+        100.0 * bias,
+        100.0 * noise
+    );
+    assert!(
+        bias.abs() < 0.015 && mae < noise + 0.025,
+        "mae {:.2}% (noise {:.2}%), bias {:+.2}%",
+        100.0 * mae,
+        100.0 * noise,
+        100.0 * bias
+    );
+}
+
 /// One upward quad under a uniform sky of radiance 1, ρ 0.5: B = ρ π
 /// exactly, vertex-lit and light-mapped, measured by the independent
 /// reference at uniformly sampled points (both within 4e-8: f32 output).

@@ -357,8 +357,10 @@ impl Drop for Tick<'_> {
 /// Seams of the light-mapped surfaces: every edge shared by two faces of
 /// one solver surface (by vertex index: radiosity is continuous across it)
 /// that lie in different charts. Edges where the mesh splits its vertices
-/// (creases with their own normals) carry a real discontinuity in the
-/// solution and are not seams.
+/// (creases with their own normals), or where the output does
+/// ([`crate::output::SMOOTH_COS`]: faces turned by more than about 45°),
+/// carry a real discontinuity in the solution and are not seams: stitched,
+/// a room's floor and walls took each other's light along their edges.
 pub fn seams(scene: &Scene, sol: &Solution, plan: &LightMapPlan) -> Vec<lightbake::lightmap::Seam> {
     let mut out = Vec::new();
     for (si, &(inst, _)) in sol.placed.iter().enumerate() {
@@ -390,6 +392,13 @@ pub fn seams(scene: &Scene, sol: &Solution, plan: &LightMapPlan) -> Vec<lightbak
             }
             let ta = mesh.triangles[fa as usize];
             let tb = mesh.triangles[fb as usize];
+            let normal = |t: [u32; 3]| {
+                let [a, b, c] = t.map(|v| mesh.positions[v as usize].as_dvec3());
+                (b - a).cross(c - a).normalize_or_zero()
+            };
+            if normal(ta).dot(normal(tb)) < crate::output::SMOOTH_COS {
+                continue;
+            }
             let a0 = key(ta[ka]);
             // Side B's end points in the order of side A's.
             let (b0, b1) = if key(tb[kb]) == a0 {

@@ -148,7 +148,18 @@ pub fn write_preview(
     crate::pipeline::write_atomic(path, &png)
 }
 
-/// The output meshes: one per placed instance, vertices split per surface.
+/// Triangles meeting at a vertex share its value (its colour, its normal
+/// where the mesh has none, the light maps' corner value) only where their
+/// normals are closer than this, the cosine of about 45° (an octagon's
+/// faces still share): across sharper creases each side keeps its own
+/// light. A box's wall lit by a lamp inside it, its floor beside it and
+/// the wall's foot take different light; averaged, the corners of a box
+/// around an emitting cylinder came out 10% off, one too bright and the
+/// other too dark.
+pub const SMOOTH_COS: f64 = 0.7;
+
+/// The output meshes: one per placed instance, vertices split per surface
+/// and across creases ([`SMOOTH_COS`]).
 pub fn build_meshes(scene: &Scene, sol: &Solution) -> Vec<lightbake::BakedMesh> {
     build_scene(scene, sol, &[]).meshes
 }
@@ -246,6 +257,10 @@ pub fn build_scene_with(
         /// attributes of vertices that refinement made).
         si: usize,
         face: u32,
+        /// The unit normal of the first triangle of its smoothing group
+        /// ([`SMOOTH_COS`]), and the next group of the same input vertex.
+        rep: DVec3,
+        next: u32,
     }
     /// Per instance: output vertices as (surface, input vertex), their
     /// lookup, their accumulators, and the output indices.
@@ -258,6 +273,25 @@ pub fn build_scene_with(
         /// Light-mapped surfaces' refined triangles: (surface, face, vertex
         /// ids, index in the surface's output triangles).
         mapped: Vec<(usize, u32, [u32; 3], u32)>,
+        /// Light-mapped input faces' world unit normals, by (surface, face).
+        face_normals: HashMap<(usize, u32), DVec3>,
+    }
+    impl InstanceOut {
+        /// The output vertex of input vertex `key` in the smoothing group
+        /// of unit normal `n`, if there is one.
+        fn find(&self, key: (usize, u32), n: DVec3) -> Option<u32> {
+            let mut id = *self.lookup.get(&key)?;
+            loop {
+                let a = &self.accs[id as usize];
+                if a.rep.dot(n) >= SMOOTH_COS {
+                    return Some(id);
+                }
+                if a.next == u32::MAX {
+                    return None;
+                }
+                id = a.next;
+            }
+        }
     }
     let chosen = |si: usize| plan.as_ref().is_some_and(|p| p.chosen[si]);
     let mut per_instance: HashMap<usize, InstanceOut> = HashMap::new();
@@ -287,20 +321,43 @@ pub fn build_scene_with(
             // they must not darken the open floor that shares their vertices.
             let area = sn.length() * live;
             let mut ids = [0u32; 3];
+            let n = sn.normalize_or_zero();
+            if mapped {
+                entry.face_normals.entry((si, f)).or_insert(n);
+            }
             for (k, v) in vs.into_iter().enumerate() {
                 let key = (surf, v);
-                let next = entry.keys.len() as u32;
-                let id = *entry.lookup.entry(key).or_insert_with(|| {
-                    entry.keys.push(key);
-                    entry.accs.push(Acc {
-                        sum_b: DVec3::ZERO,
-                        area: 0.0,
-                        normal: DVec3::ZERO,
-                        si,
-                        face: f,
-                    });
-                    next
-                });
+                let id = match entry.find(key, n) {
+                    Some(id) => id,
+                    None => {
+                        // A new smoothing group of this vertex: the first,
+                        // or one across a crease from those before.
+                        let next = entry.keys.len() as u32;
+                        entry.keys.push(key);
+                        entry.accs.push(Acc {
+                            sum_b: DVec3::ZERO,
+                            area: 0.0,
+                            normal: DVec3::ZERO,
+                            si,
+                            face: f,
+                            rep: n,
+                            next: u32::MAX,
+                        });
+                        match entry.lookup.get(&key) {
+                            None => {
+                                entry.lookup.insert(key, next);
+                            }
+                            Some(&first) => {
+                                let mut last = first;
+                                while entry.accs[last as usize].next != u32::MAX {
+                                    last = entry.accs[last as usize].next;
+                                }
+                                entry.accs[last as usize].next = next;
+                            }
+                        }
+                        next
+                    }
+                };
                 let acc = &mut entry.accs[id as usize];
                 acc.sum_b += b[k] * area;
                 acc.area += area;
@@ -322,8 +379,16 @@ pub fn build_scene_with(
     let mut all_w = Vec::new();
     for i in &order {
         let o = &per_instance[i];
-        for (&(surf, v), acc) in o.keys.iter().zip(&o.accs) {
-            let gathered = sol.gathered.as_ref().and_then(|g| g.get(&(*i, surf, v)));
+        for (id, (&(surf, v), acc)) in o.keys.iter().zip(&o.accs).enumerate() {
+            // The final gather took one point per input vertex, with the
+            // normal of all its faces: a vertex split across a crease keeps
+            // its groups' own means instead.
+            let single = acc.next == u32::MAX && o.lookup.get(&(surf, v)) == Some(&(id as u32));
+            let gathered = sol
+                .gathered
+                .as_ref()
+                .filter(|_| single)
+                .and_then(|g| g.get(&(*i, surf, v)));
             all_b.push(match gathered {
                 Some(b) => *b,
                 None if acc.area > 0.0 => acc.sum_b / acc.area,
@@ -494,7 +559,11 @@ pub fn build_scene_with(
                 let surf = sol.placed[si].1;
                 let first = idx.len() as u32;
                 for (c, &v) in mesh.triangles[f as usize].iter().enumerate() {
-                    let id = *o.lookup.get(&(surf, v)).expect("input vertices are output vertices");
+                    let n = o.face_normals.get(&(si, f)).copied().unwrap_or(DVec3::ZERO);
+                    let id = o
+                        .find((surf, v), n)
+                        .or_else(|| o.lookup.get(&(surf, v)).copied())
+                        .expect("input vertices are output vertices");
                     let next = src.len() as u32;
                     let out = *split.entry((surf, v, chart)).or_insert_with(|| {
                         src.push((id as usize, uv[c]));

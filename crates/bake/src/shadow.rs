@@ -126,13 +126,15 @@ pub fn compute(
         normal: DVec3,
         input: bool,
     }
-    // Per surface, the output triangles' vertex ids (for neighbours).
+    // Per surface, the output triangles' vertex ids and unit normals (for
+    // neighbours).
     let mut vertex_ids: Vec<Vec<[u32; 3]>> = vec![Vec::new(); n];
+    let mut normals: Vec<Vec<DVec3>> = vec![Vec::new(); n];
     let mut cands: Vec<Candidate> = Vec::new();
     // Surface area refined below the input triangles, and all of it: the
     // texel of each kind's lattice.
     let (mut area, mut area_all) = (0.0, 0.0);
-    for (si, ids) in vertex_ids.iter_mut().enumerate() {
+    for (si, (ids, nrm)) in vertex_ids.iter_mut().zip(normals.iter_mut()).enumerate() {
         if emits.get(si).copied().unwrap_or(false) {
             continue;
         }
@@ -142,6 +144,7 @@ pub fn compute(
         let xf = DMat4::from_cols_array(&instance.world_from_object.to_cols_array().map(|x| x as f64));
         for (t, (face, vs, sn, _, live)) in sol.triangles(si, mesh).into_iter().enumerate() {
             ids.push(vs);
+            nrm.push(sn.normalize_or_zero());
             area_all += sn.length();
             if sol.refined[si].is_some() {
                 area += sn.length();
@@ -330,7 +333,7 @@ pub fn compute(
             Some(r) => r.triangles.iter_mut().map(|t| &mut t.corners).collect(),
             None => sol.face_corners[si].iter_mut().map(|t| &mut t.0).collect(),
         };
-        apply(&vertex_ids[si], &mut corners, details);
+        apply(&vertex_ids[si], &normals[si], &mut corners, details);
     }
     (out, rays)
 }
@@ -341,8 +344,12 @@ pub fn compute(
 /// interpolation of the corners misses (zero at the corners), and makes
 /// that agree along shared edges: the mean of the two sides where both
 /// triangles have the same lattice, zero where not (the neighbour draws
-/// the edge linearly).
-fn apply(ids: &[[u32; 3]], corners: &mut [&mut [DVec3; 3]], details: &mut [TriangleDetail]) {
+/// the edge linearly). Only edges the surface is smooth across
+/// ([`crate::output::SMOOTH_COS`]) are shared: across a crease each side keeps its
+/// own light, which differs with the faces' turn (a wall's foot and the
+/// floor beside it), and zeroing it there left the edges of a box's walls
+/// lit by a cylinder inside it a tenth dark.
+fn apply(ids: &[[u32; 3]], normals: &[DVec3], corners: &mut [&mut [DVec3; 3]], details: &mut [TriangleDetail]) {
     for d in details.iter_mut() {
         let k = d.level;
         let corner = [index(k, 0, 0), index(k, k, 0), index(k, 0, k)].map(|i| glam::Vec3::from(d.delta[i]));
@@ -392,11 +399,14 @@ fn apply(ids: &[[u32; 3]], corners: &mut [&mut [DVec3; 3]], details: &mut [Trian
         if detailed.is_empty() {
             continue;
         }
-        let same =
-            sides.len() == 2 && detailed.len() == 2 && details[detailed[0].0].level == details[detailed[1].0].level;
-        if sides.len() == 1 {
+        let smooth = sides.len() == 2 && {
+            let n = |t: u32| normals.get(t as usize).copied().unwrap_or(DVec3::ZERO);
+            n(sides[0].0).dot(n(sides[1].0)) >= crate::output::SMOOTH_COS
+        };
+        if !smooth {
             continue;
         }
+        let same = detailed.len() == 2 && details[detailed[0].0].level == details[detailed[1].0].level;
         if same {
             let k = details[detailed[0].0].level;
             let run = |(i, e, fwd): (usize, usize, bool)| {

@@ -289,6 +289,7 @@ impl<'a> Solver<'a> {
                 area,
                 sum_normal: a.sum_normal + b.sum_normal,
                 centre,
+                centroid: centre,
                 radius: (bounds.max - centre).length(),
                 gathered: [DVec3::ZERO; 3],
                 gathered_grad: [DVec3::ZERO; 3],
@@ -539,7 +540,13 @@ impl<'a> Solver<'a> {
         let corners = self.patch_corners(surface, patch);
         let centre = surf.world_from_object.transform_point3(sp.mesh.centroid(patch));
         let radius = corners.iter().map(|c| (*c - centre).length()).fold(0.0, f64::max);
-        let e = self.push_surface_element(Kind::Patch { surface, patch }, area, sum_normal, centre, radius);
+        let e = self.push_surface_element(
+            Kind::Patch { surface, patch },
+            area,
+            sum_normal,
+            (centre, centre),
+            radius,
+        );
         if let Some(sp) = self.patches[surface as usize].as_mut() {
             if sp.element.len() <= patch as usize {
                 sp.element.resize(patch as usize + 1, NONE);
@@ -596,7 +603,23 @@ impl<'a> Solver<'a> {
         let corners = obb.corners().map(|c| xf.transform_point3(c.as_dvec3()));
         let centre = corners.iter().copied().sum::<DVec3>() / 8.0;
         let radius = corners.iter().map(|c| (*c - centre).length()).fold(0.0, f64::max);
-        self.push_surface_element(Kind::Face { surface, node }, area, sum_normal, centre, radius)
+        // The faces' area centroid, in object space (exact in world space
+        // for a planar cluster, the only kind whose field has a gradient).
+        let (mut w, mut c) = (0.0, DVec3::ZERO);
+        for &f in mesh.clusters.faces(node) {
+            let [a, b, d] = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
+            let t = 0.5 * (b - a).cross(d - a).length();
+            w += t;
+            c += (a + b + d) * (t / 3.0);
+        }
+        let centroid = if w > 0.0 { xf.transform_point3(c / w) } else { centre };
+        self.push_surface_element(
+            Kind::Face { surface, node },
+            area,
+            sum_normal,
+            (centre, centroid),
+            radius,
+        )
     }
 
     /// Adds an element on a surface (a face-cluster node or a patch) and
@@ -606,7 +629,7 @@ impl<'a> Solver<'a> {
         kind: Kind,
         area: f64,
         sum_normal: DVec3,
-        centre: DVec3,
+        centres: (DVec3, DVec3),
         radius: f64,
     ) -> u32 {
         let surface = match kind {
@@ -615,7 +638,7 @@ impl<'a> Solver<'a> {
         };
         let surf = self.surfaces[surface as usize];
         self.elements
-            .push(Element::on_surface(kind, &surf, area, sum_normal, centre, radius));
+            .push(Element::on_surface(kind, &surf, area, sum_normal, centres, radius));
         let e = self.elements.len() as u32 - 1;
         self.unprobed.push(e);
         e

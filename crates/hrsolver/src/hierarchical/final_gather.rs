@@ -387,15 +387,19 @@ impl<'a> Solver<'a> {
         faces: &FaceRadiosity,
     ) -> ([DVec3; 3], u64) {
         let s = &self.elements[src as usize];
-        // Within CLUSTER_FAR radii a few point samples are neither unbiased
-        // (their regularisation) nor steady (the kernel varies across the
-        // source): a final gather with 4 samples once left a furnace of
-        // 128-face walls 8% dark at its corners, and took 10–30% off the
-        // 2CylinderEngine's points lit mostly by their neighbours.
-        let near = (s.centre - y).length() < CLUSTER_FAR * s.radius;
-        let small = mesh_faces(self, src) <= Self::ALWAYS_EXACT_FACES;
+        // Surface sources in closed form, near parts face by face and far
+        // ones as discs ([`Solver::cluster_field`]), the rays for
+        // visibility alone. A few point samples are neither unbiased (their
+        // regularisation) nor steady (the kernel varies across the source):
+        // within CLUSTER_FAR radii they once left a furnace of 128-face
+        // walls 8% dark at its corners and took 10–30% off the
+        // 2CylinderEngine's points lit mostly by their neighbours; beyond
+        // it, with the shadow detail's one or two rays per link, the same
+        // spot of every source cluster stood for it, and the walls of a box
+        // around an emitting cylinder came out 11% dark at some corners and
+        // 8% bright at others.
         let pieces: Option<Vec<(DVec3, DVec3, Target)>> = match s.kind {
-            Kind::Face { surface, node } if near || small => {
+            Kind::Face { surface, node } => {
                 let mut out = Vec::new();
                 let table = &faces.per_surface[surface as usize];
                 let mesh = &self.meshes[self.surfaces[surface as usize].mesh as usize];
@@ -419,7 +423,7 @@ impl<'a> Solver<'a> {
                                 let mesh = &self.meshes[self.surfaces[surface as usize].mesh as usize];
                                 (
                                     table.range(mesh.clusters.face_range(NodeRef::Cluster(node))),
-                                    Target::Point(c),
+                                    Target::Disc(surface, node, c),
                                 )
                             }
                         };
@@ -428,12 +432,10 @@ impl<'a> Solver<'a> {
                 }
                 Some(out)
             }
-            Kind::Patch { .. } if near || small => {
-                self.source_faces(src).and_then(|p| p.into_iter().next()).map(|poly| {
-                    let v = clipped_irradiance_vector(y, n, &poly);
-                    vec![(v, s.radiosity, Target::Polygon(poly))]
-                })
-            }
+            Kind::Patch { .. } => self.source_faces(src).and_then(|p| p.into_iter().next()).map(|poly| {
+                let v = clipped_irradiance_vector(y, n, &poly);
+                vec![(v, s.radiosity, Target::Polygon(poly))]
+            }),
             _ => None,
         };
         if let Some(pieces) = pieces {
@@ -459,7 +461,9 @@ impl<'a> Solver<'a> {
                 let x = match &pieces[i].2 {
                     Target::Face(su, f) => Some(self.face_point(*su, *f, h[1], h[2])),
                     Target::Polygon(p) => Some(p.sample(h[1], h[2])),
-                    Target::Point(c) => Some(*c),
+                    Target::Disc(su, node, c) => {
+                        Some(self.disc_target(*su, *node, y, [h[3], h[1], h[2]]).unwrap_or(*c))
+                    }
                 };
                 if x.is_none_or(|x| vis.visible(x, y)) {
                     seen += 1;
@@ -471,6 +475,29 @@ impl<'a> Solver<'a> {
         let (m, rays) = self.point_transfer(src, y, n, samples, vis);
         let b = self.source_radiosity(src, rcv);
         ([m * b.x, m * b.y, m * b.z], rays)
+    }
+
+    /// Where a visibility ray to far cluster node `node` of `surface` (a
+    /// disc of [`Solver::cluster_field`]) ends: a point of one of its faces
+    /// that faces `y`, the face picked by `h[0]` and the point by `h[1]`,
+    /// `h[2]`. The node's centre lies behind a curved node's faces (inside
+    /// a cylinder its faces wrap), so a ray to it was blocked by them.
+    /// `None` where none of the first faces tried faces `y`.
+    pub(super) fn disc_target(&self, surface: u32, node: u32, y: DVec3, h: [f64; 3]) -> Option<DVec3> {
+        /// Faces tried from the picked one on.
+        const TRIES: usize = 32;
+        let mesh = &self.meshes[self.surfaces[surface as usize].mesh as usize];
+        let faces = mesh.clusters.faces(NodeRef::Cluster(node));
+        let n = faces.len();
+        if n == 0 {
+            return None;
+        }
+        let start = ((h[0] * n as f64) as usize).min(n - 1);
+        (0..n.min(TRIES)).find_map(|k| {
+            let t = self.face_triangle(surface, faces[(start + k) % n]);
+            let x = crate::sampling::triangle_point(t, h[1], h[2]);
+            ((t[1] - t[0]).cross(t[2] - t[0]).dot(y - x) > 0.0).then_some(x)
+        })
     }
 
     /// The point of input triangle `f` of `surface` (world space) for two
@@ -486,7 +513,7 @@ impl<'a> Solver<'a> {
     /// The irradiance vector at point `y` (normal `n`) per unit radiosity
     /// of `src` by `samples` point samples of the source, each with its ray
     /// (for sources [`Solver::source_irradiance`] does not integrate
-    /// exactly: volume clusters, and face clusters far from `y`).
+    /// exactly: volume clusters).
     pub(super) fn point_transfer(
         &self,
         src: u32,
@@ -601,7 +628,8 @@ pub(super) enum FieldPiece {
 enum Target {
     Face(u32, u32),
     Polygon(Polygon),
-    Point(DVec3),
+    /// A far node of a surface, with its centre.
+    Disc(u32, u32, DVec3),
 }
 
 /// Every face's radiosity as the solution holds it

@@ -179,13 +179,13 @@ impl<'a> Solver<'a> {
             // so that the two shares cancel and no light is made or lost.
             let pair: [(DVec3, f64, DVec3); 2] = children.map(|c| {
                 let k = &self.elements[c as usize];
-                (k.centre, k.area * k.live, k.sum_normal.normalize_or_zero())
+                (k.centroid, k.area * k.live, k.sum_normal.normalize_or_zero())
             });
             let wsum = pair[0].1 + pair[1].1;
             let centroid = if wsum > 0.0 {
                 (pair[0].0 * pair[0].1 + pair[1].0 * pair[1].1) / wsum
             } else {
-                el.centre
+                el.centroid
             };
             let planar_pair = !el.is_volume() && pair[0].2.dot(pair[1].2) > 0.99;
             for (i, c) in children.into_iter().enumerate() {

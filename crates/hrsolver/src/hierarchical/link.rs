@@ -365,7 +365,9 @@ impl<'a> Solver<'a> {
                     super::final_gather::FieldPiece::Face(f) => {
                         self.face_polygon(surface, f).map(|p| p.sample(h[1], h5))
                     }
-                    super::final_gather::FieldPiece::Disc(c, _) => Some(c),
+                    super::final_gather::FieldPiece::Disc(c, node) => {
+                        Some(self.disc_target(surface, node, y, [h[2], h[1], h5]).unwrap_or(c))
+                    }
                 };
                 // Its pieces depend on the sample: no plan.
                 (phi, target.map(|t| (t, usize::MAX)))

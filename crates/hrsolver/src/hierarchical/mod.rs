@@ -534,7 +534,15 @@ struct Element {
     children: [u32; 2],
     area: f64,
     sum_normal: DVec3,
+    /// The centre of its bounding box (distances, spheres, shafts).
     centre: DVec3,
+    /// The area centroid of its faces: where its linear irradiance field
+    /// takes its mean (links fit their gradients about their receiver
+    /// samples' mean, which is this). A triangle's bounding-box centre lies
+    /// up to a sixth of its size away from it, and push-pull shifting each
+    /// child's mean by the gradient over that wrong offset put a wall's
+    /// light on the wrong side of its diagonal.
+    centroid: DVec3,
     radius: f64,
     gathered: [DVec3; 3],
     /// The gradient across the element of the irradiance its own links
@@ -774,7 +782,14 @@ pub struct Solver<'a> {
 impl Element {
     /// A new face-cluster or patch element of `surf`, glowing with its
     /// emission until the first push-pull.
-    fn on_surface(kind: Kind, surf: &SurfaceInput, area: f64, sum_normal: DVec3, centre: DVec3, radius: f64) -> Self {
+    fn on_surface(
+        kind: Kind,
+        surf: &SurfaceInput,
+        area: f64,
+        sum_normal: DVec3,
+        (centre, centroid): (DVec3, DVec3),
+        radius: f64,
+    ) -> Self {
         Element {
             kind,
             parent: NONE,
@@ -783,6 +798,7 @@ impl Element {
             area,
             sum_normal,
             centre,
+            centroid,
             radius,
             gathered: [DVec3::ZERO; 3],
             gathered_grad: [DVec3::ZERO; 3],

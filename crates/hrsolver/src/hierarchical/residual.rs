@@ -176,34 +176,58 @@ impl<'a> Solver<'a> {
     fn held_value(&self, e: u32, p: &GatherPoint, y: DVec3) -> Option<DVec3> {
         let el = &self.elements[e as usize];
         let surf = &self.surfaces[p.surface as usize];
+        if let (Kind::Face { .. }, true) = (el.kind, el.children[0] != NONE) {
+            return Some(el.radiosity);
+        }
+        let (n, centre, grad) = self.leaf_field(e, p)?;
+        Some(super::output::field_radiosity(
+            surf,
+            el,
+            super::output::projected(el, n),
+            &grad,
+            y - centre,
+            n,
+        ))
+    }
+
+    /// The irradiance leaf element `e`'s linear field puts at `y` on the
+    /// face of point `p`, per channel, before the output clips it at zero
+    /// (and without the light of the element's links to itself); `None`
+    /// where the element shows a mean instead (a face refined into
+    /// patches) or is a volume.
+    pub(super) fn held_irradiance(&self, e: u32, p: &GatherPoint, y: DVec3) -> Option<DVec3> {
+        let el = &self.elements[e as usize];
+        if el.children[0] != NONE {
+            return None;
+        }
+        let (n, centre, grad) = self.leaf_field(e, p)?;
+        let on = super::output::projected(el, n);
+        let shift = y - centre;
+        Some(DVec3::new(
+            on.x + grad[0].dot(shift),
+            on.y + grad[1].dot(shift),
+            on.z + grad[2].dot(shift),
+        ))
+    }
+
+    /// The normal, centre and gradient of the linear field leaf element
+    /// `e` shows at point `p`, as the output evaluates it: a patch's about
+    /// its centre, a leaf cluster's about its faces' area centroid (on
+    /// `p`'s face, with the gradient only on a planar leaf).
+    fn leaf_field(&self, e: u32, p: &GatherPoint) -> Option<(DVec3, DVec3, [DVec3; 3])> {
+        let el = &self.elements[e as usize];
         let grad = if self.settings.linear_push {
             el.irradiance_grad
         } else {
             [DVec3::ZERO; 3]
         };
-        let field = |n: DVec3, centre: DVec3, grad: &[DVec3; 3]| {
-            super::output::field_radiosity(surf, el, super::output::projected(el, n), grad, y - centre, n)
-        };
         match el.kind {
-            Kind::Patch { .. } => Some(field(el.sum_normal.normalize_or_zero(), el.centre, &grad)),
-            Kind::Face { .. } if el.children[0] != NONE => Some(el.radiosity),
-            Kind::Face { node, .. } => {
+            Kind::Patch { .. } => Some((el.sum_normal.normalize_or_zero(), el.centre, grad)),
+            Kind::Face { .. } => {
                 // As `face_values`: the gradient about the leaf's faces'
                 // area centroid, and only on a planar leaf.
-                let mesh = &self.meshes[surf.mesh as usize];
-                let (mut w, mut c) = (0.0, DVec3::ZERO);
-                for &f in mesh.clusters.faces(node) {
-                    let t = mesh.triangles[f as usize].map(|v| {
-                        surf.world_from_object
-                            .transform_point3(mesh.positions[v as usize].as_dvec3())
-                    });
-                    let a = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
-                    w += a;
-                    c += (t[0] + t[1] + t[2]) * (a / 3.0);
-                }
-                let centre = if w > 0.0 { c / w } else { el.centre };
                 let grad = if self.is_planar(e) { grad } else { [DVec3::ZERO; 3] };
-                Some(field(p.normal.normalize_or_zero(), centre, &grad))
+                Some((p.normal.normalize_or_zero(), el.centroid, grad))
             }
             Kind::Volume(_) => None,
         }

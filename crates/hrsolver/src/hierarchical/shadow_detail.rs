@@ -221,8 +221,14 @@ impl<'a> Solver<'a> {
             return (DVec3::ZERO, rays);
         }
         let linear = self.settings.linear_push;
-        // Per channel: Σ n · (G − H) over the links.
-        let mut delta = DVec3::ZERO;
+        let leaf = e;
+        // Per channel, over the links: Σ n · G (each link's light at the
+        // point) and Σ H (its share of the element's linear field there).
+        // The field is clipped at zero only as a whole, so the shares are
+        // summed unclipped: clipping each one took up to a tenth off the
+        // far corners of a wall lit by a nearby cylinder (the per-link
+        // fields of a peaked light go below zero there, their sum not).
+        let (mut fresh, mut held) = (DVec3::ZERO, DVec3::ZERO);
         // The links from emitters along the chain, each with its light at
         // the point if nothing were in the way: the rays go to the links by
         // that share (at least MIN_LINK_RAYS each), so that a point under
@@ -248,13 +254,15 @@ impl<'a> Solver<'a> {
             let (g, r) = self.source_irradiance(l.src, l.rcv, y, n, k, vis, &tables.gather.faces);
             rays += r;
             let b = self.source_radiosity(l.src, l.rcv);
-            let off = y - self.elements[l.rcv as usize].centre;
+            let off = y - self.elements[l.rcv as usize].centroid;
+            // Push-pull hands a gradient down only below planar receivers.
+            let linear_here = linear && self.is_planar(l.rcv);
             for c in 0..3 {
-                let mut held = n.dot(l.m) * b[c];
-                if linear {
-                    held += l.grad.dot(off) * b[c];
+                held[c] += n.dot(l.m) * b[c];
+                if linear_here {
+                    held[c] += l.grad.dot(off) * b[c];
                 }
-                delta[c] += n.dot(g[c]) - held.max(0.0);
+                fresh[c] += n.dot(g[c]);
             }
         }
         while e != NONE {
@@ -268,17 +276,28 @@ impl<'a> Solver<'a> {
                 }
                 let (g, r) = self.light_irradiance(light, y, n, samples, vis, false);
                 rays += r;
-                let off = y - self.elements[ll.rcv as usize].centre;
+                let off = y - self.elements[ll.rcv as usize].centroid;
+                let linear_here = linear && self.is_planar(ll.rcv);
                 for c in 0..3 {
-                    let mut held = n.dot(ll.e[c]);
-                    if linear {
-                        held += ll.grad[c].dot(off);
+                    held[c] += n.dot(ll.e[c]);
+                    if linear_here {
+                        held[c] += ll.grad[c].dot(off);
                     }
-                    delta[c] += n.dot(g[c]) - held.max(0.0);
+                    fresh[c] += n.dot(g[c]);
                 }
             }
             e = self.elements[e as usize].parent;
         }
+        // What the output shows changes from the field clipped at zero to
+        // the field with the links' shares replaced by their fresh light,
+        // clipped likewise; where the element shows a mean instead, the
+        // shares alone stand for the field.
+        let field = self.held_irradiance(leaf, p, y).unwrap_or(held);
+        let delta = DVec3::new(
+            (field.x - held.x + fresh.x).max(0.0) - field.x.max(0.0),
+            (field.y - held.y + fresh.y).max(0.0) - field.y.max(0.0),
+            (field.z - held.z + fresh.z).max(0.0) - field.z.max(0.0),
+        );
         (surf.reflectance * delta, rays)
     }
 }
