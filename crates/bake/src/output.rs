@@ -343,18 +343,9 @@ pub fn build_scene_with(
                             rep: n,
                             next: u32::MAX,
                         });
-                        match entry.lookup.get(&key) {
-                            None => {
-                                entry.lookup.insert(key, next);
-                            }
-                            Some(&first) => {
-                                let mut last = first;
-                                while entry.accs[last as usize].next != u32::MAX {
-                                    last = entry.accs[last as usize].next;
-                                }
-                                entry.accs[last as usize].next = next;
-                            }
-                        }
+                        // The newest group heads the vertex's list.
+                        let previous = entry.lookup.insert(key, next);
+                        entry.accs[next as usize].next = previous.unwrap_or(u32::MAX);
                         next
                     }
                 };

@@ -49,7 +49,8 @@ impl<'a> Solver<'a> {
                 continue;
             }
             // Each face takes the leaf's linear field at its centroid (the
-            // gradient about the faces' area centroid: their mean is the leaf's).
+            // gradient about the faces' area centroid, `Element::centroid`:
+            // their mean is the leaf's).
             let faces = mesh.clusters.faces(node);
             let geo: Vec<(DVec3, DVec3, [DVec3; 3])> = faces
                 .iter()
@@ -60,12 +61,7 @@ impl<'a> Solver<'a> {
                     (cof * ((b - a).cross(c - a) * 0.5), centroid, corners)
                 })
                 .collect();
-            let wsum: f64 = geo.iter().map(|g| g.0.length()).sum();
-            let mean_centre = if wsum > 0.0 {
-                geo.iter().map(|g| g.1 * g.0.length()).sum::<DVec3>() / wsum
-            } else {
-                el.centre
-            };
+            let mean_centre = el.centroid;
             let grad = if self.settings.linear_push && self.is_planar(e) {
                 el.irradiance_grad
             } else {
