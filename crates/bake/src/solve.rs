@@ -403,6 +403,7 @@ pub fn solver_settings(scene: &Scene) -> SolverSettings {
             scene::PatchRefinement::Off => None,
         },
         patch_max_depth: scene.settings.solver_patch_max_depth,
+        misfit_weight: scene.settings.solver_misfit_weight,
         ..Default::default()
     }
 }

@@ -153,9 +153,12 @@ mod tests {
         let mut s = base.clone();
         s.materials[0].specular = glam::Vec3::splat(0.5);
         assert!(stage_keys(&s, None).solve == k0.solve);
-        // The solver's ε.
-        let mut s = base;
+        // The solver's ε, and the misfit's weight in its error bound.
+        let mut s = base.clone();
         s.settings.solver_epsilon *= 0.5;
+        assert!(stage_keys(&s, None).solve != k0.solve);
+        let mut s = base;
+        s.settings.solver_misfit_weight = 4.0;
         assert!(stage_keys(&s, None).solve != k0.solve);
     }
 }

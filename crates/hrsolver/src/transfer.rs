@@ -91,6 +91,9 @@ pub enum VisibilityState {
 pub struct Transfer {
     /// The transfer vector m: irradiance vector at R per unit radiosity of S.
     pub m: DVec3,
+    /// How far one vector is from the light the receiver's samples take on
+    /// their faces ([`NormalFit::fit_with_misfit`], visible samples).
+    pub misfit: f64,
     /// Fraction of sample rays that were unblocked.
     pub visible_fraction: f64,
     /// The visibility state that fraction implies.
@@ -274,6 +277,7 @@ pub struct NormalFit<const C: usize> {
     normal_sum: DVec3,
     g: [DVec3; C],
     h: [f64; C],
+    hh: [f64; C],
     count: usize,
     /// The normals, for the rescale (on the stack for up to 64 samples).
     first: [DVec3; 64],
@@ -287,6 +291,7 @@ impl<const C: usize> Default for NormalFit<C> {
             normal_sum: DVec3::ZERO,
             g: [DVec3::ZERO; C],
             h: [0.0; C],
+            hh: [0.0; C],
             count: 0,
             first: [DVec3::ZERO; 64],
             more: Vec::new(),
@@ -302,6 +307,9 @@ impl<const C: usize> NormalFit<C> {
         for ((g, sum), &hc) in self.g.iter_mut().zip(self.h.iter_mut()).zip(&h) {
             *g += n * hc;
             *sum += hc;
+        }
+        for (q, &hc) in self.hh.iter_mut().zip(&h) {
+            *q += hc * hc;
         }
         if self.count < self.first.len() {
             self.first[self.count] = n;
@@ -324,8 +332,16 @@ impl<const C: usize> NormalFit<C> {
 
     /// The fitted vectors.
     pub fn fit(&self) -> [DVec3; C] {
+        self.fit_with_misfit().0
+    }
+
+    /// [`NormalFit::fit`] and, per right-hand side, how far the one vector
+    /// is from the samples: the RMS of `n_k · m − h_k` (before the
+    /// rescale) over the mean of `h_k` (0 where that mean is 0).
+    pub fn fit_with_misfit(&self) -> ([DVec3; C], [f64; C]) {
+        let mut misfit = [0.0; C];
         if self.count == 0 {
-            return [DVec3::ZERO; C];
+            return ([DVec3::ZERO; C], misfit);
         }
         let n = self.count as f64;
         let moment = self.moment * (1.0 / n);
@@ -333,12 +349,14 @@ impl<const C: usize> NormalFit<C> {
         let inverse = (moment + glam::DMat3::from_diagonal(DVec3::splat(ridge))).inverse();
         let normals = self.first[..self.count.min(self.first.len())].iter().chain(&self.more);
         let mut out = [DVec3::ZERO; C];
-        for ((o, g), h) in out.iter_mut().zip(&self.g).zip(&self.h) {
+        for (c, ((o, g), h)) in out.iter_mut().zip(&self.g).zip(&self.h).enumerate() {
             let want = h / n;
             if !(want > 0.0) {
                 continue;
             }
             let m = inverse * (*g / n);
+            let res = self.hh[c] - 2.0 * m.dot(*g) + m.dot(self.moment * m);
+            misfit[c] = (res.max(0.0) / n).sqrt() / want;
             let got = normals.clone().map(|v| v.dot(m).max(0.0)).sum::<f64>() / n;
             *o = if got > 0.0 && m.is_finite() {
                 m * (want / got)
@@ -347,7 +365,7 @@ impl<const C: usize> NormalFit<C> {
                 self.normal_sum.normalize_or_zero() * want
             };
         }
-        out
+        (out, misfit)
     }
 }
 
@@ -457,13 +475,14 @@ impl Samples {
     /// visible with `skip_visibility`; no ray at all is `Hidden`, so that
     /// no child takes the link for proven visible).
     fn finish(&self, visible: usize, rays: usize, skip_visibility: bool, plan: RayPlan) -> Transfer {
-        let [m, free] = self.fit.fit();
+        let ([m, free], [misfit, _]) = self.fit.fit_with_misfit();
         let [seen_mean, free_mean] = self.fit.mean();
         let seen_share = if free_mean > 0.0 { seen_mean / free_mean } else { 0.0 };
         let live = self.fit.count().max(1) as f64;
         let l1 = |v: DVec3| (v.x.abs() + v.y.abs() + v.z.abs()) / live;
         Transfer {
             m,
+            misfit,
             unoccluded: free,
             form_factor: seen_mean,
             potential: free_mean,
@@ -1049,6 +1068,43 @@ mod angle_tests {
 #[cfg(test)]
 mod far_tests {
     use super::*;
+
+    /// The misfit is what one vector cannot fit: none where the light on
+    /// every face is `n · m` for one `m` (a fold lit from one side), the
+    /// samples' spread over their mean where all faces face one way (a
+    /// planar receiver half in shade), and the same after the rescale.
+    #[test]
+    fn the_misfit_is_what_one_vector_cannot_fit() {
+        let m = DVec3::new(0.3, 0.2, 1.0);
+        let mut fit = NormalFit::<1>::default();
+        for k in 0..16 {
+            let a = k as f64 * 0.4;
+            let n = DVec3::new(0.6 * a.cos(), 0.6 * a.sin(), 0.8);
+            fit.push(n, [n.dot(m)]);
+        }
+        let (v, [misfit]) = fit.fit_with_misfit();
+        assert!(misfit < 2e-3, "{misfit}");
+        assert!((v[0] - m).length() < 1e-2 * m.length(), "{:?}", v[0]);
+        // Half the samples of a planar receiver in shade: h ∈ {0, 2}.
+        let mut fit = NormalFit::<1>::default();
+        for k in 0..16 {
+            fit.push(DVec3::Z, [if k % 2 == 0 { 2.0 } else { 0.0 }]);
+        }
+        let (v, [misfit]) = fit.fit_with_misfit();
+        assert!((misfit - 1.0).abs() < 1e-2, "{misfit}");
+        assert!((v[0] - DVec3::Z).length() < 1e-9, "{:?}", v[0]);
+        // Uniform light on one plane: none but the ridge's shrink.
+        let mut fit = NormalFit::<1>::default();
+        for _ in 0..16 {
+            fit.push(DVec3::Z, [0.7]);
+        }
+        let misfit = fit.fit_with_misfit().1[0];
+        assert!(misfit < 2e-3, "{misfit} (the ridge alone leaves 1e-3)");
+        // No light: none, not a division by zero.
+        let mut fit = NormalFit::<1>::default();
+        fit.push(DVec3::Z, [0.0]);
+        assert_eq!(fit.fit_with_misfit().1, [0.0]);
+    }
 
     /// The allocation-free triangle path gives the polygon path's value bit
     /// for bit: near, far, clipped by the receiver's plane, behind it, in

@@ -17,6 +17,7 @@
 //! | `solver_volume_clusters` | bool | | true | start from the volume-cluster root's self-link (false: one initial link per pair of surfaces, quadratic; for comparison) |
 //! | `solver_light_clusters` | bool | | false | link point lights as a tree of clusters, opened towards single lights only where a cluster may bring more than ε (`cargo xtask bench lights` measures it; false: one link per light per surface) |
 //! | `solver_final_gather_samples` | integer | 0 to 1024 | 0 | rays per link for a final gather at every output vertex after the solve (0: off; 4 is a good start, costs vertices × links reaching them × samples rays) |
+//! | `solver_misfit_weight` | float | 0 to 1000 | 0 | how much more a link's error bound counts where one irradiance vector fits the light at its receiver's samples poorly (curved or folded receivers half in shade): the bound times 1 + weight × the fit's RMS residual over its mean; 0 turns it off (`docs/vector-radiosity.md`, *The misfit bound*) |
 //! | `solver_memory_budget_mib` | integer | 16 to 16777216 | 16384 | refinement stops (and the report says so) once the solver's elements and links would take more |
 //! | `solver_patches` | `"bsp"`, `"regular"` or `"off"` | | bsp | refinement below the input triangles at shadow boundaries and near lights: BSP cuts across each patch's minimum-area rectangle, quadtree midpoints (for comparison), or none |
 //! | `solver_patch_snap` | float | 0 to 0.5 | 0.2 | BSP cuts move onto a boundary vertex within this fraction of the patch's long side (fewer t-vertices) |
@@ -36,11 +37,11 @@
 //! keys to one of the points chosen from the measured trade curves
 //! (`docs/trade.md`); keys the file sets itself win over the preset:
 //!
-//! | preset | `solver_epsilon` | `solver_samples` | `solver_final_gather_samples` | `lightmap_budget_texels` | `lightmap_shadow_samples` |
-//! |---|---|---|---|---|---|
-//! | `draft` | 1e-2 | 4 | 0 | 262144 | 0 |
-//! | `preview` | 1e-3 | 16 | 0 | 1048576 | 16 |
-//! | `production` | 3e-5 | 16 | 0 | 4194304 | 32 |
+//! | preset | `solver_epsilon` | `solver_samples` | `solver_final_gather_samples` | `solver_misfit_weight` | `lightmap_budget_texels` | `lightmap_shadow_samples` |
+//! |---|---|---|---|---|---|---|
+//! | `draft` | 1e-2 | 4 | 0 | 0 | 262144 | 0 |
+//! | `preview` | 1e-3 | 16 | 0 | 0 | 1048576 | 16 |
+//! | `production` | 3e-5 | 16 | 0 | 4 | 4194304 | 32 |
 //!
 //! Unknown keys are errors that name the key.
 
@@ -72,6 +73,8 @@ pub struct BakeSettings {
     pub solver_light_clusters: bool,
     /// Rays per link of the final gather at the vertices; 0 turns it off.
     pub solver_final_gather_samples: usize,
+    /// Weight of the normal fit's misfit in a link's error bound.
+    pub solver_misfit_weight: f64,
     /// The solver's memory budget, MiB.
     pub solver_memory_budget_mib: usize,
     /// Refinement below the input triangles.
@@ -151,6 +154,7 @@ impl Default for BakeSettings {
             solver_volume_clusters: true,
             solver_light_clusters: false,
             solver_final_gather_samples: 0,
+            solver_misfit_weight: 0.0,
             solver_memory_budget_mib: 16 << 10,
             solver_patches: PatchRefinement::Bsp,
             solver_patch_snap: 0.2,
@@ -228,6 +232,7 @@ pub const LIMITS: &[Limit] = &[
     Limit::int("solver_sky_directions", 1.0, 64.0),
     Limit::float("solver_epsilon", 1e-9, 1.0),
     Limit::int("solver_final_gather_samples", 0.0, 1024.0),
+    Limit::float("solver_misfit_weight", 0.0, 1000.0),
     Limit::int("solver_memory_budget_mib", 16.0, 16777216.0),
     Limit::float("solver_patch_snap", 0.0, 0.5),
     Limit::int("solver_patch_max_depth", 0.0, 30.0),
@@ -298,6 +303,7 @@ impl BakeSettings {
                 "solver_final_gather_samples",
                 Some(self.solver_final_gather_samples as f64),
             ),
+            ("solver_misfit_weight", Some(self.solver_misfit_weight)),
             ("solver_memory_budget_mib", Some(self.solver_memory_budget_mib as f64)),
             ("solver_patch_snap", Some(self.solver_patch_snap)),
             ("solver_patch_max_depth", Some(self.solver_patch_max_depth as f64)),
@@ -412,7 +418,7 @@ pub enum Preset {
     Draft,
     /// ε 1e-3, 16 samples per link: where the curves bend.
     Preview,
-    /// ε 3e-5, 16 samples, 4M light-map texels. (A final gather at the
+    /// ε 3e-5, 16 samples, misfit weight 4, 4M light-map texels. (A final gather at the
     /// vertices bought nothing once vertices took their corner fields:
     /// what is left lies between the vertices, which a finer ε resolves.)
     Production,
@@ -421,14 +427,15 @@ pub enum Preset {
 impl Preset {
     /// Sets the accuracy settings of `s` to this preset's.
     pub fn apply(self, s: &mut BakeSettings) {
-        let (eps, samples, gather, texels, shadow) = match self {
-            Preset::Draft => (1e-2, 4, 0, 1 << 18, 0),
-            Preset::Preview => (1e-3, 16, 0, 1 << 20, 16),
-            Preset::Production => (3e-5, 16, 0, 1 << 22, 32),
+        let (eps, samples, gather, misfit, texels, shadow) = match self {
+            Preset::Draft => (1e-2, 4, 0, 0.0, 1 << 18, 0),
+            Preset::Preview => (1e-3, 16, 0, 0.0, 1 << 20, 16),
+            Preset::Production => (3e-5, 16, 0, 4.0, 1 << 22, 32),
         };
         s.solver_epsilon = eps;
         s.solver_samples = samples;
         s.solver_final_gather_samples = gather;
+        s.solver_misfit_weight = misfit;
         s.lightmap_budget_texels = texels;
         s.lightmap_shadow_samples = shadow;
     }
@@ -477,6 +484,9 @@ mod preset_tests {
         assert_eq!(t.0.solver_epsilon, 1e-2);
         assert_eq!(t.0.solver_samples, 9, "the file's own key wins");
         assert_eq!(t.0.lightmap_budget_texels, 1 << 18);
+        assert_eq!(t.0.solver_misfit_weight, 0.0);
+        let t: SettingsTable = toml::from_str("preset = \"production\"\n").unwrap();
+        assert_eq!((t.0.solver_epsilon, t.0.solver_misfit_weight), (3e-5, 4.0));
         let t: SettingsTable = toml::from_str("lightmap_gutter = 6\n").unwrap();
         assert_eq!(t.0.solver_epsilon, BakeSettings::default().solver_epsilon);
         assert_eq!(t.0.lightmap_gutter, 6);

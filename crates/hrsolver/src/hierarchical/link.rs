@@ -311,12 +311,16 @@ impl<'a> Solver<'a> {
             (None, None) => estimate_transfer(&s, &r, self.settings.samples, vis, skip_visibility),
         };
         let l1 = |v: DVec3| v.x.abs() + v.y.abs() + v.z.abs();
+        // Where one irradiance vector stands poorly for the light the
+        // receiver's faces take (a curved or folded receiver half in
+        // shade), the link's error is more than its strength says.
+        let misfit_scale = 1.0 + self.settings.misfit_weight * t.misfit;
         let link = Link {
             src,
             rcv,
             m: t.m,
-            strength: l1(t.m).max(t.form_factor).max(t.spread),
-            potential: l1(t.unoccluded).max(t.potential).max(t.spread_potential),
+            strength: l1(t.m).max(t.form_factor).max(t.spread) * misfit_scale,
+            potential: l1(t.unoccluded).max(t.potential).max(t.spread_potential) * misfit_scale,
             state: if proven || !defer {
                 t.state
             } else {

@@ -418,6 +418,16 @@ pub struct SolverSettings {
     /// 6% of the links and no time at the default ε, since nearly every
     /// light brings more than ε to the surfaces it sees (docs/benchmarks.md).
     pub light_clusters: bool,
+    /// How much a receiver's misfit raises a link's error bound: the bound
+    /// (its strength and potential) is multiplied by `1 + misfit_weight ·
+    /// misfit`, where the misfit is the RMS residual of the irradiance
+    /// vector's fit to the light at the receiver's samples over their mean
+    /// ([`crate::transfer::NormalFit::fit_with_misfit`]). On a curved or
+    /// folded receiver half in shade one vector misplaces the light between
+    /// its faces, which the strength alone does not see. 0 turns it off; 4
+    /// took the 2CylinderEngine from 9.6% to 8.7% at 1.5 times the solve
+    /// (docs/vector-radiosity.md, *Open leads*).
+    pub misfit_weight: f64,
 }
 
 impl Default for SolverSettings {
@@ -439,6 +449,7 @@ impl Default for SolverSettings {
             patch_max_depth: 12,
             linear_push: true,
             light_clusters: false,
+            misfit_weight: 0.0,
         }
     }
 }
