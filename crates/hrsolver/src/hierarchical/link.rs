@@ -312,8 +312,9 @@ impl<'a> Solver<'a> {
         };
         let l1 = |v: DVec3| v.x.abs() + v.y.abs() + v.z.abs();
         // Where one irradiance vector stands poorly for the light the
-        // receiver's faces take (a curved or folded receiver half in
-        // shade), the link's error is more than its strength says.
+        // receiver's faces take (a curved receiver half in shade, a plane
+        // under a near source's peak), the link's error is more than its
+        // strength says.
         let misfit_scale = 1.0 + self.settings.misfit_weight * t.misfit;
         let link = Link {
             src,

@@ -422,11 +422,13 @@ pub struct SolverSettings {
     /// (its strength and potential) is multiplied by `1 + misfit_weight ·
     /// misfit`, where the misfit is the RMS residual of the irradiance
     /// vector's fit to the light at the receiver's samples over their mean
-    /// ([`crate::transfer::NormalFit::fit_with_misfit`]). On a curved or
-    /// folded receiver half in shade one vector misplaces the light between
-    /// its faces, which the strength alone does not see. 0 turns it off; 4
-    /// took the 2CylinderEngine from 9.6% to 8.7% at 1.5 times the solve
-    /// (docs/vector-radiosity.md, *Open leads*).
+    /// ([`crate::transfer::NormalFit::fit_with_misfit`]). On a curved
+    /// receiver half in shade, or a plane under a near source's peak, one
+    /// vector (with its gradient) misplaces the light between the faces,
+    /// which the strength alone does not see. 0 (the default) turns it off;
+    /// the `production` preset takes 4, which took the 2CylinderEngine from
+    /// 9.0% to 8.0% and the Cornell box from 1.89% to 1.39% at 1.1–1.6
+    /// times the bake (docs/vector-radiosity.md, *The misfit bound*).
     pub misfit_weight: f64,
 }
 
