@@ -7,9 +7,11 @@
 //! closed form for a point facing a parallel rectangle (Howell's catalogue,
 //! B-3), integrated over the cap: no code of the solver's is shared.
 
+mod common;
+
 use facecluster::{ClusterParams, FaceClusters};
-use glam::{DMat4, DVec3, Vec3};
-use hrsolver::hierarchical::{MeshInput, Solver, SolverSettings, SurfaceInput};
+use glam::Vec3;
+use hrsolver::hierarchical::{Solver, SolverSettings};
 use hrsolver::transfer::NoOcclusion;
 
 /// Rod length along +x; its cross-section is the unit square about the x axis.
@@ -77,34 +79,12 @@ fn a_link_whose_samples_saw_nothing_is_refined_until_they_see() {
     let params = ClusterParams::default();
     let rod_fc = FaceClusters::build(&rod_p, &rod_t, None, &params).unwrap();
     let plate_fc = FaceClusters::build(&plate_p, &plate_t, None, &params).unwrap();
-    let meshes = vec![
-        MeshInput {
-            positions: &rod_p,
-            triangles: &rod_t,
-            clusters: &rod_fc,
-        },
-        MeshInput {
-            positions: &plate_p,
-            triangles: &plate_t,
-            clusters: &plate_fc,
-        },
-    ];
-    let surfaces = vec![
-        SurfaceInput {
-            mesh: 0,
-            surface: 0,
-            world_from_object: DMat4::IDENTITY,
-            reflectance: DVec3::splat(RHO),
-            emission: DVec3::ZERO,
-        },
-        SurfaceInput {
-            mesh: 1,
-            surface: 0,
-            world_from_object: DMat4::IDENTITY,
-            reflectance: DVec3::ZERO,
-            emission: DVec3::splat(EMISSION),
-        },
-    ];
+    let (meshes, surfaces) = common::receiver_and_emitter(
+        (&rod_p, &rod_t, &rod_fc),
+        (&plate_p, &plate_t, &plate_fc),
+        RHO,
+        EMISSION,
+    );
     let mut solver = Solver::new(meshes, surfaces, vec![], 12.0, SolverSettings::default(), &NoOcclusion);
     solver.solve(&NoOcclusion, |_| true);
     // The cap's faces (the first two of the rod's mesh): mean radiosity by area.

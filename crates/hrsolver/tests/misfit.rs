@@ -7,15 +7,17 @@
 //! point facing a parallel rectangle (Howell's catalogue, B-3), integrated
 //! over the face: no code of the solver's is shared.
 
+mod common;
+
 use facecluster::{ClusterParams, FaceClusters};
-use glam::{DMat4, DVec3, Vec3};
-use hrsolver::hierarchical::{MeshInput, Solver, SolverSettings, SurfaceInput};
+use glam::{DVec3, Vec3};
+use hrsolver::hierarchical::{Solver, SolverSettings};
 use hrsolver::transfer::NoOcclusion;
 
 /// The floor is the square |x|, |y| ≤ FLOOR in z = 0, facing +z.
 const FLOOR: f32 = 2.0;
 /// Quads per side of the floor's grid.
-const GRID: u32 = 16;
+const GRID: usize = 16;
 /// Half the plate's side, and its height over the floor (facing −z).
 const PLATE: f64 = 0.2;
 const HEIGHT: f64 = 0.3;
@@ -63,21 +65,12 @@ fn mean_factor(t: [DVec3; 3]) -> f64 {
 /// exact mean (both by area), and the links, at `epsilon` and
 /// `misfit_weight`.
 fn floor_error(epsilon: f64, misfit_weight: f64) -> (f64, usize) {
-    let mut floor_p = Vec::new();
-    for j in 0..=GRID {
-        for i in 0..=GRID {
-            let s = |k: u32| -FLOOR + 2.0 * FLOOR * k as f32 / GRID as f32;
-            floor_p.push(Vec3::new(s(i), s(j), 0.0));
-        }
-    }
-    let mut floor_t = Vec::new();
-    for j in 0..GRID {
-        for i in 0..GRID {
-            let v = |a: u32, b: u32| b * (GRID + 1) + a;
-            floor_t.push([v(i, j), v(i + 1, j), v(i + 1, j + 1)]);
-            floor_t.push([v(i, j), v(i + 1, j + 1), v(i, j + 1)]);
-        }
-    }
+    let (floor_p, floor_t) = common::floor(GRID);
+    // The unit square, moved to |x|, |y| ≤ FLOOR.
+    let floor_p: Vec<Vec3> = floor_p
+        .iter()
+        .map(|p| (*p - Vec3::new(0.5, 0.5, 0.0)) * Vec3::new(2.0 * FLOOR, 2.0 * FLOOR, 1.0))
+        .collect();
     let h = PLATE as f32;
     let z = HEIGHT as f32;
     let plate_p = vec![
@@ -91,34 +84,12 @@ fn floor_error(epsilon: f64, misfit_weight: f64) -> (f64, usize) {
     let params = ClusterParams::default();
     let floor_fc = FaceClusters::build(&floor_p, &floor_t, None, &params).unwrap();
     let plate_fc = FaceClusters::build(&plate_p, &plate_t, None, &params).unwrap();
-    let meshes = vec![
-        MeshInput {
-            positions: &floor_p,
-            triangles: &floor_t,
-            clusters: &floor_fc,
-        },
-        MeshInput {
-            positions: &plate_p,
-            triangles: &plate_t,
-            clusters: &plate_fc,
-        },
-    ];
-    let surfaces = vec![
-        SurfaceInput {
-            mesh: 0,
-            surface: 0,
-            world_from_object: DMat4::IDENTITY,
-            reflectance: DVec3::splat(RHO),
-            emission: DVec3::ZERO,
-        },
-        SurfaceInput {
-            mesh: 1,
-            surface: 0,
-            world_from_object: DMat4::IDENTITY,
-            reflectance: DVec3::ZERO,
-            emission: DVec3::splat(EMISSION),
-        },
-    ];
+    let (meshes, surfaces) = common::receiver_and_emitter(
+        (&floor_p, &floor_t, &floor_fc),
+        (&plate_p, &plate_t, &plate_fc),
+        RHO,
+        EMISSION,
+    );
     let settings = SolverSettings {
         epsilon,
         patches: None,

@@ -3,7 +3,7 @@
 
 use facecluster::FaceClusters;
 use glam::{DMat4, DVec3, Vec3};
-use hrsolver::hierarchical::SurfaceInput;
+use hrsolver::hierarchical::{MeshInput, SurfaceInput};
 
 /// A closed box `size`, each wall a k×k grid, inward-facing; material = wall.
 pub fn box_mesh(size: Vec3, k: usize) -> (Vec<Vec3>, Vec<[u32; 3]>, Vec<u32>) {
@@ -145,4 +145,30 @@ pub fn grey_surfaces(fc: &FaceClusters, rho: f64, emitter: u32) -> Vec<SurfaceIn
             emission: DVec3::splat(if fc.surfaces[i].material == emitter { 1.0 } else { 0.0 }),
         })
         .collect()
+}
+
+/// A grey receiver (mesh 0, reflectance `rho`) and a black emitter (mesh
+/// 1, emission `emission`), each one untransformed surface.
+pub fn receiver_and_emitter<'a>(
+    receiver: (&'a [Vec3], &'a [[u32; 3]], &'a FaceClusters),
+    emitter: (&'a [Vec3], &'a [[u32; 3]], &'a FaceClusters),
+    rho: f64,
+    emission: f64,
+) -> (Vec<MeshInput<'a>>, Vec<SurfaceInput>) {
+    let mesh = |(positions, triangles, clusters): (&'a [Vec3], &'a [[u32; 3]], &'a FaceClusters)| MeshInput {
+        positions,
+        triangles,
+        clusters,
+    };
+    let surface = |mesh: u32, rho: f64, emission: f64| SurfaceInput {
+        mesh,
+        surface: 0,
+        world_from_object: DMat4::IDENTITY,
+        reflectance: DVec3::splat(rho),
+        emission: DVec3::splat(emission),
+    };
+    (
+        vec![mesh(receiver), mesh(emitter)],
+        vec![surface(0, rho, 0.0), surface(1, 0.0, emission)],
+    )
 }
