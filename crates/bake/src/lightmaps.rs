@@ -354,6 +354,12 @@ impl Drop for Tick<'_> {
     }
 }
 
+/// The unit normal of triangle `t` (object space) in world space.
+fn world_normal(xf: glam::DMat4, t: [glam::Vec3; 3]) -> glam::DVec3 {
+    let [a, b, c] = t.map(|p| xf.transform_point3(p.as_dvec3()));
+    (b - a).cross(c - a).normalize_or_zero()
+}
+
 /// Seams of the light-mapped surfaces: every edge shared by two faces of
 /// one solver surface (by vertex index: radiosity is continuous across it)
 /// that lie in different charts. Edges where the mesh splits its vertices
@@ -392,10 +398,10 @@ pub fn seams(scene: &Scene, sol: &Solution, plan: &LightMapPlan) -> Vec<lightbak
             }
             let ta = mesh.triangles[fa as usize];
             let tb = mesh.triangles[fb as usize];
-            let normal = |t: [u32; 3]| {
-                let [a, b, c] = t.map(|v| mesh.positions[v as usize].as_dvec3());
-                (b - a).cross(c - a).normalize_or_zero()
-            };
+            // World normals, as the output's smoothing groups take them: a
+            // scale that sharpens a bend splits its vertices there.
+            let xf = scene.instances[inst].world_from_object.as_dmat4();
+            let normal = |t: [u32; 3]| world_normal(xf, t.map(|v| mesh.positions[v as usize]));
             if normal(ta).dot(normal(tb)) < crate::output::SMOOTH_COS {
                 continue;
             }
@@ -490,4 +496,24 @@ fn hsv(h: f32, s: f32, v: f32) -> [u8; 3] {
     };
     let m = v - c;
     [r, g, b].map(|u| ((u + m) * 255.0) as u8)
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::{DMat4, DVec3, Vec3};
+
+    /// A bend of 40° in object space is smooth (its normals' cosine 0.77
+    /// over `SMOOTH_COS`); stretched threefold along y it turns by about
+    /// 68°, a crease where the output splits its vertices, so it is no seam.
+    #[test]
+    fn seams_take_the_world_bend() {
+        let (s, c) = 40f32.to_radians().sin_cos();
+        let flat = [Vec3::ZERO, Vec3::X, Vec3::new(0.0, 0.0, -1.0)];
+        let bent = [Vec3::ZERO, Vec3::new(0.0, 0.0, -1.0), Vec3::new(-c, s, 0.0)];
+        let cos = |xf: DMat4| super::world_normal(xf, flat).dot(super::world_normal(xf, bent));
+        let smooth = crate::output::SMOOTH_COS;
+        assert!(cos(DMat4::IDENTITY) > smooth, "{}", cos(DMat4::IDENTITY));
+        let stretched = DMat4::from_scale(DVec3::new(1.0, 3.0, 1.0));
+        assert!(cos(stretched) < smooth, "{}", cos(stretched));
+    }
 }
