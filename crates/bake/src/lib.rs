@@ -9,6 +9,9 @@
 //!   and a [`progress::Progress`] sink (the library draws nothing itself).
 //! - [`pipeline::bake_with`]: runs the stages and returns the
 //!   [`pipeline::Baked`] products and a [`pipeline::Report`].
+//! - [`stages::CachedStage`]: one cached stage (its inputs, its compute,
+//!   what it stores); [`stages::Books`] runs it against the cache and
+//!   writes its line of the report.
 //! - [`solve::Solution`]: the solved radiosity per placed surface, as the
 //!   output stage reads it; [`output::build_scene`] turns it into a
 //!   [`lightbake::BakedScene`].
@@ -45,6 +48,7 @@ pub mod render;
 pub mod shadow;
 pub mod solve;
 pub mod stagekeys;
+pub mod stages;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 

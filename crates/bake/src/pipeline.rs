@@ -1,5 +1,6 @@
 //! The bake pipeline's stages, each a plain function with a `Stats` struct
-//! that the CLI prints and `report.json` records.
+//! that the CLI prints and `report.json` records, and [`bake_with`], which
+//! runs them in order through [`crate::stages`]'s bookkeeping.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -652,18 +653,13 @@ pub fn bake_with(
     out: &Path,
     observer: Option<&Observer>,
 ) -> Result<(Baked, Report)> {
-    use crate::cache::{Cache, CacheEvent, Lookup, Outcome};
-    let mut report = Report {
+    use crate::cache::{Cache, Outcome};
+    let report = Report {
         threads: rayon::current_num_threads(),
         ..Default::default()
     };
     let until = opts.until;
     let progress: &dyn Progress = &*opts.progress;
-    let tell = |u: Update| {
-        if let Some(o) = observer {
-            o(u)
-        }
-    };
     let t = Instant::now();
     // The scene and every setting are read and checked before anything in
     // the output folder is touched: a bad value leaves it as it was.
@@ -708,21 +704,16 @@ pub fn bake_with(
         },
         None => Cache::off(),
     };
-    let caching = cache.dir().is_some();
-    report.stages.push(Stage::Load);
-    tell(Update::Stage(Stage::Load));
-    report.stage_peak_bytes.push((Stage::Load, peak_memory().unwrap_or(0)));
-    report.load = Some(load_stats);
+    let mut books = crate::stages::Books::new(report, &cache, progress, observer);
+    let caching = books.caching();
+    books.finished(Stage::Load);
+    books.report.load = Some(load_stats);
     let keys = caching.then(|| crate::stagekeys::stage_keys(&scene, opts.representation));
-    // A cached solution makes the rays, volumes and solve unnecessary.
-    let cached_solve = match (&keys, until >= Stage::Solve) {
-        (Some(k), true) => match cache.load::<crate::solve::CachedSolve>("solve", &k.solve) {
-            Lookup::Hit(c) => Some(c),
-            Lookup::Miss | Lookup::Invalid(_) => None,
-        },
-        _ => None,
-    };
-    let solve_problems = cache.take_problems();
+    // A cached solution makes the rays, volumes and solve unnecessary, so
+    // it is looked up first.
+    let solve_key = keys.as_ref().filter(|_| until >= Stage::Solve).map(|k| &k.solve);
+    let solve_looked = books.lookup::<crate::stages::Solve>(solve_key);
+    let solved = solve_looked.is_hit();
     let mut baked = Baked {
         scene,
         clusters: Vec::new(),
@@ -731,128 +722,66 @@ pub fn bake_with(
         rays: None,
     };
     if until >= Stage::Rays {
-        if cached_solve.is_none() {
+        if solved {
+            books.skipped("rays");
+        } else {
             let (rays, stats) = rays(&baked.scene, progress);
             baked.rays = Some(rays);
-            report.rays = Some(stats);
+            books.report.rays = Some(stats);
             if caching {
-                push_event(&mut report, &cache, "rays", Outcome::Computed, 1, 0, progress);
+                books.event("rays", Outcome::Computed, 1, 0, Vec::new());
             }
-        } else {
-            push_event(&mut report, &cache, "rays", Outcome::Skipped, 0, 0, progress);
         }
-        report.stages.push(Stage::Rays);
-        tell(Update::Stage(Stage::Rays));
-        report.stage_peak_bytes.push((Stage::Rays, peak_memory().unwrap_or(0)));
+        books.finished(Stage::Rays);
     }
     if until >= Stage::Cluster {
         let mesh_keys = keys.as_ref().map(|k| k.meshes.as_slice());
-        let (clusters, stats, reuse) = cluster_cached(&baked.scene, progress, &cache, mesh_keys)?;
+        let (clusters, stats, (n, r)) = cluster_cached(&baked.scene, progress, &cache, mesh_keys)?;
         baked.clusters = clusters;
         if caching {
-            let outcome = match reuse {
-                (n, r) if r == n && n > 0 => Outcome::Reused,
-                _ => Outcome::Computed,
+            let outcome = if r == n && n > 0 {
+                Outcome::Reused
+            } else {
+                Outcome::Computed
             };
-            push_event(&mut report, &cache, "cluster", outcome, reuse.0, reuse.1, progress);
+            books.event("cluster", outcome, n, r, Vec::new());
         }
-        report.stages.push(Stage::Cluster);
-        tell(Update::Stage(Stage::Cluster));
-        report
-            .stage_peak_bytes
-            .push((Stage::Cluster, peak_memory().unwrap_or(0)));
-        report.cluster = Some(stats);
+        books.finished(Stage::Cluster);
+        books.report.cluster = Some(stats);
     }
     if until >= Stage::Bvh {
-        if cached_solve.is_none() {
-            let t = Instant::now();
-            let cached = keys.as_ref().and_then(|k| {
-                match cache.load::<(VolumeHierarchy, Vec<SurfaceRef>)>("volumes", &k.volumes) {
-                    Lookup::Hit(v) => Some(v),
-                    _ => None,
-                }
-            });
-            let reused = cached.is_some();
-            let (volumes, lights, mut stats) = bvh_with(&baked.scene, &baked.clusters, progress, cached);
-            if let (Some(k), false) = (&keys, reused) {
-                if let Some(w) = cache.store("volumes", &k.volumes, &volumes) {
-                    progress.warning(&w);
-                }
-            }
-            stats.seconds = t.elapsed().as_secs_f64();
-            if caching {
-                let outcome = if reused { Outcome::Reused } else { Outcome::Computed };
-                push_event(
-                    &mut report,
-                    &cache,
-                    "volumes",
-                    outcome,
-                    1,
-                    usize::from(reused),
-                    progress,
-                );
-            }
+        if solved {
+            books.skipped("volumes");
+        } else {
+            let stage = crate::stages::Volumes {
+                scene: &baked.scene,
+                clusters: &baked.clusters,
+                progress,
+            };
+            let (volumes, lights, stats) = books.run_cached(stage, keys.as_ref().map(|k| &k.volumes))?;
             baked.volumes = Some(volumes);
             baked.lights = Some(lights);
-            report.bvh = Some(stats);
-        } else {
-            push_event(&mut report, &cache, "volumes", Outcome::Skipped, 0, 0, progress);
+            books.report.bvh = Some(stats);
         }
-        report.stages.push(Stage::Bvh);
-        tell(Update::Stage(Stage::Bvh));
-        report.stage_peak_bytes.push((Stage::Bvh, peak_memory().unwrap_or(0)));
+        books.finished(Stage::Bvh);
     }
     if until >= Stage::Solve {
-        let (solution, stats) = match cached_solve {
-            Some(c) => {
-                push_event(&mut report, &cache, "solve", Outcome::Reused, 1, 1, progress);
-                c.into_parts()
-            }
-            None => {
-                let rays = baked.rays.as_ref().expect("the ray stage ran");
-                let previews = (until >= Stage::Output).then(|| out.join("preview"));
-                let volumes = baked.volumes.as_ref().map(|v| &v.0);
-                let (solution, stats) = crate::solve::solve(
-                    &baked.scene,
-                    &baked.clusters,
-                    rays,
-                    volumes,
-                    baked.lights.as_ref(),
-                    progress,
-                    previews.as_deref(),
-                    observer,
-                )?;
-                // An interrupted solve is the best so far, not the answer:
-                // it is written out but never cached.
-                if let (Some(k), false) = (&keys, stats.interrupted) {
-                    let c = crate::solve::CachedSolve::new(&solution, &stats);
-                    if let Some(w) = cache.store("solve", &k.solve, &c) {
-                        progress.warning(&w);
-                    }
-                }
-                if caching {
-                    let outcome = if solve_problems.is_empty() {
-                        Outcome::Computed
-                    } else {
-                        Outcome::Recomputed
-                    };
-                    report.cache.push(CacheEvent {
-                        stage: "solve".into(),
-                        outcome,
-                        items: 1,
-                        reused: 0,
-                        problems: solve_problems,
-                    });
-                }
-                (solution, stats)
-            }
+        let previews = (until >= Stage::Output).then(|| out.join("preview"));
+        let stage = crate::stages::Solve {
+            scene: &baked.scene,
+            clusters: &baked.clusters,
+            rays: baked.rays.as_ref(),
+            volumes: baked.volumes.as_ref().map(|v| &v.0),
+            lights: baked.lights.as_ref(),
+            progress,
+            previews: previews.as_deref(),
+            observer,
         };
+        let (solution, stats) = books.run(stage, solve_looked)?;
         // The rays are not needed past the solve.
         baked.rays = None;
-        report.stages.push(Stage::Solve);
-        tell(Update::Stage(Stage::Solve));
-        report.stage_peak_bytes.push((Stage::Solve, peak_memory().unwrap_or(0)));
-        report.solve = Some(stats);
+        books.finished(Stage::Solve);
+        books.report.solve = Some(stats);
         if until >= Stage::Output {
             let bar = task(progress, "charts", Some(0), "surfaces");
             let chart_cache = keys.as_ref().map(|k| (&cache, k.meshes.as_slice()));
@@ -869,54 +798,27 @@ pub fn bake_with(
             if let (Some(p), true) = (&plan, caching) {
                 let (n, r) = p.chart_reuse;
                 let outcome = if r == n { Outcome::Reused } else { Outcome::Computed };
-                push_event(&mut report, &cache, "charts", outcome, n, r, progress);
+                books.event("charts", outcome, n, r, Vec::new());
             }
-            let cached_maps = match (&keys, &plan) {
-                (Some(k), Some(_)) => match cache.load::<crate::solve::CachedMaps>("lightmaps", &k.light_maps) {
-                    Lookup::Hit(m) => Some(m),
-                    _ => None,
-                },
-                _ => None,
+            // The light maps are cached only where there are some.
+            let maps_key = keys.as_ref().filter(|_| plan.is_some()).map(|k| &k.light_maps);
+            let stage = crate::stages::Output {
+                scene: &baked.scene,
+                clusters: &baked.clusters,
+                solution: &solution,
+                glb: out.join("baked.glb"),
+                plan: plan.as_mut(),
             };
-            let maps_reused = cached_maps.is_some();
-            let (stats, maps) = crate::output::write_output(
-                &baked.scene,
-                &baked.clusters,
-                &solution,
-                &out.join("baked.glb"),
-                plan.as_mut(),
-                cached_maps,
-            )?;
-            if let (Some(k), Some(m), false) = (&keys, &maps, maps_reused) {
-                if let Some(w) = cache.store("lightmaps", &k.light_maps, m) {
-                    progress.warning(&w);
-                }
-            }
-            if caching && plan.is_some() {
-                let outcome = if maps_reused {
-                    Outcome::Reused
-                } else {
-                    Outcome::Computed
-                };
-                push_event(
-                    &mut report,
-                    &cache,
-                    "lightmaps",
-                    outcome,
-                    1,
-                    usize::from(maps_reused),
-                    progress,
-                );
-            }
+            let (stats, _maps) = books.run_cached(stage, maps_key)?;
             drop(pb);
             if caching {
-                push_event(&mut report, &cache, "output", Outcome::Computed, 1, 0, progress);
+                books.event("output", Outcome::Computed, 1, 0, Vec::new());
             }
-            report.stages.push(Stage::Output);
-            tell(Update::Stage(Stage::Output));
-            report.output = Some(stats);
+            books.finished(Stage::Output);
+            books.report.output = Some(stats);
         }
     }
+    let mut report = books.report;
     if caching {
         let (removed, freed) = cache.prune(opts.cache_max_bytes);
         if removed > 0 {
@@ -932,35 +834,6 @@ pub fn bake_with(
     let tris = baked.scene.instanced_triangle_count().max(1) as f64;
     report.peak_bytes_per_triangle = report.peak_memory_bytes.map(|b| b as f64 / tris);
     Ok((baked, report))
-}
-
-/// Records how a stage got its result, with the cache problems found on
-/// the way (a computed stage with problems was recomputed).
-fn push_event(
-    report: &mut Report,
-    cache: &crate::cache::Cache,
-    stage: &str,
-    outcome: crate::cache::Outcome,
-    items: usize,
-    reused: usize,
-    progress: &dyn Progress,
-) {
-    use crate::cache::Outcome;
-    let problems = cache.take_problems();
-    let outcome = match outcome {
-        Outcome::Computed if !problems.is_empty() => Outcome::Recomputed,
-        o => o,
-    };
-    for p in &problems {
-        progress.warning(&format!("cache: {p}"));
-    }
-    report.cache.push(crate::cache::CacheEvent {
-        stage: stage.to_string(),
-        outcome,
-        items,
-        reused,
-        problems,
-    });
 }
 
 /// Checks every hierarchy the bake built (used by tests).

@@ -216,7 +216,7 @@ type GatheredValue = ((usize, usize, u32), DVec3);
 
 /// A finished solve as the cache stores it: the solution (the final
 /// gather's values sorted by key) and the statistics of the run that made it.
-#[derive(Serialize, Deserialize)]
+#[derive(Clone, Serialize, Deserialize)]
 pub struct CachedSolve {
     placed: Vec<(usize, usize)>,
     faces: Vec<Vec<(u32, DVec3, DVec3)>>,
