@@ -14,6 +14,7 @@ use scene::Scene;
 use serde::Serialize;
 
 use crate::solve::{CachedMaps, Solution};
+use lightbake::vertices::VertexGroups;
 
 /// Output statistics.
 #[derive(Debug, Serialize)]
@@ -249,26 +250,12 @@ pub fn build_scene_with(
                 .map_or(0, |fc| fc.surfaces[surf].material)
         })
         .collect();
-    struct Acc {
-        sum_b: DVec3,
-        area: f64,
-        normal: DVec3,
-        /// The solver surface, and a face holding the vertex (for the
-        /// attributes of vertices that refinement made).
-        si: usize,
-        face: u32,
-        /// The unit normal of the first triangle of its smoothing group
-        /// ([`SMOOTH_COS`]), and the next group of the same input vertex.
-        rep: DVec3,
-        next: u32,
-    }
-    /// Per instance: output vertices as (surface, input vertex), their
-    /// lookup, their accumulators, and the output indices.
-    #[derive(Default)]
+    /// Per instance: its output vertices, the smoothing groups of its
+    /// input vertices by (surface, input vertex), each from (solver
+    /// surface, a face holding it: the attributes of vertices refinement
+    /// made); and the output indices.
     struct InstanceOut {
-        keys: Vec<(usize, u32)>,
-        lookup: HashMap<(usize, u32), u32>,
-        accs: Vec<Acc>,
+        groups: VertexGroups<(usize, u32), (usize, u32)>,
         indices: Vec<u32>,
         /// Light-mapped surfaces' refined triangles: (surface, face, vertex
         /// ids, index in the surface's output triangles).
@@ -276,20 +263,13 @@ pub fn build_scene_with(
         /// Light-mapped input faces' world unit normals, by (surface, face).
         face_normals: HashMap<(usize, u32), DVec3>,
     }
-    impl InstanceOut {
-        /// The output vertex of input vertex `key` in the smoothing group
-        /// of unit normal `n`, if there is one.
-        fn find(&self, key: (usize, u32), n: DVec3) -> Option<u32> {
-            let mut id = *self.lookup.get(&key)?;
-            loop {
-                let a = &self.accs[id as usize];
-                if a.rep.dot(n) >= SMOOTH_COS {
-                    return Some(id);
-                }
-                if a.next == u32::MAX {
-                    return None;
-                }
-                id = a.next;
+    impl Default for InstanceOut {
+        fn default() -> Self {
+            InstanceOut {
+                groups: VertexGroups::new(SMOOTH_COS),
+                indices: Vec::new(),
+                mapped: Vec::new(),
+                face_normals: HashMap::new(),
             }
         }
     }
@@ -326,33 +306,10 @@ pub fn build_scene_with(
                 entry.face_normals.entry((si, f)).or_insert(n);
             }
             for (k, v) in vs.into_iter().enumerate() {
-                let key = (surf, v);
-                let id = match entry.find(key, n) {
-                    Some(id) => id,
-                    None => {
-                        // A new smoothing group of this vertex: the first,
-                        // or one across a crease from those before.
-                        let next = entry.keys.len() as u32;
-                        entry.keys.push(key);
-                        entry.accs.push(Acc {
-                            sum_b: DVec3::ZERO,
-                            area: 0.0,
-                            normal: DVec3::ZERO,
-                            si,
-                            face: f,
-                            rep: n,
-                            next: u32::MAX,
-                        });
-                        // The newest group heads the vertex's list.
-                        let previous = entry.lookup.insert(key, next);
-                        entry.accs[next as usize].next = previous.unwrap_or(u32::MAX);
-                        next
-                    }
-                };
-                let acc = &mut entry.accs[id as usize];
-                acc.sum_b += b[k] * area;
-                acc.area += area;
-                acc.normal += sn;
+                // A new smoothing group of this vertex when it is the
+                // first, or across a crease from those before.
+                let id = entry.groups.group_of((surf, v), n, || (si, f));
+                entry.groups.add(id, b[k], area, sn);
                 ids[k] = id;
                 if !mapped {
                     entry.indices.push(id);
@@ -370,22 +327,21 @@ pub fn build_scene_with(
     let mut all_w = Vec::new();
     for i in &order {
         let o = &per_instance[i];
-        for (id, (&(surf, v), acc)) in o.keys.iter().zip(&o.accs).enumerate() {
+        for id in 0..o.groups.len() as u32 {
+            let (surf, v) = o.groups.key(id);
             // The final gather took one point per input vertex, with the
             // normal of all its faces: a vertex split across a crease keeps
             // its groups' own means instead.
-            let single = acc.next == u32::MAX && o.lookup.get(&(surf, v)) == Some(&(id as u32));
             let gathered = sol
                 .gathered
                 .as_ref()
-                .filter(|_| single)
+                .filter(|_| o.groups.is_single(id))
                 .and_then(|g| g.get(&(*i, surf, v)));
             all_b.push(match gathered {
                 Some(b) => *b,
-                None if acc.area > 0.0 => acc.sum_b / acc.area,
-                None => DVec3::ZERO,
+                None => o.groups.mean(id).unwrap_or(DVec3::ZERO),
             });
-            all_w.push(acc.area / 3.0);
+            all_w.push(o.groups.group(id).area / 3.0);
         }
     }
     let (fitted, exposure, clips) = if viewed {
@@ -398,14 +354,13 @@ pub fn build_scene_with(
             let mesh = &scene.meshes[inst.mesh as usize];
             let xf = inst.world_from_object;
             let world: Vec<glam::Vec3> = o
-                .keys
+                .groups
                 .iter()
-                .zip(&o.accs)
-                .map(|(&(_, v), a)| xf.transform_point3(sol.position(a.si, mesh, v).as_vec3()))
+                .map(|((_, v), g)| xf.transform_point3(sol.position(g.origin.0, mesh, v).as_vec3()))
                 .collect();
             let vertex_lit = o.indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]);
             for ids in vertex_lit.chain(o.mapped.iter().map(|m| m.2)) {
-                let m = surface_materials[o.accs[ids[0] as usize].si];
+                let m = surface_materials[o.groups.group(ids[0]).origin.0];
                 let e = scene
                     .materials
                     .get(m as usize)
@@ -414,7 +369,7 @@ pub fn build_scene_with(
                 geo.corners.push(ids.map(|id| k + id));
                 geo.emission.push(e);
             }
-            k += o.keys.len() as u32;
+            k += o.groups.len() as u32;
         }
         let chosen = crate::exposure::choose(scene, &geo, &all_b, &all_w);
         let clips = crate::exposure::clip_ranges(scene, &geo);
@@ -431,10 +386,10 @@ pub fn build_scene_with(
     let mut map_triangles: Vec<lightbake::lightmap::MapTriangle> = Vec::new();
     for i in &order {
         let o = &per_instance[i];
-        let (keys, accs, indices) = (&o.keys, &o.accs, &o.indices);
+        let (groups, indices) = (&o.groups, &o.indices);
         let inst = &scene.instances[*i];
         let mesh = &scene.meshes[inst.mesh as usize];
-        let n = keys.len();
+        let n = groups.len();
         // The accumulated face normals are world-space (S transforms by the
         // cofactor); back to object space: n_obj ∝ sign(det) Mᵀ n_world.
         let m3 = glam::DMat3::from_mat4(inst.world_from_object.as_dmat4());
@@ -442,22 +397,28 @@ pub fn build_scene_with(
         // Input vertices keep their attributes; those refinement made take
         // their face's, interpolated.
         let n_in = mesh.positions.len();
-        let interp = |a: &Acc, v: u32, attr: &dyn Fn(u32) -> DVec3| -> DVec3 {
+        let interp = |id: usize, attr: &dyn Fn(u32) -> DVec3| -> DVec3 {
+            let ((_, v), (si, face)) = (groups.key(id as u32), groups.group(id as u32).origin);
             if (v as usize) < n_in {
                 return attr(v);
             }
-            let t = mesh.triangles[a.face as usize];
+            let t = mesh.triangles[face as usize];
             let w = hrsolver::sampling::barycentric(
-                sol.position(a.si, mesh, v),
+                sol.position(si, mesh, v),
                 t.map(|i| mesh.positions[i as usize].as_dvec3()),
             );
             attr(t[0]) * w.x + attr(t[1]) * w.y + attr(t[2]) * w.z
         };
-        let position_of = |id: usize| sol.position(accs[id].si, mesh, keys[id].1).as_vec3().to_array();
+        let position_of = |id: usize| {
+            let g = groups.group(id as u32);
+            sol.position(g.origin.0, mesh, groups.key(id as u32).1)
+                .as_vec3()
+                .to_array()
+        };
         let normal_of = |id: usize| {
-            let (a, v) = (&accs[id], keys[id].1);
+            let a = groups.group(id as u32);
             let own = mesh.normals.as_ref().map(|nrm| {
-                interp(a, v, &|i| nrm[i as usize].normalize_or_zero().as_dvec3())
+                interp(id, &|i| nrm[i as usize].normalize_or_zero().as_dvec3())
                     .as_vec3()
                     .normalize_or_zero()
             });
@@ -467,7 +428,7 @@ pub fn build_scene_with(
         };
         let uv_of = |id: usize| {
             mesh.uvs.as_ref().map(|uv| {
-                let x = interp(&accs[id], keys[id].1, &|i| uv[i as usize].as_dvec2().extend(0.0));
+                let x = interp(id, &|i| uv[i as usize].as_dvec2().extend(0.0));
                 [x.x as f32, x.y as f32]
             })
         };
@@ -516,7 +477,7 @@ pub fn build_scene_with(
                 }
                 let t = mesh.triangles[f as usize].map(|v| mesh.positions[v as usize].as_dvec3());
                 let corner = |id: u32| {
-                    let w = hrsolver::sampling::barycentric(sol.position(si, mesh, keys[id as usize].1), t);
+                    let w = hrsolver::sampling::barycentric(sol.position(si, mesh, groups.key(id).1), t);
                     let mut p = [0.0f32; 2];
                     for c in 0..2 {
                         p[c] = (uv[0][c] as f64 * w.x + uv[1][c] as f64 * w.y + uv[2][c] as f64 * w.z) as f32;
@@ -551,9 +512,9 @@ pub fn build_scene_with(
                 let first = idx.len() as u32;
                 for (c, &v) in mesh.triangles[f as usize].iter().enumerate() {
                     let n = o.face_normals.get(&(si, f)).copied().unwrap_or(DVec3::ZERO);
-                    let id = o
+                    let id = groups
                         .find((surf, v), n)
-                        .or_else(|| o.lookup.get(&(surf, v)).copied())
+                        .or_else(|| groups.newest((surf, v)))
                         .expect("input vertices are output vertices");
                     let next = src.len() as u32;
                     let out = *split.entry((surf, v, chart)).or_insert_with(|| {

@@ -16,8 +16,11 @@
 //! `znear`/`zfar` given) and the tone mapping; [`read_scene_glb`] reads
 //! all of it back. [`viewed`] finds what a person will look at (the points
 //! a camera's pixels show, what the lights see, the depth range in view),
-//! for choosing the exposure and the cameras' clipping range. The crate knows nothing
-//! of the solver: it takes arrays.
+//! for choosing the exposure and the cameras' clipping range.
+//! [`vertices::VertexGroups`] reconstructs the vertex colours: each
+//! corner's radiosity summed, by lit area, into its vertex's smoothing
+//! group, so a crease splits a vertex and a smooth bend does not. The
+//! crate knows nothing of the solver: it takes arrays.
 //!
 //! ```
 //! use lightbake::{write_glb, BakedMesh};
@@ -39,6 +42,7 @@
 #![deny(missing_docs)]
 
 pub mod lightmap;
+pub mod vertices;
 pub mod viewed;
 
 use serde_json::{json, Value};
