@@ -114,68 +114,45 @@ pub fn plan_with_progress(
     let total_added: usize = added.iter().sum();
     let input_triangles: usize = sol.faces.iter().map(Vec::len).sum();
     let threshold = st.lightmap_threshold.unwrap_or(input_triangles / 20);
-    let mut chosen = vec![false; n];
-    let mut fixed = vec![false; n];
-    for (si, &(inst, _)) in sol.placed.iter().enumerate() {
-        let per_object = scene.instances[inst].overrides.representation;
-        // --representation forces all objects; otherwise the object's own
-        // choice, then the scene's.
-        let r = if force.is_some() {
-            global
-        } else {
-            per_object.unwrap_or(global)
-        };
-        match r {
-            Representation::Vertex => fixed[si] = true,
-            Representation::Lightmap => {
-                chosen[si] = true;
-                fixed[si] = true;
-            }
-            Representation::Auto => {}
-        }
-    }
-    let mut remaining: usize = (0..n).filter(|&si| !chosen[si]).map(|si| added[si]).sum();
-    // Emitters stay vertex-lit under `auto`: their exitance is their
-    // emission and barely varies, and a light-mapped lamp, far brighter
-    // than anything beside it on the page, bleeds into its neighbours'
-    // texels at coarse mip levels.
-    let emits: Vec<bool> = sol
+    let candidates: Vec<lightbake::representation::Candidate> = sol
         .placed
         .iter()
-        .map(|&(inst, surf)| {
+        .enumerate()
+        .map(|(si, &(inst, surf))| {
             let i = &scene.instances[inst];
+            // --representation forces all objects; otherwise the object's
+            // own choice, then the scene's.
+            let r = if force.is_some() {
+                global
+            } else {
+                i.overrides.representation.unwrap_or(global)
+            };
             let material = clusters[i.mesh as usize].surfaces[surf].material;
-            crate::solve::surface_material(scene, i, material).1.max_element() > 0.0
+            lightbake::representation::Candidate {
+                forced: match r {
+                    Representation::Vertex => Some(false),
+                    Representation::Lightmap => Some(true),
+                    Representation::Auto => None,
+                },
+                added: added[si],
+                emits: crate::solve::surface_material(scene, i, material).1.max_element() > 0.0,
+                // A lattice, not only corners: light varying inside the
+                // triangles, which vertex colours cannot show (Crytek
+                // Sponza 5.1% → 4.6% mean abs. error at 20,000 points
+                // light-mapped; vertex-lit, the detail bought nothing
+                // there; docs/atlas.md).
+                lattice: sol.detail.get(si).is_some_and(|d| {
+                    d.iter()
+                        .any(|t| t.level > 1 && t.delta.iter().any(|v| v.iter().any(|&c| c != 0.0)))
+                }),
+            }
         })
         .collect();
-    // A surface whose shadow detail found light varying inside its
-    // triangles (a lattice, not only corners) is light-mapped: vertex
-    // colours show the corners only, and the lattice is the detail's gain
-    // (Crytek Sponza 5.1% → 4.6% mean abs. error at 20,000 points; vertex-
-    // lit, the detail had bought nothing there; docs/atlas.md).
-    let mut for_detail = 0;
-    for si in 0..n {
-        let lattice = sol.detail.get(si).is_some_and(|d| {
-            d.iter()
-                .any(|t| t.level > 1 && t.delta.iter().any(|v| v.iter().any(|&c| c != 0.0)))
-        });
-        if !fixed[si] && !emits[si] && lattice && !chosen[si] {
-            chosen[si] = true;
-            remaining -= added[si];
-            for_detail += 1;
-        }
-    }
-    let mut order: Vec<usize> = (0..n)
-        .filter(|&si| !fixed[si] && !chosen[si] && added[si] > 0 && !emits[si])
-        .collect();
-    order.sort_by_key(|&si| (std::cmp::Reverse(added[si]), si));
-    for si in order {
-        if remaining < threshold.max(1) {
-            break;
-        }
-        chosen[si] = true;
-        remaining -= added[si];
-    }
+    let lightbake::representation::Choice {
+        chosen,
+        remaining,
+        for_detail,
+    } = lightbake::representation::choose(&candidates, threshold);
     let light_mapped = chosen.iter().filter(|&&c| c).count();
     if light_mapped == 0 {
         return Ok(None);

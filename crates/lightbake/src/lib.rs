@@ -42,6 +42,7 @@
 #![deny(missing_docs)]
 
 pub mod lightmap;
+pub mod representation;
 pub mod vertices;
 pub mod viewed;
 
