@@ -238,9 +238,11 @@ impl RayScene {
         }
 
         // One binary BVH per chunk, collapsed into the shared four-wide tree;
-        // its leaves' triangles are copied out, four to a pack.
+        // its leaves' triangles are listed four to a pack (`u32::MAX` for an
+        // empty lane), and the packs are filled afterwards in parallel: the
+        // fill reads the world triangles in the leaves' order, and is bound
+        // by the latency of those scattered reads.
         let mut tree = Bvh4::empty();
-        let mut packs: Vec<Pack> = Vec::new();
         let mut global: Vec<u32> = Vec::new();
         let mut chunk_roots = Vec::with_capacity(ranges.len());
         let mut chunk_boxes = Vec::with_capacity(ranges.len());
@@ -256,12 +258,11 @@ impl RayScene {
                 .filter(|n| n.is_leaf())
                 .map(|n| n.prim_count.div_ceil(4) as usize)
                 .sum();
-            let want = if packs.capacity() == 0 {
+            let want = if global.capacity() == 0 {
                 (most as f64 * n as f64 / ids.len().max(1) as f64 * 1.0625) as usize
             } else {
                 most
             };
-            packs.reserve(want);
             global.reserve(4 * want);
             let root = tree.collapse(
                 &bvh2.nodes,
@@ -280,15 +281,10 @@ impl RayScene {
                             len += 1;
                         }
                     }
-                    let first = packs.len() as u32;
+                    let first = (global.len() / 4) as u32;
                     for group in tris[..len].chunks(4) {
-                        let mut lanes = [None; 4];
-                        for (lane, &g) in group.iter().enumerate() {
-                            lanes[lane] = Some(world[g as usize]);
-                            global.push(g);
-                        }
+                        global.extend_from_slice(group);
                         global.extend(std::iter::repeat_n(u32::MAX, 4 - group.len()));
-                        packs.push(Pack::new(lanes));
                     }
                     bvh4::leaf(first, len as u32)
                 },
@@ -296,8 +292,12 @@ impl RayScene {
             chunk_roots.push(root);
             chunk_boxes.push(bvh2.nodes.first().map_or(obvhs::aabb::Aabb::empty(), |n| *n.aabb()));
         }
-        packs.shrink_to_fit();
         global.shrink_to_fit();
+        let packs: Vec<Pack> = global
+            .par_chunks_exact(4)
+            .with_min_len(4096)
+            .map(|g| Pack::new([0, 1, 2, 3].map(|l| (g[l] != u32::MAX).then(|| world[g[l] as usize]))))
+            .collect();
         assert!(
             packs.len() < bvh4::MAX_REFS,
             "too many triangle references for one ray BVH"
