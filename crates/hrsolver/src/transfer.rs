@@ -250,6 +250,13 @@ pub trait AreaSampler {
         let h = halton4(k as u64);
         self.sample(h[2], h[3])
     }
+    /// Source sample `k`: the point for Halton point k's first two
+    /// coordinates, `sample(h[0], h[1])`. Implementations may answer from a
+    /// table (an element that sends many new links at once).
+    fn source_sample(&self, k: usize) -> (DVec3, DVec3) {
+        let h = halton4(k as u64);
+        self.sample(h[0], h[1])
+    }
 }
 
 impl AreaSampler for Polygon {
@@ -390,8 +397,7 @@ pub fn estimate_transfer(
         if rcv.dead(k) {
             continue;
         }
-        let h = halton4(k as u64);
-        let (x, nx) = src.sample(h[0], h[1]);
+        let (x, nx) = src.source_sample(k);
         let (y, ny) = rcv.receiver_sample(k);
         if let Some((c, sn)) = disc {
             let r = y - c;
@@ -653,7 +659,6 @@ pub fn boundary_transfer(
         if rcv.dead(k) {
             continue;
         }
-        let h = halton4(k as u64);
         let (y, ny) = rcv.receiver_sample(k);
         let above = (y - origin).dot(normal);
         if above <= 1e-9 * (y - origin).length() {
@@ -672,7 +677,7 @@ pub fn boundary_transfer(
         plan.cast(k, 0);
         let v = skip_visibility || {
             rays += 1;
-            vis.visible(src.sample(h[0], h[1]).0, y)
+            vis.visible(src.source_sample(k).0, y)
         };
         if v {
             visible += 1;

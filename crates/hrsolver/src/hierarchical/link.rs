@@ -255,7 +255,8 @@ impl<'a> Solver<'a> {
     /// gets its unoccluded transfer and state `Unknown`, enough to decide
     /// whether to refine it (the error does not depend on the rays, see
     /// [`Solver::link_error`]); only links that are kept are then sampled.
-    /// `table`: the receiver's first samples, where computed already.
+    /// `rows`: the receiver's and source's first samples, where computed
+    /// already.
     pub(super) fn new_link(
         &self,
         src: u32,
@@ -263,7 +264,7 @@ impl<'a> Solver<'a> {
         proven: bool,
         defer: bool,
         vis: &impl Visibility,
-        table: Option<&[(DVec3, DVec3)]>,
+        rows: SampleRows<'_>,
     ) -> (Link, u64) {
         let skip_visibility = proven || defer;
         let (s_el, r_el) = (&self.elements[src as usize], &self.elements[rcv as usize]);
@@ -273,11 +274,8 @@ impl<'a> Solver<'a> {
         // larger ones only when close, where point pairs are unreliable.
         let small = mesh_faces(self, src) <= Self::ALWAYS_EXACT_FACES;
         let exact = if close || small { self.exact_source(src) } else { None };
-        let s = ElementSampler::new(self, src);
-        let r = ElementSampler {
-            table,
-            ..ElementSampler::new(self, rcv)
-        };
+        let s = ElementSampler::source(self, src, rows);
+        let r = ElementSampler::receiver(self, rcv, rows);
         // A close source too big to integrate face by face: exact by its
         // boundary when it is planar. Point pairs there were biased low
         // (their regularisation dominates near a shared edge): the
@@ -383,40 +381,67 @@ impl<'a> Solver<'a> {
     /// Estimates many links (or light links) in parallel with `estimate`,
     /// which returns each link and the rays it cast; the result is in input
     /// order, so it does not depend on the thread count.
+    /// Estimates every link of `pending` (source, receiver, proven) with
+    /// `estimate`, in parallel. Receivers that get several of them share
+    /// their first samples, computed once; so do sources where `sources`
+    /// says the sources are elements (not lights).
     pub(super) fn estimate_all<T: Send>(
         &mut self,
         pending: &[(u32, u32, bool)],
-        estimate: impl Fn(&Self, usize, u32, u32, bool, Option<&[(DVec3, DVec3)]>) -> (T, u64) + Sync,
+        sources: bool,
+        estimate: impl Fn(&Self, usize, u32, u32, bool, SampleRows<'_>) -> (T, u64) + Sync,
     ) -> Vec<T> {
         use rayon::prelude::*;
         let this = &*self;
+        let n = self.settings.samples.max(1);
+        // Elements named more than once, each once, sorted.
+        let repeated = |ids: Vec<u32>| {
+            let mut ids = ids;
+            ids.sort_unstable();
+            let mut shared: Vec<u32> = Vec::new();
+            for run in ids.chunk_by(|a, b| a == b) {
+                if run.len() > 1 {
+                    shared.push(run[0]);
+                }
+            }
+            shared
+        };
+        // Their first `n` samples, for Halton coordinates `at`.
+        let table = |shared: &[u32], at: [usize; 2]| -> Vec<(DVec3, DVec3)> {
+            shared
+                .par_iter()
+                .with_min_len(64)
+                .flat_map_iter(|&e| {
+                    (0..n).map(move |k| {
+                        let h = crate::sampling::halton4(k as u64);
+                        this.sample_point(e, h[at[0]], h[at[1]])
+                    })
+                })
+                .collect()
+        };
         // Receivers that get several new links here (an element just split
         // gets all its parent's): their receiver samples once, not per link.
-        let n = self.settings.samples.max(1);
-        let mut rcvs: Vec<u32> = pending.iter().map(|p| p.1).collect();
-        rcvs.sort_unstable();
-        let mut shared: Vec<u32> = Vec::new();
-        for run in rcvs.chunk_by(|a, b| a == b) {
-            if run.len() > 1 {
-                shared.push(run[0]);
-            }
+        let rcvs = repeated(pending.iter().map(|p| p.1).collect());
+        let rcv_table = table(&rcvs, [2, 3]);
+        // Sources that send several (to the children of a split receiver).
+        let srcs = if sources {
+            repeated(pending.iter().map(|p| p.0).collect())
+        } else {
+            Vec::new()
+        };
+        let src_table = table(&srcs, [0, 1]);
+        fn row<'t>(shared: &[u32], t: &'t [(DVec3, DVec3)], e: u32, n: usize) -> Option<&'t [(DVec3, DVec3)]> {
+            shared.binary_search(&e).ok().map(|i| &t[i * n..(i + 1) * n])
         }
-        let table: Vec<(DVec3, DVec3)> = shared
-            .par_iter()
-            .with_min_len(64)
-            .flat_map_iter(|&e| {
-                (0..n).map(move |k| {
-                    let h = crate::sampling::halton4(k as u64);
-                    this.sample_point(e, h[2], h[3])
-                })
-            })
-            .collect();
         let made: Vec<(T, u64)> = pending
             .par_iter()
             .enumerate()
             .with_min_len(64)
             .map(|(i, &(a, b, proven))| {
-                let rows = shared.binary_search(&b).ok().map(|i| &table[i * n..(i + 1) * n]);
+                let rows = SampleRows {
+                    receiver: row(&rcvs, &rcv_table, b, n),
+                    source: row(&srcs, &src_table, a, n),
+                };
                 estimate(this, i, a, b, proven, rows)
             })
             .collect();
@@ -495,8 +520,8 @@ impl<'a> Solver<'a> {
 
     pub(super) fn new_links(&mut self, pending: &[(u32, u32, bool)], defer: bool, vis: &impl Visibility) -> Vec<Link> {
         self.probe_pending(vis);
-        self.estimate_all(pending, |s, _, src, rcv, proven, table| {
-            s.new_link(src, rcv, proven, defer, vis, table)
+        self.estimate_all(pending, true, |s, _, src, rcv, proven, rows| {
+            s.new_link(src, rcv, proven, defer, vis, rows)
         })
     }
 
@@ -507,14 +532,14 @@ impl<'a> Solver<'a> {
     pub(super) fn sample_deferred(&mut self, deferred: &[Link], vis: &impl Visibility) -> Vec<Link> {
         self.probe_pending(vis);
         let pending: Vec<(u32, u32, bool)> = deferred.iter().map(|l| (l.src, l.rcv, false)).collect();
-        self.estimate_all(&pending, |s, i, src, rcv, _, table| {
+        self.estimate_all(&pending, true, |s, i, src, rcv, _, rows| {
             let l = &deferred[i];
             let mut known = KnownRays::new(vis);
-            match s.replay_rays(l, &mut known, table) {
+            match s.replay_rays(l, &mut known, rows) {
                 Some(l) => (l, known.cast),
                 None => {
                     // Its rays again, answered from those just cast.
-                    let (l, _) = s.new_link(src, rcv, false, false, &known, table);
+                    let (l, _) = s.new_link(src, rcv, false, false, &known, rows);
                     (l, known.cast + known.more.load(std::sync::atomic::Ordering::Relaxed))
                 }
             }
@@ -528,19 +553,11 @@ impl<'a> Solver<'a> {
     /// seen, no strength, no gradient); a plan without rays is `Hidden` as
     /// [`crate::transfer`]'s estimators call it. `None` for partial
     /// visibility (or no plan), which needs the transfer again.
-    fn replay_rays<V: Visibility>(
-        &self,
-        l: &Link,
-        known: &mut KnownRays<'_, V>,
-        table: Option<&[(DVec3, DVec3)]>,
-    ) -> Option<Link> {
-        use crate::transfer::RaySource;
+    fn replay_rays<V: Visibility>(&self, l: &Link, known: &mut KnownRays<'_, V>, rows: SampleRows<'_>) -> Option<Link> {
+        use crate::transfer::{AreaSampler, RaySource};
         let plan = l.plan.rays()?;
-        let r = ElementSampler {
-            table,
-            ..ElementSampler::new(self, l.rcv)
-        };
-        let s = ElementSampler::new(self, l.src);
+        let r = ElementSampler::receiver(self, l.rcv, rows);
+        let s = ElementSampler::source(self, l.src, rows);
         let pieces = match l.plan.source {
             RaySource::Piece => self.exact_source(l.src)?,
             _ => ExactSource::Triangles(Vec::new()),
@@ -549,7 +566,7 @@ impl<'a> Solver<'a> {
         for (k, piece) in plan {
             let h = crate::sampling::halton4(k as u64);
             let from = match l.plan.source {
-                RaySource::SourceSample => s.sample(h[0], h[1]).0,
+                RaySource::SourceSample => s.source_sample(k).0,
                 RaySource::Piece => pieces.point(piece, h[1], crate::transfer::piece_number(k))?,
                 RaySource::Unplanned => return None,
             };
@@ -799,8 +816,8 @@ impl<'a> Solver<'a> {
         vis: &impl Visibility,
     ) -> Vec<LightLink> {
         self.probe_pending(vis);
-        self.estimate_all(pending, |s, _, light, rcv, proven, table| {
-            s.new_light_link(light, rcv, proven, defer, vis, table)
+        self.estimate_all(pending, false, |s, _, light, rcv, proven, rows| {
+            s.new_light_link(light, rcv, proven, defer, vis, rows.receiver)
         })
     }
 }
@@ -981,16 +998,16 @@ mod tests {
         };
         let mut seen = [0usize; 3];
         for l in solver.links.iter().filter(|l| !l.is_self) {
-            let (deferred, _) = solver.new_link(l.src, l.rcv, false, true, &Post, None);
-            let (sampled, _) = solver.new_link(l.src, l.rcv, false, false, &Post, None);
+            let (deferred, _) = solver.new_link(l.src, l.rcv, false, true, &Post, SampleRows::default());
+            let (sampled, _) = solver.new_link(l.src, l.rcv, false, false, &Post, SampleRows::default());
             let mut known = KnownRays::new(&Post);
-            match solver.replay_rays(&deferred, &mut known, None) {
+            match solver.replay_rays(&deferred, &mut known, SampleRows::default()) {
                 Some(r) => {
                     assert_eq!(bits(&r), bits(&sampled), "{} -> {}", l.src, l.rcv);
                     seen[usize::from(r.state == VisibilityState::Hidden)] += 1;
                 }
                 None if deferred.plan.rays().is_some() => {
-                    let (again, _) = solver.new_link(l.src, l.rcv, false, false, &known, None);
+                    let (again, _) = solver.new_link(l.src, l.rcv, false, false, &known, SampleRows::default());
                     assert_eq!(bits(&again), bits(&sampled), "{} -> {} again", l.src, l.rcv);
                     assert_eq!(sampled.state, VisibilityState::Partial);
                     seen[2] += 1;

@@ -854,12 +854,46 @@ struct ElementSampler<'s, 'a> {
     e: u32,
     /// Its first receiver samples, where computed once for many links.
     table: Option<&'s [(DVec3, DVec3)]>,
+    /// Its first source samples, where computed once for many links.
+    source_table: Option<&'s [(DVec3, DVec3)]>,
 }
 
 impl<'s, 'a> ElementSampler<'s, 'a> {
     fn new(solver: &'s Solver<'a>, e: u32) -> Self {
-        ElementSampler { solver, e, table: None }
+        ElementSampler {
+            solver,
+            e,
+            table: None,
+            source_table: None,
+        }
     }
+
+    /// The sampler of a link's receiver, with its row of `rows`.
+    fn receiver(solver: &'s Solver<'a>, e: u32, rows: SampleRows<'s>) -> Self {
+        ElementSampler {
+            table: rows.receiver,
+            ..ElementSampler::new(solver, e)
+        }
+    }
+
+    /// The sampler of a link's source, with its row of `rows`.
+    fn source(solver: &'s Solver<'a>, e: u32, rows: SampleRows<'s>) -> Self {
+        ElementSampler {
+            source_table: rows.source,
+            ..ElementSampler::new(solver, e)
+        }
+    }
+}
+
+/// A new link's receiver and source samples where [`Solver::estimate_all`]
+/// computed them once for several links (the first `samples` of each).
+#[derive(Clone, Copy, Default)]
+pub(super) struct SampleRows<'t> {
+    /// The receiver's `(point, normal)` for Halton points 0.., last two
+    /// coordinates.
+    pub receiver: Option<&'t [(DVec3, DVec3)]>,
+    /// The source's, first two coordinates.
+    pub source: Option<&'t [(DVec3, DVec3)]>,
 }
 
 impl AreaSampler for ElementSampler<'_, '_> {
@@ -872,6 +906,15 @@ impl AreaSampler for ElementSampler<'_, '_> {
             None => {
                 let h = crate::sampling::halton4(k as u64);
                 self.solver.sample_point(self.e, h[2], h[3])
+            }
+        }
+    }
+    fn source_sample(&self, k: usize) -> (DVec3, DVec3) {
+        match self.source_table.and_then(|t| t.get(k)) {
+            Some(&p) => p,
+            None => {
+                let h = crate::sampling::halton4(k as u64);
+                self.solver.sample_point(self.e, h[0], h[1])
             }
         }
     }
