@@ -868,6 +868,18 @@ impl<'s, 'a> ElementSampler<'s, 'a> {
         }
     }
 
+    /// Sample `k` for Halton point k's coordinates `at`: from `table`
+    /// where it holds it, computed otherwise.
+    fn tabled(&self, table: Option<&[(DVec3, DVec3)]>, k: usize, at: [usize; 2]) -> (DVec3, DVec3) {
+        match table.and_then(|t| t.get(k)) {
+            Some(&p) => p,
+            None => {
+                let h = crate::sampling::halton4(k as u64);
+                self.solver.sample_point(self.e, h[at[0]], h[at[1]])
+            }
+        }
+    }
+
     /// The sampler of a link's receiver, with its row of `rows`.
     fn receiver(solver: &'s Solver<'a>, e: u32, rows: SampleRows<'s>) -> Self {
         ElementSampler {
@@ -901,22 +913,10 @@ impl AreaSampler for ElementSampler<'_, '_> {
         self.solver.sample_point(self.e, s, t)
     }
     fn receiver_sample(&self, k: usize) -> (DVec3, DVec3) {
-        match self.table.and_then(|t| t.get(k)) {
-            Some(&p) => p,
-            None => {
-                let h = crate::sampling::halton4(k as u64);
-                self.solver.sample_point(self.e, h[2], h[3])
-            }
-        }
+        self.tabled(self.table, k, [2, 3])
     }
     fn source_sample(&self, k: usize) -> (DVec3, DVec3) {
-        match self.source_table.and_then(|t| t.get(k)) {
-            Some(&p) => p,
-            None => {
-                let h = crate::sampling::halton4(k as u64);
-                self.solver.sample_point(self.e, h[0], h[1])
-            }
-        }
+        self.tabled(self.source_table, k, [0, 1])
     }
     fn centre(&self) -> Option<DVec3> {
         let el = &self.solver.elements[self.e as usize];
