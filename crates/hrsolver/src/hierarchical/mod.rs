@@ -25,6 +25,7 @@ mod audit;
 mod build;
 mod final_gather;
 mod gather;
+mod light_link;
 mod link;
 mod output;
 mod refine;
