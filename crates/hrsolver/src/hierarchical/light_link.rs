@@ -170,18 +170,18 @@ impl<'a> Solver<'a> {
         let mean = |v: &crate::transfer::NormalFit<3>| v.mean().into_iter().fold(0.0, f64::max);
         let l1 = |v: &DVec3| v.x.abs() + v.y.abs() + v.z.abs();
         let spread = |v: &[DVec3; 3]| v.iter().map(|x| l1(x) / live).fold(0.0, f64::max);
-        let strength = e
-            .iter()
-            .map(l1)
-            .fold(0.0, f64::max)
-            .max(mean(&seen))
-            .max(spread(&arriving_seen));
-        let potential = e_free
-            .iter()
-            .map(l1)
-            .fold(0.0, f64::max)
-            .max(mean(&free))
-            .max(spread(&arriving_free));
+        // The largest of the fitted vectors' L1 norms, the fit's mean and
+        // the arriving light's spread: with the visible samples for the
+        // strength, all of them for the potential.
+        let bound = |e: &[DVec3; 3], fit: &crate::transfer::NormalFit<3>, arriving: &[DVec3; 3]| {
+            e.iter()
+                .map(l1)
+                .fold(0.0, f64::max)
+                .max(mean(fit))
+                .max(spread(arriving))
+        };
+        let strength = bound(&e, &seen, &arriving_seen);
+        let potential = bound(&e_free, &free, &arriving_free);
         // A point light: the receiver's unoccluded power is exact by the
         // solid angle it subtends (I Ω; a spot's cone would need the
         // solid angle inside it, and keeps its samples). The samples keep the shape and the share
