@@ -86,21 +86,26 @@ pub fn index(k: u32, i: u32, j: u32) -> usize {
 }
 
 /// The length a triangle's lattice level is measured by (the level is this
-/// over the spacing). It is the longest edge, but past four times the side
-/// of the equilateral triangle of the same area, twice the geometric mean
-/// of the two: a lattice's points grow as its level's square, and on a
-/// sliver (the CAD scenes' fans, l²/2A in the hundreds) the longest edge
-/// put hundreds of points across a width that needs one. At a fixed
-/// width a sliver's points so grow as its length to the power 1.5, not
-/// 2; a triangle no longer than that keeps its level. `cad:64k:1:40`: 3.2M points and 42 s
-/// before, 1.25M and 13 s after; the Cornell box bit-identical, Crytek
-/// Sponza, the 2CylinderEngine and the furnished room as accurate.
+/// over the spacing): its longest edge, but at most [`SLIVER_SIDES`] times
+/// the side of the equilateral triangle of the same area. A lattice's
+/// points grow as its level's square, and on a sliver (the CAD scenes'
+/// fans, l²/2A in the hundreds or thousands) the longest edge put
+/// hundreds of points across a width that needs one; a fan's slivers grow
+/// thinner as its cylinder is cut finer, so their points grew with the
+/// tessellation at a fixed area. With the cap a sliver's points follow its
+/// area. Measured in docs/vector-radiosity.md, *Shadow detail*.
 pub fn lattice_size(t: [DVec3; 3]) -> f64 {
     let l = (0..3).map(|k| (t[k] - t[(k + 1) % 3]).length()).fold(0.0, f64::max);
     let area = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
     let side = (area * 4.0 / 3f64.sqrt()).sqrt();
-    l.min(2.0 * (l * side).sqrt())
+    l.min(SLIVER_SIDES * side)
 }
+
+/// A lattice's size is at most this many times the side of the
+/// equilateral triangle of its triangle's area ([`lattice_size`]): a
+/// triangle whose longest edge is within it (l²/2A up to about 18) keeps
+/// its level.
+pub const SLIVER_SIDES: f64 = 4.0;
 
 /// The `k²` pieces of level `k` as lattice-point triples, counter-clockwise
 /// like the triangle's corners.
@@ -290,8 +295,23 @@ pub fn compute(
         .iter()
         .map(|(c, _)| level_at(c, spacing_of(c) * grow))
         .collect();
-    // In chunks of about CHUNK_POINTS points: each point's change depends
-    // on the point alone, so the chunks change nothing but the memory held.
+    // Lattice points that triangles share (their corners, and the points
+    // of an edge both sides cut alike) are one site: its light is
+    // evaluated once (`Solver::shadow_detail`).
+    #[derive(Hash, PartialEq, Eq)]
+    enum Site {
+        Vertex(usize, u32),
+        Edge(usize, [u32; 2], u32, u32),
+    }
+    let mut site_ids: std::collections::HashMap<Site, u32> = std::collections::HashMap::new();
+    let mut site_of = |key: Site| {
+        let next = site_ids.len() as u32;
+        *site_ids.entry(key).or_insert(next)
+    };
+    // In chunks of about CHUNK_POINTS points, held together with their
+    // changes. Sites are shared only within a chunk (its triangles lie
+    // side by side, in surface order): a point at a chunk's edge costs its
+    // rays twice, and nothing else changes.
     let mut rays = 0;
     let mut first = 0;
     while first < shadowed.len() {
@@ -304,10 +324,32 @@ pub fn compute(
         }
         let mut points = Vec::with_capacity(m);
         let mut near_only = Vec::with_capacity(m);
+        let mut sites = Vec::with_capacity(m);
         for (&(c, edge), &k) in shadowed[first..last].iter().zip(&levels[first..last]) {
             near_only.extend(std::iter::repeat_n(!edge, ((k + 1) * (k + 2) / 2) as usize));
             let centroid = (c.corners[0] + c.corners[1] + c.corners[2]) / 3.0;
+            let vs = vertex_ids[c.si][c.triangle as usize];
             for (i, j) in lattice(k) {
+                // Corner e runs along edge e to corner e + 1, t steps from it.
+                let on_edge = if j == 0 {
+                    Some((0, i))
+                } else if i + j == k {
+                    Some((1, j))
+                } else if i == 0 {
+                    Some((2, k - j))
+                } else {
+                    None
+                };
+                sites.push(match on_edge {
+                    Some((e, 0)) => site_of(Site::Vertex(c.si, vs[e])),
+                    Some((e, t)) if t == k => site_of(Site::Vertex(c.si, vs[(e + 1) % 3])),
+                    Some((e, t)) => {
+                        let (a, b) = (vs[e], vs[(e + 1) % 3]);
+                        let t = if a < b { t } else { k - t };
+                        site_of(Site::Edge(c.si, [a.min(b), a.max(b)], k, t))
+                    }
+                    None => u32::MAX,
+                });
                 let w = weights(k, i, j);
                 let x = c.corners[0] * w[0] + c.corners[1] * w[1] + c.corners[2] * w[2];
                 points.push(GatherPoint {
@@ -320,7 +362,7 @@ pub fn compute(
                 });
             }
         }
-        let (delta, chunk_rays) = solver.shadow_detail(&points, &near_only, samples, vis);
+        let (delta, chunk_rays) = solver.shadow_detail(&points, &near_only, &sites, samples, vis);
         rays += chunk_rays;
         let mut at = 0;
         for (&(c, edge), &k) in shadowed[first..last].iter().zip(&levels[first..last]) {
@@ -458,16 +500,19 @@ mod tests {
         assert!((lattice_size(eq) - 1.0).abs() < 1e-12);
         let right = [DVec3::ZERO, DVec3::X, DVec3::Y];
         assert_eq!(lattice_size(right), 2f64.sqrt());
-        // A sliver 300 long and 1 wide: a quarter of the points the
+        // So does one whose longest edge is just within the cap.
+        let long = tri(10.0, 1.5);
+        assert_eq!(lattice_size(long), 10.0);
+        // A sliver 300 long and 1 wide: a few percent of the points the
         // longest edge gave (level 300), and at a fixed width its points
-        // grow as its length to the power 1.5, not 2.
+        // grow as its length (its area), not as its length squared.
         let spacing = 1.0;
         let points = |k: f64| (k + 1.0) * (k + 2.0) / 2.0;
         let of = |t: [DVec3; 3]| points((lattice_size(t) / spacing).ceil());
         let sliver = tri(300.0, 1.0);
-        assert!(of(sliver) < 0.3 * points(300.0), "{} points", of(sliver));
+        assert!(of(sliver) < 0.07 * points(300.0), "{} points", of(sliver));
         let ratio = of(tri(600.0, 1.0)) / of(sliver);
-        assert!((2.6..3.0).contains(&ratio), "ratio {ratio}");
+        assert!((1.9..2.1).contains(&ratio), "ratio {ratio}");
     }
 
     #[test]

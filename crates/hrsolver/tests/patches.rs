@@ -455,7 +455,7 @@ fn shadow_detail_puts_the_exact_shadow_inside_the_elements() {
     let vis = HalfBlocker;
     let solver = solved_floor(&p, &t, &fc, settings, &vis, point_light(LIGHT));
     let (points, fields) = detail_points(&solver, &p, &t);
-    let (delta, _) = solver.shadow_detail(&points, &[], 1, &vis);
+    let (delta, _) = solver.shadow_detail(&points, &[], &[], 1, &vis);
     let (before, after) = detail_errors(&points, &fields, &delta, exact);
     eprintln!("field alone {before:.4}, with the detail {after:.4} (relative mean abs. error)");
     assert!(before > 0.02, "the field alone blurs the edge: {before}");
@@ -516,7 +516,7 @@ fn a_partly_hidden_sky_takes_more_directions() {
     let vis = Wall;
     let solver = solved_floor(&p, &t, &fc, settings, &vis, sky);
     let (points, fields) = detail_points(&solver, &p, &t);
-    let (delta, rays) = solver.shadow_detail(&points, &[], 32, &vis);
+    let (delta, rays) = solver.shadow_detail(&points, &[], &[], 32, &vis);
     let (before, after) = detail_errors(&points, &fields, &delta, under_wall);
     eprintln!(
         "field alone {before:.4}, with the detail {after:.4} (relative mean abs. error), {:.0} rays a point",

@@ -386,6 +386,19 @@ impl<'a> Solver<'a> {
         vis: &impl Visibility,
         faces: &FaceRadiosity,
     ) -> ([DVec3; 3], u64) {
+        if let Some(field) = self.source_field(src, y, n, faces) {
+            return field.visible(self, y, samples, vis);
+        }
+        let (m, rays) = self.point_transfer(src, y, n, samples, vis);
+        let b = self.source_radiosity(src, rcv);
+        ([m * b.x, m * b.y, m * b.z], rays)
+    }
+
+    /// Surface source `src`'s irradiance vectors at point `y` (normal `n`)
+    /// unoccluded, in closed form, with the pieces its visibility rays aim
+    /// at; `None` for sources that are not integrated exactly (volume
+    /// clusters).
+    pub(super) fn source_field(&self, src: u32, y: DVec3, n: DVec3, faces: &FaceRadiosity) -> Option<SourceField> {
         let s = &self.elements[src as usize];
         // Surface sources in closed form, near parts face by face and far
         // ones as discs ([`Solver::cluster_field`]), the rays for
@@ -438,43 +451,14 @@ impl<'a> Solver<'a> {
             }),
             _ => None,
         };
-        if let Some(pieces) = pieces {
-            let mut sum = [DVec3::ZERO; 3];
-            for (v, b, _) in &pieces {
-                for c in 0..3 {
-                    sum[c] += *v * b[c];
-                }
+        let pieces = pieces?;
+        let mut sum = [DVec3::ZERO; 3];
+        for (v, b, _) in &pieces {
+            for c in 0..3 {
+                sum[c] += *v * b[c];
             }
-            if pieces.is_empty() || sum.iter().all(|v| *v == DVec3::ZERO) {
-                return ([DVec3::ZERO; 3], 0);
-            }
-            // Visibility: rays to points of pieces picked by their share
-            // (projected on n, in luminance), one per sample.
-            let share = |(v, b, _): &(DVec3, DVec3, Target)| n.dot(*v).max(0.0) * (b.x + b.y + b.z);
-            if pieces.iter().map(share).sum::<f64>() <= 0.0 {
-                return (sum, 0);
-            }
-            let mut seen = 0usize;
-            for k in 0..samples {
-                let h = crate::sampling::halton4(k as u64);
-                let i = crate::transfer::pick_by_share(pieces.iter().map(share), h[0]);
-                let x = match &pieces[i].2 {
-                    Target::Face(su, f) => Some(self.face_point(*su, *f, h[1], h[2])),
-                    Target::Polygon(p) => Some(p.sample(h[1], h[2])),
-                    Target::Disc(su, node, c) => {
-                        Some(self.disc_target(*su, *node, y, [h[3], h[1], h[2]]).unwrap_or(*c))
-                    }
-                };
-                if x.is_none_or(|x| vis.visible(x, y)) {
-                    seen += 1;
-                }
-            }
-            let frac = seen as f64 / samples as f64;
-            return (sum.map(|v| v * frac), samples as u64);
         }
-        let (m, rays) = self.point_transfer(src, y, n, samples, vis);
-        let b = self.source_radiosity(src, rcv);
-        ([m * b.x, m * b.y, m * b.z], rays)
+        Some(SourceField { pieces, sum, n })
     }
 
     /// Where a visibility ray to far cluster node `node` of `surface` (a
@@ -622,6 +606,71 @@ pub(super) enum FieldPiece {
     Face(u32),
     /// A far node, as a disc at this centre, and the node.
     Disc(DVec3, u32),
+}
+
+/// A surface source's light at one point ([`Solver::source_field`]): its
+/// pieces (irradiance vector per unit radiosity, radiosity, where a ray
+/// aims) and their sum, unoccluded.
+pub(super) struct SourceField {
+    pieces: Vec<(DVec3, DVec3, Target)>,
+    /// The irradiance vectors per channel, unoccluded.
+    pub(super) sum: [DVec3; 3],
+    n: DVec3,
+}
+
+impl SourceField {
+    /// Each piece's share of the rays: its light projected on the normal,
+    /// in luminance.
+    fn share(&self, (v, b, _): &(DVec3, DVec3, Target)) -> f64 {
+        self.n.dot(*v).max(0.0) * (b.x + b.y + b.z)
+    }
+
+    /// The source's light at `y` seen through `samples` rays, and the rays
+    /// cast: each aims at a point of a piece picked by its share, and the
+    /// unoccluded light is scaled by the fraction that get through. A point
+    /// behind the receiver's plane sends it nothing (the closed form clips
+    /// the piece there), so it takes no ray and does not count: rays to
+    /// such points from a curved receiver met the receiver itself, and a
+    /// source across its horizon read as partly hidden (`cad:64k:1:40`'s
+    /// shadow detail 6.6% / −2.9% mean abs. error / bias → 5.2% / −1.1%).
+    /// Where every sample lies behind (a source just over the horizon), all
+    /// of it counts as seen: its light there is a sliver of the closed form.
+    pub(super) fn visible(
+        &self,
+        solver: &Solver,
+        y: DVec3,
+        samples: usize,
+        vis: &impl Visibility,
+    ) -> ([DVec3; 3], u64) {
+        if self.pieces.is_empty() || self.sum.iter().all(|v| *v == DVec3::ZERO) {
+            return (self.sum, 0);
+        }
+        if self.pieces.iter().map(|p| self.share(p)).sum::<f64>() <= 0.0 {
+            return (self.sum, 0);
+        }
+        let (mut seen, mut counted) = (0usize, 0usize);
+        for k in 0..samples {
+            let h = crate::sampling::halton4(k as u64);
+            let i = crate::transfer::pick_by_share(self.pieces.iter().map(|p| self.share(p)), h[0]);
+            let x = match &self.pieces[i].2 {
+                Target::Face(su, f) => Some(solver.face_point(*su, *f, h[1], h[2])),
+                Target::Polygon(p) => Some(p.sample(h[1], h[2])),
+                Target::Disc(su, node, c) => Some(solver.disc_target(*su, *node, y, [h[3], h[1], h[2]]).unwrap_or(*c)),
+            };
+            if x.is_some_and(|x| self.n.dot(x - y) <= 0.0) {
+                continue;
+            }
+            counted += 1;
+            if x.is_none_or(|x| vis.visible(x, y)) {
+                seen += 1;
+            }
+        }
+        if counted == 0 {
+            return (self.sum, 0);
+        }
+        let frac = seen as f64 / counted as f64;
+        (self.sum.map(|v| v * frac), counted as u64)
+    }
 }
 
 /// Where a visibility ray of [`Solver::source_irradiance`] aims.
