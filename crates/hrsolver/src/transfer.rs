@@ -166,7 +166,8 @@ pub enum RaySource {
     /// ([`estimate_transfer`], [`boundary_transfer`]).
     SourceSample,
     /// At a point of one of the source's pieces (an entry indexes them):
-    /// `piece.sample(h[1], radical_inverse(k + 21, 11))` ([`exact_transfer`]).
+    /// `piece.sample(h[1], radical_inverse(k + 21, 11))`, moved to its front
+    /// part by [`front_point`] ([`exact_transfer`]).
     Piece,
 }
 
@@ -551,8 +552,33 @@ pub fn exact_transfer<P: SourcePiece>(
         }
         // The polygon by its share of the irradiance, then a point on it.
         let chosen = pick_by_share(shares.iter().copied(), h[0]);
-        (phi, Some((polys[chosen].point(h[1], h5), chosen)))
+        let target = front_point(y, ny, h[1], h5, |s, t| polys[chosen].point(s, t));
+        (phi, Some((target, chosen)))
     })
+}
+
+/// Most points [`front_point`] tries.
+const FRONT_TRIES: usize = 8;
+
+/// A point `point(s, t)` of a source piece in front of the receiver's
+/// plane (through `y`, normal `ny`), for a visibility ray: the first of
+/// `(s, t)` and up to [`FRONT_TRIES`] − 1 others moved by a Kronecker
+/// step, so uniform over the piece's front part; the first one where none
+/// is. A piece that straddles the plane sends light from its front part
+/// alone (the closed form clips it), and a ray to its back part crossed
+/// the receiver's own object: the sides of a box standing on a floor read
+/// the floor as partly hidden.
+pub fn front_point(y: DVec3, ny: DVec3, s: f64, t: f64, point: impl Fn(f64, f64) -> DVec3) -> DVec3 {
+    let first = point(s, t);
+    if ny.dot(first - y) > 0.0 {
+        return first;
+    }
+    // The plastic number's Kronecker steps (a low-discrepancy 2D sequence).
+    const A: [f64; 2] = [0.754_877_666_246_692_7, 0.569_840_290_998_053_3];
+    (1..FRONT_TRIES)
+        .map(|i| point((s + A[0] * i as f64).fract(), (t + A[1] * i as f64).fract()))
+        .find(|x| ny.dot(*x - y) > 0.0)
+        .unwrap_or(first)
 }
 
 /// A planar piece of a source that [`exact_transfer`] integrates in closed

@@ -364,3 +364,35 @@ fn solid_angles_of_a_square_and_of_a_square_with_a_hole() {
     let got = region_solid_angle(p, &ring);
     assert!((got - (want - hole)).abs() < 1e-12, "{got} vs {}", want - hole);
 }
+
+/// Behind the wall x = 0: a box the wall is the front of.
+struct BoxBehindWall;
+
+impl Visibility for BoxBehindWall {
+    fn visible(&self, a: DVec3, b: DVec3) -> bool {
+        a.x >= -1e-12 && b.x >= -1e-12
+    }
+}
+
+/// The side of a box standing on an emitting floor that runs on both
+/// sides of the side's plane: the light comes from the floor's front half
+/// alone (the closed form clips the floor there), and every point of that
+/// half is in view, so the transfer with the box equals the transfer
+/// without it. Visibility rays aimed anywhere on the floor met the box
+/// for the back half and read the floor as half hidden.
+#[test]
+fn a_source_across_the_receivers_plane_is_seen_from_its_front_part() {
+    let floor = Polygon::rectangle(DVec3::new(-1.0, 0.0, 0.0), DVec3::X * 2.0, DVec3::Y);
+    let side = Polygon::rectangle(DVec3::new(0.0, 0.0, 0.1), DVec3::Y, DVec3::Z);
+    assert!(side.normal.x > 0.99 && floor.normal.z > 0.99);
+    let open = exact_transfer(std::slice::from_ref(&floor), &side, 64, &NoOcclusion, false);
+    let boxed = exact_transfer(std::slice::from_ref(&floor), &side, 64, &BoxBehindWall, false);
+    assert!(open.m.length() > 0.0);
+    assert!(
+        (boxed.m - open.m).length() < 1e-12 * open.m.length(),
+        "{:?} against {:?}",
+        boxed.m,
+        open.m
+    );
+    assert_eq!(boxed.state, VisibilityState::Full);
+}

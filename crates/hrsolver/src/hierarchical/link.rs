@@ -329,9 +329,9 @@ impl<'a> Solver<'a> {
                 }
                 let chosen = pieces[crate::transfer::pick_by_share(pieces.iter().map(|p| p.0), h[0])].1;
                 let target = match chosen {
-                    super::final_gather::FieldPiece::Face(f) => {
-                        self.face_polygon(surface, f).map(|p| p.sample(h[1], h5))
-                    }
+                    super::final_gather::FieldPiece::Face(f) => self
+                        .face_polygon(surface, f)
+                        .map(|p| crate::transfer::front_point(y, ny, h[1], h5, |s, t| p.sample(s, t))),
                     super::final_gather::FieldPiece::Disc(c, node) => {
                         Some(self.disc_target(surface, node, y, [h[2], h[1], h5]).unwrap_or(c))
                     }
@@ -529,12 +529,17 @@ impl<'a> Solver<'a> {
         let mut first = None;
         for (k, piece) in plan {
             let h = crate::sampling::halton4(k as u64);
+            let (y, ny) = r.receiver_sample(k);
             let from = match l.plan.source {
                 RaySource::SourceSample => s.source_sample(k).0,
-                RaySource::Piece => pieces.point(piece, h[1], crate::transfer::piece_number(k))?,
+                RaySource::Piece => {
+                    // As `exact_transfer` aims it.
+                    let (a, b) = (h[1], crate::transfer::piece_number(k));
+                    let first = pieces.point(piece, a, b)?;
+                    crate::transfer::front_point(y, ny, a, b, |a, b| pieces.point(piece, a, b).unwrap_or(first))
+                }
                 RaySource::Unplanned => return None,
             };
-            let (y, _) = r.receiver_sample(k);
             let open = known.cast_once(from, y);
             if *first.get_or_insert(open) != open {
                 return None;
