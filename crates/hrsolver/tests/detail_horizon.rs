@@ -56,7 +56,7 @@ fn a_source_across_the_horizon_is_not_read_as_hidden() {
     surfaces.push(SurfaceInput {
         mesh: 2,
         emission: DVec3::ZERO,
-        ..surfaces[0].clone()
+        ..surfaces[0]
     });
     let settings = SolverSettings {
         epsilon: 1e-2,
