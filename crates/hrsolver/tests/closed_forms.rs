@@ -1,6 +1,8 @@
 //! Transfers and form factors against Howell's exact values, reciprocity,
 //! visibility, and the furnace and energy balance of the reference solver.
 
+mod common;
+
 use glam::DVec3;
 use hrsolver::matrix::{form_factors, power_balance, solve_gauss_seidel, solve_shooting, Patch};
 use hrsolver::sampling::Polygon;
@@ -365,15 +367,6 @@ fn solid_angles_of_a_square_and_of_a_square_with_a_hole() {
     assert!((got - (want - hole)).abs() < 1e-12, "{got} vs {}", want - hole);
 }
 
-/// Behind the wall x = 0: a box the wall is the front of.
-struct BoxBehindWall;
-
-impl Visibility for BoxBehindWall {
-    fn visible(&self, a: DVec3, b: DVec3) -> bool {
-        a.x >= -1e-12 && b.x >= -1e-12
-    }
-}
-
 /// The side of a box standing on an emitting floor that runs on both
 /// sides of the side's plane: the light comes from the floor's front half
 /// alone (the closed form clips the floor there), and every point of that
@@ -386,7 +379,7 @@ fn a_source_across_the_receivers_plane_is_seen_from_its_front_part() {
     let side = Polygon::rectangle(DVec3::new(0.0, 0.0, 0.1), DVec3::Y, DVec3::Z);
     assert!(side.normal.x > 0.99 && floor.normal.z > 0.99);
     let open = exact_transfer(std::slice::from_ref(&floor), &side, 64, &NoOcclusion, false);
-    let boxed = exact_transfer(std::slice::from_ref(&floor), &side, 64, &BoxBehindWall, false);
+    let boxed = exact_transfer(std::slice::from_ref(&floor), &side, 64, &common::BoxBehindWall, false);
     assert!(open.m.length() > 0.0);
     assert!(
         (boxed.m - open.m).length() < 1e-12 * open.m.length(),

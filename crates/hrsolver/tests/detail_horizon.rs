@@ -11,16 +11,7 @@ mod common;
 use facecluster::{ClusterParams, FaceClusters};
 use glam::{DVec3, Vec3};
 use hrsolver::hierarchical::{GatherPoint, MeshInput, Solver, SolverSettings, SurfaceInput};
-use hrsolver::transfer::{NoOcclusion, Visibility};
-
-/// Behind the wall x = 0: the box the wall is the front of.
-struct BoxBehindWall;
-
-impl Visibility for BoxBehindWall {
-    fn visible(&self, a: DVec3, b: DVec3) -> bool {
-        a.x >= -1e-9 && b.x >= -1e-9
-    }
-}
+use hrsolver::transfer::NoOcclusion;
 
 #[test]
 fn a_source_across_the_horizon_is_not_read_as_hidden() {
@@ -76,7 +67,7 @@ fn a_source_across_the_horizon_is_not_read_as_hidden() {
         })
         .collect();
     let (open, _) = solver.shadow_detail(&points, &[], &[], 32, &NoOcclusion);
-    let (boxed, rays) = solver.shadow_detail(&points, &[], &[], 32, &BoxBehindWall);
+    let (boxed, rays) = solver.shadow_detail(&points, &[], &[], 32, &common::BoxBehindWall);
     let scale = open.iter().map(|d| d.length()).fold(0.0, f64::max);
     assert!(
         scale > 0.0 && rays > 0,

@@ -172,3 +172,13 @@ pub fn receiver_and_emitter<'a>(
         vec![surface(0, rho, 0.0), surface(1, 0.0, emission)],
     )
 }
+
+/// Visibility blocked behind the plane x = 0: the inside of a box whose
+/// side is the wall there (a segment with an end behind it crosses the box).
+pub struct BoxBehindWall;
+
+impl hrsolver::transfer::Visibility for BoxBehindWall {
+    fn visible(&self, a: DVec3, b: DVec3) -> bool {
+        a.x >= -1e-9 && b.x >= -1e-9
+    }
+}
