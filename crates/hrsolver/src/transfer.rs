@@ -563,8 +563,8 @@ const FRONT_TRIES: usize = 8;
 /// A point `point(s, t)` of a source piece in front of the receiver's
 /// plane (through `y`, normal `ny`), for a visibility ray: the first of
 /// `(s, t)` and up to [`FRONT_TRIES`] − 1 others moved by a Kronecker
-/// step, so uniform over the piece's front part; the first one where none
-/// is. A piece that straddles the plane sends light from its front part
+/// step, so about uniform over the piece's front part (a Halton point
+/// stepped by a fixed sequence); the first one where none is. A piece that straddles the plane sends light from its front part
 /// alone (the closed form clips it), and a ray to its back part crossed
 /// the receiver's own object: the sides of a box standing on a floor read
 /// the floor as partly hidden.

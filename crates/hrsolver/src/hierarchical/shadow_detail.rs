@@ -254,9 +254,7 @@ impl<'a> Solver<'a> {
                 i += 1;
                 bits |= seen[i].1;
             }
-            for byte in key.to_le_bytes().into_iter().chain([bits]) {
-                sources = (sources ^ u64::from(byte)).wrapping_mul(0x100_0000_01b3);
-            }
+            sources = fnv1a(sources, key.to_le_bytes().into_iter().chain([bits]));
             i += 1;
         }
         DirectVisibility { bits: out, sources }
@@ -315,11 +313,7 @@ impl<'a> Solver<'a> {
         }
         out.extend(sources.iter().map(|&s| u64::from(s)));
         out.sort_unstable();
-        let mut h = 0xcbf2_9ce4_8422_2325u64;
-        for byte in out.iter().flat_map(|k| k.to_le_bytes()) {
-            h = (h ^ u64::from(byte)).wrapping_mul(0x100_0000_01b3);
-        }
-        h
+        fnv1a(0xcbf2_9ce4_8422_2325, out.iter().flat_map(|k| k.to_le_bytes()))
     }
 
     /// Whether a light's light falls off across a receiver (point and spot
@@ -349,6 +343,9 @@ impl<'a> Solver<'a> {
         if leaf == NONE {
             return (None, 0);
         }
+        // A point enclosed by back faces (the floor under a box standing on
+        // it) takes no light: its element's field, extrapolated from the
+        // open part, is what the output blends towards, not nothing.
         let (covered, mut rays) = self.covered(vis, y, n, 0);
         if covered {
             return (None, rays);
@@ -483,4 +480,12 @@ impl<'a> Solver<'a> {
         );
         surf.reflectance * delta
     }
+}
+
+/// `h` folded with `bytes` by FNV-1a (the fingerprints of what a point's
+/// chain sees and takes).
+fn fnv1a(h: u64, bytes: impl IntoIterator<Item = u8>) -> u64 {
+    bytes
+        .into_iter()
+        .fold(h, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3))
 }
