@@ -100,6 +100,8 @@ pub enum Origins {
 pub struct BenchOptions {
     /// Triangles per bottom-level ray BVH (default: the scene's setting).
     pub chunk: Option<usize>,
+    /// The ray BVH's split density (default: the scene's setting).
+    pub split_density: Option<f64>,
     /// `bench atlas`: a Python with xatlas, to run it beside.
     pub xatlas: Option<std::path::PathBuf>,
     /// `bench rays`: where rays start.
@@ -118,7 +120,7 @@ pub fn run(which: Which, scenes: &[String], opts: &BenchOptions) -> Result<Vec<R
     };
     match which {
         Which::Preprocess => preprocess(&scenes, chunk),
-        Which::Rays => rays(&scenes, chunk, opts.origins, opts.embree.as_deref()),
+        Which::Rays => rays(&scenes, chunk, opts.split_density, opts.origins, opts.embree.as_deref()),
         Which::Solve => solve(&scenes),
         Which::Render => render(&scenes),
         Which::Rebake => rebake(&scenes),
@@ -318,6 +320,7 @@ impl Rng {
 fn rays(
     scenes: &[String],
     chunk: Option<usize>,
+    split_density: Option<f64>,
     origins: Origins,
     embree: Option<&std::path::Path>,
 ) -> Result<Vec<Row>> {
@@ -329,6 +332,10 @@ fn rays(
         let (mut scene, _) = pipeline::load(&src, &bake::progress::Silent)?;
         if let Some(c) = chunk {
             scene.settings.ray_chunk_triangles = c.max(1);
+        }
+        if let Some(d) = split_density {
+            scene::check_value("ray_split_density", d).context("--split-density")?;
+            scene.settings.ray_split_density = d;
         }
         let (rs, _) = pipeline::rays(&scene, &bake::progress::Silent);
         let (lo, hi) = scene.world_bounds().context("empty scene")?;
@@ -357,6 +364,11 @@ fn rays(
         });
         let per_ray = tests as f64 / 20_000.0;
         let nodes_per_ray = visits as f64 / 20_000.0;
+        let (any_tests, any_visits) = rays[..20_000].iter().fold((0u64, 0u64), |(t, v), r| {
+            let s = rs.occluded_counted(r).1;
+            (t + s.triangle_tests, v + s.node_visits)
+        });
+        let (any_per_ray, any_nodes_per_ray) = (any_tests as f64 / 20_000.0, any_visits as f64 / 20_000.0);
         for threads in [1, rayon::current_num_threads()] {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
             // Best of three: these machines are shared and noisy.
@@ -374,18 +386,25 @@ fn rays(
                 any = any.max(n as f64 / t.elapsed().as_secs_f64() / 1e6);
             }
             let tri = rs.triangle_count();
-            let ch = rs.chunk_count();
+            let ch = match rs.split_boxes() {
+                0 => rs.chunk_count().to_string(),
+                b => format!(
+                    "{} (+{:.2} boxes/tri)",
+                    rs.chunk_count(),
+                    b as f64 / rs.triangle_count().max(1) as f64
+                ),
+            };
             outln!(
                 "| {s} | {tri} | {ch} | closest-hit | {threads} | {closest:.2} | {:.3} | {per_ray:.1} | {nodes_per_ray:.1} |",
                 hits as f64 / n as f64
             );
             outln!(
-                "| {s} | {tri} | {ch} | any-hit | {threads} | {any:.2} | {:.3} | | |",
+                "| {s} | {tri} | {ch} | any-hit | {threads} | {any:.2} | {:.3} | {any_per_ray:.1} | {any_nodes_per_ray:.1} |",
                 occluded as f64 / n as f64
             );
             rows.push(Row {
                 scene: s.clone(),
-                values: serde_json::json!({"threads": threads, "origins": format!("{origins:?}").to_lowercase(), "closest_mrays": closest, "any_mrays": any, "tests_per_ray": per_ray, "nodes_per_ray": nodes_per_ray}),
+                values: serde_json::json!({"threads": threads, "origins": format!("{origins:?}").to_lowercase(), "closest_mrays": closest, "any_mrays": any, "tests_per_ray": per_ray, "nodes_per_ray": nodes_per_ray, "any_tests_per_ray": any_per_ray, "any_nodes_per_ray": any_nodes_per_ray, "split_boxes": rs.split_boxes()}),
             });
         }
         if let Some(exe) = embree {

@@ -269,6 +269,10 @@ enum Command {
         /// Triangles per bottom-level ray BVH (default: the scene's setting).
         #[arg(long)]
         chunk: Option<usize>,
+        /// The ray BVH's `ray_split_density` (default: the scene's setting;
+        /// 0: no density splits, the baseline to compare with).
+        #[arg(long)]
+        split_density: Option<f64>,
         /// `bench atlas`: a Python with the `xatlas` package, to run xatlas
         /// on the same input (see xtask/scripts/xatlas_pack.py).
         #[arg(long)]
@@ -615,12 +619,14 @@ fn run() -> Result<()> {
             scenes,
             json,
             chunk,
+            split_density,
             xatlas,
             origins,
             embree,
         } => {
             let opts = bench::BenchOptions {
                 chunk,
+                split_density,
                 xatlas,
                 origins,
                 embree,

@@ -199,8 +199,10 @@ pub struct RayStats {
     pub triangles: usize,
     /// Bottom-level chunks.
     pub chunks: usize,
-    /// Nodes (8-wide), both levels.
+    /// Nodes (4-wide), both levels.
     pub nodes: usize,
+    /// Boxes added by the density splits (`ray_split_density`).
+    pub split_boxes: usize,
     /// Bytes held.
     pub bytes: usize,
     /// Wall time, seconds.
@@ -407,12 +409,17 @@ pub fn rays(scene: &Scene, progress: &dyn Progress) -> (RayScene, RayStats) {
         .filter(|i| !i.overrides.exclude)
         .map(|i| (i.mesh, i.world_from_object))
         .collect();
-    let rays = RayScene::build_chunked(&meshes, &placed, scene.settings.ray_chunk_triangles);
+    let build = volbvh::RayBuild {
+        chunk_triangles: scene.settings.ray_chunk_triangles,
+        split_density: scene.settings.ray_split_density as f32,
+    };
+    let rays = RayScene::build_with(&meshes, &placed, &build);
     drop(pb);
     let stats = RayStats {
         triangles: rays.triangle_count(),
         chunks: rays.chunk_count(),
         nodes: rays.bvh_node_count(),
+        split_boxes: rays.split_boxes(),
         bytes: rays.memory_bytes(),
         seconds: t.elapsed().as_secs_f64(),
     };

@@ -67,6 +67,9 @@ pub fn stage_keys(scene: &Scene, force: Option<scene::Representation>) -> StageK
         &(
             crate::solve::solver_settings(scene),
             st.ray_chunk_triangles,
+            // Split boxes change which of two nearly equal hits on a
+            // needle a ray reports (its f32 distance), so the solution too.
+            st.ray_split_density.to_bits(),
             st.solver_final_gather_samples,
             // The shadow detail is computed with the solve (its spacing
             // does not follow the light maps' budget or density).

@@ -32,6 +32,7 @@
 //! | `lightmap_shadow_samples` | integer | 0 to 1024 | 32 | rays for the shadow detail of each point (shared among its links by their light; the sky takes this many directions, four times as many where they disagree): on surfaces refined below their input triangles, on triangles where a direct link was partly visible or where neighbours' direct links saw otherwise, the direct light is evaluated again at the corners and, for light maps, on a lattice about eight texels of the default budget apart instead of taken from the element (`docs/vector-radiosity.md`, shadow detail); 0 turns it off; changing it re-solves |
 //! | `lightmap_max_page` | integer | 64 to 16384 | 2048 | largest light-map page side; more pages beyond it |
 //! | `ray_chunk_triangles` | integer | 64 to 4294967296 | 262144 | most triangles per bottom-level ray-casting BVH: smaller uses less memory while building, larger gives faster rays (see `docs/benchmarks.md`) |
+//! | `ray_split_density` | float | 0 to 1000000000 | 32 | where the ray-casting BVH's boxes overlap more than this (about how many boxes a ray meets; CAD fans of long thin triangles), the boxes that fit their triangles worst are split until it is down to it, at up to two more boxes per triangle: faster rays for more memory; 0 turns it off (see `docs/benchmarks.md`, *Slivers*) |
 //!
 //! `preset = "draft" | "preview" | "production"` first sets the accuracy
 //! keys to one of the points chosen from the measured trade curves
@@ -59,6 +60,8 @@ pub struct BakeSettings {
     pub cluster_balance: f64,
     /// Most triangles per bottom-level ray-casting BVH (see `volbvh::RayScene`).
     pub ray_chunk_triangles: usize,
+    /// Box density above which sliver boxes are split (see `volbvh::RayBuild`).
+    pub ray_split_density: f64,
     /// Sample pairs per link (see `hrsolver::hierarchical::SolverSettings`).
     pub solver_samples: usize,
     /// Sky directions per receiver sample of a sky link.
@@ -147,6 +150,7 @@ impl Default for BakeSettings {
             cluster_orientation: 1.0,
             cluster_balance: 0.3,
             ray_chunk_triangles: 1 << 18,
+            ray_split_density: 32.0,
             solver_samples: 16,
             solver_sky_directions: 4,
             solver_epsilon: 1e-4,
@@ -228,6 +232,7 @@ pub const LIMITS: &[Limit] = &[
     Limit::float("cluster_orientation", 0.0, 1000.0),
     Limit::float("cluster_balance", 0.0, 1000.0),
     Limit::int("ray_chunk_triangles", 64.0, 4294967296.0),
+    Limit::float("ray_split_density", 0.0, 1e9),
     Limit::int("solver_samples", 1.0, 1024.0),
     Limit::int("solver_sky_directions", 1.0, 64.0),
     Limit::float("solver_epsilon", 1e-9, 1.0),
@@ -296,6 +301,7 @@ impl BakeSettings {
             ("cluster_orientation", Some(self.cluster_orientation)),
             ("cluster_balance", Some(self.cluster_balance)),
             ("ray_chunk_triangles", Some(self.ray_chunk_triangles as f64)),
+            ("ray_split_density", Some(self.ray_split_density)),
             ("solver_samples", Some(self.solver_samples as f64)),
             ("solver_sky_directions", Some(self.solver_sky_directions as f64)),
             ("solver_epsilon", Some(self.solver_epsilon)),

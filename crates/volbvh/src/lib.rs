@@ -7,7 +7,8 @@
 //! - [`RayScene`]: every triangle in world space (instances flattened) in a
 //!   four-wide BVH (built from obvhs's binary BVHs) with SIMD box and
 //!   four-triangle watertight tests, closest-hit and any-hit queries, and
-//!   rayon batch versions.
+//!   rayon batch versions. [`RayBuild`] says how it is built: the chunk
+//!   size, and the box density above which sliver boxes are split.
 //!
 //! The crate takes plain boxes and slices; it knows nothing of scenes,
 //! files or the solver.
@@ -39,7 +40,8 @@ mod aabb;
 mod bvh4;
 mod hierarchy;
 mod rays;
+mod splits;
 
 pub use aabb::Aabb;
 pub use hierarchy::{VolumeHierarchy, VolumeNode, VolumeRef};
-pub use rays::{Hit, MeshRef, Ray, RayScene, TraversalStats, CHUNK_TRIANGLES};
+pub use rays::{Hit, MeshRef, Ray, RayBuild, RayScene, TraversalStats, CHUNK_TRIANGLES, SPLIT_BUDGET, SPLIT_DENSITY};

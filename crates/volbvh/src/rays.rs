@@ -32,9 +32,10 @@
 //! own tree. The build's transient memory is bounded by one chunk.
 //!
 //! Slivers: large triangle boxes are split spatially before the build
-//! (obvhs's `split_aabbs_preset`), so one triangle may sit in several
-//! leaves (once per leaf). This halves the triangle tests per ray on
-//! sliver-heavy CAD meshes.
+//! (obvhs's `split_aabbs_preset`), and where a chunk's boxes are still
+//! dense (CAD fans of needles), the worst-fitting ones are split further
+//! ([`RayBuild::split_density`]); so one triangle may sit in several
+//! leaves (once per leaf).
 
 use glam::{Mat4, Vec3, Vec3A, Vec4};
 use obvhs::bvh2::node::Bvh2Node;
@@ -115,6 +116,42 @@ pub struct TraversalStats {
 /// Most triangles per bottom-level BVH: bounds the builder's transient memory.
 pub const CHUNK_TRIANGLES: usize = 1 << 18;
 
+/// The box density (see [`RayBuild::split_density`]) above which a chunk's
+/// sliver boxes are split. Measured 2026-12-25: Crytek Sponza 17.7, the
+/// 2CylinderEngine 17.4, the furnished room 4.9, `cad:250k` 23.6 and
+/// `cad:64k:1:40` 23.4 stay whole; the chunks of `cad:1M:1:40` (108–217,
+/// CAD fans whose needles' boxes overlap at their apex) are split, and its
+/// rays run 2.5–3 times as fast (docs/benchmarks.md, *Slivers*).
+pub const SPLIT_DENSITY: f32 = 32.0;
+
+/// Most boxes the density splits may add, per triangle of the chunk.
+pub const SPLIT_BUDGET: f32 = 2.0;
+
+/// How [`RayScene`] builds its tree.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RayBuild {
+    /// Most triangles per bottom-level tree ([`CHUNK_TRIANGLES`]): smaller
+    /// uses less memory while building, larger gives faster rays.
+    pub chunk_triangles: usize,
+    /// A chunk's box density is the summed half areas of its triangles'
+    /// boxes over its bounds' half area: about how many boxes a ray
+    /// through it meets. Above this, the boxes that fit their triangles
+    /// worst are cut in two (each triangle then sits in several leaves)
+    /// until the density is down to it, or [`SPLIT_BUDGET`] boxes per
+    /// triangle were added. 0 turns these splits off; large triangles'
+    /// boxes are still split as obvhs's preset does.
+    pub split_density: f32,
+}
+
+impl Default for RayBuild {
+    fn default() -> Self {
+        RayBuild {
+            chunk_triangles: CHUNK_TRIANGLES,
+            split_density: SPLIT_DENSITY,
+        }
+    }
+}
+
 /// Every triangle of the scene in world space, ready for ray queries.
 pub struct RayScene {
     /// The four-wide tree over every chunk.
@@ -130,6 +167,8 @@ pub struct RayScene {
     instance_start: Vec<u32>,
     /// Bottom-level chunks built.
     chunks: usize,
+    /// Boxes the density splits added.
+    split_boxes: usize,
 }
 
 /// Most triangles a leaf holds: the binary tree's leaves are merged up to
@@ -155,6 +194,15 @@ impl RayScene {
     /// As [`RayScene::build`], with at most `chunk` triangles per bottom-level
     /// BVH (smaller chunks: less build memory, slightly slower rays).
     pub fn build_chunked(meshes: &[MeshRef], instances: &[(u32, Mat4)], chunk: usize) -> Self {
+        let build = RayBuild {
+            chunk_triangles: chunk,
+            ..RayBuild::default()
+        };
+        Self::build_with(meshes, instances, &build)
+    }
+
+    /// As [`RayScene::build`], built as `build` says.
+    pub fn build_with(meshes: &[MeshRef], instances: &[(u32, Mat4)], build: &RayBuild) -> Self {
         let mut instance_start = Vec::with_capacity(instances.len() + 1);
         let total: usize = instances.iter().map(|&(m, _)| meshes[m as usize].triangles.len()).sum();
         let mut world: Vec<[Vec3; 3]> = Vec::with_capacity(total);
@@ -168,7 +216,7 @@ impl RayScene {
             );
         }
         instance_start.push(world.len() as u32);
-        Self::from_world_triangles(world, instance_start, chunk)
+        Self::from_world_triangles(world, instance_start, build)
     }
 
     /// The box around every triangle (empty for an empty scene).
@@ -178,18 +226,26 @@ impl RayScene {
 
     /// Builds over world-space triangles directly (one implicit instance).
     pub fn from_triangles(triangles: Vec<[Vec3; 3]>) -> Self {
-        let n = triangles.len() as u32;
-        Self::from_world_triangles(triangles, vec![0, n], CHUNK_TRIANGLES)
+        Self::from_triangles_with(triangles, &RayBuild::default())
     }
 
     /// As [`RayScene::from_triangles`] with at most `chunk` triangles per chunk.
     pub fn from_triangles_chunked(triangles: Vec<[Vec3; 3]>, chunk: usize) -> Self {
-        let n = triangles.len() as u32;
-        Self::from_world_triangles(triangles, vec![0, n], chunk)
+        let build = RayBuild {
+            chunk_triangles: chunk,
+            ..RayBuild::default()
+        };
+        Self::from_triangles_with(triangles, &build)
     }
 
-    fn from_world_triangles(world: Vec<[Vec3; 3]>, instance_start: Vec<u32>, chunk: usize) -> Self {
-        let chunk = chunk.max(1);
+    /// As [`RayScene::from_triangles`], built as `build` says.
+    pub fn from_triangles_with(triangles: Vec<[Vec3; 3]>, build: &RayBuild) -> Self {
+        let n = triangles.len() as u32;
+        Self::from_world_triangles(triangles, vec![0, n], build)
+    }
+
+    fn from_world_triangles(world: Vec<[Vec3; 3]>, instance_start: Vec<u32>, build: &RayBuild) -> Self {
+        let chunk = build.chunk_triangles.max(1);
         let n = world.len();
         // Boxes are padded so that rounding in the slab test, and triangles
         // lying on a box's faces (a room's walls), never lose a hit.
@@ -246,9 +302,11 @@ impl RayScene {
         let mut global: Vec<u32> = Vec::new();
         let mut chunk_roots = Vec::with_capacity(ranges.len());
         let mut chunk_boxes = Vec::with_capacity(ranges.len());
+        let mut split_boxes = 0;
         for &(lo, hi) in &ranges {
             let ids = &order[lo..hi];
-            let bvh2 = build_chunk(&world, ids, pad);
+            let (bvh2, added) = build_chunk(&world, ids, pad, build.split_density);
+            split_boxes += added;
             // At most this many packs (fewer where a leaf held one triangle
             // twice). The first chunk's count, scaled to every triangle,
             // reserves the whole output at once: no growth by doubling.
@@ -326,6 +384,7 @@ impl RayScene {
             global,
             instance_start,
             chunks: ranges.len(),
+            split_boxes,
         }
     }
 
@@ -368,6 +427,12 @@ impl RayScene {
     /// Number of bottom-level chunks.
     pub fn chunk_count(&self) -> usize {
         self.chunks
+    }
+
+    /// Boxes the density splits added before the build (see
+    /// [`RayBuild::split_density`]; 0 where no chunk was dense).
+    pub fn split_boxes(&self) -> usize {
+        self.split_boxes
     }
 
     fn resolve(&self, prim: usize, t: f32, uv: [f32; 2]) -> Hit {
@@ -437,14 +502,25 @@ impl RayScene {
     /// True when anything blocks the ray within `[t_min, t_max]`; stops at
     /// the first hit found.
     pub fn occluded(&self, ray: &Ray) -> bool {
+        self.occluded_counted(ray).0
+    }
+
+    /// [`RayScene::occluded`] plus the triangle tests and node visits it took.
+    pub fn occluded_counted(&self, ray: &Ray) -> (bool, TraversalStats) {
+        let mut stats = TraversalStats::default();
         if self.packs.is_empty() || !valid(ray) {
-            return false;
+            return (false, stats);
         }
         let w = Watertight4::new(ray);
         let boxes = RayBoxes::new(ray.origin, ray.direction);
         let mut hit = false;
-        self.tree
-            .traverse(&boxes, ray.t_min, ray.t_max, &mut 0, |first, count, t_far| {
+        self.tree.traverse(
+            &boxes,
+            ray.t_min,
+            ray.t_max,
+            &mut stats.node_visits,
+            |first, count, t_far| {
+                stats.triangle_tests += count as u64;
                 let mut left = count as usize;
                 for p in first as usize.. {
                     let lanes = left.min(4);
@@ -458,8 +534,9 @@ impl RayScene {
                     }
                 }
                 Some(t_far)
-            });
-        hit
+            },
+        );
+        (hit, stats)
     }
 
     /// Closest hits for many rays, in parallel; the result is in ray order.
@@ -490,8 +567,11 @@ fn valid(ray: &Ray) -> bool {
 /// obvhs's binary BVH over one chunk's triangles (`ids`), built as its
 /// `medium_build` does: spatial splits of large boxes, PLOC, reinsertion;
 /// then leaves merged up to [`LEAF_TRIANGLES`] by the surface-area cost.
+/// Before the build, a chunk whose boxes are denser than `split_density`
+/// has its worst-fitting boxes split ([`crate::splits`]); the count of
+/// boxes added comes back with the tree.
 /// Every box is padded (see [`padding`]).
-fn build_chunk(world: &[[Vec3; 3]], ids: &[u32], pad: f32) -> obvhs::bvh2::Bvh2 {
+fn build_chunk(world: &[[Vec3; 3]], ids: &[u32], pad: f32, split_density: f32) -> (obvhs::bvh2::Bvh2, usize) {
     use obvhs::aabb::Aabb;
     let tris: Vec<obvhs::triangle::Triangle> = ids
         .iter()
@@ -514,6 +594,12 @@ fn build_chunk(world: &[[Vec3; 3]], ids: &[u32], pad: f32) -> obvhs::bvh2::Bvh2 
     }
     avg /= aabbs.len().max(1) as f32;
     obvhs::splits::split_aabbs_preset(&mut aabbs, &mut indices, &tris, avg, largest);
+    let added = if split_density > 0.0 {
+        let budget = (SPLIT_BUDGET * ids.len() as f32) as usize;
+        crate::splits::split_dense(&mut aabbs, &mut indices, &tris, split_density as f64, budget).added
+    } else {
+        0
+    };
     drop(tris);
     for a in &mut aabbs {
         *a = pad_aabb(*a, pad);
@@ -529,7 +615,7 @@ fn build_chunk(world: &[[Vec3; 3]], ids: &[u32], pad: f32) -> obvhs::bvh2::Bvh2 
     bvh2.uses_spatial_splits = aabbs.len() > ids.len();
     obvhs::bvh2::reinsertion::ReinsertionOptimizer::default().run(&mut bvh2, params.reinsertion_batch_ratio, None);
     obvhs::bvh2::leaf_collapser::collapse(&mut bvh2, LEAF_TRIANGLES, LEAF_NODE_COST);
-    bvh2
+    (bvh2, added)
 }
 
 fn pad_aabb(b: obvhs::aabb::Aabb, pad: f32) -> obvhs::aabb::Aabb {

@@ -3,7 +3,7 @@
 
 use glam::{Mat4, Vec3};
 use rayon::prelude::*;
-use volbvh::{MeshRef, Ray, RayScene};
+use volbvh::{MeshRef, Ray, RayBuild, RayScene};
 
 struct Rng(u64);
 impl Rng {
@@ -470,4 +470,128 @@ fn closest_hits_do_not_depend_on_the_trees_layout() {
         on_edges > 20,
         "only {on_edges} rays met a shared edge: the test does not test ties"
     );
+}
+
+/// A closed cylinder of `seg` sides (radius 1, length 4), each cap a fan
+/// from one rim vertex as CAD tools emit them (needles meeting at that
+/// vertex), placed by `xf`.
+fn fan_capped_cylinder(seg: usize, xf: Mat4) -> Vec<[Vec3; 3]> {
+    let ring = |y: f32| -> Vec<Vec3> {
+        (0..seg)
+            .map(|i| {
+                let a = std::f32::consts::TAU * i as f32 / seg as f32;
+                xf.transform_point3(Vec3::new(a.cos(), y, a.sin()))
+            })
+            .collect()
+    };
+    let (bottom, top) = (ring(0.0), ring(4.0));
+    let mut tris = Vec::new();
+    for i in 0..seg {
+        let j = (i + 1) % seg;
+        tris.push([bottom[i], top[i], top[j]]);
+        tris.push([bottom[i], top[j], bottom[j]]);
+    }
+    for k in 1..seg - 1 {
+        tris.push([bottom[0], bottom[k], bottom[k + 1]]);
+        tris.push([top[0], top[k + 1], top[k]]);
+    }
+    tris
+}
+
+/// Four fan-capped cylinders turned off the axes, side by side.
+fn fan_parts(seg: usize) -> Vec<[Vec3; 3]> {
+    (0..4)
+        .flat_map(|k| {
+            let axis = Vec3::new(1.0, 0.3 * k as f32 + 0.2, 0.7).normalize();
+            let xf = Mat4::from_translation(Vec3::new(2.5 * k as f32, 0.0, 0.0))
+                * Mat4::from_axis_angle(axis, 0.6 + 0.3 * k as f32);
+            fan_capped_cylinder(seg, xf)
+        })
+        .collect()
+}
+
+#[test]
+fn dense_fans_are_split_and_still_answer_as_brute_force() {
+    let tris = fan_parts(400);
+    let split = RayScene::from_triangles(tris.clone());
+    let whole = RayScene::from_triangles_with(
+        tris.clone(),
+        &RayBuild {
+            split_density: 0.0,
+            ..RayBuild::default()
+        },
+    );
+    assert_eq!(whole.split_boxes(), 0);
+    assert!(
+        split.split_boxes() > tris.len() / 4,
+        "{} boxes added for {} triangles",
+        split.split_boxes(),
+        tris.len()
+    );
+    let mut rng = Rng(17);
+    let b = split.bounds();
+    let rays: Vec<Ray> = (0..2000)
+        .map(|_| {
+            let o = b.min + (b.max - b.min) * Vec3::new(rng.f(), rng.f(), rng.f());
+            Ray::new(o, rng.dir())
+        })
+        .collect();
+    let (mut tests_split, mut tests_whole, mut hits) = (0, 0, 0);
+    for (k, ray) in rays.iter().enumerate() {
+        let (got, s) = split.intersect_counted(ray);
+        let (other, w) = whole.intersect_counted(ray);
+        tests_split += s.triangle_tests;
+        tests_whole += w.triangle_tests;
+        assert_eq!(got.is_some(), split.occluded(ray), "ray {k}");
+        assert_eq!(got, other, "ray {k}: the split tree answers as the whole one");
+        match (brute_force(&tris, ray), got) {
+            (Some((t, _)), Some(h)) => {
+                hits += 1;
+                assert!((h.t - t).abs() <= 1e-4 * t.max(1.0), "ray {k}: t {} vs {t}", h.t);
+            }
+            (None, None) => {}
+            (w, g) => panic!("ray {k}: brute force {w:?}, bvh {g:?}"),
+        }
+    }
+    assert!(hits > 500, "only {hits} hits");
+    // The point of the splits: rays meet far fewer triangles.
+    assert!(
+        tests_split * 2 < tests_whole,
+        "{tests_split} triangle tests split against {tests_whole} whole"
+    );
+}
+
+#[test]
+fn rays_never_escape_a_split_fan_capped_cylinder() {
+    let xf = Mat4::from_axis_angle(Vec3::new(0.3, 1.0, 0.5).normalize(), 0.9);
+    let tris = fan_capped_cylinder(3000, xf);
+    let scene = RayScene::from_triangles(tris);
+    assert!(scene.split_boxes() > 0);
+    let mut rng = Rng(23);
+    let escaped = (0..200_000)
+        .filter(|_| {
+            // Inside: within 0.9 of the axis, between the caps.
+            let (r, a, y) = (
+                0.9 * rng.f().sqrt(),
+                std::f32::consts::TAU * rng.f(),
+                0.05 + 3.9 * rng.f(),
+            );
+            let o = xf.transform_point3(Vec3::new(r * a.cos(), y, r * a.sin()));
+            let ray = Ray::new(o, rng.dir());
+            !scene.occluded(&ray) || scene.intersect(&ray).is_none()
+        })
+        .count();
+    assert_eq!(escaped, 0, "{escaped} rays escaped");
+}
+
+#[test]
+fn well_shaped_triangles_are_not_split() {
+    let mut rng = Rng(29);
+    let tris: Vec<[Vec3; 3]> = (0..5000)
+        .map(|_| {
+            let c = Vec3::new(rng.f(), rng.f(), rng.f()) * 30.0;
+            [c + rng.dir() * 0.5, c + rng.dir() * 0.5, c + rng.dir() * 0.5]
+        })
+        .collect();
+    assert_eq!(RayScene::from_triangles(tris).split_boxes(), 0);
 }
