@@ -154,15 +154,21 @@ fn brute_force(tris: &[[Vec3; 3]], ray: &Ray) -> Option<(f32, usize)> {
     best
 }
 
+/// `n` triangles of size about 1, their corners within 0.5 of a centre
+/// uniform in `[0, side]³`.
+fn soup(rng: &mut Rng, n: usize, side: f32) -> Vec<[Vec3; 3]> {
+    (0..n)
+        .map(|_| {
+            let c = Vec3::new(rng.f(), rng.f(), rng.f()) * side;
+            [c + rng.dir() * 0.5, c + rng.dir() * 0.5, c + rng.dir() * 0.5]
+        })
+        .collect()
+}
+
 #[test]
 fn closest_hit_agrees_with_brute_force_on_a_triangle_soup() {
     let mut rng = Rng(11);
-    let tris: Vec<[Vec3; 3]> = (0..2000)
-        .map(|_| {
-            let c = Vec3::new(rng.f(), rng.f(), rng.f()) * 10.0;
-            [c + rng.dir() * 0.5, c + rng.dir() * 0.5, c + rng.dir() * 0.5]
-        })
-        .collect();
+    let tris = soup(&mut rng, 2000, 10.0);
     // 2000 triangles in chunks of 97: the two-level path with many chunks.
     for chunk in [volbvh::CHUNK_TRIANGLES, 97] {
         check_soup(&tris, chunk, &mut rng);
@@ -586,12 +592,6 @@ fn rays_never_escape_a_split_fan_capped_cylinder() {
 
 #[test]
 fn well_shaped_triangles_are_not_split() {
-    let mut rng = Rng(29);
-    let tris: Vec<[Vec3; 3]> = (0..5000)
-        .map(|_| {
-            let c = Vec3::new(rng.f(), rng.f(), rng.f()) * 30.0;
-            [c + rng.dir() * 0.5, c + rng.dir() * 0.5, c + rng.dir() * 0.5]
-        })
-        .collect();
+    let tris = soup(&mut Rng(29), 5000, 30.0);
     assert_eq!(RayScene::from_triangles(tris).split_boxes(), 0);
 }
