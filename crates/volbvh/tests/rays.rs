@@ -528,6 +528,13 @@ fn dense_fans_are_split_and_still_answer_as_brute_force() {
         },
     );
     assert_eq!(whole.split_boxes(), 0);
+    // The splits and the tree over them do not depend on the thread count.
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let alone = one.install(|| RayScene::from_triangles(tris.clone()));
+    assert_eq!(
+        (alone.split_boxes(), alone.bvh_node_count(), alone.memory_bytes()),
+        (split.split_boxes(), split.bvh_node_count(), split.memory_bytes())
+    );
     assert!(
         split.split_boxes() > tris.len() / 4,
         "{} boxes added for {} triangles",
@@ -546,6 +553,7 @@ fn dense_fans_are_split_and_still_answer_as_brute_force() {
     for (k, ray) in rays.iter().enumerate() {
         let (got, s) = split.intersect_counted(ray);
         let (other, w) = whole.intersect_counted(ray);
+        assert_eq!(alone.intersect_counted(ray), (got, s), "ray {k}: one thread's tree");
         tests_split += s.triangle_tests;
         tests_whole += w.triangle_tests;
         assert_eq!(got.is_some(), split.occluded(ray), "ray {k}");
