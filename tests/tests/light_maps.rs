@@ -57,7 +57,54 @@ fn the_light_mapped_cornell_box_agrees_with_its_vertex_colours() {
     bake(&cornell("vertex.toml"), Stage::Output, None, &vertex_dir).unwrap();
     let vertex = lightbake::read_scene_glb(&std::fs::read(vertex_dir.join("baked.glb")).unwrap()).unwrap();
     assert!(vertex.light_maps.is_empty() && !vertex_dir.join("lightmap-0.exr").exists());
+    // The maps read their own mesh's vertex radiosity at its vertices
+    // (measured 0.10%). They differ from the vertex-lit bake's by the
+    // shadow detail's change at the corners of triangles whose corners
+    // stay, which light-mapped surfaces take and vertex-lit ones leave out
+    // (measured 1.14%; 0.10% when it was lost).
+    let (own, rel) = map_at_vertices(&mapped_dir, &mapped, &vertex);
+    assert!(own < 0.002, "the light map and its own vertices disagree by {own}");
+    assert!(
+        (0.005..0.03).contains(&rel),
+        "the light map and the vertex colours differ by {rel}"
+    );
 
+    // Without the detail the two are the same solution drawn two ways.
+    let obj = common::root().join("fixtures/cornell-box/cornell_box.obj");
+    let without = |name: &str, representation: &str| {
+        let dir = out_dir(name);
+        let text = format!(
+            "[[model]]\npath = {:?}\n\n[settings]\nlightmap_shadow_samples = 0\nrepresentation = {representation:?}\n",
+            obj.display().to_string()
+        );
+        std::fs::write(dir.join("scene.toml"), text).unwrap();
+        bake(
+            &SceneSource::File(dir.join("scene.toml")),
+            Stage::Output,
+            None,
+            &dir.join("out"),
+        )
+        .unwrap();
+        let glb = lightbake::read_scene_glb(&std::fs::read(dir.join("out/baked.glb")).unwrap()).unwrap();
+        (dir.join("out"), glb)
+    };
+    let (mapped_dir, mapped) = without("auto-no-detail", "auto");
+    let (_, vertex) = without("vertex-no-detail", "vertex");
+    assert!(!mapped.light_maps.is_empty() && vertex.light_maps.is_empty());
+    let (own, rel) = map_at_vertices(&mapped_dir, &mapped, &vertex);
+    assert!(own < 0.002, "the light map and its own vertices disagree by {own}");
+    assert!(rel < 0.002, "light map and vertex colours disagree by {rel}");
+}
+
+/// The linear page sampled at each light-mapped vertex of `mapped` (baked
+/// into `dir`), against that vertex's own radiosity and against the same
+/// vertex's in the vertex-lit bake `vertex`: the mean absolute
+/// differences in luminance over the mean.
+fn map_at_vertices(
+    dir: &std::path::Path,
+    mapped: &lightbake::BakedScene,
+    vertex: &lightbake::BakedScene,
+) -> (f64, f64) {
     // Vertex radiosity by (mesh name, position, normal) from the vertex-lit
     // bake (the blocks split their vertices per face: the normal tells them apart).
     type Key = (String, [u32; 3], [u32; 3]);
@@ -73,7 +120,7 @@ fn the_light_mapped_cornell_box_agrees_with_its_vertex_colours() {
     // The linear page, sampled at each light-mapped vertex. Charts do not
     // cross the blocks' creases (vertices split per face), so even corner
     // vertices read their own face's value.
-    let exr = image::open(mapped_dir.join("lightmap-0.exr")).unwrap().into_rgb32f();
+    let exr = image::open(dir.join("lightmap-0.exr")).unwrap().into_rgb32f();
     let map = lightbake::lightmap::LightMap {
         width: exr.width(),
         height: exr.height(),
@@ -82,7 +129,7 @@ fn the_light_mapped_cornell_box_agrees_with_its_vertex_colours() {
         covered: 0,
     };
     let lum = |b: [f32; 3]| 0.2126 * b[0] + 0.7152 * b[1] + 0.0722 * b[2];
-    let (mut err, mut sum, mut n) = (0.0f64, 0.0f64, 0);
+    let (mut err, mut own_err, mut sum, mut n) = (0.0f64, 0.0f64, 0.0f64, 0);
     for m in mapped.meshes.iter().filter(|m| m.light_map_uvs.is_some()) {
         let name = m.name.trim_end_matches(" (light-mapped)").to_string();
         let uvs = m.light_map_uvs.as_ref().unwrap();
@@ -90,13 +137,17 @@ fn the_light_mapped_cornell_box_agrees_with_its_vertex_colours() {
             let want = at[&key(&name, p, &m.normals[k])];
             let got = map.sample(uvs[k]).to_array();
             err += (lum(got) - lum(want)).abs() as f64;
+            own_err += (lum(got) - lum(m.radiosity[k])).abs() as f64;
             sum += lum(want) as f64;
             n += 1;
         }
     }
-    let rel = err / sum;
-    println!("{n} light-mapped vertices: mean |map − vertex| / mean = {rel:.4}");
-    assert!(n > 0 && rel < 0.002, "light map and vertex colours disagree by {rel}");
+    assert!(n > 0, "no light-mapped vertices");
+    let (own, rel) = (own_err / sum, err / sum);
+    println!(
+        "{n} light-mapped vertices: mean |map − own vertex| / mean = {own:.4}, |map − vertex-lit| / mean = {rel:.4}"
+    );
+    (own, rel)
 }
 
 #[test]

@@ -583,16 +583,18 @@ fn the_solvers_error_estimate_follows_the_measured_error() {
 /// 1,000 area-uniform points of what a viewer shows. Face clusters make
 /// the answer independent of the mesh: before, the 144× box was 15% dark
 /// while the 36-triangle box was within 2%. Measured, with the lamp's own
-/// points and the ceiling it covers left out of the measure: bias −0.01%,
-/// +0.47%, −0.62%, −0.11%; mean abs. error 4.90%, 4.94%, 4.73%, 4.42% (the
-/// reference's own noise 3.1%). Before visibility rays aimed at the front
-/// of a source (docs/vector-radiosity.md) the biases were −0.38%, +0.04%,
-/// −0.51%, −0.20%: the coarse boxes' big pieces run across the blocks'
-/// sides more often, and lost light there, which hid the 16× box's dark
-/// bias that is left (the spread 0.55% then, 1.09% now; issue 18 asks for
-/// 1%). Without the shadow detail it was −1.25% to −0.47% and 5.97%,
-/// 5.69%, 5.50%, 4.94%; when vertices took the mean of the triangles
-/// around them, before the corner fields, 10.2%, 10.6%, 9.0%, 6.3%.
+/// points and the ceiling it covers left out of the measure: bias −0.70%,
+/// −0.45%, −0.92%, −0.11% (the spread 0.81%; issue 18 asks for 1%); mean
+/// abs. error 4.83%, 4.70%, 4.69%, 4.42% (the reference's own noise 3.1%).
+/// Before light-mapped surfaces took the shadow detail's change at the
+/// corners of triangles whose corners stay (docs/vector-radiosity.md) the
+/// biases were −0.01%, +0.47%, −0.62%, −0.11% (the spread 1.09%): the
+/// coarse boxes' walls showed the elements' field where the detail found
+/// less light. Before visibility rays aimed at the front of a source,
+/// −0.38%, +0.04%, −0.51%, −0.20%. Without the shadow detail it was
+/// −1.25% to −0.47% and 5.97%, 5.69%, 5.50%, 4.94%; when vertices took the
+/// mean of the triangles around them, before the corner fields, 10.2%,
+/// 10.6%, 9.0%, 6.3%.
 #[test]
 fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
     let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/cornell-box");
@@ -611,7 +613,34 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
         biases.push(bias);
     }
     let spread = biases.iter().cloned().fold(f64::MIN, f64::max) - biases.iter().cloned().fold(f64::MAX, f64::min);
-    assert!(spread < 0.013, "the tessellations disagree by {:.2}%", 100.0 * spread);
+    assert!(spread < 0.01, "the tessellations disagree by {:.2}%", 100.0 * spread);
+}
+
+/// The 4× Cornell box with every reflectance × 0.05, so that its light is
+/// nearly all direct and its walls' elements stay coarse: the shadow detail
+/// draws the lamp's fall-off inside their triangles. Measured: mean abs.
+/// error 1.94%, bias −0.16% at 3,717 points (`cargo xtask truth`); 16.3%
+/// and +13.2% when the light maps lost the detail's change at the corners
+/// of triangles whose corners stay (they showed the elements' field, at
+/// the back wall's top 2.4 times the reference).
+#[test]
+fn the_direct_light_on_coarse_elements_agrees_with_the_reference() {
+    let dir = out_dir("direct-coarse");
+    let obj = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/cornell-box/cornell_box.obj");
+    let text = format!(
+        "[settings]\nsolver_epsilon = 1e-5\n\n[[model]]\npath = {:?}\nsubdivide = 2\n\n[[object]]\nname = \"*\"\nreflectance_scale = 0.05\n",
+        obj.display().to_string()
+    );
+    std::fs::write(dir.join("scene.toml"), text).unwrap();
+    let src = SceneSource::File(dir.join("scene.toml"));
+    let (_, bias, mae, noise) = measured(&src, &dir.join("out"), "direct light, 4x");
+    assert!(bias.abs() < 0.01, "bias {:+.2}%", 100.0 * bias);
+    assert!(
+        mae < noise + 0.02,
+        "mean abs. error {:.2}% (noise {:.2}%)",
+        100.0 * mae,
+        100.0 * noise
+    );
 }
 
 /// The generated furnished room (20,000 triangles, tables and chairs,

@@ -296,7 +296,22 @@ pub fn build_scene_with(
                 }),
             }
         }
-        for (t, (f, vs, sn, b, live)) in tris.into_iter().enumerate() {
+        // Light-mapped, a detailed triangle whose corners stayed takes the
+        // change at them here (`TriangleDetail::corner_change`): its lattice
+        // holds only what their interpolation misses, and without it the
+        // maps showed the element's field where the detail's light was
+        // several times darker (the Cornell box's walls under direct light).
+        let details = sol.detail.get(si).filter(|_| mapped).map_or(&[][..], Vec::as_slice);
+        for (t, (f, vs, sn, mut b, live)) in tris.into_iter().enumerate() {
+            if let Some(change) = details
+                .binary_search_by_key(&(t as u32), |d| d.triangle)
+                .ok()
+                .and_then(|i| details[i].corner_change)
+            {
+                for (b, c) in b.iter_mut().zip(change) {
+                    *b = (*b + glam::Vec3::from(c).as_dvec3()).max(DVec3::ZERO);
+                }
+            }
             // Covered parts (under a box standing on the floor) are dark:
             // they must not darken the open floor that shares their vertices.
             let area = sn.length() * live;

@@ -18,7 +18,9 @@
 //! [`SPACING_TEXELS`] texels apart (of the default budget, whatever the
 //! light maps' own). The change at its corners moves the
 //! corners themselves (so the vertex means, vertex colours included, take
-//! it in); what the corners' linear interpolation misses is kept per
+//! it in; where the corners stay, a light-mapped surface takes it in at
+//! output time, [`TriangleDetail::corner_change`]); what the corners'
+//! linear interpolation misses is kept per
 //! lattice point, averaged with the neighbour along edges both cut alike
 //! and zero along the others, so the maps stay continuous. The light maps
 //! draw the small triangles. Measured in docs/vector-radiosity.md.
@@ -60,9 +62,16 @@ pub struct TriangleDetail {
     /// [`lattice`] order.
     pub delta: Vec<[f32; 3]>,
     /// Whether the corners' changes moved the triangle's corners (and so
-    /// the vertex colours): only where a shadow edge may pass. Elsewhere
+    /// the vertex colours): only where a shadow edge may pass. Either way
     /// the lattice keeps only what the corners' interpolation misses.
     pub corners: bool,
+    /// Where the corners stayed (`corners` false): the change at each
+    /// corner that the lattice no longer holds. A surface drawn in light
+    /// maps takes it into its vertex means at output time
+    /// ([`crate::output`]), so that its maps show the whole change and stay
+    /// continuous; a vertex-lit surface leaves it out.
+    #[serde(default)]
+    pub corner_change: Option<[[f32; 3]; 3]>,
 }
 
 /// The barycentric weights `(w0, w1, w2)` of lattice point `(i, j)` of
@@ -374,6 +383,7 @@ pub fn compute(
                 // Input triangles' corners always move: they are the
                 // vertex colours, and the near lights' shadows they draw.
                 corners: edge || c.input,
+                corner_change: None,
             });
             at += m;
         }
@@ -394,7 +404,8 @@ pub fn compute(
 
 /// Moves each detailed triangle's corners by their change (the vertex
 /// means, and so the vertex colours and the texels next to other
-/// triangles, take it in), leaves in `delta` only what the linear
+/// triangles, take it in), or keeps it in `corner_change` where the
+/// corners stay, leaves in `delta` only what the linear
 /// interpolation of the corners misses (zero at the corners), and makes
 /// that agree along shared edges: the mean of the two sides where both
 /// triangles have the same lattice, zero where not (the neighbour draws
@@ -411,6 +422,9 @@ fn apply(ids: &[[u32; 3]], normals: &[DVec3], corners: &mut [&mut [DVec3; 3]], d
             for (b, c) in t.iter_mut().zip(corner) {
                 *b = (*b + c.as_dvec3()).max(DVec3::ZERO);
             }
+        }
+        if !d.corners {
+            d.corner_change = Some(corner.map(|c| c.to_array()));
         }
         for (n, (i, j)) in lattice(k).enumerate() {
             let w = weights(k, i, j);
