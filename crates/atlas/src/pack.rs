@@ -153,7 +153,17 @@ impl Page {
         // The first occupied run ending after a.
         let i = row.partition_point(|r| r.1 <= a);
         match row.get(i) {
-            Some(&(s, e)) if s < b => Some(e - lo),
+            Some(&(s, _)) if s < b => {
+                // Past it, the first gap as wide as the run: a narrower
+                // one holds no free place either, so the next x worth
+                // trying is the start of that gap.
+                let need = hi - lo;
+                let mut j = i;
+                while j + 1 < row.len() && row[j + 1].0 - row[j].1 < need {
+                    j += 1;
+                }
+                Some(row[j].1 - lo)
+            }
             _ => None,
         }
     }
@@ -250,5 +260,82 @@ impl Page {
 
     pub fn height(&self) -> u32 {
         self.height
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A mask from rows of runs (no shift, no gutter).
+    fn mask_of(rows: &[Vec<(u32, u32)>]) -> Mask {
+        let mut runs = Vec::new();
+        let mut row_start = Vec::new();
+        for r in rows {
+            row_start.push(runs.len() as u32);
+            runs.extend(r.iter().copied());
+        }
+        row_start.push(runs.len() as u32);
+        Mask {
+            width: rows.iter().flatten().map(|r| r.1).max().unwrap_or(1),
+            height: rows.len() as u32,
+            shift: DVec2::ZERO,
+            texels: rows.iter().flatten().map(|r| (r.1 - r.0) as u64).sum(),
+            runs,
+            row_start,
+        }
+    }
+
+    /// Whether `m` at (x, y) overlaps nothing on `page`, texel by texel.
+    fn free(page: &Page, m: &Mask, x: u32, y: u32) -> bool {
+        (0..m.height as usize).all(|r| {
+            m.runs[m.row_start[r] as usize..m.row_start[r + 1] as usize]
+                .iter()
+                .all(|&(lo, hi)| {
+                    page.rows[y as usize + r]
+                        .iter()
+                        .all(|&(s, e)| e <= x + lo || s >= x + hi)
+                })
+        })
+    }
+
+    proptest::proptest! {
+        /// The search (with its jumps past rows too full and gaps too
+        /// narrow) finds the same place as trying every one: the lowest
+        /// free row, then the leftmost free place in it.
+        #[test]
+        fn bottom_left_fill_finds_the_first_free_place(
+            shapes in proptest::collection::vec(
+                (1u32..9, proptest::collection::vec((0u32..4, 1u32..12), 1..7)),
+                1..40,
+            )
+        ) {
+            let (width, height) = (48u32, 160u32);
+            let mut page = Page::new(width, height);
+            for (seed, (w0, rows)) in shapes.iter().enumerate() {
+                // Connected rows of one or two runs each.
+                let rows: Vec<Vec<(u32, u32)>> = rows
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &(a, len))| {
+                        let a = a.min(*w0);
+                        if (seed + k) % 3 == 0 && len > 4 {
+                            vec![(a, a + 2), (a + 4, a + len)]
+                        } else {
+                            vec![(a, a + len)]
+                        }
+                    })
+                    .collect();
+                let m = mask_of(&rows);
+                let brute = (0..=height - m.height)
+                    .flat_map(|y| (0..=width.saturating_sub(m.width)).map(move |x| (x, y)))
+                    .find(|&(x, y)| m.width <= width && free(&page, &m, x, y));
+                let found = page.best(&m, 0, height);
+                proptest::prop_assert_eq!(found, brute);
+                if let Some((x, y)) = found {
+                    page.place(&m, x, y);
+                }
+            }
+        }
     }
 }
