@@ -260,7 +260,10 @@ pub fn compute(
     // bottom), where a vertex's light from one face spills onto the
     // other: with the sky's and the sun's detail too, Crytek Sponza
     // measured 4.4% → 4.6% mean abs. error at 3.4 times the cost; its
-    // lights are all far, so it takes none. Where the near lights' shadows
+    // lights are all far, so it takes none. (Tried again 2026-12-25 with
+    // those triangles' corners left as they are and light maps taking the
+    // change at them: 4.24% → 4.32%, or 4.34% on the larger triangles
+    // alone, at 2.7–4.7 times the detail's cost.) Where the near lights' shadows
     // fall on the floor of the furnished room (`room:200000`), its error
     // went from 3.8% to 3.3% (docs/vector-radiosity.md, *Shadow detail*).
     let shadowed: Vec<(&Candidate, bool)> = cands
