@@ -221,3 +221,55 @@ impl Solver<'_> {
         audit
     }
 }
+
+/// One leaf's share of [`Solver::uniform_transport`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LeafTransport {
+    /// Its solver surface.
+    pub surface: u32,
+    /// Its open area (area times the part light can reach).
+    pub area: f64,
+    /// The centre of its bounding box.
+    pub centre: DVec3,
+    /// The irradiance its links and its ancestors' bring it, over the
+    /// radiosity every surface was given: 1 in a sealed scene.
+    pub carried: f64,
+}
+
+impl Solver<'_> {
+    /// A check of the links themselves, whatever the light: every element
+    /// is given radiosity 1, the links gather it once (light links left
+    /// out) and push-pull takes it down to the leaves. In a sealed scene
+    /// (nothing escapes, no back face in view) every leaf then receives
+    /// exactly 1, since the form factors from any point sum to one; where
+    /// a leaf reads less, its links lose light, where more they make it
+    /// up. The solver's own state is put back afterwards. Leaves covered
+    /// all over are left out. (docs/vector-radiosity.md, *Energy audit*.)
+    pub fn uniform_transport(&mut self) -> Vec<LeafTransport> {
+        let saved = self.elements.clone();
+        let lights = std::mem::take(&mut self.light_links);
+        for el in &mut self.elements {
+            el.radiosity = DVec3::ONE;
+            el.power = [el.live_sum_normal; 3];
+            el.b_max = DVec3::ONE;
+        }
+        self.gather();
+        self.push_pull();
+        let mut out = Vec::new();
+        for (i, el) in self.elements.iter().enumerate() {
+            let Some(surface) = el.surface() else { continue };
+            if el.children[0] != NONE || el.live <= 0.0 {
+                continue;
+            }
+            out.push(LeafTransport {
+                surface,
+                area: el.area * el.live,
+                centre: el.centre,
+                carried: self.leaf_irradiance(i as u32).x,
+            });
+        }
+        self.elements = saved;
+        self.light_links = lights;
+        out
+    }
+}

@@ -32,7 +32,7 @@ mod refine;
 mod residual;
 mod shadow_detail;
 
-pub use audit::EnergyAudit;
+pub use audit::{EnergyAudit, LeafTransport};
 pub use residual::ResidualEstimate;
 pub use shadow_detail::DirectVisibility;
 
