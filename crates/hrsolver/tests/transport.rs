@@ -10,6 +10,11 @@ mod common;
 /// The closed unit box, each wall a k×k grid, one wall emitting, ρ 0.5,
 /// solved to `epsilon`: each leaf's carried share.
 fn carried(k: usize, epsilon: f64) -> Vec<LeafTransport> {
+    carried_with(k, epsilon, 0)
+}
+
+/// [`carried`] with `passes` transport passes.
+fn carried_with(k: usize, epsilon: f64, passes: usize) -> Vec<LeafTransport> {
     let (p, t, m) = common::box_mesh(glam::Vec3::ONE, k);
     let fc = FaceClusters::build(&p, &t, Some(&m), &ClusterParams::default()).unwrap();
     let mesh = MeshInput {
@@ -20,6 +25,7 @@ fn carried(k: usize, epsilon: f64) -> Vec<LeafTransport> {
     let surfs = common::grey_surfaces(&fc, 0.5, 1);
     let settings = SolverSettings {
         epsilon,
+        transport_passes: passes,
         ..Default::default()
     };
     let mut solver = Solver::new(vec![mesh], surfs, Vec::new(), 2.0, settings, &NoOcclusion);
@@ -56,4 +62,23 @@ fn a_sealed_box_carries_uniform_radiosity_whole() {
     assert!(worst_of[0] < 0.15 && worst_of[1] < 0.3, "{worst_of:?}");
     // Refinement takes the excess down.
     assert!(worst_of[2] < 0.12 && worst_of[2] < 0.5 * worst_of[1], "{worst_of:?}");
+}
+
+/// Transport passes push the ancestors' links down where a leaf receives
+/// more than 1: measured on the 8×8 box at ε 1e-4, the worst leaf +24.8%
+/// → +2.0% and the mean 1.0079 → 0.9989 with four passes.
+#[test]
+fn transport_passes_take_the_corners_excess_away() {
+    let stats = |t: &[LeafTransport]| {
+        let area: f64 = t.iter().map(|l| l.area).sum();
+        let mean = t.iter().map(|l| l.area * l.carried).sum::<f64>() / area;
+        let worst = t.iter().map(|l| l.carried - 1.0).fold(f64::MIN, f64::max);
+        (mean, worst)
+    };
+    let (mean0, worst0) = stats(&carried_with(8, 1e-4, 0));
+    let (mean4, worst4) = stats(&carried_with(8, 1e-4, 4));
+    println!("8x8 walls, eps 1e-4: mean {mean0:.5} -> {mean4:.5}, worst excess {worst0:.4} -> {worst4:.4}");
+    assert!(worst0 > 0.2, "the excess to take away: {worst0}");
+    assert!(worst4 < 0.04, "excess left {worst4}");
+    assert!((mean4 - 1.0).abs() < 0.003, "mean {mean4}");
 }

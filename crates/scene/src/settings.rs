@@ -18,6 +18,7 @@
 //! | `solver_light_clusters` | bool | | false | link point lights as a tree of clusters, opened towards single lights only where a cluster may bring more than ε (`cargo xtask bench lights` measures it; false: one link per light per surface) |
 //! | `solver_final_gather_samples` | integer | 0 to 1024 | 0 | rays per link for a final gather at every output vertex after the solve (0: off; 4 is a good start, costs vertices × links reaching them × samples rays) |
 //! | `solver_misfit_weight` | float | 0 to 1000 | 0 | how much more a link's error bound counts where one irradiance vector fits the light at its receiver's samples poorly (curved receivers half in shade, planes under a near source's peak): the bound times 1 + weight × the fit's RMS residual over its mean; 0 turns it off; `production` takes 4 (`docs/vector-radiosity.md`, *The misfit bound*) |
+//! | `solver_transport_passes` | integer | 0 to 64 | 0 | passes at the end of the solve that check the links with every surface at radiosity 1 and push the links of the leaves' ancestors down where a leaf receives more than 1 (a concave corner handed its parents' mean); 4 took the furnished room from 3.21% to 2.56% mean abs. error at 2.0 times the solve, Crytek Sponza from 3.82% to 3.79% at 2.7 times; 0 turns it off (`docs/vector-radiosity.md`, *Transport passes*) |
 //! | `solver_memory_budget_mib` | integer | 16 to 16777216 | 16384 | refinement stops (and the report says so) once the solver's elements and links would take more |
 //! | `solver_patches` | `"bsp"`, `"regular"` or `"off"` | | bsp | refinement below the input triangles at shadow boundaries and near lights: BSP cuts across each patch's minimum-area rectangle, quadtree midpoints (for comparison), or none |
 //! | `solver_patch_snap` | float | 0 to 0.5 | 0.2 | BSP cuts move onto a boundary vertex within this fraction of the patch's long side (fewer t-vertices) |
@@ -78,6 +79,8 @@ pub struct BakeSettings {
     pub solver_final_gather_samples: usize,
     /// Weight of the normal fit's misfit in a link's error bound.
     pub solver_misfit_weight: f64,
+    /// Transport passes at the end of the solve (0: off).
+    pub solver_transport_passes: usize,
     /// The solver's memory budget, MiB.
     pub solver_memory_budget_mib: usize,
     /// Refinement below the input triangles.
@@ -159,6 +162,7 @@ impl Default for BakeSettings {
             solver_light_clusters: false,
             solver_final_gather_samples: 0,
             solver_misfit_weight: 0.0,
+            solver_transport_passes: 0,
             solver_memory_budget_mib: 16 << 10,
             solver_patches: PatchRefinement::Bsp,
             solver_patch_snap: 0.2,
@@ -238,6 +242,7 @@ pub const LIMITS: &[Limit] = &[
     Limit::float("solver_epsilon", 1e-9, 1.0),
     Limit::int("solver_final_gather_samples", 0.0, 1024.0),
     Limit::float("solver_misfit_weight", 0.0, 1000.0),
+    Limit::int("solver_transport_passes", 0.0, 64.0),
     Limit::int("solver_memory_budget_mib", 16.0, 16777216.0),
     Limit::float("solver_patch_snap", 0.0, 0.5),
     Limit::int("solver_patch_max_depth", 0.0, 30.0),
@@ -310,6 +315,7 @@ impl BakeSettings {
                 Some(self.solver_final_gather_samples as f64),
             ),
             ("solver_misfit_weight", Some(self.solver_misfit_weight)),
+            ("solver_transport_passes", Some(self.solver_transport_passes as f64)),
             ("solver_memory_budget_mib", Some(self.solver_memory_budget_mib as f64)),
             ("solver_patch_snap", Some(self.solver_patch_snap)),
             ("solver_patch_max_depth", Some(self.solver_patch_max_depth as f64)),

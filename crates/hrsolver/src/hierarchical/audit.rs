@@ -6,9 +6,10 @@
 
 use glam::DVec3;
 
-use super::{LightInput, Solver, NONE};
+use super::{LightInput, Link, Solver, NONE};
 use crate::sampling::{halton4, radical_inverse};
 use crate::transfer::Visibility;
+use crate::transfer::VisibilityState;
 
 /// Where a solution's light goes, summed over the RGB channels (power in
 /// the scene's units: radiosity × area).
@@ -246,6 +247,22 @@ impl Solver<'_> {
     /// up. The solver's own state is put back afterwards. Leaves covered
     /// all over are left out. (docs/vector-radiosity.md, *Energy audit*.)
     pub fn uniform_transport(&mut self) -> Vec<LeafTransport> {
+        self.uniform_carried()
+            .into_iter()
+            .map(|(e, carried)| {
+                let el = &self.elements[e as usize];
+                LeafTransport {
+                    surface: el.surface().unwrap_or(0),
+                    area: el.area * el.live,
+                    centre: el.centre,
+                    carried,
+                }
+            })
+            .collect()
+    }
+
+    /// [`Solver::uniform_transport`]'s carried share per open leaf: (element, share).
+    pub(super) fn uniform_carried(&mut self) -> Vec<(u32, f64)> {
         let saved = self.elements.clone();
         let lights = std::mem::take(&mut self.light_links);
         for el in &mut self.elements {
@@ -257,19 +274,84 @@ impl Solver<'_> {
         self.push_pull();
         let mut out = Vec::new();
         for (i, el) in self.elements.iter().enumerate() {
-            let Some(surface) = el.surface() else { continue };
-            if el.children[0] != NONE || el.live <= 0.0 {
+            if el.surface().is_none() || el.children[0] != NONE || el.live <= 0.0 {
                 continue;
             }
-            out.push(LeafTransport {
-                surface,
-                area: el.area * el.live,
-                centre: el.centre,
-                carried: self.leaf_irradiance(i as u32).x,
-            });
+            out.push((i as u32, self.leaf_irradiance(i as u32).x));
         }
         self.elements = saved;
         self.light_links = lights;
         out
+    }
+
+    /// One transport pass: leaves that, with every element at radiosity 1,
+    /// receive more than `1 + excess` get light their links make up (form
+    /// factors never sum above one), most often from links into their
+    /// ancestors, whose mean push-pull hands them (a corner's leaf sees
+    /// less of the far walls than its parents do). Every link into a
+    /// strict ancestor of such a leaf is pushed one level down, to the
+    /// receiver's children. Returns whether any link moved.
+    pub(super) fn refine_transport(&mut self, excess: f64, vis: &impl Visibility) -> bool {
+        let carried = self.uniform_carried();
+        let mut mark = vec![false; self.elements.len()];
+        let mut any = false;
+        for &(e, c) in &carried {
+            if c > 1.0 + excess {
+                any = true;
+                let mut a = self.elements[e as usize].parent;
+                while a != NONE && !mark[a as usize] {
+                    mark[a as usize] = true;
+                    a = self.elements[a as usize].parent;
+                }
+            }
+        }
+        if !any {
+            return false;
+        }
+        // The links to move and the pairs that replace them, in link order.
+        let mut moved = vec![false; self.links.len()];
+        let mut pending: Vec<(u32, u32, bool)> = Vec::new();
+        for (i, l) in self.links.iter().enumerate() {
+            let r = &self.elements[l.rcv as usize];
+            // (A volume cluster's links go to its children too: the light
+            // a surface's root inherits from them reaches its leaves.)
+            if l.is_self || !mark[l.rcv as usize] || r.children[0] == NONE {
+                continue;
+            }
+            moved[i] = true;
+            for c in r.children {
+                if self.may_exchange(l.src, c) {
+                    pending.push((l.src, c, l.proven));
+                }
+            }
+        }
+        let kept_count = moved.iter().filter(|&&m| !m).count();
+        let total = kept_count + pending.len() + self.light_links.len();
+        if pending.is_empty() || total > self.settings.max_links || self.over_memory(total) {
+            // Nothing to move, or no room for the new links: no pass.
+            if !pending.is_empty() {
+                self.stats.budget_hit = true;
+            }
+            return false;
+        }
+        let mut kept: Vec<Link> = Vec::with_capacity(total);
+        for (l, m) in std::mem::take(&mut self.links).into_iter().zip(&moved) {
+            if !m {
+                kept.push(l);
+            }
+        }
+        let new = self.new_links(&pending, true, vis);
+        let unsampled: Vec<usize> = (0..new.len())
+            .filter(|&i| new[i].state == VisibilityState::Unknown)
+            .collect();
+        let deferred: Vec<Link> = unsampled.iter().map(|&i| new[i]).collect();
+        let sampled = self.sample_deferred(&deferred, vis);
+        let mut new = new;
+        for (i, l) in unsampled.into_iter().zip(sampled) {
+            new[i] = l;
+        }
+        kept.extend(new);
+        self.links = kept;
+        true
     }
 }

@@ -118,6 +118,7 @@ impl<'a> Solver<'a> {
             started,
             eps_rel: settings.epsilon_start.max(settings.epsilon),
             refined_last: true,
+            transport_passes: 0,
             done: false,
             level_converged: true,
             light_nodes: lights

@@ -410,7 +410,15 @@ impl<'a> Solver<'a> {
         match self.settings.schedule {
             Schedule::Interleaved => {
                 if at_final && !self.refined_last && converged {
-                    self.done = true;
+                    // Transport passes once the solve has converged; each
+                    // that moves links is followed by refinement and sweeps.
+                    let excess = self.settings.transport_excess;
+                    if self.transport_passes < self.settings.transport_passes && self.refine_transport(excess, vis) {
+                        self.transport_passes += 1;
+                        self.refined_last = true;
+                    } else {
+                        self.done = true;
+                    }
                 }
                 self.eps_rel = (self.eps_rel * self.settings.epsilon_factor).max(self.settings.epsilon);
             }

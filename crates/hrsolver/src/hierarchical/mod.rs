@@ -431,6 +431,22 @@ pub struct SolverSettings {
     /// 9.0% to 8.0% and the Cornell box from 1.89% to 1.39% at 1.1–1.6
     /// times the bake (docs/vector-radiosity.md, *The misfit bound*).
     pub misfit_weight: f64,
+    /// Transport passes at the end of the solve
+    /// ([`Solver::uniform_transport`]): each finds the leaves that, with
+    /// every element at radiosity 1, receive more than
+    /// `1 + transport_excess` (form factors never sum above one, so their
+    /// links make light up), and pushes every link into one of their
+    /// ancestors a level down, to that ancestor's children, where push-pull
+    /// had handed the leaf its ancestors' mean (a leaf in a concave corner
+    /// sees less of the far surfaces than its parents do). 0 (the default)
+    /// turns it off. Measured at the default ε with 4 passes
+    /// (docs/vector-radiosity.md, *Transport passes*): the furnished room
+    /// 3.21% → 2.56% mean abs. error at 2.3 times the links and 2.0 times
+    /// the solve, the 2CylinderEngine 9.65% → 8.91% at 2.7 and 2.5 times,
+    /// Crytek Sponza 3.82% → 3.79% at 3.9 and 2.7 times.
+    pub transport_passes: usize,
+    /// The excess over 1 that marks a leaf in a transport pass.
+    pub transport_excess: f64,
 }
 
 impl Default for SolverSettings {
@@ -453,6 +469,8 @@ impl Default for SolverSettings {
             linear_push: true,
             light_clusters: false,
             misfit_weight: 0.0,
+            transport_passes: 0,
+            transport_excess: 0.02,
         }
     }
 }
@@ -743,6 +761,8 @@ pub struct Solver<'a> {
     started: std::time::Instant,
     eps_rel: f64,
     refined_last: bool,
+    /// Transport passes made ([`Solver::refine_transport`]).
+    transport_passes: usize,
     done: bool,
     level_converged: bool,
     lights: Vec<LightInput>,
