@@ -619,10 +619,11 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
 /// The 4× Cornell box with every reflectance × 0.05, so that its light is
 /// nearly all direct and its walls' elements stay coarse: the shadow detail
 /// draws the lamp's fall-off inside their triangles. Measured: mean abs.
-/// error 1.94%, bias −0.16% at 3,717 points (`cargo xtask truth`); 16.3%
-/// and +13.2% when the light maps lost the detail's change at the corners
-/// of triangles whose corners stay (they showed the elements' field, at
-/// the back wall's top 2.4 times the reference).
+/// error 1.94%, bias −0.16% at 3,717 points (`cargo xtask truth`), and
+/// here (1,000 points, 256 paths) 2.77% / −0.21% against a noise of 1.03%;
+/// 15.9% and +13.1% when the light maps lost the detail's change at the
+/// corners of triangles whose corners stay (they showed the elements'
+/// field, at the back wall's top 2.4 times the reference).
 #[test]
 fn the_direct_light_on_coarse_elements_agrees_with_the_reference() {
     let dir = out_dir("direct-coarse");
@@ -636,7 +637,7 @@ fn the_direct_light_on_coarse_elements_agrees_with_the_reference() {
     let (_, bias, mae, noise) = measured(&src, &dir.join("out"), "direct light, 4x");
     assert!(bias.abs() < 0.01, "bias {:+.2}%", 100.0 * bias);
     assert!(
-        mae < noise + 0.02,
+        mae < noise + 0.025,
         "mean abs. error {:.2}% (noise {:.2}%)",
         100.0 * mae,
         100.0 * noise

@@ -431,7 +431,7 @@ pub struct SolverSettings {
     /// 9.0% to 8.0% and the Cornell box from 1.89% to 1.39% at 1.1–1.6
     /// times the bake (docs/vector-radiosity.md, *The misfit bound*).
     pub misfit_weight: f64,
-    /// Transport passes at the end of the solve
+    /// Transport passes at the end of an interleaved solve
     /// ([`Solver::uniform_transport`]): each finds the leaves that, with
     /// every element at radiosity 1, receive more than
     /// `1 + transport_excess` (form factors never sum above one, so their
