@@ -490,6 +490,18 @@ fn measured(src: &SceneSource, out: &Path, name: &str) -> (xtask::truth::TruthRe
     (t, bias, mae, noise)
 }
 
+/// Asserts a measure `(bias, mae, noise)` against the reference: |bias|
+/// below `bias_max` and the mean abs. error below the noise plus `margin`.
+fn assert_within(name: &str, (bias, mae, noise): (f64, f64, f64), bias_max: f64, margin: f64) {
+    assert!(bias.abs() < bias_max, "{name}: bias {:+.2}%", 100.0 * bias);
+    assert!(
+        mae < noise + margin,
+        "{name}: mean abs. error {:.2}% (noise {:.2}%)",
+        100.0 * mae,
+        100.0 * noise
+    );
+}
+
 /// Writes `obj` as `dir/s.obj` with materials `grey` (ρ 0.5) and `black`
 /// (ρ 0) in `s.mtl`, and `scene` as `dir/scene.toml`; returns the scene.
 fn grey_and_black(dir: &Path, obj: &str, scene: &str) -> SceneSource {
@@ -603,13 +615,7 @@ fn the_cornell_box_at_any_tessellation_agrees_with_the_reference() {
         let src = SceneSource::File(fixtures.join(format!("{name}.toml")));
         let out = out_dir(&format!("tess-{name}"));
         let (_, bias, mae, noise) = measured(&src, &out, name);
-        assert!(bias.abs() < 0.01, "{name}: bias {:+.2}%", 100.0 * bias);
-        assert!(
-            mae < noise + 0.025,
-            "{name}: mean abs. error {:.2}% (noise {:.2}%)",
-            100.0 * mae,
-            100.0 * noise
-        );
+        assert_within(name, (bias, mae, noise), 0.01, 0.025);
         biases.push(bias);
     }
     let spread = biases.iter().cloned().fold(f64::MIN, f64::max) - biases.iter().cloned().fold(f64::MAX, f64::min);
@@ -635,13 +641,7 @@ fn the_direct_light_on_coarse_elements_agrees_with_the_reference() {
     std::fs::write(dir.join("scene.toml"), text).unwrap();
     let src = SceneSource::File(dir.join("scene.toml"));
     let (_, bias, mae, noise) = measured(&src, &dir.join("out"), "direct light, 4x");
-    assert!(bias.abs() < 0.01, "bias {:+.2}%", 100.0 * bias);
-    assert!(
-        mae < noise + 0.025,
-        "mean abs. error {:.2}% (noise {:.2}%)",
-        100.0 * mae,
-        100.0 * noise
-    );
+    assert_within("direct light, 4x", (bias, mae, noise), 0.01, 0.025);
 }
 
 /// The generated furnished room (20,000 triangles, tables and chairs,
@@ -656,13 +656,7 @@ fn a_furnished_room_lit_by_point_lights_agrees_with_the_reference() {
     let out = out_dir("room-truth");
     let (t, bias, mae, noise) = measured(&src, &out, "room");
     assert!(t.all.points > 950, "{} points measured", t.all.points);
-    assert!(bias.abs() < 0.015, "bias {:+.2}%", 100.0 * bias);
-    assert!(
-        mae < noise + 0.03,
-        "mean abs. error {:.2}% (noise {:.2}%)",
-        100.0 * mae,
-        100.0 * noise
-    );
+    assert_within("room", (bias, mae, noise), 0.015, 0.03);
 }
 
 /// A sealed box of six 8 × 8 grids (128 triangles a wall, so that a wall

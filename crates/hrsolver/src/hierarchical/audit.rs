@@ -9,7 +9,6 @@ use glam::DVec3;
 use super::{LightInput, Link, Solver, NONE};
 use crate::sampling::{halton4, radical_inverse};
 use crate::transfer::Visibility;
-use crate::transfer::VisibilityState;
 
 /// Where a solution's light goes, summed over the RGB channels (power in
 /// the scene's units: radiosity × area).
@@ -340,16 +339,8 @@ impl Solver<'_> {
                 kept.push(l);
             }
         }
-        let new = self.new_links(&pending, true, vis);
-        let unsampled: Vec<usize> = (0..new.len())
-            .filter(|&i| new[i].state == VisibilityState::Unknown)
-            .collect();
-        let deferred: Vec<Link> = unsampled.iter().map(|&i| new[i]).collect();
-        let sampled = self.sample_deferred(&deferred, vis);
-        let mut new = new;
-        for (i, l) in unsampled.into_iter().zip(sampled) {
-            new[i] = l;
-        }
+        let mut new = self.new_links(&pending, true, vis);
+        self.cast_deferred(&mut new, vis);
         kept.extend(new);
         self.links = kept;
         true

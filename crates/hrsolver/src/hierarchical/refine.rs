@@ -494,16 +494,22 @@ impl<'a> Solver<'a> {
         // exchange: its error bound (A − |S|) B ρ is what a concave cluster
         // sends itself, so dropping it lost up to ε of the power per kept
         // self-link, always the same way (inside a sphere, 2.4% of the light).
-        let unsampled: Vec<usize> = (0..kept.len())
-            .filter(|&i| kept[i].state == VisibilityState::Unknown)
-            .collect();
-        let deferred: Vec<Link> = unsampled.iter().map(|&i| kept[i]).collect();
-        let sampled = self.sample_deferred(&deferred, vis);
-        for (i, mut l) in unsampled.into_iter().zip(sampled) {
-            l.is_self = kept[i].is_self;
-            kept[i] = l;
-        }
+        self.cast_deferred(&mut kept, vis);
         self.links = kept;
         max_unrefined
+    }
+
+    /// Casts the rays of the links in `links` estimated without them
+    /// ([`Solver::sample_deferred`]), in place.
+    pub(super) fn cast_deferred(&mut self, links: &mut [Link], vis: &impl Visibility) {
+        let unsampled: Vec<usize> = (0..links.len())
+            .filter(|&i| links[i].state == VisibilityState::Unknown)
+            .collect();
+        let deferred: Vec<Link> = unsampled.iter().map(|&i| links[i]).collect();
+        let sampled = self.sample_deferred(&deferred, vis);
+        for (i, mut l) in unsampled.into_iter().zip(sampled) {
+            l.is_self = links[i].is_self;
+            links[i] = l;
+        }
     }
 }
