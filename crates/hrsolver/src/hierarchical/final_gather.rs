@@ -204,7 +204,8 @@ impl<'a> Solver<'a> {
                 if index.reuse && ll.state == VisibilityState::Hidden {
                     continue;
                 }
-                let (g, r) = self.light_irradiance(light, y, n, samples, vis, open);
+                let mixed = ll.state == VisibilityState::Partial;
+                let (g, r) = self.light_irradiance(light, y, n, samples, vis, open, mixed);
                 rays += r;
                 for c in 0..3 {
                     irr[c] += g[c];
@@ -217,8 +218,25 @@ impl<'a> Solver<'a> {
 
     /// A light's irradiance vectors (per channel) at point `y` (normal `n`),
     /// with rays from `y` unless `open`; the sky with `samples` directions
-    /// (only it varies between samples), and [`SKY_MIXED_FACTOR`] times as
-    /// many where those disagree. Returns them and the rays cast.
+    /// (only it varies between samples), [`SKY_MIXED_FACTOR`] times as many
+    /// where its link is partly visible (`mixed`). Returns them and the
+    /// rays cast.
+    ///
+    /// The sky's directions are the first of one Halton sequence with its
+    /// radial coordinate moved up by half a stratum. Before 2026-12-25 at
+    /// the default 32 directions none lay within 10° of the horizon, and a
+    /// point took more only where its own first ones disagreed: a
+    /// point deep in a narrow slot, which sees the sky only near the
+    /// horizon, had all its first directions meet the walls and read zero.
+    /// Such points read about p/4 + (3/4)·p·P(the first disagree) of their
+    /// open share p (two parallel plates 1 apart under a uniform sky, 3.5
+    /// units in: 0.71 of the exact sky; now 0.99, `tests/sky_slot.rs`).
+    /// Now the count follows the sky's link instead (`mixed`: partly
+    /// visible). Every point casts the same directions, so the light maps
+    /// stay smooth: a rotation per point made the estimate unbiased too,
+    /// but gave each lattice point its own error, which showed as blotches
+    /// on Sponza's shaded floor.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn light_irradiance(
         &self,
         light: &LightInput,
@@ -227,36 +245,31 @@ impl<'a> Solver<'a> {
         samples: usize,
         vis: &impl Visibility,
         open: bool,
+        mixed: bool,
     ) -> ([DVec3; 3], u64) {
-        let k_max = if matches!(light, LightInput::Sky { .. }) {
-            samples
-        } else {
-            1
+        let sky = matches!(light, LightInput::Sky { .. });
+        let k_end = match (sky, mixed) {
+            (false, _) => 1,
+            (true, false) => samples.max(1),
+            (true, true) => samples.max(1) * SKY_MIXED_FACTOR,
         };
+        // Over the first N points the radial coordinate's values sit near
+        // the lower ends of strata 1/N wide, leaving the band nearest the
+        // horizon empty (at 32: none above 0.969, 79.8°); moved up by half
+        // a stratum they stand near the middles (0.984, 82.8°).
+        let shift = if sky { 0.5 / k_end as f64 } else { 0.0 };
         let mut sum = [DVec3::ZERO; 3];
         let mut rays = 0u64;
-        let (mut seen, mut blocked) = (0usize, 0usize);
-        let mut k_end = k_max;
-        let mut k = 0;
-        while k < k_end {
-            let h = crate::sampling::halton4(k as u64);
+        for k in 0..k_end {
+            let mut h = crate::sampling::halton4(k as u64);
+            h[0] = (h[0] + shift).min(1.0 - f64::EPSILON);
             if let Some((strength, dir, to)) = self.light_sample(light, y, n, true, h, 0.0) {
                 rays += u64::from(!open);
                 if open || vis.visible(y, to) {
-                    seen += 1;
                     for c in 0..3 {
                         sum[c] += dir * strength[c];
                     }
-                } else {
-                    blocked += 1;
                 }
-            }
-            k += 1;
-            // The first directions saw the sky in part: the rest of the
-            // sequence continues them (the estimate stays one over its
-            // first `k_end` directions).
-            if k == k_max && seen > 0 && blocked > 0 {
-                k_end = k_max * SKY_MIXED_FACTOR;
             }
         }
         (sum.map(|v| v / k_end as f64), rays)
@@ -768,8 +781,9 @@ impl FaceRadiosity {
     }
 }
 
-/// How many times its directions a point takes of the sky where the first
-/// ones disagree ([`Solver::light_irradiance`]): a partly hidden sky is
+/// How many times its directions a point takes of the sky where the sky's
+/// link is partly visible ([`Solver::light_irradiance`]; until 2026-12-25,
+/// where the point's own first directions disagreed): a partly hidden sky is
 /// the direct light's only sampled part, and its error is what a viewer
 /// sees on the shadow detail's lattice. On the 2CylinderEngine's direct
 /// light alone (its reflectances × 0.05, 4,000 points at 4,096 paths

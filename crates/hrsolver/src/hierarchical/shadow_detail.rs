@@ -400,7 +400,8 @@ impl<'a> Solver<'a> {
                     continue;
                 }
                 let light = &self.light_nodes[ll.light as usize].input;
-                let (g, r) = self.light_irradiance(light, y, n, samples, vis, false);
+                let mixed = ll.state == VisibilityState::Partial;
+                let (g, r) = self.light_irradiance(light, y, n, samples, vis, false, mixed);
                 rays += r;
                 for c in 0..3 {
                     sum[c] += g[c];
