@@ -49,19 +49,11 @@ fn box_mesh(lo: Vec3, hi: Vec3) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     (p, t)
 }
 
-/// View factor from a point to a parallel rectangle at distance `c` that
-/// has a corner straight opposite it (sides `a`, `b`).
-fn corner_factor(a: f64, b: f64, c: f64) -> f64 {
-    let (x, y) = (a / c, b / c);
-    let (sx, sy) = ((1.0 + x * x).sqrt(), (1.0 + y * y).sqrt());
-    (x / sx * (y / sx).atan() + y / sy * (x / sy).atan()) / (2.0 * std::f64::consts::PI)
-}
-
 /// View factor from the cap's point (y, z) to the plate, by the corner
 /// rule (signed sums of the four rectangles with a corner opposite it).
 fn plate_factor(y: f64, z: f64) -> f64 {
     let h = PLATE as f64;
-    let f = |u: f64, v: f64| corner_factor(u.abs(), v.abs(), 1.0) * u.signum() * v.signum();
+    let f = |u: f64, v: f64| common::corner_factor(u.abs(), v.abs(), 1.0) * u.signum() * v.signum();
     f(h - y, h - z) - f(-h - y, h - z) - f(h - y, -h - z) + f(-h - y, -h - z)
 }
 

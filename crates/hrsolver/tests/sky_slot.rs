@@ -10,6 +10,8 @@
 //! reflectance is tiny, so the final gather's radiosity over the
 //! reflectance is the sky's irradiance alone.
 
+mod common;
+
 use facecluster::{ClusterParams, FaceClusters};
 use glam::{DVec3, Vec3};
 use hrsolver::hierarchical::{GatherPoint, LightInput, MeshInput, Solver, SolverSettings, SurfaceInput};
@@ -64,19 +66,11 @@ fn plate(x: f32, k: usize, facing_plus: bool) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     (p, t)
 }
 
-/// View factor from a point to a parallel rectangle `a`×`b` at distance
-/// `c` whose corner lies straight across from it.
-fn corner_factor(a: f64, b: f64, c: f64) -> f64 {
-    let (x, y) = (a / c, b / c);
-    let (sx, sy) = ((1.0 + x * x).sqrt(), (1.0 + y * y).sqrt());
-    (x / sx * (y / sx).atan() + y / sy * (x / sy).atan()) / (2.0 * std::f64::consts::PI)
-}
-
 /// The exact sky irradiance at (0, y, z) on the plate facing +x.
 fn exact(y: f64, z: f64) -> f64 {
     let f: f64 = [(y, z), (WIDTH - y, z), (y, WIDTH - z), (WIDTH - y, WIDTH - z)]
         .iter()
-        .map(|&(a, b)| corner_factor(a, b, GAP))
+        .map(|&(a, b)| common::corner_factor(a, b, GAP))
         .sum();
     std::f64::consts::PI * (1.0 - f)
 }

@@ -41,6 +41,14 @@ pub fn box_mesh(size: Vec3, k: usize) -> (Vec<Vec3>, Vec<[u32; 3]>, Vec<u32>) {
     (p, t, m)
 }
 
+/// View factor from a point to a parallel rectangle at distance `c` that
+/// has a corner straight opposite it (sides `a`, `b`), in closed form.
+pub fn corner_factor(a: f64, b: f64, c: f64) -> f64 {
+    let (x, y) = (a / c, b / c);
+    let (sx, sy) = ((1.0 + x * x).sqrt(), (1.0 + y * y).sqrt());
+    (x / sx * (y / sx).atan() + y / sy * (x / sy).atan()) / (2.0 * std::f64::consts::PI)
+}
+
 /// An upward-facing unit square made of a k×k grid (one surface).
 pub fn floor(k: usize) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     let (mut p, mut t) = (Vec::new(), Vec::new());
