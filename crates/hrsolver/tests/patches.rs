@@ -499,8 +499,8 @@ fn under_wall(x: DVec3) -> f64 {
 /// uniform sky but for `(1 − x / √(x² + h²)) / 2` of its cosine-weighted
 /// hemisphere, and the floor's sky links are partly visible. With four
 /// times as many directions there the detail is within 2% of the exact
-/// radiosity (measured 1.11% since the directions' radial coordinate sits
-/// in the middle of its strata, `Solver::light_irradiance`; 1.04% before,
+/// radiosity (measured 1.11% since the directions' radial coordinate moved
+/// up by half a stratum, `Solver::light_irradiance`; 1.04% before,
 /// when the count followed each point's own first directions; 1.64% with
 /// a rotation per point). At 32 directions 1.70%, the field alone 4.25%.
 #[test]
