@@ -30,7 +30,7 @@ use std::sync::Mutex;
 use serde::{de::DeserializeOwned, Serialize};
 
 /// The cache file format; bump when the header or a payload type changes.
-pub const FORMAT: u32 = 1;
+pub const FORMAT: u32 = 2;
 
 const MAGIC: &[u8; 8] = b"RLBCACHE";
 

@@ -136,6 +136,11 @@ pub(crate) fn build(
             });
         }
     }
+    if triangles.len() >= 1 << 31 {
+        return Err(ClusterError::TooManyTriangles {
+            triangles: triangles.len(),
+        });
+    }
     if let Some(m) = materials {
         if m.len() != triangles.len() {
             return Err(ClusterError::MaterialCountMismatch {
@@ -210,11 +215,13 @@ pub(crate) fn build(
         let face_base = face_order.len() as u32;
         for node in &mut part_nodes {
             node.faces = (node.faces.start + face_base)..(node.faces.end + face_base);
-            for ch in &mut node.children {
+            let mut children = node.children();
+            for ch in &mut children {
                 if let NodeRef::Cluster(i) = ch {
                     *i += node_base;
                 }
             }
+            node.set_children(children);
         }
         if let NodeRef::Cluster(i) = &mut surface.root {
             *i += node_base;
@@ -458,17 +465,17 @@ fn finish_component(
         } else {
             obb.corners().iter().map(|p| p.as_dvec3() - origin).collect()
         };
-        nodes.push(Node {
-            children: col.merges[i].map(|ch| match ch {
+        nodes.push(Node::new(
+            col.merges[i].map(|ch| match ch {
                 NodeRef::Face(f) => NodeRef::Face(c.faces[f as usize]),
                 other => other,
             }),
-            faces: range,
+            range,
             obb,
-            sum_normal: acc.sum_normal.as_vec3(),
-            area: acc.area as f32,
-            fit_error: acc.quadric.fit_error() as f32,
-        });
+            acc.sum_normal.as_vec3(),
+            acc.area as f32,
+            acc.quadric.fit_error() as f32,
+        ));
         accs[i] = Some(acc);
     }
     let (area, sum_normal) = match root {

@@ -108,6 +108,12 @@ pub enum ClusterError {
     /// Weights must be finite and non-negative.
     #[error("cluster parameters must be finite and non-negative")]
     InvalidParams,
+    /// More triangles than a node's packed child index can name (2³¹).
+    #[error("{triangles} triangles: at most 2^31 - 1 can be clustered in one mesh")]
+    TooManyTriangles {
+        /// Number of triangles.
+        triangles: usize,
+    },
 }
 
 /// A child or root: an input face (triangle index) or an internal node
@@ -126,8 +132,9 @@ pub enum NodeRef {
 #[derive(Clone, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Node {
-    /// The two clusters merged to form this one.
-    pub children: [NodeRef; 2],
+    /// The two clusters merged to form this one, packed ([`PackedRef`]):
+    /// [`Node::children`] gives them.
+    children: [PackedRef; 2],
     /// This cluster's faces: `face_order[faces]`. Children's ranges are
     /// adjacent and cover it.
     pub faces: Range<u32>,
@@ -140,6 +147,66 @@ pub struct Node {
     pub area: f32,
     /// Area-weighted mean squared distance of the faces to their best-fit plane.
     pub fit_error: f32,
+}
+
+impl Node {
+    /// A node of `children` over `faces` with the given box and sums.
+    pub fn new(
+        children: [NodeRef; 2],
+        faces: Range<u32>,
+        obb: Obb,
+        sum_normal: Vec3,
+        area: f32,
+        fit_error: f32,
+    ) -> Self {
+        Node {
+            children: children.map(PackedRef::from),
+            faces,
+            obb,
+            sum_normal,
+            area,
+            fit_error,
+        }
+    }
+
+    /// The two clusters merged to form this one.
+    pub fn children(&self) -> [NodeRef; 2] {
+        self.children.map(NodeRef::from)
+    }
+
+    /// Replaces the children (the builder renumbers them when it joins
+    /// the components' nodes).
+    pub(crate) fn set_children(&mut self, children: [NodeRef; 2]) {
+        self.children = children.map(PackedRef::from);
+    }
+}
+
+/// A [`NodeRef`] in four bytes: a cluster's index, or a face's with the
+/// top bit set (an enum of two `u32` cases takes eight). Face and node
+/// indices stay below 2³¹: [`FaceClusters::build`] refuses more triangles.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+struct PackedRef(u32);
+
+const FACE_BIT: u32 = 1 << 31;
+
+impl From<NodeRef> for PackedRef {
+    fn from(r: NodeRef) -> Self {
+        match r {
+            NodeRef::Face(f) => PackedRef(f | FACE_BIT),
+            NodeRef::Cluster(i) => PackedRef(i),
+        }
+    }
+}
+
+impl From<PackedRef> for NodeRef {
+    fn from(p: PackedRef) -> Self {
+        if p.0 & FACE_BIT != 0 {
+            NodeRef::Face(p.0 & !FACE_BIT)
+        } else {
+            NodeRef::Cluster(p.0)
+        }
+    }
 }
 
 /// One connected, single-material component with its single-rooted hierarchy.
@@ -222,7 +289,7 @@ impl FaceClusters {
     pub fn children(&self, r: NodeRef) -> Option<[NodeRef; 2]> {
         match r {
             NodeRef::Face(_) => None,
-            NodeRef::Cluster(i) => Some(self.nodes[i as usize].children),
+            NodeRef::Cluster(i) => Some(self.nodes[i as usize].children()),
         }
     }
 
@@ -252,7 +319,7 @@ impl FaceClusters {
         let mut best = 0;
         for i in 0..self.nodes.len() {
             let d = self.nodes[i]
-                .children
+                .children()
                 .iter()
                 .map(|c| match c {
                     NodeRef::Face(_) => 1,
@@ -290,5 +357,27 @@ impl FaceClusters {
         self.nodes.capacity() * std::mem::size_of::<Node>()
             + (self.face_order.capacity() + self.face_position.capacity()) * 4
             + self.surfaces.capacity() * std::mem::size_of::<Surface>()
+    }
+}
+
+#[cfg(test)]
+mod packed_tests {
+    use super::*;
+
+    /// Both kinds of child survive packing at the ends of their range, and
+    /// a node takes no padding for its box's rotation.
+    #[test]
+    fn children_pack_into_four_bytes_each() {
+        for r in [
+            NodeRef::Face(0),
+            NodeRef::Face(FACE_BIT - 1),
+            NodeRef::Cluster(0),
+            NodeRef::Cluster(FACE_BIT - 1),
+        ] {
+            assert_eq!(NodeRef::from(PackedRef::from(r)), r);
+        }
+        assert_eq!(std::mem::size_of::<PackedRef>(), 4);
+        assert_eq!(std::mem::size_of::<Obb>(), 40);
+        assert_eq!(std::mem::size_of::<Node>(), 76);
     }
 }

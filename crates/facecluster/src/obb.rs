@@ -9,20 +9,25 @@ use glam::{DMat3, DVec2, DVec3, Quat, Vec3};
 pub struct Obb {
     /// Centre, object space.
     pub center: Vec3,
-    /// Rotation from box axes to object axes.
-    pub rotation: Quat,
+    /// Rotation from box axes to object axes, as a unit quaternion's
+    /// `[x, y, z, w]` (four floats without [`Quat`]'s 16-byte alignment,
+    /// which padded every cluster node by 8 bytes); [`Obb::rotation`]
+    /// gives the [`Quat`].
+    pub rotation: [f32; 4],
     /// Half extents along the box's local x, y, z.
     pub half_extents: Vec3,
 }
 
 impl Obb {
+    /// Rotation from box axes to object axes.
+    pub fn rotation(&self) -> Quat {
+        Quat::from_array(self.rotation)
+    }
+
     /// The three unit box axes in object space.
     pub fn axes(&self) -> [Vec3; 3] {
-        [
-            self.rotation * Vec3::X,
-            self.rotation * Vec3::Y,
-            self.rotation * Vec3::Z,
-        ]
+        let q = self.rotation();
+        [q * Vec3::X, q * Vec3::Y, q * Vec3::Z]
     }
 
     /// The eight corners.
@@ -81,7 +86,7 @@ impl Obb {
         .normalize();
         Obb {
             center: center.as_vec3(),
-            rotation,
+            rotation: rotation.to_array(),
             half_extents: (half + DVec3::splat(pad)).as_vec3(),
         }
     }

@@ -57,7 +57,7 @@ impl FaceClusters {
         let mut parents = vec![0u32; self.nodes.len()];
         let mut face_parent = vec![0u32; n];
         for (i, node) in self.nodes.iter().enumerate() {
-            for c in node.children {
+            for c in node.children() {
                 match c {
                     NodeRef::Cluster(j) if j as usize >= i => {
                         return Err(format!("node {i} has child {j} built after it"))
@@ -69,7 +69,7 @@ impl FaceClusters {
                     NodeRef::Face(f) => face_parent[f as usize] += 1,
                 }
             }
-            let (l, r) = (range_of(node.children[0]), range_of(node.children[1]));
+            let (l, r) = (range_of(node.children()[0]), range_of(node.children()[1]));
             if l.start != node.faces.start || l.end != r.start || r.end != node.faces.end {
                 return Err(format!(
                     "node {i}: children ranges {l:?} + {r:?} do not tile {:?}",
@@ -183,7 +183,7 @@ impl FaceClusters {
             }
             // Areas and sum normals add up.
             let child_area: f32 = node
-                .children
+                .children()
                 .iter()
                 .map(|&c| self.area_of(c, positions, triangles))
                 .sum();

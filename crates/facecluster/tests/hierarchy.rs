@@ -84,7 +84,7 @@ fn cube_faces_merge_before_any_crease() {
     let fc = build_checked(&c, &t, None);
     assert_eq!(fc.surfaces.len(), 1);
     for (i, node) in fc.nodes.iter().take(6).enumerate() {
-        let [a, b] = node.children;
+        let [a, b] = node.children();
         match (a, b) {
             (NodeRef::Face(x), NodeRef::Face(y)) => {
                 assert_eq!(x / 2, y / 2, "merge {i} joined faces {x} and {y} across a crease")

@@ -606,7 +606,7 @@ impl<'a> Solver<'a> {
             }
             return;
         }
-        for &k in &c.children {
+        for &k in &c.children() {
             self.cluster_field(surface, k, y, n, each);
         }
     }
