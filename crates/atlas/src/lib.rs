@@ -225,8 +225,12 @@ impl Chart {
 /// indices, and through equal positions across edges whose faces' normals
 /// differ by less than `crease_deg` (union-find over the corners).
 fn weld(positions: &[Vec3], triangles: &[[u32; 3]], faces: &[u32], crease_deg: f64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
-    use std::collections::HashMap;
-    let key = |v: u32| positions[v as usize].to_array().map(f32::to_bits);
+    // Sorted lists instead of hash maps: the joins are the same, and a
+    // chart's weld is no longer dominated by hashing and per-edge
+    // allocations (the charts of a top-down segmentation weld every
+    // ancestor that is rejected, several times the mesh in all).
+    type PositionKey = [u32; 3];
+    let key = |v: u32| -> PositionKey { positions[v as usize].to_array().map(f32::to_bits) };
     let n = faces.len() * 3;
     let mut parent: Vec<u32> = (0..n as u32).collect();
     fn find(p: &mut [u32], mut x: u32) -> u32 {
@@ -243,68 +247,84 @@ fn weld(positions: &[Vec3], triangles: &[[u32; 3]], faces: &[u32], crease_deg: f
         }
     };
     let corner = |i: usize, k: usize| (i * 3 + k) as u32;
+    // Joins every run of equal keys in `(key, corner)`, sorted.
+    fn join_runs<K: Ord + Copy>(mut list: Vec<(K, u32)>, mut join: impl FnMut(u32, u32)) {
+        list.sort_unstable();
+        for w in list.windows(2) {
+            if w[0].0 == w[1].0 {
+                join(w[0].1, w[1].1);
+            }
+        }
+    }
     if crease_deg >= 180.0 {
-        let mut first: HashMap<[u32; 3], u32> = HashMap::new();
-        for (i, &f) in faces.iter().enumerate() {
-            for (k, &v) in triangles[f as usize].iter().enumerate() {
-                let c = *first.entry(key(v)).or_insert(corner(i, k));
-                union(&mut parent, c, corner(i, k));
-            }
-        }
+        let list: Vec<(PositionKey, u32)> = faces
+            .iter()
+            .enumerate()
+            .flat_map(|(i, &f)| (0..3).map(move |k| (i, k, f)))
+            .map(|(i, k, f)| (key(triangles[f as usize][k]), corner(i, k)))
+            .collect();
+        join_runs(list, |a, b| union(&mut parent, a, b));
     } else {
-        let mut first: HashMap<u32, u32> = HashMap::new();
-        for (i, &f) in faces.iter().enumerate() {
-            for (k, &v) in triangles[f as usize].iter().enumerate() {
-                let c = *first.entry(v).or_insert(corner(i, k));
-                union(&mut parent, c, corner(i, k));
-            }
-        }
+        let list: Vec<(u32, u32)> = faces
+            .iter()
+            .enumerate()
+            .flat_map(|(i, &f)| (0..3).map(move |k| (triangles[f as usize][k], corner(i, k))))
+            .collect();
+        join_runs(list, |a, b| union(&mut parent, a, b));
         let cos_limit = crease_deg.max(0.0).to_radians().cos();
         let normal = |f: u32| {
             let [a, b, c] = triangles[f as usize].map(|v| positions[v as usize].as_dvec3());
             (b - a).cross(c - a).normalize_or_zero()
         };
-        // Edges by end positions: (face slot, corner of the edge's start).
-        type PositionKey = [u32; 3];
-        let mut edges: HashMap<(PositionKey, PositionKey), Vec<(usize, usize)>> = HashMap::new();
+        // Edges by end positions, with their face slot and the corner of
+        // the edge's start; an edge two faces share is a run of two.
+        let mut edges: Vec<((PositionKey, PositionKey), usize, usize)> = Vec::with_capacity(n);
         for (i, &f) in faces.iter().enumerate() {
             let t = triangles[f as usize];
             for k in 0..3 {
                 let (a, b) = (key(t[k]), key(t[(k + 1) % 3]));
-                edges.entry((a.min(b), a.max(b))).or_default().push((i, k));
+                edges.push(((a.min(b), a.max(b)), i, k));
             }
         }
-        let mut list: Vec<_> = edges.into_values().filter(|v| v.len() == 2).collect();
-        list.sort_unstable();
-        for e in list {
-            let ((i, k), (j, l)) = (e[0], e[1]);
-            let (ti, tj) = (triangles[faces[i] as usize], triangles[faces[j] as usize]);
-            let (ni, nj) = (normal(faces[i]), normal(faces[j]));
-            if ni != glam::DVec3::ZERO && nj != glam::DVec3::ZERO && ni.dot(nj) < cos_limit {
-                continue; // a crease: the split stays
+        edges.sort_unstable();
+        let mut start = 0;
+        while start < edges.len() {
+            let mut end = start + 1;
+            while end < edges.len() && edges[end].0 == edges[start].0 {
+                end += 1;
             }
-            // Join the corners at equal positions.
-            for a in [k, (k + 1) % 3] {
-                for b in [l, (l + 1) % 3] {
-                    if key(ti[a]) == key(tj[b]) {
-                        union(&mut parent, corner(i, a), corner(j, b));
+            if end - start == 2 {
+                let ((_, i, k), (_, j, l)) = (edges[start], edges[start + 1]);
+                let (ti, tj) = (triangles[faces[i] as usize], triangles[faces[j] as usize]);
+                let (ni, nj) = (normal(faces[i]), normal(faces[j]));
+                let crease = ni != glam::DVec3::ZERO && nj != glam::DVec3::ZERO && ni.dot(nj) < cos_limit;
+                if !crease {
+                    // Join the corners at equal positions.
+                    for a in [k, (k + 1) % 3] {
+                        for b in [l, (l + 1) % 3] {
+                            if key(ti[a]) == key(tj[b]) {
+                                union(&mut parent, corner(i, a), corner(j, b));
+                            }
+                        }
                     }
                 }
             }
+            start = end;
         }
     }
-    let mut id: HashMap<u32, u32> = HashMap::new();
+    let mut id = vec![u32::MAX; n];
     let mut local_positions = Vec::new();
     let mut local = Vec::with_capacity(faces.len());
     for (i, &f) in faces.iter().enumerate() {
         let t = triangles[f as usize];
         let mut out = [0u32; 3];
         for k in 0..3 {
-            let r = find(&mut parent, corner(i, k));
-            out[k] = *id.entry(r).or_insert_with(|| {
+            let r = find(&mut parent, corner(i, k)) as usize;
+            if id[r] == u32::MAX {
                 local_positions.push(positions[t[k] as usize].as_dvec3());
-                local_positions.len() as u32 - 1
-            });
+                id[r] = local_positions.len() as u32 - 1;
+            }
+            out[k] = id[r];
         }
         local.push(out);
     }

@@ -57,27 +57,36 @@ pub(crate) fn merge_single_triangles(
         let (ka, kb) = (key(a), key(b));
         (ka.min(kb), ka.max(kb))
     };
+    // Only edges a single triangle has are ever looked up: the others are
+    // not kept (most of a surface's charts have no single beside them).
+    let single_edges: std::collections::HashSet<(PositionKey, PositionKey)> = charts
+        .iter()
+        .filter(|c| c.faces.len() == 1)
+        .flat_map(|c| {
+            let t = triangles[c.faces[0] as usize];
+            (0..3).map(move |k| edge_key(pos(t[k]), pos(t[(k + 1) % 3])))
+        })
+        .collect();
     for (ci, c) in charts.iter().enumerate() {
         for (slot, &f) in c.faces.iter().enumerate() {
             let t = triangles[f as usize];
             for k in 0..3 {
-                edges
-                    .entry(edge_key(pos(t[k]), pos(t[(k + 1) % 3])))
-                    .or_default()
-                    .push((ci, slot));
+                let e = edge_key(pos(t[k]), pos(t[(k + 1) % 3]));
+                if single_edges.contains(&e) {
+                    edges.entry(e).or_default().push((ci, slot));
+                }
             }
         }
     }
-    // Corner positions per chart, for the disc test.
-    let mut corners: Vec<std::collections::HashSet<PositionKey>> = charts
-        .iter()
-        .map(|c| {
-            c.faces
-                .iter()
-                .flat_map(|&f| triangles[f as usize].map(|v| key(pos(v))))
-                .collect()
-        })
-        .collect();
+    // Corner positions per chart, for the disc test, made when a chart is
+    // first a candidate.
+    let corners_of = |c: &Chart| -> std::collections::HashSet<PositionKey> {
+        c.faces
+            .iter()
+            .flat_map(|&f| triangles[f as usize].map(|v| key(pos(v))))
+            .collect()
+    };
+    let mut corners: Vec<Option<std::collections::HashSet<PositionKey>>> = vec![None; charts.len()];
     let mut gone = vec![false; charts.len()];
     for si in 0..charts.len() {
         if charts[si].faces.len() != 1 || gone[si] {
@@ -99,7 +108,8 @@ pub(crate) fn merge_single_triangles(
         }
         cands.sort_by_key(|&(ci, slot, k)| (std::cmp::Reverse(charts[ci].faces.len()), ci, slot, k));
         for (ci, slot, k) in cands {
-            let Some(uv) = unfold(positions, triangles, &charts[ci], slot, f, k, &corners[ci]) else {
+            let chart_corners = corners[ci].get_or_insert_with(|| corners_of(&charts[ci]));
+            let Some(uv) = unfold(positions, triangles, &charts[ci], slot, f, k, chart_corners) else {
                 continue;
             };
             let chart = &charts[ci];
@@ -137,7 +147,9 @@ pub(crate) fn merge_single_triangles(
                     .entry(edge_key(pos(t[kk]), pos(t[(kk + 1) % 3])))
                     .or_default()
                     .push((ci, c.faces.len() - 1));
-                corners[ci].insert(key(pos(t[kk])));
+                if let Some(c) = corners[ci].as_mut() {
+                    c.insert(key(pos(t[kk])));
+                }
             }
             gone[si] = true;
             break;
