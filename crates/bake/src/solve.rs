@@ -405,6 +405,7 @@ pub fn solver_settings(scene: &Scene) -> SolverSettings {
         patch_max_depth: scene.settings.solver_patch_max_depth,
         misfit_weight: scene.settings.solver_misfit_weight,
         transport_passes: scene.settings.solver_transport_passes,
+        variation_refinement: scene.settings.solver_variation_refinement,
         ..Default::default()
     }
 }

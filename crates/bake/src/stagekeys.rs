@@ -163,8 +163,11 @@ mod tests {
         let mut s = base.clone();
         s.settings.solver_misfit_weight = 4.0;
         assert!(stage_keys(&s, None).solve != k0.solve);
-        let mut s = base;
+        let mut s = base.clone();
         s.settings.solver_transport_passes = 4;
+        assert!(stage_keys(&s, None).solve != k0.solve);
+        let mut s = base;
+        s.settings.solver_variation_refinement = 16.0;
         assert!(stage_keys(&s, None).solve != k0.solve);
     }
 }

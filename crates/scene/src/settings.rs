@@ -19,6 +19,7 @@
 //! | `solver_final_gather_samples` | integer | 0 to 1024 | 0 | rays per link for a final gather at every output vertex after the solve (0: off; 4 is a good start, costs vertices × links reaching them × samples rays) |
 //! | `solver_misfit_weight` | float | 0 to 1000 | 0 | how much more a link's error bound counts where one irradiance vector fits the light at its receiver's samples poorly (curved receivers half in shade, planes under a near source's peak): the bound times 1 + weight × the fit's RMS residual over its mean; 0 turns it off; `production` takes 4 (`docs/vector-radiosity.md`, *The misfit bound*) |
 //! | `solver_transport_passes` | integer | 0 to 64 | 0 | passes at the end of the solve that check the links with every surface at radiosity 1 and push the links of the leaves' ancestors down where a leaf receives more than 1 (a concave corner handed its parents' mean); 4 took the furnished room from 3.21% to 2.56% mean abs. error at 2.0 times the solve, Crytek Sponza from 3.82% to 3.79% at 2.7 times; 0 turns it off (`docs/vector-radiosity.md`, *Transport passes*) |
+//! | `solver_variation_refinement` | float | 0 to 1000 | 8 | how much tighter than ε a link is held where its source's parts differ (bright at a gap's mouth, dark inside): its bound also takes the spread of the source's radiosity, times this; 8 took Crytek Sponza from 4.24% to 3.90% mean abs. error, the 2CylinderEngine from 9.79% to 9.15% and the Cornell box from 2.50% to 2.26% at 1.5–1.8 times the links; 0 or 1 turns it off (`docs/vector-radiosity.md`, *Sources whose parts differ*) |
 //! | `solver_memory_budget_mib` | integer | 16 to 16777216 | 16384 | refinement stops (and the report says so) once the solver's elements and links would take more |
 //! | `solver_patches` | `"bsp"`, `"regular"` or `"off"` | | bsp | refinement below the input triangles at shadow boundaries and near lights: BSP cuts across each patch's minimum-area rectangle, quadtree midpoints (for comparison), or none |
 //! | `solver_patch_snap` | float | 0 to 0.5 | 0.2 | BSP cuts move onto a boundary vertex within this fraction of the patch's long side (fewer t-vertices) |
@@ -39,11 +40,11 @@
 //! keys to one of the points chosen from the measured trade curves
 //! (`docs/trade.md`); keys the file sets itself win over the preset:
 //!
-//! | preset | `solver_epsilon` | `solver_samples` | `solver_final_gather_samples` | `solver_misfit_weight` | `lightmap_budget_texels` | `lightmap_shadow_samples` |
-//! |---|---|---|---|---|---|---|
-//! | `draft` | 1e-2 | 4 | 0 | 0 | 262144 | 0 |
-//! | `preview` | 1e-3 | 16 | 0 | 0 | 1048576 | 16 |
-//! | `production` | 3e-5 | 16 | 0 | 4 | 4194304 | 32 |
+//! | preset | `solver_epsilon` | `solver_samples` | `solver_final_gather_samples` | `solver_misfit_weight` | `solver_variation_refinement` | `lightmap_budget_texels` | `lightmap_shadow_samples` |
+//! |---|---|---|---|---|---|---|---|
+//! | `draft` | 1e-2 | 4 | 0 | 0 | 0 | 262144 | 0 |
+//! | `preview` | 1e-3 | 16 | 0 | 0 | 0 | 1048576 | 16 |
+//! | `production` | 3e-5 | 16 | 0 | 4 | 0 | 4194304 | 32 |
 //!
 //! Unknown keys are errors that name the key.
 
@@ -81,6 +82,8 @@ pub struct BakeSettings {
     pub solver_misfit_weight: f64,
     /// Transport passes at the end of the solve (0: off).
     pub solver_transport_passes: usize,
+    /// How much tighter than ε links from sources whose parts differ are held.
+    pub solver_variation_refinement: f64,
     /// The solver's memory budget, MiB.
     pub solver_memory_budget_mib: usize,
     /// Refinement below the input triangles.
@@ -163,6 +166,7 @@ impl Default for BakeSettings {
             solver_final_gather_samples: 0,
             solver_misfit_weight: 0.0,
             solver_transport_passes: 0,
+            solver_variation_refinement: 8.0,
             solver_memory_budget_mib: 16 << 10,
             solver_patches: PatchRefinement::Bsp,
             solver_patch_snap: 0.2,
@@ -243,6 +247,7 @@ pub const LIMITS: &[Limit] = &[
     Limit::int("solver_final_gather_samples", 0.0, 1024.0),
     Limit::float("solver_misfit_weight", 0.0, 1000.0),
     Limit::int("solver_transport_passes", 0.0, 64.0),
+    Limit::float("solver_variation_refinement", 0.0, 1000.0),
     Limit::int("solver_memory_budget_mib", 16.0, 16777216.0),
     Limit::float("solver_patch_snap", 0.0, 0.5),
     Limit::int("solver_patch_max_depth", 0.0, 30.0),
@@ -316,6 +321,7 @@ impl BakeSettings {
             ),
             ("solver_misfit_weight", Some(self.solver_misfit_weight)),
             ("solver_transport_passes", Some(self.solver_transport_passes as f64)),
+            ("solver_variation_refinement", Some(self.solver_variation_refinement)),
             ("solver_memory_budget_mib", Some(self.solver_memory_budget_mib as f64)),
             ("solver_patch_snap", Some(self.solver_patch_snap)),
             ("solver_patch_max_depth", Some(self.solver_patch_max_depth as f64)),
@@ -439,15 +445,16 @@ pub enum Preset {
 impl Preset {
     /// Sets the accuracy settings of `s` to this preset's.
     pub fn apply(self, s: &mut BakeSettings) {
-        let (eps, samples, gather, misfit, texels, shadow) = match self {
-            Preset::Draft => (1e-2, 4, 0, 0.0, 1 << 18, 0),
-            Preset::Preview => (1e-3, 16, 0, 0.0, 1 << 20, 16),
-            Preset::Production => (3e-5, 16, 0, 4.0, 1 << 22, 32),
+        let (eps, samples, gather, misfit, variation, texels, shadow) = match self {
+            Preset::Draft => (1e-2, 4, 0, 0.0, 0.0, 1 << 18, 0),
+            Preset::Preview => (1e-3, 16, 0, 0.0, 0.0, 1 << 20, 16),
+            Preset::Production => (3e-5, 16, 0, 4.0, 0.0, 1 << 22, 32),
         };
         s.solver_epsilon = eps;
         s.solver_samples = samples;
         s.solver_final_gather_samples = gather;
         s.solver_misfit_weight = misfit;
+        s.solver_variation_refinement = variation;
         s.lightmap_budget_texels = texels;
         s.lightmap_shadow_samples = shadow;
     }
@@ -497,6 +504,7 @@ mod preset_tests {
         assert_eq!(t.0.solver_samples, 9, "the file's own key wins");
         assert_eq!(t.0.lightmap_budget_texels, 1 << 18);
         assert_eq!(t.0.solver_misfit_weight, 0.0);
+        assert_eq!(t.0.solver_variation_refinement, 0.0);
         let t: SettingsTable = toml::from_str("preset = \"production\"\n").unwrap();
         assert_eq!((t.0.solver_epsilon, t.0.solver_misfit_weight), (3e-5, 4.0));
         let t: SettingsTable = toml::from_str("lightmap_gutter = 6\n").unwrap();

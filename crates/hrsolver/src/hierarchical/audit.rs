@@ -268,6 +268,7 @@ impl Solver<'_> {
             el.radiosity = DVec3::ONE;
             el.power = [el.live_sum_normal; 3];
             el.b_max = DVec3::ONE;
+            el.b_min = DVec3::ONE;
         }
         self.gather();
         self.push_pull();

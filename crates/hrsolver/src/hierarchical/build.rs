@@ -301,6 +301,7 @@ impl<'a> Solver<'a> {
                 radiosity: (a.radiosity * a.area + b.radiosity * b.area) / area.max(f64::MIN_POSITIVE),
                 power: [0, 1, 2].map(|c| a.power[c] + b.power[c]),
                 b_max: a.b_max.max(b.b_max),
+                b_min: a.b_min.min(b.b_min),
                 live: 1.0,
                 dead: 0,
                 live_sum_normal: a.sum_normal + b.sum_normal,

@@ -139,7 +139,7 @@ impl<'a> Solver<'a> {
         let leaf_surface = if children[0] == NONE { el.surface() } else { None };
         // Radiosity and irradiance are those of the part light can reach
         // (`live`); areas weigh by it.
-        let (b, power, b_max, live_s) = if let Some(surface) = leaf_surface {
+        let (b, power, b_max, b_min, live_s) = if let Some(surface) = leaf_surface {
             let surf = self.surfaces[surface as usize];
             let a = el.area.max(f64::MIN_POSITIVE);
             let ls = s * el.live;
@@ -158,7 +158,7 @@ impl<'a> Solver<'a> {
                     s.dot(irr[2]).max(0.0) + s.dot(own[2]).max(0.0),
                 ) / a;
                 let b = surf.emission + surf.reflectance * h;
-                (b, [0, 1, 2].map(|c| ls * b[c]), b, ls)
+                (b, [0, 1, 2].map(|c| ls * b[c]), b, b, ls)
             } else {
                 // A folded cluster no refinement went below: each face takes
                 // its own projection `(n · E)⁺` (what the output shows), not
@@ -166,13 +166,14 @@ impl<'a> Solver<'a> {
                 // Its open receiver samples stand for its faces.
                 let (h, p) = self.folded_leaf_light(e, &irr, &own, &surf);
                 let b = surf.emission + surf.reflectance * h;
-                (b, p.map(|v| v * el.live), b, ls)
+                (b, p.map(|v| v * el.live), b, b, ls)
             }
         } else {
             let mut acc = DVec3::ZERO;
             let mut weight = 0.0;
             let mut power = [DVec3::ZERO; 3];
             let mut b_max = DVec3::ZERO;
+            let mut b_min = DVec3::splat(f64::INFINITY);
             let mut live_s = DVec3::ZERO;
             // Each child takes the mean over itself of the linear field
             // (mean + gradient): its offset from the pair's area centroid,
@@ -209,9 +210,12 @@ impl<'a> Solver<'a> {
                     *p += q;
                 }
                 b_max = b_max.max(child.b_max);
+                if child.live > 0.0 {
+                    b_min = b_min.min(child.b_min);
+                }
                 live_s += child.live_sum_normal;
             }
-            (acc / weight.max(f64::MIN_POSITIVE), power, b_max, live_s)
+            (acc / weight.max(f64::MIN_POSITIVE), power, b_max, b_min, live_s)
         };
         let el = &mut self.elements[e as usize];
         el.irradiance = irr;
@@ -220,6 +224,7 @@ impl<'a> Solver<'a> {
         el.radiosity = b;
         el.power = power;
         el.b_max = b_max;
+        el.b_min = b_min;
         el.live_sum_normal = live_s;
         b
     }

@@ -371,6 +371,7 @@ pub enum Schedule {
 /// | `patches` | BSP, snap 0.2 | refinement below the input triangles ([`patchmesh::SplitRule`]); `None`: input triangles are the leaves |
 /// | `patch_min_size` | 1e-3 | patches are not split below an area of (this × the scene radius)² |
 /// | `patch_max_depth` | 12 | nor more than this many cuts below their input triangle (at most 2¹² patches each) |
+/// | `variation_refinement` | 8 | how much tighter than ε a link is held where its source's parts differ (0 or 1: off) |
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolverSettings {
     /// Sample pairs per link.
@@ -447,6 +448,22 @@ pub struct SolverSettings {
     pub transport_passes: usize,
     /// The excess over 1 that marks a leaf in a transport pass.
     pub transport_excess: f64,
+    /// How much tighter than ε a link is held where its source's parts
+    /// differ: its error bound also takes `A_R · |m|₁ · (b_max − b_min)(S) ·
+    /// ρ_R` times this, with `b_min` the smallest radiosity among the lit
+    /// leaves below the source. A link carries its source's mean, so where
+    /// a source is bright at one end and dark at the other the receiver's
+    /// light is off, and in a gap those errors add up instead of cancelling
+    /// (the gap's mouth lights its inside, which lights the mouth again).
+    /// 0 or 1 turns it off (the spread never exceeds `b_max`). Measured at
+    /// the default ε against the independent reference
+    /// (docs/vector-radiosity.md, *Sources whose parts differ*): 8 took Crytek
+    /// Sponza from 4.24% to 3.90% mean abs. error, the 2CylinderEngine from
+    /// 9.79% to 9.15% and the Cornell box from 2.50% to 2.26%, at 1.5–1.8
+    /// times the links. The presets turn it off (at `production`'s ε it
+    /// took Sponza from 3.33% to 3.03% at 1.6 times the bake, past that
+    /// preset's 60 s).
+    pub variation_refinement: f64,
 }
 
 impl Default for SolverSettings {
@@ -471,6 +488,7 @@ impl Default for SolverSettings {
             misfit_weight: 0.0,
             transport_passes: 0,
             transport_excess: 0.02,
+            variation_refinement: 8.0,
         }
     }
 }
@@ -599,6 +617,10 @@ struct Element {
     power: [DVec3; 3],
     /// Largest radiosity per channel among the elements below.
     b_max: DVec3,
+    /// Smallest radiosity per channel among the leaves below that light
+    /// can reach (`live > 0`); with `b_max`, how much the parts of a
+    /// source differ ([`SolverSettings::variation_refinement`]).
+    b_min: DVec3,
     /// The part of the element that light can reach: the fraction of its
     /// receiver samples (Halton points k < [`PROBED_SAMPLES`]) that are not
     /// covered ([`Visibility::first_hit_is_back`]). Radiosity and
@@ -843,6 +865,7 @@ impl Element {
             radiosity: surf.emission,
             power: [0, 1, 2].map(|c| sum_normal * surf.emission[c]),
             b_max: surf.emission,
+            b_min: surf.emission,
             live: 1.0,
             dead: 0,
             live_sum_normal: sum_normal,

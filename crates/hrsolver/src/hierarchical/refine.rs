@@ -251,6 +251,7 @@ impl<'a> Solver<'a> {
             el.radiosity = parent_b;
             el.power = [0, 1, 2].map(|c| el.sum_normal * parent_b[c]);
             el.b_max = parent_b;
+            el.b_min = parent_b;
             el.parent = e;
         }
         self.elements[e as usize].children = [a, b];
@@ -295,7 +296,14 @@ impl<'a> Solver<'a> {
         // (20% more links; the engine, the room and the Cornell box within
         // their noise).
         let sampled = r.area * r.live * m1 * s.b_max.max_element() * rho * curvature_weight(r);
-        sampled.max(self.wide_error(l)).max(self.blind_error(l))
+        // Where the source's parts differ, the mean it carries is wrong over
+        // the receiver, and those errors do not cancel: a gap's faces bright
+        // at its mouth and dark inside hand their mouth's light to the
+        // inside, which then sends it back, so the bound is held tighter by
+        // the spread below the source (`variation_refinement`).
+        let spread = (s.b_max - s.b_min).max(DVec3::ZERO).max_element();
+        let varied = r.area * r.live * m1 * spread * rho * curvature_weight(r) * self.settings.variation_refinement;
+        sampled.max(varied).max(self.wide_error(l)).max(self.blind_error(l))
     }
 
     /// The error of a link with an end sampled too sparsely for the light
