@@ -24,19 +24,9 @@ const HEIGHT: f64 = 0.3;
 const RHO: f64 = 0.5;
 const EMISSION: f64 = 1.0;
 
-/// View factor from a point to a parallel rectangle at distance `c` that
-/// has a corner straight opposite it (sides `a`, `b`).
-fn corner_factor(a: f64, b: f64, c: f64) -> f64 {
-    let (x, y) = (a / c, b / c);
-    let (sx, sy) = ((1.0 + x * x).sqrt(), (1.0 + y * y).sqrt());
-    (x / sx * (y / sx).atan() + y / sy * (x / sy).atan()) / (2.0 * std::f64::consts::PI)
-}
-
-/// View factor from the floor's point (x, y) to the plate (the corner rule).
+/// View factor from the floor's point (x, y) to the plate.
 fn plate_factor(x: f64, y: f64) -> f64 {
-    let f = |u: f64, v: f64| corner_factor(u.abs(), v.abs(), HEIGHT) * u.signum() * v.signum();
-    let h = PLATE;
-    f(h - x, h - y) - f(-h - x, h - y) - f(h - x, -h - y) + f(-h - x, -h - y)
+    common::square_factor(x, y, PLATE, HEIGHT)
 }
 
 /// The mean of `plate_factor` over a triangle: the centroids of its 64
@@ -112,8 +102,9 @@ fn floor_error(epsilon: f64, misfit_weight: f64) -> (f64, usize) {
 /// What is left at the input triangles: without patches the faces are the
 /// leaves, and their 16 samples per link integrate the peak to a few per
 /// cent under the plate. At ε = 1e-3 the plain bound leaves 1.32% above
-/// that floor (5.13% against 3.81%, 304 links) and the weighted one 0.57%
-/// (4.38%, 459 links); at 3e-3 the plain bound 8.60% against 5.60%.
+/// that floor (5.13% against 3.81%, 321 links) and the weighted one 0.57%
+/// (4.38%, 479 links); at 3e-3 the plain bound 8.60% against 5.60%. (304
+/// and 459 links before the variation bound, at the same errors.)
 #[test]
 fn the_misfit_bound_resolves_a_near_sources_peak() {
     let (floor, _) = floor_error(3e-5, 0.0);

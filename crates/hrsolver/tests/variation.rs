@@ -33,12 +33,9 @@ const RHO: f64 = 0.5;
 /// bounds count (0.05).
 const PANEL_RHO: f64 = 0.05;
 
-/// View factor from the floor's point (x, y) to the plate (the corner rule
-/// on the closed form for a point facing a parallel rectangle).
+/// View factor from the floor's point (x, y) to the plate.
 fn plate_factor(x: f64, y: f64) -> f64 {
-    let f = |u: f64, v: f64| common::corner_factor(u.abs(), v.abs(), HEIGHT) * u.signum() * v.signum();
-    let h = PLATE;
-    f(h - x, h - y) - f(-h - x, h - y) - f(h - x, -h - y) + f(-h - x, -h - y)
+    common::square_factor(x, y, PLATE, HEIGHT)
 }
 
 /// The exact irradiance at the panel's point `y` (facing −z): the floor's
@@ -61,42 +58,14 @@ fn panel_irradiance(y: DVec3) -> f64 {
     sum * cell * cell
 }
 
-/// A k × k grid of the rectangle [x0, x1] × [y0, y1] at height z, facing
-/// +z (`up`) or −z.
-fn grid(x0: f64, x1: f64, y0: f64, y1: f64, z: f64, k: usize, up: bool) -> (Vec<Vec3>, Vec<[u32; 3]>) {
-    let (mut p, mut t) = (Vec::new(), Vec::new());
-    for j in 0..=k {
-        for i in 0..=k {
-            let (u, v) = (i as f64 / k as f64, j as f64 / k as f64);
-            p.push(Vec3::new(
-                (x0 + (x1 - x0) * u) as f32,
-                (y0 + (y1 - y0) * v) as f32,
-                z as f32,
-            ));
-        }
-    }
-    let id = |i: usize, j: usize| (j * (k + 1) + i) as u32;
-    for j in 0..k {
-        for i in 0..k {
-            let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
-            if up {
-                t.extend([[a, b, c], [a, c, d]]);
-            } else {
-                t.extend([[a, c, b], [a, d, c]]);
-            }
-        }
-    }
-    (p, t)
-}
-
 /// The panel's mean abs. error against the exact irradiance (over the
 /// exact mean, by area) and the links, at `epsilon` and
 /// `variation_refinement` = `w`.
 fn panel_error(epsilon: f64, w: f64, exact: &[f64]) -> (f64, usize) {
-    let (floor_p, floor_t) = grid(-FLOOR, FLOOR, -FLOOR, FLOOR, 0.0, GRID, true);
-    let (plate_p, plate_t) = grid(-PLATE, PLATE, -PLATE, PLATE, HEIGHT, 1, false);
+    let (floor_p, floor_t) = common::rect_grid([-FLOOR, FLOOR], [-FLOOR, FLOOR], 0.0, GRID, true);
+    let (plate_p, plate_t) = common::rect_grid([-PLATE, PLATE], [-PLATE, PLATE], HEIGHT, 1, false);
     let x1 = PANEL_X0 + 2.0 * PANEL_HALF;
-    let (panel_p, panel_t) = grid(PANEL_X0, x1, -PANEL_HALF, PANEL_HALF, HEIGHT, PANEL_GRID, false);
+    let (panel_p, panel_t) = common::rect_grid([PANEL_X0, x1], [-PANEL_HALF, PANEL_HALF], HEIGHT, PANEL_GRID, false);
     let params = ClusterParams::default();
     let fc = |p: &[Vec3], t: &[[u32; 3]]| FaceClusters::build(p, t, None, &params).unwrap();
     let (floor_fc, plate_fc, panel_fc) = (fc(&floor_p, &floor_t), fc(&plate_p, &plate_t), fc(&panel_p, &panel_t));
@@ -153,7 +122,7 @@ fn the_variation_bound_resolves_a_peaked_source() {
     // The exact mean irradiance of each panel face: the mean at the
     // centroids of its four sub-triangles.
     let x1 = PANEL_X0 + 2.0 * PANEL_HALF;
-    let (panel_p, panel_t) = grid(PANEL_X0, x1, -PANEL_HALF, PANEL_HALF, HEIGHT, PANEL_GRID, false);
+    let (panel_p, panel_t) = common::rect_grid([PANEL_X0, x1], [-PANEL_HALF, PANEL_HALF], HEIGHT, PANEL_GRID, false);
     let exact: Vec<f64> = panel_t
         .iter()
         .map(|t| {

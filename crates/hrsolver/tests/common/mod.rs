@@ -49,6 +49,43 @@ pub fn corner_factor(a: f64, b: f64, c: f64) -> f64 {
     (x / sx * (y / sx).atan() + y / sy * (x / sy).atan()) / (2.0 * std::f64::consts::PI)
 }
 
+/// View factor from the point (x, y, 0), facing +z, to the square
+/// |x|, |y| ≤ `half` at height `height` facing it (the corner rule on
+/// [`corner_factor`]).
+pub fn square_factor(x: f64, y: f64, half: f64, height: f64) -> f64 {
+    let f = |u: f64, v: f64| corner_factor(u.abs(), v.abs(), height) * u.signum() * v.signum();
+    let h = half;
+    f(h - x, h - y) - f(-h - x, h - y) - f(h - x, -h - y) + f(-h - x, -h - y)
+}
+
+/// A k × k grid of two triangles per cell over the rectangle [x0, x1] ×
+/// [y0, y1] at height z, facing +z (`up`) or −z.
+pub fn rect_grid(x: [f64; 2], y: [f64; 2], z: f64, k: usize, up: bool) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    let (mut p, mut t) = (Vec::new(), Vec::new());
+    for j in 0..=k {
+        for i in 0..=k {
+            let (u, v) = (i as f64 / k as f64, j as f64 / k as f64);
+            p.push(Vec3::new(
+                (x[0] + (x[1] - x[0]) * u) as f32,
+                (y[0] + (y[1] - y[0]) * v) as f32,
+                z as f32,
+            ));
+        }
+    }
+    let id = |i: usize, j: usize| (j * (k + 1) + i) as u32;
+    for j in 0..k {
+        for i in 0..k {
+            let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+            if up {
+                t.extend([[a, b, c], [a, c, d]]);
+            } else {
+                t.extend([[a, c, b], [a, d, c]]);
+            }
+        }
+    }
+    (p, t)
+}
+
 /// An upward-facing unit square made of a k×k grid (one surface).
 pub fn floor(k: usize) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     let (mut p, mut t) = (Vec::new(), Vec::new());
