@@ -12,8 +12,8 @@
 mod common;
 
 use facecluster::{ClusterParams, FaceClusters};
-use glam::{DMat4, DVec3, Vec3};
-use hrsolver::hierarchical::{MeshInput, Solver, SolverSettings, SurfaceInput};
+use glam::{DVec3, Vec3};
+use hrsolver::hierarchical::{MeshInput, Solver, SolverSettings};
 use hrsolver::transfer::NoOcclusion;
 
 /// The floor is the square |x|, |y| ≤ FLOOR in z = 0, facing +z.
@@ -86,14 +86,11 @@ fn panel_error(epsilon: f64, w: f64, exact: &[f64]) -> (f64, usize) {
             clusters: &panel_fc,
         },
     ];
-    let surface = |mesh: u32, rho: f64, emission: f64| SurfaceInput {
-        mesh,
-        surface: 0,
-        world_from_object: DMat4::IDENTITY,
-        reflectance: DVec3::splat(rho),
-        emission: DVec3::splat(emission),
-    };
-    let surfaces = vec![surface(0, RHO, 0.0), surface(1, 0.0, 1.0), surface(2, PANEL_RHO, 0.0)];
+    let surfaces = vec![
+        common::surface(0, RHO, 0.0),
+        common::surface(1, 0.0, 1.0),
+        common::surface(2, PANEL_RHO, 0.0),
+    ];
     let settings = SolverSettings {
         epsilon,
         patches: None,

@@ -459,7 +459,7 @@ pub struct SolverSettings {
     /// the default ε against the independent reference
     /// (docs/vector-radiosity.md, *Sources whose parts differ*): 8 took Crytek
     /// Sponza from 4.24% to 3.90% mean abs. error, the 2CylinderEngine from
-    /// 9.79% to 9.15% and the Cornell box from 2.50% to 2.26%, at 1.5–1.8
+    /// 9.79% to 9.15% and the Cornell box from 2.50% to 2.26%, at 1.4–1.8
     /// times the links. The presets turn it off (at `production`'s ε it
     /// took Sponza from 3.33% to 3.03% at 1.6 times the bake, past that
     /// preset's 60 s).

@@ -192,6 +192,18 @@ pub fn grey_surfaces(fc: &FaceClusters, rho: f64, emitter: u32) -> Vec<SurfaceIn
         .collect()
 }
 
+/// Mesh `mesh`'s only surface, untransformed, grey `rho` and emitting
+/// `emission`.
+pub fn surface(mesh: u32, rho: f64, emission: f64) -> SurfaceInput {
+    SurfaceInput {
+        mesh,
+        surface: 0,
+        world_from_object: DMat4::IDENTITY,
+        reflectance: DVec3::splat(rho),
+        emission: DVec3::splat(emission),
+    }
+}
+
 /// A grey receiver (mesh 0, reflectance `rho`) and a black emitter (mesh
 /// 1, emission `emission`), each one untransformed surface.
 pub fn receiver_and_emitter<'a>(
@@ -204,13 +216,6 @@ pub fn receiver_and_emitter<'a>(
         positions,
         triangles,
         clusters,
-    };
-    let surface = |mesh: u32, rho: f64, emission: f64| SurfaceInput {
-        mesh,
-        surface: 0,
-        world_from_object: DMat4::IDENTITY,
-        reflectance: DVec3::splat(rho),
-        emission: DVec3::splat(emission),
     };
     (
         vec![mesh(receiver), mesh(emitter)],
